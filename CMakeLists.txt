@@ -1,0 +1,66 @@
+cmake_minimum_required(VERSION 3.18)
+project(latentctl LANGUAGES CXX VERSION 0.1.0)
+
+# The C++ core depends only on Debian packages (Eigen, urdfdom, tinyxml); the Python module is a thin
+# pybind11 layer over it. `-DLATENTCTL_BUILD_PYTHON=OFF -DLATENTCTL_BUILD_TESTS=ON` builds the core and its
+# ctest suite without Python.
+option(LATENTCTL_BUILD_PYTHON "Build the pybind11 module latentctl._core" ON)
+option(LATENTCTL_BUILD_TESTS "Build the C++ ctest suite" OFF)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+# Debian's urdfdom config ships no version file: no version may be requested here. The Debian path comes
+# first so that a pip-installed (cmeel) urdfdom in the same environment is never picked up.
+find_package(urdfdom REQUIRED PATHS /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/urdfdom/cmake NO_DEFAULT_PATH)
+find_path(TINYXML_INCLUDE_DIR tinyxml.h REQUIRED)
+find_library(TINYXML_LIBRARY tinyxml REQUIRED)
+find_package(Threads REQUIRED)
+
+add_library(latentctl_core STATIC
+  cpp/src/urdf_parser.cpp
+  cpp/src/srdf_parser.cpp
+  cpp/src/robot_model.cpp
+  cpp/src/kinematics.cpp
+  cpp/src/inverse_kinematics.cpp
+  cpp/src/parallel.cpp
+)
+target_include_directories(latentctl_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
+target_include_directories(latentctl_core PRIVATE ${TINYXML_INCLUDE_DIR})
+target_link_libraries(latentctl_core PUBLIC Eigen3::Eigen Threads::Threads
+                      PRIVATE urdfdom::urdfdom_model ${TINYXML_LIBRARY})
+target_compile_definitions(latentctl_core PUBLIC EIGEN_MPL2_ONLY)
+target_compile_options(latentctl_core PRIVATE -Wall -Wextra)
+
+if(LATENTCTL_BUILD_PYTHON)
+  find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+  find_package(pybind11 CONFIG REQUIRED)
+  pybind11_add_module(_core MODULE
+    cpp/bindings/module.cpp
+    cpp/bindings/expose_robot_model.cpp
+  )
+  target_link_libraries(_core PRIVATE latentctl_core)
+  target_compile_definitions(_core PRIVATE LATENTCTL_VERSION="${PROJECT_VERSION}")
+  install(TARGETS _core DESTINATION latentctl)
+endif()
+
+if(LATENTCTL_BUILD_TESTS)
+  enable_testing()
+  set(LATENTCTL_ROBOT_DATA_DIR "" CACHE PATH "example-robot-data robots/ directory for the ANYmal tests")
+  add_executable(test_kinematics cpp/tests/test_kinematics.cpp)
+  target_link_libraries(test_kinematics PRIVATE latentctl_core)
+  add_test(NAME kinematics_toy COMMAND test_kinematics ${CMAKE_CURRENT_SOURCE_DIR}/cpp/tests/data/toy_quadruped.urdf)
+  if(LATENTCTL_ROBOT_DATA_DIR)
+    add_test(NAME kinematics_anymal_b COMMAND test_kinematics
+      ${LATENTCTL_ROBOT_DATA_DIR}/anymal_b_simple_description/robots/anymal.urdf
+      ${LATENTCTL_ROBOT_DATA_DIR}/anymal_b_simple_description/srdf/anymal.srdf 30.4753974620)
+    add_test(NAME kinematics_anymal_c COMMAND test_kinematics
+      ${LATENTCTL_ROBOT_DATA_DIR}/anymal_c_simple_description/urdf/anymal.urdf
+      ${LATENTCTL_ROBOT_DATA_DIR}/anymal_c_simple_description/srdf/anymal.srdf 52.13485)
+  endif()
+endif()

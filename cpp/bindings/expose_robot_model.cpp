@@ -1,0 +1,235 @@
+/// \file expose_robot_model.cpp
+/// Bindings of robot_model.hpp and kinematics.hpp. Every kinematic function takes one state (q of shape
+/// (nq,)) or a batch (N, nq); batches release the GIL and run on latentctl's threads.
+
+#include <pybind11/eigen.h>
+#include <pybind11/stl.h>
+
+#include "common.hpp"
+#include "latentctl/kinematics.hpp"
+#include "latentctl/parallel.hpp"
+
+namespace latentctl::bind {
+namespace {
+
+using Eigen::Map;
+using Eigen::VectorXd;
+
+/// Run f(data, i) for each state i of a batch, without the GIL, one KinematicsData per thread.
+template <class F>
+void forEachState(const RobotModel& model, py::ssize_t n, F&& f) {
+  py::gil_scoped_release release;
+  parallelFor(n, [&](long begin, long end) {
+    KinematicsData data(model);
+    for (long i = begin; i < end; ++i) f(data, i);
+  });
+}
+
+Array footPositions(const RobotModel& model, const py::handle& q_obj) {
+  const int nq = model.nq();
+  const Batch q = asBatch(q_obj, "q", {nq});
+  Array out = makeResult(q.batched, q.n, {kNumLegs, 3});
+  double* o = out.mutable_data();
+  const double* qd = q.data();
+  forEachState(model, q.n, [&](KinematicsData& d, long i) {
+    forwardKinematics(model, d, Map<const VectorXd>(qd + i * nq, nq));
+    Map<Matrix43>(o + i * 3 * kNumLegs) = d.feet;
+  });
+  return out;
+}
+
+Array centerOfMass(const RobotModel& model, const py::handle& q_obj) {
+  const int nq = model.nq();
+  const Batch q = asBatch(q_obj, "q", {nq});
+  Array out = makeResult(q.batched, q.n, {3});
+  double* o = out.mutable_data();
+  const double* qd = q.data();
+  forEachState(model, q.n, [&](KinematicsData& d, long i) {
+    forwardKinematics(model, d, Map<const VectorXd>(qd + i * nq, nq));
+    Map<Eigen::Vector3d>(o + 3 * i) = latentctl::centerOfMass(model, d);
+  });
+  return out;
+}
+
+Array footJacobians(const RobotModel& model, const py::handle& q_obj) {
+  const int nq = model.nq();
+  const Batch q = asBatch(q_obj, "q", {nq});
+  Array out = makeResult(q.batched, q.n, {kNumLegs, 3, nq});
+  double* o = out.mutable_data();
+  const double* qd = q.data();
+  using RowMat = Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor>;
+  forEachState(model, q.n, [&](KinematicsData& d, long i) {
+    forwardKinematics(model, d, Map<const VectorXd>(qd + i * nq, nq));
+    for (int f = 0; f < kNumLegs; ++f)
+      Map<RowMat>(o + (i * kNumLegs + f) * 3 * nq, 3, nq) = footJacobian(model, d, f);
+  });
+  return out;
+}
+
+Array comJacobian(const RobotModel& model, const py::handle& q_obj) {
+  const int nq = model.nq();
+  const Batch q = asBatch(q_obj, "q", {nq});
+  Array out = makeResult(q.batched, q.n, {3, nq});
+  double* o = out.mutable_data();
+  const double* qd = q.data();
+  using RowMat = Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor>;
+  forEachState(model, q.n, [&](KinematicsData& d, long i) {
+    forwardKinematics(model, d, Map<const VectorXd>(qd + i * nq, nq));
+    latentctl::centerOfMass(model, d);
+    Map<RowMat>(o + i * 3 * nq, 3, nq) = latentctl::comJacobian(model, d);
+  });
+  return out;
+}
+
+Array gravityTorques(const RobotModel& model, const py::handle& q_obj, const py::handle& g_obj) {
+  const int nq = model.nq();
+  const Batch q = asBatch(q_obj, "q", {nq});
+  const Batch g = asBatch(g_obj, "g_b", {3});
+  const py::ssize_t n = commonSize(q, "q", g, "g_b");
+  Array out = makeResult(q.batched || g.batched, n, {nq});
+  double* o = out.mutable_data();
+  const double *qd = q.data(), *gd = g.data();
+  const bool qb = q.batched, gb = g.batched;
+  forEachState(model, n, [&](KinematicsData& d, long i) {
+    forwardKinematics(model, d, Map<const VectorXd>(qd + (qb ? i : 0) * nq, nq));
+    latentctl::centerOfMass(model, d);
+    Map<VectorXd>(o + i * nq, nq) = latentctl::gravityTorques(model, d, Map<const Eigen::Vector3d>(gd + (gb ? 3 * i : 0)));
+  });
+  return out;
+}
+
+py::tuple inverseKinematics(const RobotModel& model, const py::handle& feet_obj, const py::handle& seed_obj,
+                            double tolerance, int max_iterations) {
+  if (!model.hasLegStructure())
+    throw py::value_error("inverse kinematics needs four legs of three joints each; robot '" + model.name() +
+                          "' does not have them");
+  if (!(tolerance > 0.0)) throw py::value_error("tolerance must be positive [m]");
+  if (max_iterations < 1) throw py::value_error("max_iterations must be at least 1");
+  const int nq = model.nq();
+  const Batch feet = asBatch(feet_obj, "feet", {kNumLegs, 3});
+  Batch seed;
+  if (seed_obj.is_none()) {
+    const auto& refs = model.referenceConfigurations();
+    const auto it = refs.find("standing");
+    const VectorXd s = it != refs.end() ? it->second : VectorXd::Zero(nq);
+    seed = asBatch(py::cast(s), "q_seed", {nq});
+  } else {
+    seed = asBatch(seed_obj, "q_seed", {nq});
+  }
+  const py::ssize_t n = commonSize(feet, "feet", seed, "q_seed");
+  const bool batched = feet.batched || seed.batched;
+  Array q_out = makeResult(batched, n, {nq});
+  Array res_out = makeResult(batched, n, {kNumLegs});
+  py::array_t<bool> ok_out(batched ? std::vector<py::ssize_t>{n, kNumLegs} : std::vector<py::ssize_t>{kNumLegs});
+  double *qo = q_out.mutable_data(), *ro = res_out.mutable_data();
+  bool* oo = ok_out.mutable_data();
+  const double *fd = feet.data(), *sd = seed.data();
+  const bool fb = feet.batched, sb = seed.batched;
+  IkOptions options;
+  options.tolerance = tolerance;
+  options.max_iterations = max_iterations;
+  forEachState(model, n, [&](KinematicsData&, long i) {
+    const Matrix43 target = Map<const Matrix43>(fd + (fb ? i : 0) * 3 * kNumLegs);
+    const IkResult r = latentctl::inverseKinematics(model, target, Map<const VectorXd>(sd + (sb ? i : 0) * nq, nq), options);
+    Map<VectorXd>(qo + i * nq, nq) = r.q;
+    for (int f = 0; f < kNumLegs; ++f) {
+      ro[i * kNumLegs + f] = r.residual[f];
+      oo[i * kNumLegs + f] = r.converged[f];
+    }
+  });
+  return py::make_tuple(q_out, ok_out, res_out);
+}
+
+}  // namespace
+
+void exposeRobotModel(py::module_& m) {
+  py::class_<RobotModel>(m, "RobotModel", R"doc(
+Kinematic and inertial model of a quadruped parsed from a URDF (urdfdom), all quantities in the base frame.
+
+Joint order is the URDF/Pinocchio depth-first order (LF_HAA, LF_HFE, LF_KFE, LH_*, RF_*, RH_* for ANYmal).
+Every kinematic method takes one state, q of shape (nq,), or a batch of shape (N, nq); batches release
+the GIL and run on `latentctl.set_num_threads` threads.
+)doc")
+      .def(py::init([](const std::string& urdf_path, const std::vector<std::string>& feet, const std::string& srdf_path) {
+             try {
+               return RobotModel(urdf_path, feet, srdf_path);
+             } catch (const std::invalid_argument& e) {
+               throw py::value_error(e.what());
+             }
+           }),
+           py::arg("urdf_path"), py::arg("feet"), py::arg("srdf_path") = "",
+           "Parse `urdf_path`; `feet` are the four foot link names (LF, LH, RF, RH order); an optional SRDF "
+           "provides reference configurations.")
+      .def_static("from_urdf_string", [](const std::string& xml, const std::vector<std::string>& feet, const std::string& name) {
+             try {
+               return RobotModel::fromUrdfString(xml, feet, name);
+             } catch (const std::invalid_argument& e) {
+               throw py::value_error(e.what());
+             }
+           }, py::arg("urdf_xml"), py::arg("feet"), py::arg("name") = "robot", "Build a model from URDF text.")
+      .def_property_readonly("name", &RobotModel::name)
+      .def_property_readonly("nq", &RobotModel::nq, "Number of actuated (revolute) joints.")
+      .def_property_readonly("joint_names", &RobotModel::jointNames)
+      .def_property_readonly("foot_names", &RobotModel::footNames)
+      .def_property_readonly("total_mass", &RobotModel::totalMass, "Total mass [kg].")
+      .def_property_readonly("base_mass", &RobotModel::baseMass, "Mass of the base and everything welded to it [kg].")
+      .def_property_readonly("lower_limits", &RobotModel::lowerLimits, "Joint position lower limits (nq,) [rad].")
+      .def_property_readonly("upper_limits", &RobotModel::upperLimits, "Joint position upper limits (nq,) [rad].")
+      .def_property_readonly("effort_limits", &RobotModel::effortLimits, "URDF effort limits (nq,) [N m].")
+      .def_property_readonly("velocity_limits", &RobotModel::velocityLimits, "URDF velocity limits (nq,) [rad/s].")
+      .def("set_position_limits", [](RobotModel& self, const py::handle& lower, const py::handle& upper) {
+             const Batch lo = asBatch(lower, "lower", {self.nq()}), up = asBatch(upper, "upper", {self.nq()});
+             if (lo.batched || up.batched) throw py::value_error("position limits must have shape (nq,)");
+             try {
+               self.setPositionLimits(Map<const VectorXd>(lo.data(), self.nq()), Map<const VectorXd>(up.data(), self.nq()));
+             } catch (const std::invalid_argument& e) {
+               throw py::value_error(e.what());
+             }
+           }, py::arg("lower"), py::arg("upper"), "Override the joint position limits (nq,) [rad].")
+      .def_property_readonly("has_leg_structure", &RobotModel::hasLegStructure,
+                             "True when the feet hang from four disjoint 3-joint chains covering all joints.")
+      .def("leg_joints", [](const RobotModel& self, int leg) {
+             if (leg < 0 || leg >= kNumLegs) throw py::value_error("leg index must be in [0, 4)");
+             const auto& j = self.legJoints(leg);
+             return std::vector<int>(j.begin(), j.end());
+           }, py::arg("leg"), "Joint indices of leg `leg` from hip to knee.")
+      .def_property_readonly("reference_configurations", &RobotModel::referenceConfigurations,
+                             "Named configurations from the SRDF: dict name -> q (nq,) [rad].")
+      .def("reference_configuration", [](const RobotModel& self, const std::string& name) {
+             try {
+               return self.referenceConfiguration(name);
+             } catch (const std::invalid_argument& e) {
+               throw py::value_error(e.what());
+             }
+           }, py::arg("name"))
+      .def("add_reference_configuration", [](RobotModel& self, const std::string& name, const py::handle& q) {
+             const Batch b = asBatch(q, "q", {self.nq()});
+             if (b.batched) throw py::value_error("q must have shape (nq,)");
+             self.addReferenceConfiguration(name, Map<const VectorXd>(b.data(), self.nq()));
+           }, py::arg("name"), py::arg("q"))
+      .def("joint_index", [](const RobotModel& self, const std::string& name) {
+             try {
+               return self.jointIndex(name);
+             } catch (const std::invalid_argument& e) {
+               throw py::value_error(e.what());
+             }
+           }, py::arg("name"))
+      .def("foot_positions", &footPositions, py::arg("q"),
+           "Foot positions in the base frame: (4, 3) for q (nq,), (N, 4, 3) for q (N, nq) [m].")
+      .def("center_of_mass", &centerOfMass, py::arg("q"),
+           "Whole-body centre of mass in the base frame: (3,) or (N, 3) [m].")
+      .def("foot_jacobians", &footJacobians, py::arg("q"),
+           "Foot Jacobians d p_foot / d q: (4, 3, nq) or (N, 4, 3, nq) [m/rad].")
+      .def("com_jacobian", &comJacobian, py::arg("q"), "CoM Jacobian d c / d q: (3, nq) or (N, 3, nq) [m/rad].")
+      .def("gravity_torques", &gravityTorques, py::arg("q"), py::arg("g_b"),
+           "Joint torques holding the legs' own weight, G(q, g_b): (nq,) or (N, nq) [N m]. g_b is gravity in the "
+           "base frame, (3,) or (N, 3) [m/s^2].")
+      .def("inverse_kinematics", &inverseKinematics, py::arg("feet"), py::arg("q_seed") = py::none(),
+           py::arg("tolerance") = 1e-10, py::arg("max_iterations") = 100,
+           "Leg IK: joint angles placing the feet at `feet` (4, 3) or (N, 4, 3) [m, base frame], seeded by q_seed "
+           "(default: the SRDF 'standing' configuration), which selects the knee branch. Returns (q, converged, "
+           "residual): q (nq,) or (N, nq) [rad], converged (4,) or (N, 4) bool per leg, residual [m] per leg. A "
+           "target out of reach gives converged = False and the closest reach found.");
+}
+
+}  // namespace latentctl::bind

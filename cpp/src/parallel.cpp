@@ -1,0 +1,49 @@
+/// \file parallel.cpp
+
+#include "latentctl/parallel.hpp"
+
+#include <atomic>
+#include <mutex>
+
+namespace latentctl {
+namespace {
+std::atomic<int> g_num_threads{0};
+}
+
+int numThreads() {
+  const int n = g_num_threads.load();
+  if (n > 0) return n;
+  const unsigned hw = std::thread::hardware_concurrency();
+  return hw > 0 ? static_cast<int>(hw) : 1;
+}
+
+void setNumThreads(int n) { g_num_threads.store(n < 0 ? 0 : n); }
+
+void parallelFor(long n, const std::function<void(long, long)>& body, long min_chunk) {
+  if (n <= 0) return;
+  const long threads = std::min<long>(numThreads(), (n + min_chunk - 1) / min_chunk);
+  if (threads <= 1) {
+    body(0, n);
+    return;
+  }
+  std::vector<std::thread> pool;
+  std::exception_ptr error;
+  std::mutex error_mutex;
+  const long chunk = (n + threads - 1) / threads;
+  for (long t = 0; t < threads; ++t) {
+    const long begin = t * chunk, end = std::min(n, begin + chunk);
+    if (begin >= end) break;
+    pool.emplace_back([&, begin, end] {
+      try {
+        body(begin, end);
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (!error) error = std::current_exception();
+      }
+    });
+  }
+  for (auto& th : pool) th.join();
+  if (error) std::rethrow_exception(error);
+}
+
+}  // namespace latentctl

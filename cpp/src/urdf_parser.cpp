@@ -1,0 +1,139 @@
+/// \file urdf_parser.cpp
+/// The only file that touches urdfdom: URDF text -> RobotModel (revolute tree, lumped inertias, feet).
+
+#include <urdf_parser/urdf_parser.h>
+
+#include <algorithm>
+#include <fstream>
+#include <limits>
+#include <set>
+#include <sstream>
+#include <stdexcept>
+
+#include "latentctl/robot_model.hpp"
+
+namespace latentctl {
+namespace {
+
+Eigen::Isometry3d toIsometry(const urdf::Pose& pose) {
+  Eigen::Isometry3d m = Eigen::Isometry3d::Identity();
+  const Eigen::Quaterniond rot(pose.rotation.w, pose.rotation.x, pose.rotation.y, pose.rotation.z);
+  m.linear() = rot.normalized().toRotationMatrix();
+  m.translation() << pose.position.x, pose.position.y, pose.position.z;
+  return m;
+}
+
+/// Walks the URDF tree depth-first (children in urdfdom's order, sorted by joint name, as Pinocchio does),
+/// creating one Joint per revolute joint and lumping fixed-joint children into their moving parent.
+struct TreeBuilder {
+  std::vector<Joint> joints;
+  double base_mass = 0.0;
+  Eigen::Vector3d base_mc = Eigen::Vector3d::Zero();     // mass-weighted CoM of the base [kg m]
+  std::vector<Eigen::Vector3d> joint_mc;                 // per joint, in its own frame
+  std::map<std::string, Frame> link_frames;              // every link: body and placement in it
+
+  void addInertia(int body, const Eigen::Isometry3d& body_M_link, const urdf::Link& link) {
+    if (!link.inertial || link.inertial->mass <= 0.0) return;
+    const double m = link.inertial->mass;
+    const Eigen::Vector3d c = body_M_link * toIsometry(link.inertial->origin).translation();
+    if (body < 0) {
+      base_mass += m;
+      base_mc += m * c;
+    } else {
+      joints[body].mass += m;
+      joint_mc[body] += m * c;
+    }
+  }
+
+  void visit(const urdf::Link& link, int body, const Eigen::Isometry3d& body_M_link) {
+    link_frames[link.name] = Frame{link.name, body, body_M_link};
+    addInertia(body, body_M_link, link);
+    for (const auto& ujoint : link.child_joints) {
+      const auto child = std::find_if(link.child_links.begin(), link.child_links.end(),
+                                      [&](const auto& l) { return l->name == ujoint->child_link_name; });
+      if (child == link.child_links.end()) throw std::invalid_argument("URDF: joint '" + ujoint->name + "' has no child link");
+      const Eigen::Isometry3d body_M_origin = body_M_link * toIsometry(ujoint->parent_to_joint_origin_transform);
+      switch (ujoint->type) {
+        case urdf::Joint::FIXED:
+          visit(**child, body, body_M_origin);
+          break;
+        case urdf::Joint::REVOLUTE:
+        case urdf::Joint::CONTINUOUS: {
+          Joint j;
+          j.name = ujoint->name;
+          j.parent = body;
+          j.placement = body_M_origin;
+          j.axis = Eigen::Vector3d(ujoint->axis.x, ujoint->axis.y, ujoint->axis.z);
+          if (j.axis.norm() < 1e-12) throw std::invalid_argument("URDF: joint '" + j.name + "' has a zero axis");
+          j.axis.normalize();
+          j.com.setZero();
+          const double inf = std::numeric_limits<double>::infinity();
+          const bool limited = ujoint->type == urdf::Joint::REVOLUTE && ujoint->limits;
+          j.lower = limited ? ujoint->limits->lower : -inf;
+          j.upper = limited ? ujoint->limits->upper : inf;
+          j.effort = ujoint->limits ? ujoint->limits->effort : inf;
+          j.velocity = ujoint->limits ? ujoint->limits->velocity : inf;
+          joints.push_back(j);
+          joint_mc.emplace_back(Eigen::Vector3d::Zero());
+          visit(**child, static_cast<int>(joints.size()) - 1, Eigen::Isometry3d::Identity());
+          break;
+        }
+        default:
+          throw std::invalid_argument("URDF: joint '" + ujoint->name +
+                                      "' has an unsupported type (only revolute, continuous and fixed joints)");
+      }
+    }
+  }
+};
+
+}  // namespace
+
+RobotModel parseUrdf(const std::string& source, bool is_path, const std::vector<std::string>& feet) {
+  std::string xml = source;
+  if (is_path) {
+    std::ifstream in(source);
+    if (!in) throw std::invalid_argument("URDF file not found or unreadable: '" + source + "'");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    xml = ss.str();
+  }
+  const urdf::ModelInterfaceSharedPtr urdf = urdf::parseURDF(xml);
+  if (!urdf || !urdf->getRoot())
+    throw std::invalid_argument("could not parse URDF" + (is_path ? " '" + source + "'" : std::string()));
+
+  TreeBuilder tree;
+  tree.visit(*urdf->getRoot(), -1, Eigen::Isometry3d::Identity());
+  if (tree.joints.empty()) throw std::invalid_argument("URDF '" + urdf->getName() + "' has no revolute joint");
+
+  RobotModel model;
+  model.name_ = urdf->getName();
+  for (size_t j = 0; j < tree.joints.size(); ++j) {
+    Joint& joint = tree.joints[j];
+    joint.com = joint.mass > 0.0 ? Eigen::Vector3d(tree.joint_mc[j] / joint.mass) : Eigen::Vector3d::Zero();
+  }
+  model.joints_ = std::move(tree.joints);
+  model.base_mass_ = tree.base_mass;
+  model.base_com_ = tree.base_mass > 0.0 ? Eigen::Vector3d(tree.base_mc / tree.base_mass) : Eigen::Vector3d::Zero();
+
+  if (static_cast<int>(feet.size()) != kNumLegs)
+    throw std::invalid_argument("expected " + std::to_string(kNumLegs) + " foot names, got " + std::to_string(feet.size()));
+  std::set<std::string> seen;
+  for (const auto& foot : feet) {
+    const auto it = tree.link_frames.find(foot);
+    if (it == tree.link_frames.end()) {
+      std::string leaves;
+      for (const auto& [name, frame] : tree.link_frames) {
+        const auto link = urdf->getLink(name);
+        if (link && link->child_links.empty()) leaves += (leaves.empty() ? "" : ", ") + name;
+      }
+      throw std::invalid_argument("unknown foot link '" + foot + "' in URDF '" + model.name_ +
+                                  "'; leaf links are: " + leaves);
+    }
+    if (!seen.insert(foot).second) throw std::invalid_argument("foot link '" + foot + "' given twice");
+    model.feet_.push_back(it->second);
+  }
+  model.finalize();
+  return model;
+}
+
+}  // namespace latentctl
