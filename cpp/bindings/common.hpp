@@ -32,6 +32,14 @@ inline std::string shapeString(const std::vector<py::ssize_t>& shape) {
   return s.str();
 }
 
+/// "(12,) or (N, 12)" for item shape {12}.
+inline std::string expectedShapes(const std::vector<py::ssize_t>& item) {
+  std::vector<py::ssize_t> batch{-1};
+  batch.insert(batch.end(), item.begin(), item.end());
+  std::string b = shapeString(batch);
+  return shapeString(item) + " or (N" + b.substr(b.find(','));
+}
+
 /// A C-contiguous float64 view of an argument that is either one item of shape `item` or a batch of
 /// shape (N, *item). `batched` tells which, `n` is N (1 for a single item).
 struct Batch {
@@ -47,8 +55,9 @@ inline Batch asBatch(const py::handle& obj, const char* name, const std::vector<
   try {
     a = py::cast<Array>(obj);
   } catch (const py::cast_error&) {
-    throw py::value_error(std::string(name) + ": expected an array of floats with shape " + shapeString(item) +
-                          " or (N, ...)");
+    throw py::value_error(std::string(name) + ": expected an array of floats with shape " + expectedShapes(item));
+  } catch (const py::error_already_set&) {
+    throw py::value_error(std::string(name) + ": expected an array of floats with shape " + expectedShapes(item));
   }
   Batch b;
   const auto nd = static_cast<py::ssize_t>(item.size());
@@ -57,13 +66,11 @@ inline Batch asBatch(const py::handle& obj, const char* name, const std::vector<
   } else if (a.ndim() == nd + 1) {
     b.batched = true;
   } else {
-    throw py::value_error(std::string(name) + ": expected shape " + shapeString(item) + " or (N, " +
-                          shapeString(item).substr(1) + ", got " + shapeString(a));
+    throw py::value_error(std::string(name) + ": expected shape " + expectedShapes(item) + ", got " + shapeString(a));
   }
   for (py::ssize_t k = 0; k < nd; ++k) {
     if (a.shape(k + (b.batched ? 1 : 0)) != item[k]) {
-      throw py::value_error(std::string(name) + ": expected shape " + shapeString(item) + " or " +
-                            std::string("(N, ") + shapeString(item).substr(1) + ", got " + shapeString(a));
+      throw py::value_error(std::string(name) + ": expected shape " + expectedShapes(item) + ", got " + shapeString(a));
     }
   }
   b.n = b.batched ? a.shape(0) : 1;

@@ -1,1 +1,21 @@
+"""latentctl: latent-space control with semantic constraints for quadruped locomotion.
 
+The compiled core (``latentctl._core``) holds the robot model, kinematics and statics; this package
+re-exports what users need. Everything is SI and in the base frame (DESIGN.md).
+"""
+
+from latentctl._core import RobotModel, __version__, num_threads, set_num_threads
+from latentctl.robots import DEFAULT_FEET, LEG_NAMES, Robot, available_robots, load_robot, robot_data_dir
+
+__all__ = [
+    "DEFAULT_FEET",
+    "LEG_NAMES",
+    "Robot",
+    "RobotModel",
+    "__version__",
+    "available_robots",
+    "load_robot",
+    "num_threads",
+    "robot_data_dir",
+    "set_num_threads",
+]

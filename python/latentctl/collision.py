@@ -1,0 +1,63 @@
+"""Self-collision checking with Pinocchio and coal (the C++ core has no geometry).
+
+Uses the URDF's collision geometries (primitives for the ANYmal "simple" descriptions), all pairs minus
+those the SRDF disables. Self-collision does not depend on the base pose, so a fixed-base model is used.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from latentctl.robots import Robot
+
+
+class SelfCollision:
+    """Checks joint configurations of ``robot`` for self-collision."""
+
+    def __init__(self, robot: "Robot") -> None:
+        import pinocchio as pin
+
+        self._pin = pin
+        self.model = pin.buildModelFromUrdf(str(robot.urdf_path))
+        if list(self.model.names)[1:] != list(robot.joint_names):
+            raise ValueError("Pinocchio and latentctl disagree on the joint order: "
+                             f"{list(self.model.names)[1:]} vs {robot.joint_names}")
+        self.geom = pin.buildGeomFromUrdf(self.model, str(robot.urdf_path), pin.COLLISION,
+                                          package_dirs=list(robot.package_dirs))
+        self.geom.addAllCollisionPairs()
+        if robot.srdf_path is not None:
+            pin.removeCollisionPairs(self.model, self.geom, str(robot.srdf_path))
+        self.data = self.model.createData()
+        self.geom_data = pin.GeometryData(self.geom)
+        self.nq = robot.nq
+
+    @property
+    def num_pairs(self) -> int:
+        """Number of geometry pairs checked."""
+        return len(self.geom.collisionPairs)
+
+    def colliding_pairs(self, q: np.ndarray) -> list[tuple[str, str]]:
+        """Names of the geometry pairs in collision at q (nq,)."""
+        self._compute(np.asarray(q, dtype=float), stop_at_first=False)
+        out = []
+        for k, pair in enumerate(self.geom.collisionPairs):
+            if self.geom_data.collisionResults[k].isCollision():
+                out.append((self.geom.geometryObjects[pair.first].name, self.geom.geometryObjects[pair.second].name))
+        return out
+
+    def check(self, q: np.ndarray) -> np.ndarray | bool:
+        """q (nq,) -> bool; q (N, nq) -> (N,) bool: True where the configuration self-collides."""
+        q = np.asarray(q, dtype=float)
+        if q.ndim not in (1, 2) or q.shape[-1] != self.nq:
+            raise ValueError(f"q: expected shape ({self.nq},) or (N, {self.nq}), got {q.shape}")
+        if not np.all(np.isfinite(q)):
+            raise ValueError("q: contains NaN or infinite values")
+        if q.ndim == 1:
+            return self._compute(q, stop_at_first=True)
+        return np.array([self._compute(qi, stop_at_first=True) for qi in q], dtype=bool)
+
+    def _compute(self, q: np.ndarray, stop_at_first: bool) -> bool:
+        return bool(self._pin.computeCollisions(self.model, self.data, self.geom, self.geom_data, q, stop_at_first))

@@ -1,0 +1,138 @@
+"""Robot loading: the bundled ANYmal descriptions (PyPI ``example-robot-data``) or a user's own URDF.
+
+``load_robot`` returns a :class:`Robot`, the C++ :class:`latentctl.RobotModel` (kinematics in the base
+frame) plus what only Python provides: where the files are, and self-collision checking with Pinocchio and
+coal (SRDF-disabled pairs removed).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from latentctl import _core
+
+DEFAULT_FEET: tuple[str, ...] = ("LF_FOOT", "LH_FOOT", "RF_FOOT", "RH_FOOT")
+LEG_NAMES: tuple[str, ...] = ("LF", "LH", "RF", "RH")
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """Where a bundled robot's files live, relative to example-robot-data's ``robots/`` directory."""
+
+    urdf: str
+    srdf: str
+    feet: tuple[str, ...] = DEFAULT_FEET
+
+
+ROBOTS: dict[str, RobotSpec] = {
+    "anymal_b": RobotSpec("anymal_b_simple_description/robots/anymal.urdf", "anymal_b_simple_description/srdf/anymal.srdf"),
+    "anymal_c": RobotSpec("anymal_c_simple_description/urdf/anymal.urdf", "anymal_c_simple_description/srdf/anymal.srdf"),
+}
+
+
+def available_robots() -> list[str]:
+    """Names accepted by :func:`load_robot`."""
+    return sorted(ROBOTS)
+
+
+@functools.lru_cache(maxsize=None)
+def robot_data_dir() -> Path:
+    """The ``robots/`` directory of the installed ``example-robot-data`` (it ships files, no module).
+
+    ``LATENTCTL_ROBOT_DATA`` overrides the search. Raises FileNotFoundError when it cannot be found.
+    """
+    env = os.environ.get("LATENTCTL_ROBOT_DATA")
+    candidates: list[Path] = [Path(env)] if env else []
+    rel = Path("cmeel.prefix/share/example-robot-data/robots")
+    try:
+        candidates.append(Path(str(importlib.metadata.distribution("example-robot-data").locate_file(rel))))
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    candidates += [Path(p) / rel for p in sys.path if p]
+    for c in candidates:
+        if (c / ROBOTS["anymal_b"].urdf).is_file():
+            return c.resolve()
+    raise FileNotFoundError(
+        "example-robot-data not found: `pip install example-robot-data` or set LATENTCTL_ROBOT_DATA to its robots/ directory"
+    )
+
+
+def package_dirs() -> list[str]:
+    """Directories that resolve ``package://example-robot-data/...`` URIs (for Pinocchio mesh loading)."""
+    return [str(robot_data_dir().parent.parent)]
+
+
+class Robot(_core.RobotModel):
+    """A :class:`latentctl.RobotModel` that remembers its files and can check self-collisions.
+
+    Attributes:
+        urdf_path: the URDF it was parsed from.
+        srdf_path: the SRDF (reference configurations, disabled collision pairs), or None.
+    """
+
+    def __init__(self, urdf_path: str | os.PathLike, srdf_path: str | os.PathLike | None = None,
+                 feet: Sequence[str] = DEFAULT_FEET, package_dirs: Sequence[str] = ()) -> None:
+        urdf_path = Path(urdf_path)
+        if not urdf_path.is_file():
+            raise ValueError(f"URDF file not found: '{urdf_path}'")
+        if srdf_path is not None and not Path(srdf_path).is_file():
+            raise ValueError(f"SRDF file not found: '{srdf_path}'")
+        feet = tuple(feet)
+        if len(feet) != 4:
+            raise ValueError(f"expected 4 foot link names (LF, LH, RF, RH), got {len(feet)}: {feet}")
+        super().__init__(str(urdf_path), list(feet), "" if srdf_path is None else str(srdf_path))
+        self.urdf_path = urdf_path
+        self.srdf_path = None if srdf_path is None else Path(srdf_path)
+        self.package_dirs = list(package_dirs)
+        self._collision = None
+
+    def __repr__(self) -> str:
+        return f"Robot('{self.name}', nq={self.nq}, mass={self.total_mass:.4f} kg, urdf='{self.urdf_path}')"
+
+    @property
+    def standing(self) -> np.ndarray:
+        """The SRDF's ``standing`` configuration (nq,) [rad]."""
+        return self.reference_configuration("standing")
+
+    @property
+    def collision(self):
+        """The Pinocchio/coal self-collision checker (built on first use)."""
+        if self._collision is None:
+            from latentctl.collision import SelfCollision
+
+            self._collision = SelfCollision(self)
+        return self._collision
+
+    def self_collision(self, q: np.ndarray) -> np.ndarray | bool:
+        """True where the configuration collides with itself: q (nq,) -> bool, (N, nq) -> (N,) bool."""
+        return self.collision.check(q)
+
+
+def load_robot(robot: str | os.PathLike = "anymal_b", srdf_path: str | os.PathLike | None = None,
+               feet: Sequence[str] | None = None) -> Robot:
+    """Load a bundled robot by name (``anymal_b``, ``anymal_c``) or a URDF by path.
+
+    Args:
+        robot: a name from :func:`available_robots`, or the path of a ``.urdf`` file.
+        srdf_path: SRDF for a user URDF (reference configurations, disabled collision pairs).
+        feet: the four foot link names in LF, LH, RF, RH order (default ``*_FOOT``).
+    Raises:
+        ValueError: unknown robot name (the message lists the available ones), missing files, unknown feet.
+    """
+    name = os.fspath(robot)
+    if name in ROBOTS:
+        spec = ROBOTS[name]
+        root = robot_data_dir()
+        return Robot(root / spec.urdf, root / spec.srdf if srdf_path is None else srdf_path,
+                     spec.feet if feet is None else feet, package_dirs())
+    if name.endswith(".urdf") or Path(name).is_file():
+        return Robot(name, srdf_path, DEFAULT_FEET if feet is None else feet)
+    raise ValueError(f"unknown robot '{name}'; available: {', '.join(available_robots())}, or a path to a .urdf file")

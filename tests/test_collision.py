@@ -1,0 +1,30 @@
+"""Self-collision with Pinocchio + coal, SRDF-disabled pairs removed."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from conftest import random_configurations
+
+
+def test_pairs_after_srdf(anymal_b):
+    assert anymal_b.collision.num_pairs == 514  # NOTES.md: 41 primitives, 514 pairs after the SRDF
+
+
+def test_standing_is_collision_free(robot):
+    assert robot.self_collision(robot.standing) is False
+
+
+def test_crossed_legs_collide(anymal_b):
+    q = anymal_b.standing.copy()
+    q[0], q[6] = -0.9, 0.9  # both front legs swung inwards: the feet/shanks meet under the body
+    assert anymal_b.self_collision(q)
+    pairs = anymal_b.collision.colliding_pairs(q)
+    assert pairs and all(("LF" in a + b) or ("RF" in a + b) for a, b in pairs)
+
+
+def test_random_configurations_often_collide(anymal_b):
+    q = random_configurations(anymal_b, 200, seed=4)
+    hits = anymal_b.self_collision(q)
+    assert hits.shape == (200,) and hits.dtype == bool
+    assert 0.5 < hits.mean() < 1.0  # NOTES.md: 424 of 500 within the URDF limits

@@ -1,0 +1,95 @@
+"""Robot loading, model facts, limits and reference configurations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import latentctl
+
+
+def test_available_robots():
+    assert latentctl.available_robots() == ["anymal_b", "anymal_c"]
+
+
+def test_unknown_robot_lists_available():
+    with pytest.raises(ValueError, match=r"unknown robot 'spot'.*anymal_b, anymal_c"):
+        latentctl.load_robot("spot")
+
+
+def test_standing_configuration_from_srdf(anymal_b):
+    np.testing.assert_array_equal(anymal_b.standing, [-0.1, 0.7, -1, -0.1, -0.7, 1, 0.1, 0.7, -1, 0.1, -0.7, 1])
+    feet = anymal_b.foot_positions(anymal_b.standing)
+    # NOTES.md: standing feet at (+-0.3699, +-0.1986, -0.4792).
+    np.testing.assert_allclose(np.abs(feet), np.tile([0.3699, 0.1986, 0.4792], (4, 1)), atol=1e-4)
+    np.testing.assert_allclose(np.sign(feet[:, :2]), [[1, 1], [-1, 1], [1, -1], [-1, -1]])
+
+
+def test_unknown_reference_configuration(anymal_b):
+    with pytest.raises(ValueError, match="unknown reference configuration 'sitting'.*standing"):
+        anymal_b.reference_configuration("sitting")
+
+
+def test_anymal_c_limits(robot):
+    if robot.name != "anymal_c" and robot.urdf_path.name == "anymal.urdf" and "anymal_b" in str(robot.urdf_path):
+        assert np.all(robot.upper_limits == pytest.approx(9.42))
+        return
+    j = robot.joint_names
+    assert robot.lower_limits[j.index("LF_HAA")] == pytest.approx(-0.72)
+    assert robot.upper_limits[j.index("RF_HAA")] == pytest.approx(0.72)
+    assert robot.velocity_limits[0] == pytest.approx(7.5)
+
+
+def test_user_urdf_by_path(anymal_b):
+    robot = latentctl.load_robot(anymal_b.urdf_path, srdf_path=anymal_b.srdf_path)
+    assert robot.total_mass == pytest.approx(anymal_b.total_mass)
+    np.testing.assert_array_equal(robot.standing, anymal_b.standing)
+    no_srdf = latentctl.load_robot(str(anymal_b.urdf_path))
+    assert no_srdf.reference_configurations == {}
+    with pytest.raises(ValueError, match="unknown reference configuration 'standing'.*none"):
+        no_srdf.standing
+
+
+def test_feet_are_configurable(anymal_b):
+    # Attaching the "feet" to the shanks gives the same chains, different points.
+    robot = latentctl.load_robot(anymal_b.urdf_path, feet=("LF_SHANK", "LH_SHANK", "RF_SHANK", "RH_SHANK"))
+    assert robot.foot_names == ["LF_SHANK", "LH_SHANK", "RF_SHANK", "RH_SHANK"]
+    assert robot.has_leg_structure
+    assert not np.allclose(robot.foot_positions(np.zeros(12)), anymal_b.foot_positions(np.zeros(12)))
+
+
+def test_unknown_foot_name(anymal_b):
+    with pytest.raises(ValueError, match="unknown foot link 'LF_TOE'.*LF_FOOT"):
+        latentctl.load_robot(anymal_b.urdf_path, feet=("LF_TOE", "LH_FOOT", "RF_FOOT", "RH_FOOT"))
+    with pytest.raises(ValueError, match="expected 4 foot link names"):
+        latentctl.load_robot(anymal_b.urdf_path, feet=("LF_FOOT",))
+
+
+def test_missing_files(tmp_path):
+    with pytest.raises(ValueError, match="URDF file not found"):
+        latentctl.Robot(tmp_path / "nope.urdf")
+    bad = tmp_path / "bad.urdf"
+    bad.write_text("<robot name='x'><link name='a'/><joint name='j' type='prismatic'><parent link='a'/>"
+                   "<child link='b'/><axis xyz='1 0 0'/><limit lower='0' upper='1' effort='1' velocity='1'/></joint>"
+                   "<link name='b'/></robot>")
+    with pytest.raises(ValueError, match="joint 'j' has an unsupported type"):
+        latentctl.Robot(bad, feet=("b", "b", "b", "b"))
+
+
+def test_leg_structure(robot):
+    assert robot.has_leg_structure
+    assert [robot.leg_joints(i) for i in range(4)] == [[0, 1, 2], [3, 4, 5], [6, 7, 8], [9, 10, 11]]
+
+
+def test_position_limit_override(anymal_b):
+    robot = latentctl.load_robot("anymal_b")
+    lo, up = -np.ones(12), np.ones(12)
+    robot.set_position_limits(lo, up)
+    np.testing.assert_array_equal(robot.lower_limits, lo)
+    assert np.all(anymal_b.upper_limits == pytest.approx(9.42))  # other instances unaffected
+    with pytest.raises(ValueError, match="lower limit above upper limit"):
+        robot.set_position_limits(up, lo)
+
+
+def test_repr(anymal_b):
+    assert "30.4754 kg" in repr(anymal_b)
