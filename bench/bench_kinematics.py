@@ -6,7 +6,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import N_BATCH
 
 REF = "pinocchio_loop"
 
@@ -24,13 +23,13 @@ def _full(states: np.ndarray) -> np.ndarray:
 
 @pytest.mark.benchmark(group="feet+jacobians")
 def test_core_batch_feet_jacobians(benchmark, anymal_b, states):
-    benchmark.extra_info.update(states=N_BATCH, ratio_to=REF)
+    benchmark.extra_info.update(states=len(states), ratio_to=REF)
     benchmark(lambda: (anymal_b.foot_positions(states), anymal_b.foot_jacobians(states)))
 
 
 @pytest.mark.benchmark(group="feet+jacobians")
 def test_core_single_calls_feet_jacobians(benchmark, anymal_b, states):
-    benchmark.extra_info.update(states=N_BATCH, ratio_to=REF)
+    benchmark.extra_info.update(states=len(states), ratio_to=REF)
     benchmark(lambda: [(anymal_b.foot_positions(q), anymal_b.foot_jacobians(q)) for q in states])
 
 
@@ -46,14 +45,14 @@ def test_pinocchio_loop_feet_jacobians(benchmark, pin_model, states):
             pin.updateFramePlacements(model, data)
             [(data.oMf[i].translation, pin.getFrameJacobian(model, data, i, rf)) for i in ids]
 
-    benchmark.extra_info.update(states=N_BATCH)
+    benchmark.extra_info.update(states=len(states))
     benchmark(run)
 
 
 @pytest.mark.benchmark(group="com+gravity")
 def test_core_batch_com_gravity(benchmark, anymal_b, states):
     g = np.array([0.0, 0.0, -9.81])
-    benchmark.extra_info.update(states=N_BATCH, ratio_to=REF)
+    benchmark.extra_info.update(states=len(states), ratio_to=REF)
     benchmark(lambda: (anymal_b.center_of_mass(states), anymal_b.gravity_torques(states, g)))
 
 
@@ -67,13 +66,13 @@ def test_pinocchio_loop_com_gravity(benchmark, pin_model, states):
             pin.centerOfMass(model, data, q)
             pin.computeGeneralizedGravity(model, data, q)
 
-    benchmark.extra_info.update(states=N_BATCH)
+    benchmark.extra_info.update(states=len(states))
     benchmark(run)
 
 
 @pytest.mark.benchmark(group="inverse kinematics")
 def test_core_batch_ik(benchmark, anymal_b, states):
     feet = anymal_b.foot_positions(states)
-    benchmark.extra_info.update(states=N_BATCH)
+    benchmark.extra_info.update(states=len(states))
     q, ok, _ = benchmark(anymal_b.inverse_kinematics, feet)
     assert ok.all()

@@ -17,7 +17,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import latentctl  # noqa: E402
 
-N_BATCH = 1000
+N_BATCH = 1000  # states per batch in every benchmark
 
 
 @pytest.fixture(scope="session")

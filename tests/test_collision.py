@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from conftest import random_configurations
+from helpers import random_configurations
 
 
 def test_pairs_after_srdf(anymal_b):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import latentctl
-from conftest import random_configurations, random_gravity
+from helpers import random_configurations, random_gravity
 
 N_STATES = 1000
 TOL = 1e-9
