@@ -21,6 +21,8 @@ find_package(urdfdom REQUIRED PATHS /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/urdfd
 find_path(TINYXML_INCLUDE_DIR tinyxml.h REQUIRED)
 find_library(TINYXML_LIBRARY tinyxml REQUIRED)
 find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
 
 add_library(latentctl_core STATIC
   cpp/src/urdf_parser.cpp
@@ -29,11 +31,16 @@ add_library(latentctl_core STATIC
   cpp/src/kinematics.cpp
   cpp/src/inverse_kinematics.cpp
   cpp/src/parallel.cpp
+  cpp/src/dense_solvers.cpp
+  cpp/src/statics.cpp
+  cpp/src/stability.cpp
+  cpp/src/feasible_region.cpp
+  cpp/src/ipopt_backend.cpp
 )
 target_include_directories(latentctl_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
 target_include_directories(latentctl_core PRIVATE ${TINYXML_INCLUDE_DIR})
 target_link_libraries(latentctl_core PUBLIC Eigen3::Eigen Threads::Threads
-                      PRIVATE urdfdom::urdfdom_model ${TINYXML_LIBRARY})
+                      PRIVATE urdfdom::urdfdom_model ${TINYXML_LIBRARY} PkgConfig::IPOPT)
 target_compile_definitions(latentctl_core PUBLIC EIGEN_MPL2_ONLY)
 target_compile_options(latentctl_core PRIVATE -Wall -Wextra)
 
@@ -43,6 +50,7 @@ if(LATENTCTL_BUILD_PYTHON)
   pybind11_add_module(_core MODULE
     cpp/bindings/module.cpp
     cpp/bindings/expose_robot_model.cpp
+    cpp/bindings/expose_stability.cpp
   )
   target_link_libraries(_core PRIVATE latentctl_core)
   target_compile_definitions(_core PRIVATE LATENTCTL_VERSION="${PROJECT_VERSION}")

@@ -9,6 +9,7 @@ namespace py = pybind11;
 
 namespace latentctl::bind {
 void exposeRobotModel(py::module_& m);
+void exposeStability(py::module_& m);
 }
 
 PYBIND11_MODULE(_core, m) {
@@ -18,4 +19,5 @@ PYBIND11_MODULE(_core, m) {
   m.def("set_num_threads", &latentctl::setNumThreads, py::arg("n"),
         "Set the number of threads used by batch calls (0 = all hardware threads).");
   latentctl::bind::exposeRobotModel(m);
+  latentctl::bind::exposeStability(m);
 }

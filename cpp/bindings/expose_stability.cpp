@@ -1,0 +1,283 @@
+/// \file expose_stability.cpp
+/// Bindings of stability.hpp, feasible_region.hpp and the dense solvers (the latter for tests).
+
+#include <pybind11/eigen.h>
+#include <pybind11/stl.h>
+
+#include "common.hpp"
+#include "latentctl/feasible_region.hpp"
+#include "latentctl/parallel.hpp"
+#include "latentctl/stability.hpp"
+
+namespace latentctl::bind {
+namespace {
+
+using Eigen::Map;
+using Eigen::VectorXd;
+using Contacts = std::array<bool, kNumLegs>;
+
+/// Contact flags: (4,) or (N, 4) of bools (or 0/1), each state with at least one foot down.
+struct ContactBatch {
+  py::array_t<bool, py::array::c_style | py::array::forcecast> array;
+  bool batched = false;
+  py::ssize_t n = 1;
+  Contacts at(py::ssize_t i) const {
+    const bool* p = array.data() + (batched ? i : 0) * kNumLegs;
+    return {p[0], p[1], p[2], p[3]};
+  }
+};
+
+ContactBatch asContacts(const py::handle& obj) {
+  ContactBatch c;
+  py::array raw = py::array::ensure(obj);
+  if (!raw) throw py::value_error("contacts: expected booleans of shape (4,) or (N, 4)");
+  if (raw.dtype().kind() == 'f') {
+    const Batch b = asBatch(obj, "contacts", {kNumLegs});
+    for (py::ssize_t i = 0; i < b.array.size(); ++i)
+      if (b.data()[i] != 0.0 && b.data()[i] != 1.0) throw py::value_error("contacts: expected booleans (or 0/1)");
+  }
+  c.array = py::cast<py::array_t<bool, py::array::c_style | py::array::forcecast>>(raw);
+  if (c.array.ndim() == 1 && c.array.shape(0) == kNumLegs) {
+    c.batched = false;
+  } else if (c.array.ndim() == 2 && c.array.shape(1) == kNumLegs) {
+    c.batched = true;
+    c.n = c.array.shape(0);
+  } else {
+    throw py::value_error("contacts: expected shape (4,) or (N, 4), got " + shapeString(c.array));
+  }
+  for (py::ssize_t i = 0; i < c.n; ++i) {
+    const Contacts k = c.at(i);
+    if (!(k[0] || k[1] || k[2] || k[3]))
+      throw py::value_error("contacts: state " + std::to_string(i) + " has no foot in contact (at least one needed)");
+  }
+  return c;
+}
+
+Eigen::Vector3d gravityAt(const Batch& g, py::ssize_t i) {
+  const Eigen::Vector3d v = Map<const Eigen::Vector3d>(g.data() + (g.batched ? 3 * i : 0));
+  return v;
+}
+
+void checkGravity(const Batch& g) {
+  for (py::ssize_t i = 0; i < g.n; ++i)
+    if (!(gravityAt(g, i).norm() > 1e-6)) throw py::value_error("g_b: gravity vector must be nonzero [m/s^2]");
+}
+
+/// The inputs of one stability call, checked and broadcast.
+struct StateBatch {
+  Batch q, g;
+  ContactBatch contacts;
+  py::ssize_t n = 1;
+  bool batched = false;
+};
+
+StateBatch asStates(const RobotModel& model, const py::handle& q, const py::handle& g_b, const py::handle& contacts) {
+  StateBatch s{asBatch(q, "q", {model.nq()}), asBatch(g_b, "g_b", {3}), asContacts(contacts)};
+  checkGravity(s.g);
+  s.batched = s.q.batched || s.g.batched || s.contacts.batched;
+  s.n = commonSize(s.q, "q", s.g, "g_b");
+  if (s.contacts.batched) {
+    if ((s.q.batched || s.g.batched) && s.contacts.n != s.n)
+      throw py::value_error("batch sizes differ: contacts has " + std::to_string(s.contacts.n) + " rows, q/g_b have " +
+                            std::to_string(s.n));
+    s.n = s.contacts.n;
+  }
+  return s;
+}
+
+StaticsParams makeParams(const RobotModel& model, double friction, const py::handle& torque_limit, int cone_edges,
+                         const std::string& cone) {
+  StaticsParams p;
+  if (!(friction > 0.0) || !std::isfinite(friction))
+    throw py::value_error("friction must be a positive finite coefficient, got " + std::to_string(friction));
+  p.friction = friction;
+  p.cone_edges = cone_edges;
+  if (cone == "pyramid") p.cone = ConeModel::kPyramid;
+  else if (cone == "exact") p.cone = ConeModel::kExact;
+  else throw py::value_error("cone must be 'pyramid' or 'exact', got '" + cone + "'");
+  if (py::isinstance<py::float_>(torque_limit) || py::isinstance<py::int_>(torque_limit)) {
+    p.torque_limits = VectorXd::Constant(model.nq(), py::cast<double>(torque_limit));
+  } else {
+    const Batch t = asBatch(torque_limit, "torque_limit", {model.nq()});
+    if (t.batched) throw py::value_error("torque_limit: expected a scalar or shape (" + std::to_string(model.nq()) + ",)");
+    p.torque_limits = Map<const VectorXd>(t.data(), model.nq());
+  }
+  for (int k = 0; k < model.nq(); ++k)
+    if (!(p.torque_limits[k] >= 0.0) || !std::isfinite(p.torque_limits[k]))
+      throw py::value_error("torque_limit must be nonnegative and finite [N m]");
+  if (cone_edges < 3) throw py::value_error("cone_edges must be at least 3, got " + std::to_string(cone_edges));
+  return p;
+}
+
+py::dict resultDict(const StabilityResult& r) {
+  py::dict d;
+  d["stable"] = r.stable;
+  d["margin"] = r.margin;
+  d["forces"] = Eigen::Matrix<double, kNumLegs, 3, Eigen::RowMajor>(r.forces);
+  d["torques"] = r.torques;
+  d["depth"] = r.depth;
+  d["violation"] = r.violation;
+  d["status"] = std::string(toString(r.status));
+  d["iterations"] = r.iterations;
+  return d;
+}
+
+py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, const py::handle& g_obj,
+                    const py::handle& c_obj, bool margin) {
+  const RobotModel& model = oracle.model();
+  const int nq = model.nq();
+  const StateBatch s = asStates(model, q_obj, g_obj, c_obj);
+  const py::ssize_t n = s.n;
+  py::array_t<bool> stable(n);
+  py::array_t<int> status(n);
+  Array margin_out(std::vector<py::ssize_t>{n}), depth(std::vector<py::ssize_t>{n}), violation(std::vector<py::ssize_t>{n});
+  Array forces(std::vector<py::ssize_t>{n, kNumLegs, 3}), torques(std::vector<py::ssize_t>{n, nq});
+  bool* st = stable.mutable_data();
+  int* ss = status.mutable_data();
+  double *mo = margin_out.mutable_data(), *de = depth.mutable_data(), *vi = violation.mutable_data();
+  double *fo = forces.mutable_data(), *to = torques.mutable_data();
+  {
+    py::gil_scoped_release release;
+    parallelFor(n, [&](long begin, long end) {
+      KinematicsData data(model);
+      for (long i = begin; i < end; ++i) {
+        const VectorXd q = Map<const VectorXd>(s.q.data() + (s.q.batched ? i : 0) * nq, nq);
+        const StabilityResult r = oracle.check(data, q, gravityAt(s.g, i), s.contacts.at(i), margin);
+        st[i] = r.stable;
+        ss[i] = static_cast<int>(r.status);
+        mo[i] = r.margin;
+        de[i] = r.depth;
+        vi[i] = r.violation;
+        Map<Matrix43>(fo + 12 * i) = r.forces;
+        Map<VectorXd>(to + nq * i, nq) = r.torques;
+      }
+    }, oracle.backend() == Backend::kIpopt ? 1 : 16);
+  }
+  py::dict d;
+  d["stable"] = stable;
+  d["margin"] = margin_out;
+  d["forces"] = forces;
+  d["torques"] = torques;
+  d["depth"] = depth;
+  d["violation"] = violation;
+  d["status"] = status;
+  return d;
+}
+
+}  // namespace
+
+void exposeStability(py::module_& m) {
+  py::class_<StabilityOracle>(m, "StabilityOracle", R"doc(
+Static stability of a quadruped state (DESIGN.md): is there a contact force distribution that balances the
+robot inside the friction cones (linearised pyramid or exact cone) and within the joint-torque limits?
+
+Args:
+    robot: the RobotModel (kept alive by the oracle).
+    friction: Coulomb coefficient mu [-] (> 0).
+    torque_limit: |tau_k| limit [N m], a scalar or one per joint (nq,).
+    cone_edges: edges of the inscribed pyramid (>= 3).
+    backend: 'lp' (dense LP/QP, fast, pyramid only) or 'ipopt' (NLP, exact cone or pyramid).
+    cone: 'pyramid' or 'exact' (default: 'pyramid' for lp, 'exact' for ipopt).
+)doc")
+      .def(py::init([](const RobotModel& robot, double friction, const py::object& torque_limit, int cone_edges,
+                       const std::string& backend, const py::object& cone) {
+             Backend b;
+             if (backend == "lp") b = Backend::kLp;
+             else if (backend == "ipopt") b = Backend::kIpopt;
+             else throw py::value_error("backend must be 'lp' or 'ipopt', got '" + backend + "'");
+             const std::string cone_name = cone.is_none() ? (b == Backend::kLp ? "pyramid" : "exact") : py::cast<std::string>(cone);
+             try {
+               return new StabilityOracle(robot, makeParams(robot, friction, torque_limit, cone_edges, cone_name), b);
+             } catch (const std::invalid_argument& e) {
+               throw py::value_error(e.what());
+             }
+           }),
+           py::arg("robot"), py::arg("friction") = 0.5, py::arg("torque_limit") = 40.0, py::arg("cone_edges") = 4,
+           py::arg("backend") = "lp", py::arg("cone") = py::none(), py::keep_alive<1, 2>())
+      .def_property_readonly("friction", [](const StabilityOracle& o) { return o.params().friction; })
+      .def_property_readonly("torque_limits", [](const StabilityOracle& o) { return o.params().torque_limits; })
+      .def_property_readonly("cone_edges", [](const StabilityOracle& o) { return o.params().cone_edges; })
+      .def_property_readonly("backend", [](const StabilityOracle& o) { return o.backend() == Backend::kLp ? "lp" : "ipopt"; })
+      .def_property_readonly("cone", [](const StabilityOracle& o) { return o.params().cone == ConeModel::kExact ? "exact" : "pyramid"; })
+      .def("check", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c, bool margin,
+                       const py::handle& com) {
+             const StateBatch s = asStates(o.model(), q, g, c);
+             if (s.batched) throw py::value_error("check takes one state: q (nq,), g_b (3,), contacts (4,); use check_batch for N");
+             Eigen::Vector3d com_value;
+             if (!com.is_none()) {
+               const Batch cb = asBatch(com, "com", {3});
+               if (cb.batched) throw py::value_error("com: expected shape (3,)");
+               com_value = Map<const Eigen::Vector3d>(cb.data());
+             }
+             KinematicsData data(o.model());
+             const StabilityResult r = o.check(data, Map<const VectorXd>(s.q.data(), o.model().nq()), gravityAt(s.g, 0),
+                                               s.contacts.at(0), margin, com.is_none() ? nullptr : &com_value);
+             return resultDict(r);
+           }, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("margin") = false, py::arg("com") = py::none(),
+           "One state: q (nq,) [rad], g_b (3,) [m/s^2], contacts (4,) bool. Returns a dict: stable (bool), margin "
+           "[m] (NaN unless margin=True), forces (4, 3) [N], torques (nq,) [N m], depth [N], violation, status, iterations. `com` (3,) [m] overrides the CoM computed from q.")
+      .def("check_batch", &checkBatch, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("margin") = false,
+           "N states (GIL released, threads): q (N, nq), g_b (3,) or (N, 3), contacts (4,) or (N, 4). Returns a dict "
+           "of arrays: stable (N,), margin (N,), forces (N, 4, 3), torques (N, nq), depth (N,), violation (N,), "
+           "status (N,) int (0 optimal, 1 infeasible, 2 unbounded, 3 iteration limit).")
+      .def("feasible_region", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c,
+                                 double tolerance) {
+             const StateBatch s = asStates(o.model(), q, g, c);
+             if (s.batched) throw py::value_error("feasible_region takes one state");
+             if (!(tolerance > 0.0)) throw py::value_error("tolerance must be positive [m]");
+             KinematicsData data(o.model());
+             forwardKinematics(o.model(), data, Map<const VectorXd>(s.q.data(), o.model().nq()));
+             centerOfMass(o.model(), data);
+             StaticsParams params = o.params();
+             params.cone = ConeModel::kPyramid;
+             const StaticsProblem p = buildStaticsProblem(o.model(), data, gravityAt(s.g, 0), s.contacts.at(0), params, true);
+             const FeasibleRegion region = feasibleRegion(p, data.com, tolerance);
+             py::dict d;
+             d["vertices"] = Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>(region.vertices);
+             d["com"] = region.com;
+             d["margin"] = region.margin;
+             d["lp_calls"] = region.lp_calls;
+             d["complete"] = region.complete;
+             d["t1"] = p.frame.t1;
+             d["t2"] = p.frame.t2;
+             return d;
+           }, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("tolerance") = 1e-4,
+           "Feasible region of the CoM projection (linearised cone, Jacobians frozen at q) by iterative projection: "
+           "dict with vertices (V, 2) CCW [m] in ground coordinates (p.t1, p.t2), com (2,), margin [m] (> 0 inside), "
+           "lp_calls, complete, t1, t2 (3,).");
+
+  m.def("ground_frame", [](const py::handle& g) {
+          const Batch b = asBatch(g, "g_b", {3});
+          if (b.batched) throw py::value_error("g_b: expected shape (3,)");
+          checkGravity(b);
+          const GroundFrame f = groundFrame(gravityAt(b, 0));
+          return py::make_tuple(f.n, f.t1, f.t2);
+        }, py::arg("g_b"), "Ground normal n = -g_b/|g_b| and tangents t1 (base x projected), t2 = n x t1.");
+  m.def("support_polygon", [](const RobotModel& model, const py::handle& q, const py::handle& g, const py::handle& c,
+                              double shrink) {
+          const StateBatch s = asStates(model, q, g, c);
+          if (s.batched) throw py::value_error("support_polygon takes one state");
+          if (!(shrink >= 0.0 && shrink < 1.0)) throw py::value_error("shrink must be in [0, 1)");
+          KinematicsData data(model);
+          forwardKinematics(model, data, Map<const VectorXd>(s.q.data(), model.nq()));
+          const Polygon poly = shrinkPolygon(supportPolygon(data.feet, s.contacts.at(0), groundFrame(gravityAt(s.g, 0))), shrink);
+          return Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>(poly);
+        }, py::arg("robot"), py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("shrink") = 0.0,
+        "Support polygon (V, 2) CCW [m] in ground coordinates: contact feet projected along g_b, shrunk about its "
+        "area centroid to (1 - shrink) of its area.");
+  m.def("signed_distance", [](const Eigen::MatrixXd& poly, const Eigen::Vector2d& pt) {
+          if (poly.cols() != 2) throw py::value_error("polygon: expected shape (V, 2)");
+          return signedDistance(poly, pt);
+        }, py::arg("polygon"), py::arg("point"), "Signed distance [m] of a point to a convex CCW polygon, > 0 inside.");
+  m.def("_solve_lp", [](const VectorXd& c, const Eigen::MatrixXd& A, const VectorXd& b) {
+          const LpResult r = solveLp(c, A, b);
+          return py::make_tuple(std::string(toString(r.status)), r.y, r.objective);
+        }, py::arg("c"), py::arg("A"), py::arg("b"), "Test hook: min c^T y s.t. A y <= b (y free).");
+  m.def("_solve_qp", [](const Eigen::MatrixXd& H, const VectorXd& g, const Eigen::MatrixXd& CE, const VectorXd& ce,
+                        const Eigen::MatrixXd& CI, const VectorXd& ci) {
+          const QpResult r = solveQp(H, g, CE, ce, CI, ci);
+          return py::make_tuple(std::string(toString(r.status)), r.x, r.objective);
+        }, "Test hook: min 1/2 x'Hx + g'x s.t. CE x = ce, CI x >= ci.");
+}
+
+}  // namespace latentctl::bind

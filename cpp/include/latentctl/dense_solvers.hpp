@@ -1,0 +1,48 @@
+#pragma once
+/// \file dense_solvers.hpp
+/// Small dense solvers for the statics problems (a dozen variables, a few dozen rows), written for speed on
+/// problems of that size: no allocation-heavy sparse machinery, no per-call set-up of an external solver.
+///
+/// - solveLp: min c^T y  s.t.  A y <= b, y free. Solved as its dual, min b^T w s.t. A^T w = -c, w >= 0, by a
+///   two-phase tableau simplex (Dantzig pricing, Bland's rule after repeated degenerate pivots); the
+///   tableau has only dim(y) rows, so pivots are cheap. y is read from the dual's simplex multipliers.
+/// - solveQp: min 1/2 x^T H x + g^T x  s.t.  CE x = ce, CI x >= ci, H positive definite: the dual active-set
+///   method of Goldfarb and Idnani (1983), which detects infeasibility directly.
+
+#include <Eigen/Core>
+
+namespace latentctl {
+
+enum class SolverStatus : int {
+  kOptimal = 0,
+  kInfeasible = 1,      ///< no point satisfies the constraints
+  kUnbounded = 2,       ///< the objective decreases without bound (LP only)
+  kIterationLimit = 3,  ///< gave up: numerically troubled (the caller falls back, never guesses)
+};
+
+const char* toString(SolverStatus s);
+
+struct LpResult {
+  SolverStatus status = SolverStatus::kIterationLimit;
+  Eigen::VectorXd y;       ///< minimiser (when optimal)
+  double objective = 0.0;  ///< c^T y (when optimal)
+  int iterations = 0;
+};
+
+/// min c^T y s.t. A y <= b (y free). Rows of A are scaled internally; `tol` is the feasibility tolerance
+/// relative to unit-norm rows.
+LpResult solveLp(const Eigen::VectorXd& c, const Eigen::MatrixXd& A, const Eigen::VectorXd& b, double tol = 1e-9,
+                 int max_iterations = 500);
+
+struct QpResult {
+  SolverStatus status = SolverStatus::kIterationLimit;
+  Eigen::VectorXd x;       ///< minimiser (when optimal)
+  double objective = 0.0;  ///< 1/2 x^T H x + g^T x
+  int iterations = 0;
+};
+
+/// min 1/2 x^T H x + g^T x s.t. CE x = ce, CI x >= ci (H symmetric positive definite).
+QpResult solveQp(const Eigen::MatrixXd& H, const Eigen::VectorXd& g, const Eigen::MatrixXd& CE, const Eigen::VectorXd& ce,
+                 const Eigen::MatrixXd& CI, const Eigen::VectorXd& ci, double tol = 1e-9, int max_iterations = 500);
+
+}  // namespace latentctl

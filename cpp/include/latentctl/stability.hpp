@@ -1,0 +1,76 @@
+#pragma once
+/// \file stability.hpp
+/// The static stability oracle: is there a contact force distribution that balances the robot within the
+/// friction cones and the joint-torque limits? Plus the force distribution itself and the margin.
+///
+/// Backends share StaticsProblem:
+/// - kLp: linearised cone. Label and depth by one dense LP; lambda* by a dense QP (Goldfarb-Idnani).
+/// - kIpopt: the exact cone (or the pyramid, for cross-checks) as an NLP with Ipopt; the L1-slack problem
+///   is solved directly and the label is "total slack <= tolerance".
+
+#include <string>
+
+#include "latentctl/dense_solvers.hpp"
+#include "latentctl/statics.hpp"
+
+namespace latentctl {
+
+enum class Backend { kLp, kIpopt };
+
+/// Weight of the L1 penalty on constraint violation in the fallback force distribution (DESIGN.md) [1/N].
+inline constexpr double kViolationWeight = 1e4;
+/// Quadratic weight on the slacks that makes the fallback strictly convex; relative to the L1 weight it
+/// moves the solution by less than (slack / 1e4) of its size.
+inline constexpr double kSlackRegularisation = 1.0;
+/// A state is stable when the LP depth is above -kStableTolerance [N].
+inline constexpr double kStableTolerance = 1e-9;
+
+/// Result for one static state.
+struct StabilityResult {
+  bool stable = false;
+  /// Largest uniform tightening of every inequality row (rows scaled to unit norm in force space) that
+  /// still admits a balanced force distribution [N]: > 0 strictly inside, < 0 the smallest uniform
+  /// violation. Capped at kDepthCap. NaN for the Ipopt backend.
+  double depth = 0.0;
+  /// Minimum total violation of the inequality rows (N for cone faces, N m for torques) plus any balance
+  /// residual: 0 when stable.
+  double violation = 0.0;
+  double margin = std::numeric_limits<double>::quiet_NaN();  ///< feasible-region margin [m] (if asked)
+  Matrix43 forces = Matrix43::Zero();                         ///< lambda* [N], zero rows off contact
+  Eigen::VectorXd torques;                                    ///< tau = G - sum J^T lambda* [N m]
+  SolverStatus status = SolverStatus::kOptimal;               ///< of the force distribution solve
+  int iterations = 0;
+};
+
+inline constexpr double kDepthCap = 1e4;
+
+class StabilityOracle {
+ public:
+  /// \throws std::invalid_argument for negative friction, bad limits, fewer than 3 cone edges, or an exact
+  /// cone requested from the LP backend.
+  StabilityOracle(const RobotModel& model, const StaticsParams& params, Backend backend);
+
+  const RobotModel& model() const { return model_; }
+  const StaticsParams& params() const { return params_; }
+  Backend backend() const { return backend_; }
+
+  /// Decide one state: joint angles q (nq) [rad], gravity in the base frame g_b [m/s^2], contact flags.
+  /// `data` is scratch space (one per thread). With `with_margin` the feasible region is computed too.
+  /// `com` (base frame) [m], when given, replaces the CoM computed from q (a payload, a what-if query).
+  StabilityResult check(KinematicsData& data, const Eigen::VectorXd& q, const Eigen::Vector3d& g_b,
+                        const std::array<bool, kNumLegs>& contacts, bool with_margin = false,
+                        const Eigen::Vector3d* com = nullptr) const;
+
+ private:
+  const RobotModel& model_;
+  StaticsParams params_;
+  Backend backend_;
+};
+
+/// Solve the problem with the LP backend (label, depth, lambda*). Exposed for the feasible region and tests.
+StabilityResult solveLinearised(const StaticsProblem& problem);
+
+/// Solve the problem with Ipopt (exact cone if problem.exact_cone). Defined in ipopt_backend.cpp.
+StabilityResult solveIpopt(const StaticsProblem& problem);
+
+}  // namespace latentctl

@@ -1,0 +1,90 @@
+#pragma once
+/// \file statics.hpp
+/// The static-equilibrium problem of one state (DESIGN.md, "Statics and the stability oracle"), assembled
+/// once from small pieces and shared by every backend:
+///
+///   sum_i lambda_i + m g_b = 0                 force balance (3 rows)       addForceBalance
+///   sum_i p_i x lambda_i + c x m g_b = 0       moment balance (3 rows)      addMomentBalance
+///   F lambda_i >= 0                            friction pyramid (k rows)    addFrictionPyramid
+///   |G - sum_i J_i^T lambda_i| <= tau_max      actuation (2 nq rows)        addTorqueLimits
+///
+/// The exact friction cone ||lambda_t|| <= mu lambda_n is not linear; it is described by the ground frame
+/// and mu, and only the Ipopt backend imposes it (in place of the pyramid rows).
+/// Variables: x = [lambda of each contact foot (3 per foot, foot order LF, LH, RF, RH)], optionally
+/// followed by the CoM offset (a, b) [m] along the ground tangents t1, t2 (used by the feasible region).
+
+#include <array>
+
+#include "latentctl/kinematics.hpp"
+
+namespace latentctl {
+
+enum class ConeModel { kPyramid, kExact };
+
+/// Parameters of the stability test; defaults are the paper's setting (DESIGN.md).
+struct StaticsParams {
+  double friction = 0.5;            ///< Coulomb coefficient mu [-]
+  Eigen::VectorXd torque_limits;    ///< |tau_k| <= torque_limits[k] [N m], size nq
+  int cone_edges = 4;               ///< edges of the inscribed friction pyramid
+  ConeModel cone = ConeModel::kPyramid;
+};
+
+/// Ground normal n = -g_b/|g_b| and tangents: t1 = base x projected on the ground plane, t2 = n x t1.
+struct GroundFrame {
+  Eigen::Vector3d n, t1, t2;
+};
+GroundFrame groundFrame(const Eigen::Vector3d& g_b);
+
+/// Unit inward normals (k x 3) of the pyramid with k edges inscribed in the cone (edges at pi/4 + 2 pi j/k
+/// from t1): lambda is inside iff faces * lambda >= 0.
+Eigen::Matrix<double, Eigen::Dynamic, 3> pyramidFaces(const GroundFrame& frame, double mu, int k);
+
+enum class RowKind : unsigned char { kFriction, kTorque };
+
+/// Linear part of the problem: A_eq x = b_eq, A_in x <= b_in.
+struct StaticsProblem {
+  int num_contacts = 0;
+  std::array<int, kNumLegs> block{};  ///< variable block of each foot (-1: not in contact)
+  bool com_free = false;              ///< two CoM-offset variables appended
+  int nx = 0;
+  Eigen::MatrixXd A_eq;
+  Eigen::VectorXd b_eq;
+  Eigen::MatrixXd A_in;
+  Eigen::VectorXd b_in;
+  std::vector<RowKind> kinds;         ///< one per row of A_in
+  double constant_violation = 0.0;    ///< torque excess of joints that carry no contact force [N m]
+  GroundFrame frame;
+  double friction = 0.0;
+  bool exact_cone = false;            ///< friction rows omitted; impose ||lambda_t|| <= mu lambda_n instead
+  Eigen::VectorXd G;                  ///< gravity torques [N m]
+  Eigen::MatrixXd JT;                 ///< tau = G - JT * lambda (nq x 3 nc)
+
+  /// Torques (nq) for forces x (the first 3 nc entries are used) [N m].
+  Eigen::VectorXd torques(const Eigen::VectorXd& x) const { return G - JT * x.head(3 * num_contacts); }
+  /// Forces of x as a 4 x 3 array, zero rows for feet not in contact [N].
+  Matrix43 forces(const Eigen::VectorXd& x) const;
+};
+
+/// Assemble the problem at a state; `data` must hold forwardKinematics and centerOfMass of q.
+StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData& data, const Eigen::Vector3d& g_b,
+                                   const std::array<bool, kNumLegs>& contacts, const StaticsParams& params,
+                                   bool com_free = false);
+
+// The pieces (each appends its rows).
+void addForceBalance(StaticsProblem& p, double mass, const Eigen::Vector3d& g_b);
+void addMomentBalance(StaticsProblem& p, const Matrix43& feet, const Eigen::Vector3d& com, double mass,
+                      const Eigen::Vector3d& g_b);
+void addFrictionPyramid(StaticsProblem& p, double mu, int edges);
+void addTorqueLimits(StaticsProblem& p, const Eigen::VectorXd& tau_max);
+
+/// The balance equations eliminated: x = x0 + N y with N (nx x d) orthonormal and x0 the least-norm
+/// (least-squares) solution; `residual` = |A_eq x0 - b_eq| is nonzero when balance is impossible (fewer
+/// than three contacts, generically) [N, N m].
+struct BalanceNullspace {
+  Eigen::VectorXd x0;
+  Eigen::MatrixXd N;
+  double residual = 0.0;
+};
+BalanceNullspace eliminateBalance(const StaticsProblem& p);
+
+}  // namespace latentctl

@@ -1,0 +1,256 @@
+/// \file dense_solvers.cpp
+/// The dense simplex (via the dual) and the Goldfarb-Idnani QP of dense_solvers.hpp.
+
+#include "latentctl/dense_solvers.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+namespace latentctl {
+
+const char* toString(SolverStatus s) {
+  switch (s) {
+    case SolverStatus::kOptimal: return "optimal";
+    case SolverStatus::kInfeasible: return "infeasible";
+    case SolverStatus::kUnbounded: return "unbounded";
+    case SolverStatus::kIterationLimit: return "iteration_limit";
+  }
+  return "unknown";
+}
+
+namespace {
+
+/// Standard-form tableau: rows 0..m-1 constraints, row m the reduced costs; last column the right-hand side.
+struct Tableau {
+  Eigen::MatrixXd T;
+  std::vector<int> basis;
+  int m, n;  // constraint rows, columns (without rhs)
+
+  void pivot(int r, int c) {
+    T.row(r) /= T(r, c);
+    for (int i = 0; i <= m; ++i) {
+      if (i == r) continue;
+      const double f = T(i, c);
+      if (f != 0.0) T.row(i) -= f * T.row(r);
+    }
+    basis[r] = c;
+  }
+
+  /// Minimise the cost whose reduced costs are in row m, over columns with allowed[j]. Returns kOptimal,
+  /// kUnbounded or kIterationLimit.
+  SolverStatus run(const std::vector<char>& allowed, double tol, int max_iterations, int& iterations) {
+    int degenerate = 0;
+    for (; iterations < max_iterations; ++iterations) {
+      const bool bland = degenerate > 20;
+      int c = -1;
+      double best = -tol;
+      for (int j = 0; j < n; ++j) {
+        if (!allowed[j] || T(m, j) >= -tol) continue;
+        if (bland) {
+          c = j;
+          break;
+        }
+        if (T(m, j) < best) {
+          best = T(m, j);
+          c = j;
+        }
+      }
+      if (c < 0) return SolverStatus::kOptimal;
+      int r = -1;
+      double ratio = std::numeric_limits<double>::infinity();
+      for (int i = 0; i < m; ++i) {
+        if (T(i, c) <= tol) continue;
+        const double q = T(i, n) / T(i, c);
+        if (q < ratio - 1e-14 || (q <= ratio + 1e-14 && r >= 0 && basis[i] < basis[r])) {
+          ratio = q;
+          r = i;
+        }
+      }
+      if (r < 0) return SolverStatus::kUnbounded;
+      degenerate = ratio <= tol ? degenerate + 1 : 0;
+      pivot(r, c);
+    }
+    return SolverStatus::kIterationLimit;
+  }
+};
+
+}  // namespace
+
+LpResult solveLp(const Eigen::VectorXd& c, const Eigen::MatrixXd& A_in, const Eigen::VectorXd& b_in, double tol,
+                 int max_iterations) {
+  const int d = static_cast<int>(A_in.cols());  // primal variables = dual equality rows
+  const int m = static_cast<int>(A_in.rows());  // primal rows = dual variables
+  LpResult result;
+  // Scale rows to unit norm so that tolerances mean the same on every row.
+  Eigen::MatrixXd A = A_in;
+  Eigen::VectorXd b = b_in;
+  for (int i = 0; i < m; ++i) {
+    const double s = A.row(i).norm();
+    if (s > 0.0) {
+      A.row(i) /= s;
+      b[i] /= s;
+    } else if (b[i] < -tol) {  // 0 <= b with b < 0: a constant row that can never hold
+      result.status = SolverStatus::kInfeasible;
+      return result;
+    }
+  }
+  // Dual: min b^T w, A^T w = -c, w >= 0. Columns: w (m), artificials (d); rows flipped to rhs >= 0.
+  Tableau tab{Eigen::MatrixXd::Zero(d + 1, m + d + 1), std::vector<int>(d), d, m + d};
+  Eigen::VectorXd sign(d);
+  for (int i = 0; i < d; ++i) {
+    sign[i] = -c[i] >= 0.0 ? 1.0 : -1.0;
+    tab.T.block(i, 0, 1, m) = sign[i] * A.col(i).transpose();
+    tab.T(i, m + i) = 1.0;
+    tab.T(i, m + d) = sign[i] * -c[i];
+    tab.basis[i] = m + i;
+  }
+  // Phase 1: minimise the sum of artificials.
+  for (int i = 0; i < d; ++i) tab.T.row(d) -= tab.T.row(i);
+  for (int i = 0; i < d; ++i) tab.T(d, m + i) = 0.0;
+  std::vector<char> allowed(m + d, 1);
+  SolverStatus s = tab.run(allowed, tol, max_iterations, result.iterations);
+  if (s == SolverStatus::kIterationLimit) return result;
+  if (-tab.T(d, m + d) > tol * std::max(1.0, c.norm())) {
+    // The dual is infeasible: the primal is unbounded or infeasible. With c = 0 the dual is always
+    // feasible, so a caller that first checks feasibility with c = 0 reads this as unbounded.
+    result.status = SolverStatus::kUnbounded;
+    return result;
+  }
+  // Drive zero-level artificials out of the basis where a structural column can replace them.
+  for (int i = 0; i < d; ++i) {
+    if (tab.basis[i] < m) continue;
+    for (int j = 0; j < m; ++j)
+      if (std::abs(tab.T(i, j)) > 1e-9) {
+        tab.pivot(i, j);
+        break;
+      }
+  }
+  // Phase 2: costs b on w, artificials barred from entering (they stay in the tableau to read B^-1).
+  for (int j = m; j < m + d; ++j) allowed[j] = 0;
+  tab.T.row(d).setZero();
+  tab.T.block(d, 0, 1, m) = b.transpose();
+  for (int i = 0; i < d; ++i) {
+    const int bj = tab.basis[i];
+    if (bj < m) tab.T.row(d) -= b[bj] * tab.T.row(i);
+  }
+  s = tab.run(allowed, tol, max_iterations, result.iterations);
+  if (s == SolverStatus::kIterationLimit) return result;
+  if (s == SolverStatus::kUnbounded) {  // dual unbounded: primal infeasible
+    result.status = SolverStatus::kInfeasible;
+    return result;
+  }
+  // Simplex multipliers of the (row-flipped) dual: pi_i = -reduced cost of artificial i; undo the flip.
+  result.y.resize(d);
+  for (int i = 0; i < d; ++i) result.y[i] = -sign[i] * tab.T(d, m + i);
+  result.objective = c.dot(result.y);
+  result.status = SolverStatus::kOptimal;
+  return result;
+}
+
+QpResult solveQp(const Eigen::MatrixXd& H, const Eigen::VectorXd& g, const Eigen::MatrixXd& CE, const Eigen::VectorXd& ce,
+                 const Eigen::MatrixXd& CI, const Eigen::VectorXd& ci, double tol, int max_iterations) {
+  const int n = static_cast<int>(H.rows());
+  const int me = static_cast<int>(CE.rows());
+  const int mi = static_cast<int>(CI.rows());
+  QpResult result;
+  const Eigen::LLT<Eigen::MatrixXd> llt(H);
+  if (llt.info() != Eigen::Success) return result;
+  // Hinv = J J^T with J = L^-T.
+  const Eigen::MatrixXd Linv = llt.matrixL().solve(Eigen::MatrixXd::Identity(n, n));
+  const Eigen::MatrixXd Hinv = Linv.transpose() * Linv;
+
+  Eigen::VectorXd x = -Hinv * g;  // unconstrained minimum
+  struct Active {
+    int k;               // < 0 for equalities, else the inequality row
+    Eigen::VectorXd nrm; // normal as added (equalities possibly negated)
+    double u;            // multiplier
+  };
+  std::vector<Active> act;
+  const double inf = std::numeric_limits<double>::infinity();
+
+  // Make constraint np^T x >= bp (or == bp) active: the primal-dual step of Goldfarb-Idnani, dropping
+  // inequalities whose multipliers would turn negative. Returns false when the problem is infeasible.
+  auto add = [&](int k, Eigen::VectorXd np, double bp, bool equality) -> bool {
+    double sp = np.dot(x) - bp;
+    if (equality && sp > 0.0) {  // an equality may be approached from either side: flip it
+      np = -np;
+      bp = -bp;
+      sp = -sp;
+    }
+    double up = 0.0;
+    for (; result.iterations < max_iterations; ++result.iterations) {
+      const int p = static_cast<int>(act.size());
+      Eigen::VectorXd z, r;
+      if (p == 0) {
+        z = Hinv * np;
+      } else {
+        Eigen::MatrixXd N(n, p);
+        for (int a = 0; a < p; ++a) N.col(a) = act[a].nrm;
+        const Eigen::MatrixXd HN = Hinv * N;
+        r = (N.transpose() * HN).ldlt().solve(HN.transpose() * np);
+        z = Hinv * np - HN * r;
+      }
+      double t1 = inf;
+      int drop = -1;
+      for (int a = 0; a < p; ++a) {
+        if (act[a].k < 0 || r[a] <= 1e-12) continue;
+        if (act[a].u / r[a] < t1) {
+          t1 = act[a].u / r[a];
+          drop = a;
+        }
+      }
+      const bool no_primal_step = z.norm() <= 1e-12 * std::max(1.0, np.norm());
+      const double t2 = no_primal_step ? inf : -sp / z.dot(np);
+      // np depends on the active normals: the constraint can only hold if it already does.
+      if (no_primal_step && drop < 0) return equality ? std::abs(sp) <= tol : sp >= -tol;
+      const double t = std::min(t1, t2);
+      if (!no_primal_step) x += t * z;
+      for (int a = 0; a < p; ++a) act[a].u -= t * r[a];
+      up += t;
+      sp = np.dot(x) - bp;
+      if (t == t2) {
+        act.push_back({k, np, up});
+        return true;
+      }
+      act.erase(act.begin() + drop);
+    }
+    return false;
+  };
+
+  for (int k = 0; k < me; ++k) {
+    if (!add(-1, CE.row(k).transpose(), ce[k], true)) {
+      result.status = result.iterations >= max_iterations ? SolverStatus::kIterationLimit : SolverStatus::kInfeasible;
+      return result;
+    }
+  }
+  while (result.iterations < max_iterations) {
+    int worst = -1;
+    double worst_s = -tol;
+    for (int k = 0; k < mi; ++k) {
+      const double s = CI.row(k).dot(x) - ci[k];
+      if (s >= worst_s) continue;
+      bool is_active = false;
+      for (const auto& a : act) is_active = is_active || a.k == k;
+      if (!is_active) {
+        worst_s = s;
+        worst = k;
+      }
+    }
+    if (worst < 0) {
+      result.status = SolverStatus::kOptimal;
+      result.x = x;
+      result.objective = 0.5 * x.dot(H * x) + g.dot(x);
+      return result;
+    }
+    if (!add(worst, CI.row(worst).transpose(), ci[worst], false)) {
+      result.status = result.iterations >= max_iterations ? SolverStatus::kIterationLimit : SolverStatus::kInfeasible;
+      return result;
+    }
+  }
+  return result;
+}
+
+}  // namespace latentctl

@@ -1,0 +1,137 @@
+/// \file stability.cpp
+/// The oracle and its linearised (LP + QP) backend.
+
+#include "latentctl/stability.hpp"
+
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include "latentctl/feasible_region.hpp"
+
+namespace latentctl {
+
+StabilityOracle::StabilityOracle(const RobotModel& model, const StaticsParams& params, Backend backend)
+    : model_(model), params_(params), backend_(backend) {
+  if (!model.hasLegStructure()) throw std::invalid_argument("the stability oracle needs four legs of three joints");
+  if (!(params.friction > 0.0) || !std::isfinite(params.friction))
+    throw std::invalid_argument("friction must be a positive finite coefficient, got " + std::to_string(params.friction));
+  if (params.cone_edges < 3) throw std::invalid_argument("cone_edges must be at least 3");
+  if (params.torque_limits.size() != model.nq())
+    throw std::invalid_argument("torque limits must have " + std::to_string(model.nq()) + " entries");
+  for (int k = 0; k < model.nq(); ++k)
+    if (!(params.torque_limits[k] >= 0.0)) throw std::invalid_argument("torque limits must be nonnegative [N m]");
+  if (backend == Backend::kLp && params.cone == ConeModel::kExact)
+    throw std::invalid_argument("the lp backend linearises the cone: use cone='pyramid' or backend='ipopt'");
+}
+
+namespace {
+
+/// min |lambda|^2 + w sum s + eps |s|^2 over the balance nullspace with slacks on every inequality row.
+QpResult solveSlackQp(const Eigen::MatrixXd& At, const Eigen::VectorXd& bt) {
+  const Eigen::Index d = At.cols(), m = At.rows();
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(d + m, d + m);
+  H.topLeftCorner(d, d).diagonal().setConstant(2.0);
+  H.bottomRightCorner(m, m).diagonal().setConstant(2.0 * kSlackRegularisation);
+  Eigen::VectorXd g = Eigen::VectorXd::Zero(d + m);
+  g.tail(m).setConstant(kViolationWeight);
+  Eigen::MatrixXd CI = Eigen::MatrixXd::Zero(2 * m, d + m);
+  Eigen::VectorXd ci = Eigen::VectorXd::Zero(2 * m);
+  CI.topLeftCorner(m, d) = -At;  // -A y + s >= -b
+  CI.topRightCorner(m, m).setIdentity();
+  ci.head(m) = -bt;
+  CI.bottomRightCorner(m, m).setIdentity();  // s >= 0
+  return solveQp(H, g, Eigen::MatrixXd(0, d + m), Eigen::VectorXd(0), CI, ci);
+}
+
+}  // namespace
+
+StabilityResult solveLinearised(const StaticsProblem& p) {
+  StabilityResult r;
+  const BalanceNullspace e = eliminateBalance(p);
+  const Eigen::Index d = e.N.cols(), m = p.A_in.rows();
+  const Eigen::MatrixXd At = p.A_in * e.N;
+  const Eigen::VectorXd bt = p.b_in - p.A_in * e.x0;
+  const bool balance_possible = p.num_contacts > 0 && e.residual <= 1e-9 * std::max(1.0, p.b_eq.norm());
+
+  // Depth LP over (y, t): min t s.t. (A_i y - b_i) / |A_i| <= t, t >= -cap.
+  Eigen::MatrixXd L = Eigen::MatrixXd::Zero(m + 1, d + 1);
+  Eigen::VectorXd lb(m + 1);
+  for (Eigen::Index i = 0; i < m; ++i) {
+    const double s = p.A_in.row(i).norm();
+    L.row(i).head(d) = At.row(i) / s;
+    L(i, d) = -1.0;
+    lb[i] = bt[i] / s;
+  }
+  L(m, d) = -1.0;
+  lb[m] = kDepthCap;
+  Eigen::VectorXd cost = Eigen::VectorXd::Zero(d + 1);
+  cost[d] = 1.0;
+  bool troubled = false;
+  if (balance_possible) {
+    const LpResult lp = solveLp(cost, L, lb);
+    r.iterations += lp.iterations;
+    if (lp.status == SolverStatus::kOptimal) {
+      r.depth = -lp.objective;
+    } else {
+      troubled = true;  // decided below by the minimum total violation
+      r.depth = std::numeric_limits<double>::quiet_NaN();
+    }
+  } else {
+    r.depth = -std::numeric_limits<double>::infinity();
+  }
+  const bool feasible = balance_possible && !troubled && r.depth >= -kStableTolerance;
+
+  Eigen::VectorXd y = Eigen::VectorXd::Zero(d);
+  bool have_forces = false;
+  if (feasible) {  // lambda* = argmin |lambda|^2 = |x0|^2 + |y|^2 (x0 orthogonal to N)
+    const QpResult qp = solveQp(Eigen::MatrixXd::Identity(d, d), Eigen::VectorXd::Zero(d), Eigen::MatrixXd(0, d),
+                                Eigen::VectorXd(0), -At, -bt);
+    r.iterations += qp.iterations;
+    r.status = qp.status;
+    if (qp.status == SolverStatus::kOptimal) {
+      y = qp.x;
+      have_forces = true;
+    }
+  }
+  double slack = 0.0;
+  if (!have_forces) {  // unstable (or a troubled solve): L1-penalised slacks
+    const QpResult qp = solveSlackQp(At, bt);
+    r.iterations += qp.iterations;
+    r.status = qp.status;
+    if (qp.status == SolverStatus::kOptimal) {
+      y = qp.x.head(d);
+      slack = qp.x.tail(m).sum();
+    } else {
+      slack = std::numeric_limits<double>::quiet_NaN();
+    }
+  }
+  r.violation = slack + p.constant_violation + (balance_possible ? 0.0 : e.residual);
+  if (troubled) r.depth = -r.violation;
+  // A troubled LP is decided by the minimum total violation (phase 1), never dropped.
+  r.stable = (troubled ? r.violation <= 1e-7 : feasible) && p.constant_violation == 0.0;
+  if (r.stable) r.violation = 0.0;
+  const Eigen::VectorXd x = e.x0 + e.N * y;
+  r.forces = p.forces(x);
+  r.torques = p.torques(x);
+  return r;
+}
+
+StabilityResult StabilityOracle::check(KinematicsData& data, const Eigen::VectorXd& q, const Eigen::Vector3d& g_b,
+                                       const std::array<bool, kNumLegs>& contacts, bool with_margin,
+                                       const Eigen::Vector3d* com) const {
+  forwardKinematics(model_, data, q);
+  centerOfMass(model_, data);
+  if (com != nullptr) data.com = *com;  // G(q) keeps the legs' own masses: only the balance moves
+  const StaticsProblem problem = buildStaticsProblem(model_, data, g_b, contacts, params_);
+  StabilityResult r = backend_ == Backend::kLp ? solveLinearised(problem) : solveIpopt(problem);
+  if (with_margin) {
+    StaticsParams pyramid = params_;
+    pyramid.cone = ConeModel::kPyramid;  // the region is a polygon of the linearised problem
+    const StaticsProblem free_com = buildStaticsProblem(model_, data, g_b, contacts, pyramid, /*com_free=*/true);
+    r.margin = feasibleRegion(free_com, data.com).margin;
+  }
+  return r;
+}
+
+}  // namespace latentctl

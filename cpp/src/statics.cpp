@@ -1,0 +1,154 @@
+/// \file statics.cpp
+/// Assembly of the static-equilibrium problem from its pieces, and the elimination of the balance rows.
+
+#include "latentctl/statics.hpp"
+
+#include <Eigen/SVD>
+#include <cmath>
+#include <stdexcept>
+
+namespace latentctl {
+
+namespace {
+Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
+  Eigen::Matrix3d S;
+  S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
+  return S;
+}
+
+void appendRows(Eigen::MatrixXd& A, Eigen::VectorXd& b, const Eigen::MatrixXd& rows, const Eigen::VectorXd& rhs) {
+  const Eigen::Index m = A.rows();
+  A.conservativeResize(m + rows.rows(), rows.cols());
+  b.conservativeResize(m + rows.rows());
+  A.bottomRows(rows.rows()) = rows;
+  b.tail(rows.rows()) = rhs;
+}
+}  // namespace
+
+GroundFrame groundFrame(const Eigen::Vector3d& g_b) {
+  GroundFrame f;
+  f.n = -g_b.normalized();
+  Eigen::Vector3d t1 = Eigen::Vector3d::UnitX() - f.n.x() * f.n;
+  if (t1.norm() < 1e-9) t1 = Eigen::Vector3d::UnitY() - f.n.y() * f.n;  // base x vertical: never when standing
+  f.t1 = t1.normalized();
+  f.t2 = f.n.cross(f.t1);
+  return f;
+}
+
+Eigen::Matrix<double, Eigen::Dynamic, 3> pyramidFaces(const GroundFrame& frame, double mu, int k) {
+  Eigen::Matrix<double, Eigen::Dynamic, 3> edges(k, 3), faces(k, 3);
+  for (int j = 0; j < k; ++j) {
+    const double a = M_PI / 4.0 + 2.0 * M_PI * j / k;
+    edges.row(j) = (frame.n + mu * (std::cos(a) * frame.t1 + std::sin(a) * frame.t2)).transpose();
+  }
+  for (int j = 0; j < k; ++j) {
+    Eigen::Vector3d f = edges.row(j).transpose().cross(edges.row((j + 1) % k).transpose());
+    if (f.dot(frame.n) < 0) f = -f;
+    faces.row(j) = f.normalized().transpose();
+  }
+  return faces;
+}
+
+Matrix43 StaticsProblem::forces(const Eigen::VectorXd& x) const {
+  Matrix43 F = Matrix43::Zero();
+  for (int i = 0; i < kNumLegs; ++i)
+    if (block[i] >= 0) F.row(i) = x.segment<3>(3 * block[i]).transpose();
+  return F;
+}
+
+void addForceBalance(StaticsProblem& p, double mass, const Eigen::Vector3d& g_b) {
+  Eigen::MatrixXd rows = Eigen::MatrixXd::Zero(3, p.nx);
+  for (int b = 0; b < p.num_contacts; ++b) rows.block<3, 3>(0, 3 * b).setIdentity();
+  appendRows(p.A_eq, p.b_eq, rows, -mass * g_b);
+}
+
+void addMomentBalance(StaticsProblem& p, const Matrix43& feet, const Eigen::Vector3d& com, double mass,
+                      const Eigen::Vector3d& g_b) {
+  Eigen::MatrixXd rows = Eigen::MatrixXd::Zero(3, p.nx);
+  for (int i = 0; i < kNumLegs; ++i)
+    if (p.block[i] >= 0) rows.block<3, 3>(0, 3 * p.block[i]) = skew(feet.row(i).transpose());
+  const Eigen::Vector3d mg = mass * g_b;
+  if (p.com_free) {  // c = com + a t1 + b t2
+    rows.col(p.nx - 2) = p.frame.t1.cross(mg);
+    rows.col(p.nx - 1) = p.frame.t2.cross(mg);
+  }
+  appendRows(p.A_eq, p.b_eq, rows, -com.cross(mg));
+}
+
+void addFrictionPyramid(StaticsProblem& p, double mu, int edges) {
+  const auto faces = pyramidFaces(p.frame, mu, edges);
+  Eigen::MatrixXd rows = Eigen::MatrixXd::Zero(edges * p.num_contacts, p.nx);
+  for (int b = 0; b < p.num_contacts; ++b) rows.block(edges * b, 3 * b, edges, 3) = -faces;  // -F lambda <= 0
+  appendRows(p.A_in, p.b_in, rows, Eigen::VectorXd::Zero(rows.rows()));
+  p.kinds.insert(p.kinds.end(), rows.rows(), RowKind::kFriction);
+}
+
+void addTorqueLimits(StaticsProblem& p, const Eigen::VectorXd& tau_max) {
+  // -tau_max <= G - JT lambda <= tau_max. Joints no contact force acts on give constant rows: their excess
+  // is recorded instead of adding rows an LP could not satisfy anyway.
+  const Eigen::Index nq = p.G.size();
+  std::vector<Eigen::Index> free_rows;
+  for (Eigen::Index k = 0; k < nq; ++k) {
+    if (p.JT.row(k).isZero(0.0))
+      p.constant_violation += std::max(0.0, std::abs(p.G[k]) - tau_max[k]);
+    else
+      free_rows.push_back(k);
+  }
+  const Eigen::Index r = static_cast<Eigen::Index>(free_rows.size());
+  Eigen::MatrixXd rows = Eigen::MatrixXd::Zero(2 * r, p.nx);
+  Eigen::VectorXd rhs(2 * r);
+  for (Eigen::Index i = 0; i < r; ++i) {
+    const Eigen::Index k = free_rows[i];
+    rows.row(2 * i).head(3 * p.num_contacts) = -p.JT.row(k);
+    rhs[2 * i] = tau_max[k] - p.G[k];
+    rows.row(2 * i + 1).head(3 * p.num_contacts) = p.JT.row(k);
+    rhs[2 * i + 1] = tau_max[k] + p.G[k];
+  }
+  appendRows(p.A_in, p.b_in, rows, rhs);
+  p.kinds.insert(p.kinds.end(), rows.rows(), RowKind::kTorque);
+}
+
+StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData& data, const Eigen::Vector3d& g_b,
+                                   const std::array<bool, kNumLegs>& contacts, const StaticsParams& params,
+                                   bool com_free) {
+  StaticsProblem p;
+  for (int i = 0; i < kNumLegs; ++i) p.block[i] = contacts[i] ? p.num_contacts++ : -1;
+  p.com_free = com_free;
+  p.nx = 3 * p.num_contacts + (com_free ? 2 : 0);
+  p.A_eq.resize(0, p.nx);
+  p.A_in.resize(0, p.nx);
+  p.frame = groundFrame(g_b);
+  p.friction = params.friction;
+  p.exact_cone = params.cone == ConeModel::kExact;
+  p.G = gravityTorques(model, data, g_b);
+  p.JT = Eigen::MatrixXd::Zero(model.nq(), 3 * p.num_contacts);
+  for (int i = 0; i < kNumLegs; ++i)
+    if (p.block[i] >= 0) p.JT.block(0, 3 * p.block[i], model.nq(), 3) = footJacobian(model, data, i).transpose();
+
+  addForceBalance(p, model.totalMass(), g_b);
+  addMomentBalance(p, data.feet, data.com, model.totalMass(), g_b);
+  if (!p.exact_cone) addFrictionPyramid(p, params.friction, params.cone_edges);
+  addTorqueLimits(p, params.torque_limits);
+  return p;
+}
+
+BalanceNullspace eliminateBalance(const StaticsProblem& p) {
+  BalanceNullspace e;
+  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(p.A_eq, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::VectorXd& s = svd.singularValues();
+  const double tol = 1e-10 * std::max(1.0, s.size() ? s[0] : 1.0);
+  int rank = 0;
+  while (rank < s.size() && s[rank] > tol) ++rank;
+  const Eigen::MatrixXd& V = svd.matrixV();
+  // Least-norm least-squares solution from the rank-revealing SVD.
+  e.x0 = Eigen::VectorXd::Zero(p.nx);
+  if (rank > 0) {
+    const Eigen::VectorXd utb = svd.matrixU().leftCols(rank).transpose() * p.b_eq;
+    e.x0 = V.leftCols(rank) * utb.cwiseQuotient(s.head(rank));
+  }
+  e.N = V.rightCols(p.nx - rank);
+  e.residual = (p.A_eq * e.x0 - p.b_eq).norm();
+  return e;
+}
+
+}  // namespace latentctl
