@@ -151,7 +151,9 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
         Map<Matrix43>(fo + 12 * i) = r.forces;
         Map<VectorXd>(to + nq * i, nq) = r.torques;
       }
-    }, oracle.backend() == Backend::kIpopt ? 1 : 16);
+    },
+    // Debian's Ipopt uses sequential MUMPS, which is not thread-safe: the ipopt backend runs serially.
+    oracle.backend() == Backend::kIpopt ? std::max<long>(n, 1) : 16);
   }
   py::dict d;
   d["stable"] = stable;
@@ -246,6 +248,8 @@ Args:
            "dict with vertices (V, 2) CCW [m] in ground coordinates (p.t1, p.t2), com (2,), margin [m] (> 0 inside), "
            "lp_calls, complete, t1, t2 (3,).");
 
+  m.attr("VIOLATION_WEIGHT") = kViolationWeight;
+  m.attr("SLACK_REGULARISATION") = kSlackRegularisation;
   m.def("ground_frame", [](const py::handle& g) {
           const Batch b = asBatch(g, "g_b", {3});
           if (b.batched) throw py::value_error("g_b: expected shape (3,)");

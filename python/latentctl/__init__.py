@@ -4,7 +4,16 @@ The compiled core (``latentctl._core``) holds the robot model, kinematics and st
 re-exports what users need. Everything is SI and in the base frame (DESIGN.md).
 """
 
-from latentctl._core import RobotModel, __version__, num_threads, set_num_threads
+from latentctl._core import (
+    RobotModel,
+    StabilityOracle,
+    __version__,
+    ground_frame,
+    num_threads,
+    set_num_threads,
+    signed_distance,
+    support_polygon,
+)
 from latentctl.robots import DEFAULT_FEET, LEG_NAMES, Robot, available_robots, load_robot, robot_data_dir
 
 __all__ = [
@@ -12,10 +21,14 @@ __all__ = [
     "LEG_NAMES",
     "Robot",
     "RobotModel",
+    "StabilityOracle",
     "__version__",
     "available_robots",
+    "ground_frame",
     "load_robot",
     "num_threads",
     "robot_data_dir",
     "set_num_threads",
+    "signed_distance",
+    "support_polygon",
 ]

@@ -58,3 +58,36 @@ class RobotModel:
     def inverse_kinematics(self, feet: ArrayLike, q_seed: ArrayLike | None = None, tolerance: float = 1e-10,
                            max_iterations: int = 100) -> tuple[NDArray, npt.NDArray[np.bool_], NDArray]:
         """(q (nq,)|(N, nq), converged (4,)|(N, 4), residual (4,)|(N, 4) [m])."""
+
+class StabilityOracle:
+    """Static stability, force distribution and margin of quadruped states (see the class docstring)."""
+
+    def __init__(self, robot: RobotModel, friction: float = 0.5, torque_limit: float | ArrayLike = 40.0,
+                 cone_edges: int = 4, backend: str = "lp", cone: str | None = None) -> None: ...
+    @property
+    def friction(self) -> float: ...
+    @property
+    def torque_limits(self) -> NDArray: ...
+    @property
+    def cone_edges(self) -> int: ...
+    @property
+    def backend(self) -> str: ...
+    @property
+    def cone(self) -> str: ...
+    def check(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, margin: bool = False,
+              com: ArrayLike | None = None) -> dict:
+        """One state -> dict(stable, margin [m], forces (4, 3) [N], torques (nq,) [N m], depth [N], violation,
+        status, iterations)."""
+    def check_batch(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, margin: bool = False) -> dict:
+        """N states -> dict of arrays (stable (N,), margin (N,), forces (N, 4, 3), torques (N, nq), depth,
+        violation, status)."""
+    def feasible_region(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, tolerance: float = 1e-4) -> dict:
+        """dict(vertices (V, 2) [m], com (2,), margin [m], lp_calls, complete, t1 (3,), t2 (3,))."""
+
+def ground_frame(g_b: ArrayLike) -> tuple[NDArray, NDArray, NDArray]: ...
+def support_polygon(robot: RobotModel, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike,
+                    shrink: float = 0.0) -> NDArray: ...
+def signed_distance(polygon: ArrayLike, point: ArrayLike) -> float: ...
+def _solve_lp(c: ArrayLike, A: ArrayLike, b: ArrayLike) -> tuple[str, NDArray, float]: ...
+def _solve_qp(H: ArrayLike, g: ArrayLike, CE: ArrayLike, ce: ArrayLike, CI: ArrayLike,
+              ci: ArrayLike) -> tuple[str, NDArray, float]: ...

@@ -144,6 +144,7 @@ def build_lp(
     mu: float = 0.5,
     tau_max: float | ArrayLike = 40.0,
     cone_edges: int = 4,
+    unilateral: bool = True,
 ) -> dict[str, Any]:
     """Assemble the static-feasibility LP  ``A_eq x = b_eq, A_ub x <= b_ub``.
 
@@ -187,11 +188,13 @@ def build_lp(
     b_eq = np.concatenate([-mg, -np.cross(c, mg)])
 
     # friction + unilateral rows
-    A_fr = np.zeros(((k + 1) * nc, nx))
-    cone = np.vstack([F, n[None, :]])  # (k+1, 3)
+    # (the faces imply n . lambda >= 0; `unilateral=False` drops that row, as the C++ oracle does)
+    cone = np.vstack([F, n[None, :]]) if unilateral else F  # (k+1, 3) or (k, 3)
+    r = cone.shape[0]
+    A_fr = np.zeros((r * nc, nx))
     for j in range(nc):
-        A_fr[(k + 1) * j:(k + 1) * (j + 1), 3 * j:3 * j + 3] = -cone
-    b_fr = np.zeros((k + 1) * nc)
+        A_fr[r * j:r * (j + 1), 3 * j:3 * j + 3] = -cone
+    b_fr = np.zeros(r * nc)
 
     # torque rows: J^T x = sum_i J_i^T lambda_i, shape (nq, nx)
     Jt = np.zeros((nq, nx))
@@ -268,6 +271,7 @@ def phase1_violation(
     mu: float = 0.5,
     tau_max: float | ArrayLike = 40.0,
     cone_edges: int = 4,
+    unilateral: bool = True,
 ) -> float:
     """Minimum total violation of the inequality rows of the stability LP.
 
@@ -277,7 +281,7 @@ def phase1_violation(
     equality residuals to the sum).  0 for a stable state.  Arguments as in
     :func:`feasibility_lp`.
     """
-    lp = build_lp(feet, contacts, com, mass, g_b, jacobians, G, mu, tau_max, cone_edges)
+    lp = build_lp(feet, contacts, com, mass, g_b, jacobians, G, mu, tau_max, cone_edges, unilateral)
     return _phase1(lp)[0]
 
 
@@ -510,3 +514,70 @@ def com_in_support_polygon(
     """
     V = shrink_polygon(support_polygon(feet, contacts, g_b), shrink)
     return point_in_polygon(V, project_point(com, g_b)) > 0.0
+
+
+# --------------------------------------------------------------------------
+# Depth and minimum-norm forces (same definitions as the C++ oracle)
+# --------------------------------------------------------------------------
+def _balance_nullspace(lp: dict[str, Any]) -> tuple[FloatArray, FloatArray, float]:
+    """x = x0 + N y parametrises the balance equations: x0 least-norm (least-squares), N orthonormal."""
+    from scipy.linalg import lstsq, null_space
+
+    x0 = lstsq(lp["A_eq"], lp["b_eq"])[0]
+    N = null_space(lp["A_eq"], rcond=1e-10)
+    return x0, N, float(np.linalg.norm(lp["A_eq"] @ x0 - lp["b_eq"]))
+
+
+def depth_lp(*args: Any, cap: float = 1e4, **kwargs: Any) -> float:
+    """Largest uniform tightening t of every inequality row (rows scaled to unit norm in force space) that
+    still admits balanced forces [N]; negative = the smallest uniform violation. Solved with HiGHS over
+    (lambda, t) directly (no nullspace), so it shares nothing with the C++ elimination. -inf when balance
+    itself is impossible. Arguments as :func:`feasibility_lp`."""
+    lp = build_lp(*args, **kwargs)
+    A_ub, b_ub, A_eq, b_eq = lp["A_ub"], lp["b_ub"], lp["A_eq"], lp["b_eq"]
+    nx = A_ub.shape[1]
+    norms = np.linalg.norm(A_ub, axis=1)
+    keep = norms > 0  # constant rows (joints carrying no force) are not part of the depth
+    A, b, s = A_ub[keep], b_ub[keep], norms[keep]
+    c = np.zeros(nx + 1)
+    c[-1] = -1.0  # maximise t
+    res = _linprog(c, A_ub=np.hstack([A / s[:, None], np.ones((len(s), 1))]), b_ub=b / s,
+                   A_eq=np.hstack([A_eq, np.zeros((6, 1))]), b_eq=b_eq,
+                   bounds=[(None, None)] * nx + [(None, cap)])
+    if res.status == STATUS_INFEASIBLE:
+        return -np.inf
+    if res.status != STATUS_OPTIMAL:
+        raise RuntimeError(f"depth LP failed: {res.message}")
+    return float(res.x[-1])
+
+
+def min_norm_forces(*args: Any, **kwargs: Any) -> FloatArray | None:
+    """lambda* = argmin sum |lambda_i|^2 over the feasible set, (4, 3) [N], or None if infeasible.
+
+    Least-distance problem min |y| s.t. G y >= h in the balance nullspace, solved by Lawson-Hanson NNLS
+    (scipy.optimize.nnls): an independent QP method from the C++ dual active-set solver."""
+    from scipy.optimize import nnls
+
+    lp = build_lp(*args, **kwargs)
+    x0, N, residual = _balance_nullspace(lp)
+    if residual > 1e-9 * max(1.0, np.linalg.norm(lp["b_eq"])):
+        return None
+    # A (x0 + N y) <= b  <=>  (-A N) y >= A x0 - b
+    G = -lp["A_ub"] @ N
+    h = lp["A_ub"] @ x0 - lp["b_ub"]
+    if N.shape[1] == 0:
+        y = np.zeros(0)
+        if np.any(h > 1e-9):
+            return None
+    else:
+        E = np.vstack([G.T, h[None, :]])
+        f = np.zeros(E.shape[0])
+        f[-1] = 1.0
+        u, _ = nnls(E, f, maxiter=50 * E.shape[1])
+        r = E @ u - f
+        if np.linalg.norm(r) < 1e-12:
+            return None
+        y = -r[:-1] / r[-1]
+    forces = np.zeros((4, 3))
+    forces[lp["idx"]] = (x0 + N @ y).reshape(-1, 3)
+    return forces

@@ -19,9 +19,9 @@ enum class Backend { kLp, kIpopt };
 
 /// Weight of the L1 penalty on constraint violation in the fallback force distribution (DESIGN.md) [1/N].
 inline constexpr double kViolationWeight = 1e4;
-/// Quadratic weight on the slacks that makes the fallback strictly convex; relative to the L1 weight it
-/// moves the solution by less than (slack / 1e4) of its size.
-inline constexpr double kSlackRegularisation = 1.0;
+/// Quadratic weight on the slacks that makes the fallback strictly convex [1/N]; against the L1 weight its
+/// effect on the solution is far below that of the |lambda|^2 term.
+inline constexpr double kSlackRegularisation = 1e-2;
 /// A state is stable when the LP depth is above -kStableTolerance [N].
 inline constexpr double kStableTolerance = 1e-9;
 
@@ -32,8 +32,9 @@ struct StabilityResult {
   /// still admits a balanced force distribution [N]: > 0 strictly inside, < 0 the smallest uniform
   /// violation. Capped at kDepthCap. NaN for the Ipopt backend.
   double depth = 0.0;
-  /// Minimum total violation of the inequality rows (N for cone faces, N m for torques) plus any balance
-  /// residual: 0 when stable.
+  /// Total violation of the inequality rows (N for cone faces, N m for torques) by the L1-penalised force
+  /// distribution, plus any balance residual: 0 when stable. The penalty trades a little violation for a
+  /// smaller |lambda|^2, so this is at most ~0.5 % above the minimum total violation (tests).
   double violation = 0.0;
   double margin = std::numeric_limits<double>::quiet_NaN();  ///< feasible-region margin [m] (if asked)
   Matrix43 forces = Matrix43::Zero();                         ///< lambda* [N], zero rows off contact
