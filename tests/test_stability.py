@@ -301,16 +301,21 @@ def test_margin_is_signed_distance_to_region(oracle, robot):
 
 def test_support_polygon_and_shrink(anymal_b):
     poly = latentctl.support_polygon(anymal_b, anymal_b.standing, G0, ALL)
+    feet = anymal_b.foot_positions(anymal_b.standing)
     assert poly.shape == (4, 2)
     area = lambda P: 0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])
     assert area(poly) == pytest.approx(2 * 0.36991509 * 2 * 0.19857256, rel=1e-6)
     for k in (0.07, 0.13, 0.19, 0.25, 0.31):
         shrunk = latentctl.support_polygon(anymal_b, anymal_b.standing, G0, ALL, shrink=k)
         assert area(shrunk) == pytest.approx((1 - k) * area(poly), rel=1e-9)
-        np.testing.assert_allclose(shrunk, ref.shrink_polygon(ref.support_polygon(anymal_b.foot_positions(anymal_b.standing), ALL, G0), k)[[0, 1, 2, 3]] if False else shrunk)
-    tri = latentctl.support_polygon(anymal_b, anymal_b.standing, G0, [1, 0, 1, 1])
-    assert tri.shape == (3, 2)
-    np.testing.assert_allclose(sorted(map(tuple, tri)), sorted(map(tuple, ref.support_polygon(anymal_b.foot_positions(anymal_b.standing), [1, 0, 1, 1], G0))), atol=1e-12)
+        want = ref.shrink_polygon(ref.support_polygon(feet, ALL, G0), k)
+        np.testing.assert_allclose(sorted(map(tuple, shrunk)), sorted(map(tuple, want)), atol=1e-12)
+    q, g, contacts = random_static_states(anymal_b, 50, seed=17, three_contact_fraction=1.0)
+    for i in range(50):
+        got = latentctl.support_polygon(anymal_b, q[i], g[i], contacts[i], shrink=0.19)
+        want = ref.shrink_polygon(ref.support_polygon(anymal_b.foot_positions(q[i]), contacts[i], g[i]), 0.19)
+        assert got.shape == (3, 2)
+        np.testing.assert_allclose(sorted(map(tuple, got)), sorted(map(tuple, want)), atol=1e-12)
 
 
 # --- batches and bad input ---------------------------------------------------------------------------------

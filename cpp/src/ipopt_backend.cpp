@@ -2,10 +2,11 @@
 /// The only file that touches Ipopt: the statics problem as an NLP, with the exact friction cone (or the
 /// pyramid rows, for cross-checks against the LP backend).
 ///
-/// Variables: lambda (3 nc) and one slack per inequality (linear rows, and per contact foot the cone and
-/// the unilateral row when the cone is exact). Objective: |lambda|^2 + w sum s + eps |s|^2, the same
-/// L1-slack problem as the LP backend's fallback, so stable states get lambda* with zero slack and
-/// unstable ones their least-violating distribution. Stable <=> total slack <= kIpoptSlackTolerance.
+/// Two stages, as the LP backend: (1) min |lambda|^2 over lambda (3 nc) subject to balance, the linear rows
+/// and, for the exact cone, per contact foot the cone and the unilateral row: success = stable, with
+/// lambda*; Ipopt's infeasibility certificate = unstable. (2) For unstable (or troubled) states, the same
+/// with one slack per inequality and objective |lambda|^2 + w sum s + eps |s|^2 (DESIGN.md's L1-slack
+/// distribution); a troubled stage 1 is then decided by its total slack <= kIpoptSlackTolerance.
 
 #include <IpIpoptApplication.hpp>
 #include <IpSolveStatistics.hpp>
@@ -20,17 +21,18 @@ namespace latentctl {
 namespace {
 
 /// Smoothing of the cone's apex: sqrt(|lambda_t|^2 + eps^2) - eps <= mu lambda_n, looser than the exact
-/// cone by at most eps [N].
-constexpr double kConeSmoothing = 1e-6;
+/// cone by at most eps [N] (0.01 N beside forces of ~100 N). Smaller values leave the Hessian so curved at
+/// the apex that Ipopt needs hundreds of iterations on unstable states (measured with 1e-6 and 1e-3).
+constexpr double kConeSmoothing = 1e-2;
 constexpr double kIpoptSlackTolerance = 1e-6;
 
 class StaticsNlp : public Ipopt::TNLP {
  public:
-  explicit StaticsNlp(const StaticsProblem& p) : p_(p) {
+  StaticsNlp(const StaticsProblem& p, bool with_slacks) : p_(p), slack_(with_slacks ? 1 : 0) {
     nl_ = 3 * p.num_contacts;
     ml_ = static_cast<int>(p.A_in.rows());
     mc_ = p.exact_cone ? 2 * p.num_contacts : 0;
-    ns_ = ml_ + mc_;
+    ns_ = with_slacks ? ml_ + mc_ : 0;
     x_ = Eigen::VectorXd::Zero(nl_ + ns_);
   }
 
@@ -41,7 +43,7 @@ class StaticsNlp : public Ipopt::TNLP {
                     IndexStyleEnum& style) override {
     n = nl_ + ns_;
     m = 6 + ml_ + mc_;
-    nnz_jac = 6 * nl_ + ml_ * (nl_ + 1) + mc_ * 4;
+    nnz_jac = 6 * nl_ + ml_ * (nl_ + slack_) + mc_ * (3 + slack_);
     nnz_h = 6 * p_.num_contacts + ns_;  // lower triangle of each contact's 3x3 block, slack diagonal
     style = C_STYLE;
     return true;
@@ -98,13 +100,13 @@ class StaticsNlp : public Ipopt::TNLP {
     const Eigen::VectorXd eq = p_.A_eq * lam;
     for (int r = 0; r < 6; ++r) g[r] = eq[r];
     const Eigen::VectorXd in = p_.A_in * lam;
-    for (int r = 0; r < ml_; ++r) g[6 + r] = in[r] - x[nl_ + r];
+    for (int r = 0; r < ml_; ++r) g[6 + r] = in[r] - slack(x, r);
     for (int c = 0; c < p_.num_contacts && mc_ > 0; ++c) {
       const Eigen::Vector3d l = lam.segment<3>(3 * c);
       const double ln = l.dot(p_.frame.n), a = l.dot(p_.frame.t1), b = l.dot(p_.frame.t2);
       g[6 + ml_ + 2 * c] = p_.friction * ln - std::sqrt(a * a + b * b + kConeSmoothing * kConeSmoothing) +
-                           x[nl_ + ml_ + 2 * c];
-      g[6 + ml_ + 2 * c + 1] = ln + x[nl_ + ml_ + 2 * c + 1];
+                           slack(x, ml_ + 2 * c);
+      g[6 + ml_ + 2 * c + 1] = ln + slack(x, ml_ + 2 * c + 1);
     }
     return true;
   }
@@ -117,13 +119,13 @@ class StaticsNlp : public Ipopt::TNLP {
         for (int j = 0; j < nl_; ++j) iRow[k] = r, jCol[k++] = j;
       for (int r = 0; r < ml_; ++r) {
         for (int j = 0; j < nl_; ++j) iRow[k] = 6 + r, jCol[k++] = j;
-        iRow[k] = 6 + r, jCol[k++] = nl_ + r;
+        if (slack_) iRow[k] = 6 + r, jCol[k++] = nl_ + r;
       }
       for (int c = 0; c < p_.num_contacts && mc_ > 0; ++c) {
         for (int j = 0; j < 3; ++j) iRow[k] = 6 + ml_ + 2 * c, jCol[k++] = 3 * c + j;
-        iRow[k] = 6 + ml_ + 2 * c, jCol[k++] = nl_ + ml_ + 2 * c;
+        if (slack_) iRow[k] = 6 + ml_ + 2 * c, jCol[k++] = nl_ + ml_ + 2 * c;
         for (int j = 0; j < 3; ++j) iRow[k] = 6 + ml_ + 2 * c + 1, jCol[k++] = 3 * c + j;
-        iRow[k] = 6 + ml_ + 2 * c + 1, jCol[k++] = nl_ + ml_ + 2 * c + 1;
+        if (slack_) iRow[k] = 6 + ml_ + 2 * c + 1, jCol[k++] = nl_ + ml_ + 2 * c + 1;
       }
       return true;
     }
@@ -131,7 +133,7 @@ class StaticsNlp : public Ipopt::TNLP {
       for (int j = 0; j < nl_; ++j) values[k++] = p_.A_eq(r, j);
     for (int r = 0; r < ml_; ++r) {
       for (int j = 0; j < nl_; ++j) values[k++] = p_.A_in(r, j);
-      values[k++] = -1.0;
+      if (slack_) values[k++] = -1.0;
     }
     for (int c = 0; c < p_.num_contacts && mc_ > 0; ++c) {
       const Eigen::Map<const Eigen::Vector3d> l(x + 3 * c);
@@ -139,9 +141,9 @@ class StaticsNlp : public Ipopt::TNLP {
       const double s = std::sqrt(a * a + b * b + kConeSmoothing * kConeSmoothing);
       const Eigen::Vector3d grad = p_.friction * p_.frame.n - (a * p_.frame.t1 + b * p_.frame.t2) / s;
       for (int j = 0; j < 3; ++j) values[k++] = grad[j];
-      values[k++] = 1.0;
+      if (slack_) values[k++] = 1.0;
       for (int j = 0; j < 3; ++j) values[k++] = p_.frame.n[j];
-      values[k++] = 1.0;
+      if (slack_) values[k++] = 1.0;
     }
     return true;
   }
@@ -182,7 +184,10 @@ class StaticsNlp : public Ipopt::TNLP {
   }
 
  private:
+  double slack(const Ipopt::Number* x, int row) const { return slack_ ? x[nl_ + row] : 0.0; }
+
   const StaticsProblem& p_;
+  int slack_;
   int nl_, ml_, mc_, ns_;
   Eigen::VectorXd x_;
 };
@@ -194,10 +199,10 @@ Ipopt::SmartPtr<Ipopt::IpoptApplication> threadApplication() {
     app = IpoptApplicationFactory();
     app->Options()->SetIntegerValue("print_level", 0);
     app->Options()->SetStringValue("sb", "yes");
-    app->Options()->SetNumericValue("tol", 1e-10);
+    app->Options()->SetNumericValue("tol", 1e-9);
     app->Options()->SetNumericValue("bound_relax_factor", 0.0);
     app->Options()->SetIntegerValue("max_iter", 500);
-    app->Options()->SetStringValue("mu_strategy", "adaptive");
+    app->Options()->SetStringValue("mu_strategy", "monotone");  // measured: fewer iterations here
     app->Initialize();
   }
   return app;
@@ -214,20 +219,34 @@ StabilityResult solveIpopt(const StaticsProblem& p) {
     r.torques = p.G;
     return r;
   }
-  Ipopt::SmartPtr<StaticsNlp> nlp = new StaticsNlp(p);
   const Ipopt::SmartPtr<Ipopt::IpoptApplication> app = threadApplication();
-  const Ipopt::ApplicationReturnStatus status = app->OptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(nlp));
-  if (Ipopt::IsValid(app->Statistics())) r.iterations = app->Statistics()->IterationCount();
-  const bool solved = status == Ipopt::Solve_Succeeded || status == Ipopt::Solved_To_Acceptable_Level;
-  r.status = solved ? SolverStatus::kOptimal
-                    : (status == Ipopt::Infeasible_Problem_Detected ? SolverStatus::kInfeasible : SolverStatus::kIterationLimit);
+  auto solve = [&](bool with_slacks, Ipopt::SmartPtr<StaticsNlp>& nlp) {
+    nlp = new StaticsNlp(p, with_slacks);
+    const Ipopt::ApplicationReturnStatus status = app->OptimizeTNLP(Ipopt::SmartPtr<Ipopt::TNLP>(nlp));
+    if (Ipopt::IsValid(app->Statistics())) r.iterations += app->Statistics()->IterationCount();
+    return status;
+  };
+  Ipopt::SmartPtr<StaticsNlp> nlp;
+  const Ipopt::ApplicationReturnStatus first = solve(false, nlp);
+  const bool solved = first == Ipopt::Solve_Succeeded || first == Ipopt::Solved_To_Acceptable_Level;
+  if (solved && p.constant_violation == 0.0) {
+    r.stable = true;
+    r.status = SolverStatus::kOptimal;
+  } else {
+    const bool certified_infeasible = first == Ipopt::Infeasible_Problem_Detected;
+    const Ipopt::ApplicationReturnStatus second = solve(true, nlp);
+    const bool ok = second == Ipopt::Solve_Succeeded || second == Ipopt::Solved_To_Acceptable_Level;
+    r.status = ok ? SolverStatus::kOptimal : SolverStatus::kIterationLimit;
+    const Eigen::VectorXd& x = nlp->solution();
+    const int nl = nlp->numForces();
+    const double residual = (p.A_eq * x.head(nl) - p.b_eq).norm();
+    r.violation = x.tail(x.size() - nl).sum() + p.constant_violation +
+                  (residual > 1e-6 * std::max(1.0, p.b_eq.norm()) ? residual : 0.0);
+    // A troubled first stage is decided by the minimum total violation, never dropped.
+    r.stable = !certified_infeasible && !solved && r.violation <= kIpoptSlackTolerance;
+    if (r.stable) r.violation = 0.0;
+  }
   const Eigen::VectorXd& x = nlp->solution();
-  const int nl = nlp->numForces();
-  const double slack = x.tail(x.size() - nl).sum();
-  const double residual = (p.A_eq * x.head(nl) - p.b_eq).norm();
-  r.violation = slack + p.constant_violation + (residual > 1e-6 * std::max(1.0, p.b_eq.norm()) ? residual : 0.0);
-  r.stable = r.violation <= kIpoptSlackTolerance;
-  if (r.stable) r.violation = 0.0;
   r.forces = p.forces(x);
   r.torques = p.torques(x);
   return r;
