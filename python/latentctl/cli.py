@@ -37,6 +37,20 @@ def _cmd_info(args: argparse.Namespace) -> int:
     print(f"CoM at standing, base frame [m]: {com[0]:+.4f} {com[1]:+.4f} {com[2]:+.4f}")
     print(f"standing base height {-feet[:, 2].mean():.4f} m; self-collision at standing: "
           f"{bool(robot.self_collision(q))} ({robot.collision.num_pairs} pairs checked)")
+    from latentctl import StabilityOracle
+
+    oracle = StabilityOracle(robot, friction=args.friction, torque_limit=args.torque_limit)
+    print(f"static stability at standing (mu {oracle.friction}, |tau| <= {args.torque_limit} N m, "
+          f"{oracle.cone_edges}-edge pyramid):")
+    for lifted in (None, 0, 1, 2, 3):
+        contacts = np.ones(4, dtype=bool)
+        if lifted is not None:
+            contacts[lifted] = False
+        r = oracle.check(q, g_b, contacts, margin=True)
+        stance = "all feet down" if lifted is None else f"{robot.foot_names[lifted]} lifted"
+        normal = "  ".join(f"{f:6.1f}" for f in r["forces"][:, 2])
+        print(f"  {stance:16s} stable={str(r['stable']):5s} margin {r['margin'] * 1e3:+7.1f} mm  "
+              f"normal forces [N] {normal}  max |tau| {np.abs(r['torques']).max():5.1f} N m")
     return 0
 
 
@@ -48,6 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("info", help="print a robot's model facts")
     p.add_argument("--robot", default="anymal_b", help=f"one of {', '.join(available_robots())}, or a URDF path")
+    p.add_argument("--friction", type=float, default=0.5, help="friction coefficient for the stability check")
+    p.add_argument("--torque-limit", type=float, default=40.0, help="joint torque limit [N m]")
     p.set_defaults(func=_cmd_info)
     return parser
 
