@@ -31,6 +31,13 @@ def test_lp_batch(benchmark, lp, static_states):
 
 
 @pytest.mark.benchmark(group="stability oracle")
+def test_lp_batch_label_only(benchmark, lp, static_states):
+    q, g, c = static_states
+    benchmark.extra_info.update(states=len(q), ratio_to=REF)
+    benchmark(lp.check_batch, q, g, c, False, False)
+
+
+@pytest.mark.benchmark(group="stability oracle")
 def test_lp_single(benchmark, lp, static_states):
     q, g, c = static_states
     benchmark.extra_info.update(states=len(q), ratio_to=REF)

@@ -374,3 +374,12 @@ def test_bad_state_input(anymal_b):
         oracle.check_batch(np.tile(q, (2, 1)), G0, [[1, 1, 1, 1], [0, 0, 0, 0]])
     with pytest.raises(ValueError, match="com: expected shape"):
         oracle.check(q, G0, ALL, com=[0, 0])
+
+
+def test_label_only_path_gives_the_same_labels(oracle, robot):
+    q, g, contacts = random_static_states(robot, 300, seed=18)
+    full = oracle.check_batch(q, g, contacts)
+    fast = oracle.check_batch(q, g, contacts, forces=False)
+    np.testing.assert_array_equal(fast["stable"], full["stable"])
+    np.testing.assert_array_equal(fast["depth"], full["depth"])
+    assert np.all(fast["forces"] == 0) and np.isnan(fast["violation"][~fast["stable"]]).all()

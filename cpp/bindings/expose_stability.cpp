@@ -123,7 +123,7 @@ py::dict resultDict(const StabilityResult& r) {
 }
 
 py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, const py::handle& g_obj,
-                    const py::handle& c_obj, bool margin) {
+                    const py::handle& c_obj, bool margin, bool with_forces) {
   const RobotModel& model = oracle.model();
   const int nq = model.nq();
   const StateBatch s = asStates(model, q_obj, g_obj, c_obj);
@@ -142,7 +142,7 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
       KinematicsData data(model);
       for (long i = begin; i < end; ++i) {
         const VectorXd q = Map<const VectorXd>(s.q.data() + (s.q.batched ? i : 0) * nq, nq);
-        const StabilityResult r = oracle.check(data, q, gravityAt(s.g, i), s.contacts.at(i), margin);
+        const StabilityResult r = oracle.check(data, q, gravityAt(s.g, i), s.contacts.at(i), margin, nullptr, with_forces);
         st[i] = r.stable;
         ss[i] = static_cast<int>(r.status);
         mo[i] = r.margin;
@@ -219,9 +219,11 @@ Args:
            "One state: q (nq,) [rad], g_b (3,) [m/s^2], contacts (4,) bool. Returns a dict: stable (bool), margin "
            "[m] (NaN unless margin=True), forces (4, 3) [N], torques (nq,) [N m], depth [N], violation, status, iterations. `com` (3,) [m] overrides the CoM computed from q.")
       .def("check_batch", &checkBatch, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("margin") = false,
+           py::arg("forces") = true,
            "N states (GIL released, threads): q (N, nq), g_b (3,) or (N, 3), contacts (4,) or (N, 4). Returns a dict "
            "of arrays: stable (N,), margin (N,), forces (N, 4, 3), torques (N, nq), depth (N,), violation (N,), "
-           "status (N,) int (0 optimal, 1 infeasible, 2 unbounded, 3 iteration limit).")
+           "status (N,) int (0 optimal, 1 infeasible, 2 unbounded, 3 iteration limit). forces=False (lp backend): label "
+           "and depth only, one LP per state; forces zero, torques G, violation NaN where unstable.")
       .def("feasible_region", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c,
                                  double tolerance) {
              const StateBatch s = asStates(o.model(), q, g, c);

@@ -156,13 +156,25 @@ QpResult solveQp(const Eigen::MatrixXd& H, const Eigen::VectorXd& g, const Eigen
   const int me = static_cast<int>(CE.rows());
   const int mi = static_cast<int>(CI.rows());
   QpResult result;
-  const Eigen::LLT<Eigen::MatrixXd> llt(H);
-  if (llt.info() != Eigen::Success) return result;
-  // Hinv = J J^T with J = L^-T.
-  const Eigen::MatrixXd Linv = llt.matrixL().solve(Eigen::MatrixXd::Identity(n, n));
-  const Eigen::MatrixXd Hinv = Linv.transpose() * Linv;
+  // H^-1 explicitly: the problems are tiny. A diagonal H (the statics problems) is inverted entrywise and
+  // applied as a diagonal, which makes each active-set step O(n p^2) instead of O(n^2 p).
+  const bool diagonal = H.isDiagonal(0.0);
+  Eigen::MatrixXd Hinv;
+  Eigen::VectorXd hinv;
+  if (diagonal) {
+    if ((H.diagonal().array() <= 0.0).any()) return result;
+    hinv = H.diagonal().cwiseInverse();
+  } else {
+    const Eigen::LLT<Eigen::MatrixXd> llt(H);
+    if (llt.info() != Eigen::Success) return result;
+    const Eigen::MatrixXd Linv = llt.matrixL().solve(Eigen::MatrixXd::Identity(n, n));
+    Hinv = Linv.transpose() * Linv;
+  }
+  auto applyHinv = [&](const auto& M) -> Eigen::MatrixXd {
+    return diagonal ? Eigen::MatrixXd(hinv.asDiagonal() * M) : Eigen::MatrixXd(Hinv * M);
+  };
 
-  Eigen::VectorXd x = -Hinv * g;  // unconstrained minimum
+  Eigen::VectorXd x = -applyHinv(g);  // unconstrained minimum
   struct Active {
     int k;               // < 0 for equalities, else the inequality row
     Eigen::VectorXd nrm; // normal as added (equalities possibly negated)
@@ -185,13 +197,13 @@ QpResult solveQp(const Eigen::MatrixXd& H, const Eigen::VectorXd& g, const Eigen
       const int p = static_cast<int>(act.size());
       Eigen::VectorXd z, r;
       if (p == 0) {
-        z = Hinv * np;
+        z = applyHinv(np);
       } else {
         Eigen::MatrixXd N(n, p);
         for (int a = 0; a < p; ++a) N.col(a) = act[a].nrm;
-        const Eigen::MatrixXd HN = Hinv * N;
+        const Eigen::MatrixXd HN = applyHinv(N);
         r = (N.transpose() * HN).ldlt().solve(HN.transpose() * np);
-        z = Hinv * np - HN * r;
+        z = applyHinv(np) - HN * r;
       }
       double t1 = inf;
       int drop = -1;

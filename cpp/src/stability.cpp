@@ -46,7 +46,7 @@ QpResult solveSlackQp(const Eigen::MatrixXd& At, const Eigen::VectorXd& bt) {
 
 }  // namespace
 
-StabilityResult solveLinearised(const StaticsProblem& p) {
+StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces) {
   StabilityResult r;
   const BalanceNullspace e = eliminateBalance(p);
   const Eigen::Index d = e.N.cols(), m = p.A_in.rows();
@@ -81,6 +81,12 @@ StabilityResult solveLinearised(const StaticsProblem& p) {
     r.depth = -std::numeric_limits<double>::infinity();
   }
   const bool feasible = balance_possible && !troubled && r.depth >= -kStableTolerance;
+  if (!with_forces && !troubled) {
+    r.stable = feasible && p.constant_violation == 0.0;
+    r.violation = r.stable ? 0.0 : std::numeric_limits<double>::quiet_NaN();
+    r.torques = p.G;
+    return r;
+  }
 
   Eigen::VectorXd y = Eigen::VectorXd::Zero(d);
   bool have_forces = false;
@@ -119,12 +125,12 @@ StabilityResult solveLinearised(const StaticsProblem& p) {
 
 StabilityResult StabilityOracle::check(KinematicsData& data, const Eigen::VectorXd& q, const Eigen::Vector3d& g_b,
                                        const std::array<bool, kNumLegs>& contacts, bool with_margin,
-                                       const Eigen::Vector3d* com) const {
+                                       const Eigen::Vector3d* com, bool with_forces) const {
   forwardKinematics(model_, data, q);
   centerOfMass(model_, data);
   if (com != nullptr) data.com = *com;  // G(q) keeps the legs' own masses: only the balance moves
   const StaticsProblem problem = buildStaticsProblem(model_, data, g_b, contacts, params_);
-  StabilityResult r = backend_ == Backend::kLp ? solveLinearised(problem) : solveIpopt(problem);
+  StabilityResult r = backend_ == Backend::kLp ? solveLinearised(problem, with_forces) : solveIpopt(problem);
   if (with_margin) {
     StaticsParams pyramid = params_;
     pyramid.cone = ConeModel::kPyramid;  // the region is a polygon of the linearised problem

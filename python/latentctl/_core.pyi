@@ -78,7 +78,8 @@ class StabilityOracle:
               com: ArrayLike | None = None) -> dict:
         """One state -> dict(stable, margin [m], forces (4, 3) [N], torques (nq,) [N m], depth [N], violation,
         status, iterations)."""
-    def check_batch(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, margin: bool = False) -> dict:
+    def check_batch(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, margin: bool = False,
+                    forces: bool = True) -> dict:
         """N states -> dict of arrays (stable (N,), margin (N,), forces (N, 4, 3), torques (N, nq), depth,
         violation, status)."""
     def feasible_region(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, tolerance: float = 1e-4) -> dict:

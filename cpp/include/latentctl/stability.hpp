@@ -58,9 +58,11 @@ class StabilityOracle {
   /// Decide one state: joint angles q (nq) [rad], gravity in the base frame g_b [m/s^2], contact flags.
   /// `data` is scratch space (one per thread). With `with_margin` the feasible region is computed too.
   /// `com` (base frame) [m], when given, replaces the CoM computed from q (a payload, a what-if query).
+  /// Without `with_forces` the lp backend decides the label and depth only (one LP): forces stay zero,
+  /// torques are G and `violation` is NaN for unstable states.
   StabilityResult check(KinematicsData& data, const Eigen::VectorXd& q, const Eigen::Vector3d& g_b,
                         const std::array<bool, kNumLegs>& contacts, bool with_margin = false,
-                        const Eigen::Vector3d* com = nullptr) const;
+                        const Eigen::Vector3d* com = nullptr, bool with_forces = true) const;
 
  private:
   const RobotModel& model_;
@@ -68,8 +70,8 @@ class StabilityOracle {
   Backend backend_;
 };
 
-/// Solve the problem with the LP backend (label, depth, lambda*). Exposed for the feasible region and tests.
-StabilityResult solveLinearised(const StaticsProblem& problem);
+/// Solve the problem with the LP backend (label, depth and, with `with_forces`, lambda*).
+StabilityResult solveLinearised(const StaticsProblem& problem, bool with_forces = true);
 
 /// Solve the problem with Ipopt (exact cone if problem.exact_cone). Defined in ipopt_backend.cpp.
 StabilityResult solveIpopt(const StaticsProblem& problem);
