@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+import latentctl
+
 from helpers import random_configurations
 
 
@@ -23,7 +25,8 @@ def test_crossed_legs_collide(anymal_b):
     assert pairs and all(("LF" in a + b) or ("RF" in a + b) for a, b in pairs)
 
 
-def test_random_configurations_often_collide(anymal_b):
+def test_random_configurations_often_collide():
+    anymal_b = latentctl.load_robot("anymal_b", limits="urdf")
     q = random_configurations(anymal_b, 200, seed=4)
     hits = anymal_b.self_collision(q)
     assert hits.shape == (200,) and hits.dtype == bool

@@ -30,14 +30,30 @@ def test_unknown_reference_configuration(anymal_b):
         anymal_b.reference_configuration("sitting")
 
 
-def test_anymal_c_limits(robot):
-    if robot.name != "anymal_c" and robot.urdf_path.name == "anymal.urdf" and "anymal_b" in str(robot.urdf_path):
-        assert np.all(robot.upper_limits == pytest.approx(9.42))
-        return
+def test_urdf_limits(anymal_b):
+    raw_b = latentctl.load_robot("anymal_b", limits="urdf")
+    assert raw_b.limits_source == "urdf" and np.all(raw_b.upper_limits == pytest.approx(9.42))  # placeholders
+    raw_c = latentctl.load_robot("anymal_c", limits="urdf")
+    j = raw_c.joint_names
+    assert raw_c.lower_limits[j.index("LF_HAA")] == pytest.approx(-0.72)
+    assert raw_c.upper_limits[j.index("RF_HAA")] == pytest.approx(0.72)
+    assert raw_c.velocity_limits[0] == pytest.approx(7.5)
+    with pytest.raises(ValueError, match="limits must be 'profile' or 'urdf'"):
+        latentctl.load_robot("anymal_b", limits="datasheet")
+
+
+def test_joint_limit_profile(robot):
+    assert robot.limits_source == "profile"
     j = robot.joint_names
-    assert robot.lower_limits[j.index("LF_HAA")] == pytest.approx(-0.72)
-    assert robot.upper_limits[j.index("RF_HAA")] == pytest.approx(0.72)
-    assert robot.velocity_limits[0] == pytest.approx(7.5)
+    lo, up = robot.lower_limits, robot.upper_limits
+    for leg in ("LF", "LH"):
+        assert (lo[j.index(f"{leg}_HAA")], up[j.index(f"{leg}_HAA")]) == (-0.72, 0.49)
+    for leg in ("RF", "RH"):
+        assert (lo[j.index(f"{leg}_HAA")], up[j.index(f"{leg}_HAA")]) == (-0.49, 0.72)
+    # Knees keep the standing sign: front knees bend backwards (<= 0), hind knees forwards (>= 0).
+    assert up[j.index("LF_KFE")] == 0.0 and up[j.index("RF_KFE")] == 0.0
+    assert lo[j.index("LH_KFE")] == 0.0 and lo[j.index("RH_KFE")] == 0.0
+    assert np.all((robot.standing >= lo) & (robot.standing <= up))
 
 
 def test_user_urdf_by_path(anymal_b):
@@ -86,7 +102,7 @@ def test_position_limit_override(anymal_b):
     lo, up = -np.ones(12), np.ones(12)
     robot.set_position_limits(lo, up)
     np.testing.assert_array_equal(robot.lower_limits, lo)
-    assert np.all(anymal_b.upper_limits == pytest.approx(9.42))  # other instances unaffected
+    assert anymal_b.upper_limits[1] == pytest.approx(9.42)  # other instances unaffected
     with pytest.raises(ValueError, match="lower limit above upper limit"):
         robot.set_position_limits(up, lo)
 

@@ -166,6 +166,60 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
   return d;
 }
 
+py::tuple balanceForcesBatch(const StabilityOracle& oracle, const py::handle& q_obj, const py::handle& g_obj,
+                             const py::handle& c_obj) {
+  const RobotModel& model = oracle.model();
+  const int nq = model.nq();
+  const StateBatch s = asStates(model, q_obj, g_obj, c_obj);
+  Array forces = makeResult(s.batched, s.n, {kNumLegs, 3}), torques = makeResult(s.batched, s.n, {nq});
+  double *fo = forces.mutable_data(), *to = torques.mutable_data();
+  {
+    py::gil_scoped_release release;
+    parallelFor(s.n, [&](long begin, long end) {
+      KinematicsData data(model);
+      for (long i = begin; i < end; ++i) {
+        const VectorXd q = Map<const VectorXd>(s.q.data() + (s.q.batched ? i : 0) * nq, nq);
+        const auto [f, t] = oracle.balanceForces(data, q, gravityAt(s.g, i), s.contacts.at(i));
+        Map<Matrix43>(fo + 12 * i) = f;
+        Map<VectorXd>(to + nq * i, nq) = t;
+      }
+    });
+  }
+  return py::make_tuple(forces, torques);
+}
+
+Array supportMarginBatch(const RobotModel& model, const py::handle& q_obj, const py::handle& g_obj,
+                         const py::handle& c_obj, double shrink, const py::handle& com_obj) {
+  if (!(shrink >= 0.0 && shrink < 1.0)) throw py::value_error("shrink must be in [0, 1)");
+  const int nq = model.nq();
+  const StateBatch s = asStates(model, q_obj, g_obj, c_obj);
+  Batch com;
+  const bool have_com = !com_obj.is_none();
+  if (have_com) {
+    com = asBatch(com_obj, "com", {3});
+    if (com.batched && com.n != s.n && s.batched)
+      throw py::value_error("batch sizes differ: com has " + std::to_string(com.n) + " rows, the states " + std::to_string(s.n));
+  }
+  const py::ssize_t n = have_com && com.batched && !s.batched ? com.n : s.n;
+  Array out = makeResult(s.batched || (have_com && com.batched), n, {});
+  double* o = out.mutable_data();
+  {
+    py::gil_scoped_release release;
+    parallelFor(n, [&](long begin, long end) {
+      KinematicsData data(model);
+      for (long i = begin; i < end; ++i) {
+        forwardKinematics(model, data, Map<const VectorXd>(s.q.data() + (s.q.batched ? i : 0) * nq, nq));
+        const Eigen::Vector3d c = have_com ? Eigen::Vector3d(Map<const Eigen::Vector3d>(com.data() + (com.batched ? 3 * i : 0)))
+                                           : centerOfMass(model, data);
+        const GroundFrame frame = groundFrame(gravityAt(s.g, i));
+        const Polygon poly = shrinkPolygon(supportPolygon(data.feet, s.contacts.at(i), frame), shrink);
+        o[i] = signedDistance(poly, projectToGround(c, frame));
+      }
+    });
+  }
+  return out;
+}
+
 }  // namespace
 
 void exposeStability(py::module_& m) {
@@ -224,6 +278,9 @@ Args:
            "of arrays: stable (N,), margin (N,), forces (N, 4, 3), torques (N, nq), depth (N,), violation (N,), "
            "status (N,) int (0 optimal, 1 infeasible, 2 unbounded, 3 iteration limit). forces=False (lp backend): label "
            "and depth only, one LP per state; forces zero, torques G, violation NaN where unstable.")
+      .def("balance_forces", &balanceForcesBatch, py::arg("q"), py::arg("g_b"), py::arg("contacts"),
+           "Balance-only minimum-norm forces (pseudo-inverse of the balance equations, no cones or limits) and their "
+           "torques: ((4, 3) [N], (nq,) [N m]) for one state, ((N, 4, 3), (N, nq)) for a batch.")
       .def("feasible_region", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c,
                                  double tolerance) {
              const StateBatch s = asStates(o.model(), q, g, c);
@@ -271,6 +328,11 @@ Args:
         }, py::arg("robot"), py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("shrink") = 0.0,
         "Support polygon (V, 2) CCW [m] in ground coordinates: contact feet projected along g_b, shrunk about its "
         "area centroid to (1 - shrink) of its area.");
+  m.def("support_margin", &supportMarginBatch, py::arg("robot"), py::arg("q"), py::arg("g_b"), py::arg("contacts"),
+        py::arg("shrink") = 0.0, py::arg("com") = py::none(),
+        "Signed distance [m] (> 0 inside) of the CoM projection along g_b to the support polygon shrunk to (1 - "
+        "shrink) of its area: a float for one state, (N,) for a batch (threads, GIL released). `com` (3,) or "
+        "(N, 3) [m] overrides the CoM computed from q.");
   m.def("signed_distance", [](const Eigen::MatrixXd& poly, const Eigen::Vector2d& pt) {
           if (poly.cols() != 2) throw py::value_error("polygon: expected shape (V, 2)");
           return signedDistance(poly, pt);

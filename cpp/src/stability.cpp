@@ -140,4 +140,14 @@ StabilityResult StabilityOracle::check(KinematicsData& data, const Eigen::Vector
   return r;
 }
 
+std::pair<Matrix43, Eigen::VectorXd> StabilityOracle::balanceForces(KinematicsData& data, const Eigen::VectorXd& q,
+                                                                    const Eigen::Vector3d& g_b,
+                                                                    const std::array<bool, kNumLegs>& contacts) const {
+  forwardKinematics(model_, data, q);
+  centerOfMass(model_, data);
+  const StaticsProblem problem = buildStaticsProblem(model_, data, g_b, contacts, params_);
+  const BalanceNullspace e = eliminateBalance(problem);
+  return {problem.forces(e.x0), problem.torques(e.x0)};
+}
+
 }  // namespace latentctl

@@ -12,9 +12,18 @@ from latentctl._core import (
     num_threads,
     set_num_threads,
     signed_distance,
+    support_margin,
     support_polygon,
 )
-from latentctl.robots import DEFAULT_FEET, LEG_NAMES, Robot, available_robots, load_robot, robot_data_dir
+from latentctl.robots import (
+    DEFAULT_FEET,
+    LEG_NAMES,
+    Robot,
+    available_robots,
+    joint_limit_profile,
+    load_robot,
+    robot_data_dir,
+)
 
 __all__ = [
     "DEFAULT_FEET",
@@ -25,10 +34,12 @@ __all__ = [
     "__version__",
     "available_robots",
     "ground_frame",
+    "joint_limit_profile",
     "load_robot",
     "num_threads",
     "robot_data_dir",
     "set_num_threads",
     "signed_distance",
+    "support_margin",
     "support_polygon",
 ]

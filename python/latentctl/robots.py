@@ -38,6 +38,31 @@ ROBOTS: dict[str, RobotSpec] = {
 }
 
 
+def joint_limit_profile(robot: "Robot") -> tuple[np.ndarray, np.ndarray]:
+    """latentctl's joint position limits for ANYmal (lower, upper), (nq,) each [rad].
+
+    ANYmal B's URDF limits (+-9.42 rad) are placeholders. The profile takes
+    - the hip abduction (HAA) range from ANYmal C's URDF (example-robot-data, anymal_c_simple_description):
+      LF/LH -0.72..0.49 rad, RF/RH -0.49..0.72 rad;
+    - knees that do not cross straight: the sign of each KFE at the SRDF's standing configuration is kept
+      (front knees <= 0, hind knees >= 0 for ANYmal's X stance);
+    - otherwise the URDF's own limits.
+    """
+    lower, upper = robot.lower_limits.copy(), robot.upper_limits.copy()
+    standing = robot.standing
+    for j, name in enumerate(robot.joint_names):
+        leg, joint = name.split("_", 1)
+        if joint == "HAA":
+            lo, up = (-0.72, 0.49) if leg.startswith("L") else (-0.49, 0.72)
+            lower[j], upper[j] = max(lower[j], lo), min(upper[j], up)
+        elif joint == "KFE":
+            if standing[j] < 0:
+                upper[j] = min(upper[j], 0.0)
+            else:
+                lower[j] = max(lower[j], 0.0)
+    return lower, upper
+
+
 def available_robots() -> list[str]:
     """Names accepted by :func:`load_robot`."""
     return sorted(ROBOTS)
@@ -92,6 +117,7 @@ class Robot(_core.RobotModel):
         self.urdf_path = urdf_path
         self.srdf_path = None if srdf_path is None else Path(srdf_path)
         self.package_dirs = list(package_dirs)
+        self.limits_source = "urdf"  #: where the position limits come from: "urdf" or "profile"
         self._collision = None
 
     def __repr__(self) -> str:
@@ -117,22 +143,31 @@ class Robot(_core.RobotModel):
 
 
 def load_robot(robot: str | os.PathLike = "anymal_b", srdf_path: str | os.PathLike | None = None,
-               feet: Sequence[str] | None = None) -> Robot:
+               feet: Sequence[str] | None = None, limits: str = "profile") -> Robot:
     """Load a bundled robot by name (``anymal_b``, ``anymal_c``) or a URDF by path.
 
     Args:
         robot: a name from :func:`available_robots`, or the path of a ``.urdf`` file.
         srdf_path: SRDF for a user URDF (reference configurations, disabled collision pairs).
         feet: the four foot link names in LF, LH, RF, RH order (default ``*_FOOT``).
+        limits: ``"profile"`` (bundled robots: :func:`joint_limit_profile`) or ``"urdf"`` (the file's limits;
+            always the case for a user URDF).
     Raises:
         ValueError: unknown robot name (the message lists the available ones), missing files, unknown feet.
     """
+    if limits not in ("profile", "urdf"):
+        raise ValueError(f"limits must be 'profile' or 'urdf', got '{limits}'")
     name = os.fspath(robot)
     if name in ROBOTS:
         spec = ROBOTS[name]
         root = robot_data_dir()
-        return Robot(root / spec.urdf, root / spec.srdf if srdf_path is None else srdf_path,
-                     spec.feet if feet is None else feet, package_dirs())
+        model = Robot(root / spec.urdf, root / spec.srdf if srdf_path is None else srdf_path,
+                      spec.feet if feet is None else feet, package_dirs())
+        model.limits_source = "urdf"
+        if limits == "profile":
+            model.set_position_limits(*joint_limit_profile(model))
+            model.limits_source = "profile"
+        return model
     if name.endswith(".urdf") or Path(name).is_file():
         return Robot(name, srdf_path, DEFAULT_FEET if feet is None else feet)
     raise ValueError(f"unknown robot '{name}'; available: {', '.join(available_robots())}, or a path to a .urdf file")

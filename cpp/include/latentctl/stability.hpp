@@ -64,6 +64,12 @@ class StabilityOracle {
                         const std::array<bool, kNumLegs>& contacts, bool with_margin = false,
                         const Eigen::Vector3d* com = nullptr, bool with_forces = true) const;
 
+  /// Balance-only minimum-norm forces lambda_bal (the pseudo-inverse solution of the two balance equations,
+  /// ignoring cones and limits) [N] and their torques tau_bal = G - sum J^T lambda_bal [N m].
+  std::pair<Matrix43, Eigen::VectorXd> balanceForces(KinematicsData& data, const Eigen::VectorXd& q,
+                                                     const Eigen::Vector3d& g_b,
+                                                     const std::array<bool, kNumLegs>& contacts) const;
+
  private:
   const RobotModel& model_;
   StaticsParams params_;
