@@ -6,6 +6,7 @@ Errors a user can fix (bad arguments, unknown robot, missing files) print one li
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from typing import Callable, Sequence
@@ -54,6 +55,38 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_generate(args: argparse.Namespace) -> int:
+    """Generate (or finish) a labelled dataset."""
+    from latentctl.data import format_summary, generate, make_config, summarize
+
+    overrides = {k: getattr(args, k) for k in ("robot", "n", "seed", "shard_size", "friction", "torque_limit")}
+    config = make_config(args.preset, args.config, **overrides)
+    dataset = generate(config, args.out, workers=args.workers, progress=not args.quiet)
+    print(f"dataset in {args.out} (preset {config.preset}, robot {config.robot}, seed {config.seed})")
+    print(format_summary(summarize(dataset)))
+    return 0
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    """Summarise a dataset and validate every shard."""
+    from latentctl.data import Dataset, format_summary, summarize
+
+    dataset = Dataset(args.dir)
+    c = dataset.config
+    print(f"dataset {args.dir}: robot {c['robot']}, preset {c['preset']}, n {c['n']}, seed {c['seed']}, "
+          f"{dataset.num_shards} shards, latentctl {dataset.metadata.get('latentctl_version')}")
+    problems = dataset.validate()
+    if problems:
+        for p in problems:
+            print(f"  {p.name}: {p.reason}", file=sys.stderr)
+        print(f"latentctl inspect: {len(problems)} of {dataset.num_shards} shards missing or damaged; rerun "
+              "`latentctl generate` with the same parameters to finish the dataset", file=sys.stderr)
+        return 2
+    print(f"all {dataset.num_shards} shards intact and consistent with dataset.json")
+    print(format_summary(summarize(dataset)))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from latentctl import __version__, available_robots
 
@@ -65,6 +98,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--friction", type=float, default=0.5, help="friction coefficient for the stability check")
     p.add_argument("--torque-limit", type=float, default=40.0, help="joint torque limit [N m]")
     p.set_defaults(func=_cmd_info)
+
+    from latentctl.data import PRESETS
+
+    p = sub.add_parser("generate", help="generate a labelled dataset of static states (resumable)")
+    p.add_argument("--out", required=True, help="output directory (a rerun finishes an interrupted dataset)")
+    p.add_argument("--robot", default=None, help="robot name (default anymal_b)")
+    p.add_argument("--n", type=int, default=None, help="number of states (default 88000)")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
+    p.add_argument("--preset", default="paper", choices=sorted(PRESETS), help="parameter preset (default paper)")
+    p.add_argument("--config", default=None, help="JSON or TOML file of generation parameters")
+    p.add_argument("--shard-size", type=int, default=None, help="states per shard (default 2000)")
+    p.add_argument("--friction", type=float, default=None, help="oracle friction coefficient (default 0.5)")
+    p.add_argument("--torque-limit", type=float, default=None, help="oracle torque limit [N m] (default 40)")
+    p.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1), help="worker processes (default: cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_generate)
+
+    p = sub.add_parser("inspect", help="summarise a dataset and validate its shards")
+    p.add_argument("dir", help="dataset directory")
+    p.set_defaults(func=_cmd_inspect)
     return parser
 
 

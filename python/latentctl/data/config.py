@@ -1,0 +1,105 @@
+"""Parameters of dataset generation, with the defaults of DESIGN.md and the paper.
+
+Every parameter is recorded in the dataset's metadata; flags and a config file (JSON or TOML, keys as the
+field names) override them; a preset changes several at once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+
+@dataclass(frozen=True)
+class GenerationConfig:
+    """Dataset generation parameters (units in brackets)."""
+
+    robot: str = "anymal_b"                 #: bundled robot name
+    n: int = 88_000                         #: accepted states in the dataset
+    seed: int = 0                           #: seeds every random choice (per shard: SeedSequence([seed, shard]))
+    test_size: int | None = None            #: test-split size; default round(0.2 n) (17,600 of 88,000)
+    shard_size: int = 2_000                 #: states per shard (one unit of work, written atomically)
+    step_length: float = 0.12               #: L [m]
+    com_range_x: float = 0.12               #: CoM offset from the footholds' centroid, uniform +- [m]
+    com_range_y: float = 0.10               #: lateral CoM offset, uniform +- [m]
+    swing_heights: tuple[float, ...] = (0.0, 0.04, 0.08, 0.12)  #: swing-foot heights [m]
+    base_height_range: tuple[float, float] = (-0.03, 0.03)      #: base height around standing [m]
+    tilt_range: float = 0.1                 #: roll and pitch uniform +- [rad]
+    friction: float = 0.5                   #: mu of the oracle
+    torque_limit: float = 40.0              #: |tau| limit of the oracle [N m]
+    cone_edges: int = 4
+    com_iterations: int = 3                 #: fixed-point passes placing the CoM (it moves with q)
+    preset: str = "paper"                   #: "paper" or "actuation" (see PRESETS)
+
+    def __post_init__(self) -> None:
+        checks = [
+            (self.n > 0, f"n must be positive, got {self.n}"),
+            (self.shard_size > 0, f"shard_size must be positive, got {self.shard_size}"),
+            (self.step_length >= 0, "step_length must be nonnegative [m]"),
+            (self.com_range_x >= 0 and self.com_range_y >= 0, "CoM ranges must be nonnegative [m]"),
+            (len(self.swing_heights) > 0 and min(self.swing_heights) >= 0, "swing_heights must be >= 0 [m]"),
+            (self.base_height_range[0] <= self.base_height_range[1], "base_height_range must be (low, high)"),
+            (self.tilt_range >= 0, "tilt_range must be nonnegative [rad]"),
+            (self.friction > 0, f"friction must be positive, got {self.friction}"),
+            (self.torque_limit >= 0, "torque_limit must be nonnegative [N m]"),
+            (self.cone_edges >= 3, "cone_edges must be at least 3"),
+            (self.com_iterations >= 1, "com_iterations must be at least 1"),
+            (self.preset in PRESETS, f"unknown preset '{self.preset}'; known: {', '.join(PRESETS)}"),
+            (self.test_size is None or 0 <= self.test_size <= self.n, "test_size must be in [0, n]"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ValueError(message)
+
+    @property
+    def num_test(self) -> int:
+        return round(0.2 * self.n) if self.test_size is None else self.test_size
+
+    @property
+    def num_shards(self) -> int:
+        return -(-self.n // self.shard_size)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "GenerationConfig":
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(f"unknown generation parameter(s) {unknown}; known: {sorted(known)}")
+        values = dict(values)
+        for key in ("swing_heights", "base_height_range"):
+            if key in values:
+                values[key] = tuple(values[key])
+        return cls(**values)
+
+
+#: Presets: the paper's setting, and DESIGN.md's actuation-bound setting (tau_max 20 N m, near the actuators'
+#: continuous rating, and base heights down to -120 mm) under which the torque limits decide labels.
+PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "actuation": {"torque_limit": 20.0, "base_height_range": (-0.12, 0.03)},
+}
+
+
+def make_config(preset: str = "paper", config_file: str | Path | None = None, **overrides: Any) -> GenerationConfig:
+    """Defaults, then the preset, then a JSON/TOML file, then explicit overrides (None values ignored)."""
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset '{preset}'; known: {', '.join(PRESETS)}")
+    values: dict[str, Any] = {"preset": preset, **PRESETS[preset]}
+    if config_file is not None:
+        path = Path(config_file)
+        if not path.is_file():
+            raise ValueError(f"config file not found: '{path}'")
+        try:
+            loaded = tomllib.loads(path.read_text()) if path.suffix == ".toml" else json.loads(path.read_text())
+        except (json.JSONDecodeError, tomllib.TOMLDecodeError) as e:
+            raise ValueError(f"config file '{path}' is not valid {'TOML' if path.suffix == '.toml' else 'JSON'}: {e}")
+        values.update(loaded)
+    values.update({k: v for k, v in overrides.items() if v is not None})
+    return GenerationConfig.from_dict(values)

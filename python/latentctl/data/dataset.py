@@ -1,0 +1,223 @@
+"""On-disk format of a dataset: a directory of Parquet shards plus ``dataset.json``, and its loader.
+
+Each shard ``shard-NNNNN.parquet`` holds the states with indices [k * shard_size, ...) in index order and is
+written to a temporary name, then renamed, so a shard either exists whole or not at all. Its Parquet
+metadata names the dataset fingerprint (config and robot), so a shard from another dataset is refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+FORMAT = "latentctl-dataset"
+FORMAT_VERSION = 1
+META_KEY = b"latentctl"
+FORCE_SOURCES = ("star", "bal", "none")
+
+# name -> (width, pyarrow type); width 0 = scalar
+COLUMNS: dict[str, tuple[int, pa.DataType]] = {
+    "index": (0, pa.int64()),
+    "stance": (0, pa.int8()),
+    "stance_label": (4, pa.float32()),
+    "contacts": (4, pa.bool_()),
+    "q": (12, pa.float64()),
+    "feet": (12, pa.float64()),
+    "tau": (12, pa.float64()),
+    "forces": (12, pa.float64()),
+    "tau_bal": (12, pa.float64()),
+    "forces_bal": (12, pa.float64()),
+    "g_b": (3, pa.float64()),
+    "com": (3, pa.float64()),
+    "stable": (0, pa.bool_()),
+    "margin": (0, pa.float64()),
+    "support_margin": (0, pa.float64()),
+    "depth": (0, pa.float64()),
+    "violation": (0, pa.float64()),
+    "status": (0, pa.int8()),
+    "swing_height": (0, pa.float64()),
+    "base_height": (0, pa.float64()),
+    "roll": (0, pa.float64()),
+    "pitch": (0, pa.float64()),
+    "test": (0, pa.bool_()),
+}
+
+
+def schema() -> pa.Schema:
+    return pa.schema([pa.field(name, pa.list_(t, width) if width else t) for name, (width, t) in COLUMNS.items()])
+
+
+def shard_name(k: int) -> str:
+    return f"shard-{k:05d}.parquet"
+
+
+def fingerprint(config: dict[str, Any], robot: dict[str, Any]) -> str:
+    """sha256 of the canonical JSON of the generation parameters and the robot description."""
+    blob = json.dumps({"config": config, "robot": robot}, sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()
+
+
+def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+
+
+def write_shard(path: Path, columns: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
+    """Write one shard atomically: a temporary file, fsync, rename."""
+    arrays = []
+    for name, (width, t) in COLUMNS.items():
+        values = np.asarray(columns[name])
+        if width:
+            flat = pa.array(values.reshape(len(values), width).ravel(), type=t)
+            arrays.append(pa.FixedSizeListArray.from_arrays(flat, width))
+        else:
+            arrays.append(pa.array(values, type=t))
+    table = pa.Table.from_arrays(arrays, schema=schema().with_metadata({META_KEY: json.dumps(meta, sort_keys=True)}))
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        pq.write_table(table, f, compression="zstd")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+@dataclass
+class ShardProblem:
+    name: str
+    reason: str
+
+
+def read_shard(path: Path, fingerprint_: str, expected_rows: int, shard: int) -> pa.Table:
+    """Read and validate one shard. Raises ValueError naming the shard when it is corrupt, truncated or
+    belongs to another dataset."""
+    name = path.name
+    try:
+        table = pq.read_table(path)
+    except Exception as e:  # pyarrow raises several types for damaged files
+        raise ValueError(f"shard {name} is corrupt or truncated ({type(e).__name__}: {e})") from None
+    raw = (table.schema.metadata or {}).get(META_KEY)
+    if raw is None:
+        raise ValueError(f"shard {name} is not a latentctl shard (no '{META_KEY.decode()}' metadata)")
+    meta = json.loads(raw)
+    if meta.get("fingerprint") != fingerprint_:
+        raise ValueError(f"shard {name} belongs to another dataset (fingerprint {meta.get('fingerprint', '?')[:12]}, "
+                         f"expected {fingerprint_[:12]})")
+    if meta.get("shard") != shard:
+        raise ValueError(f"shard {name} holds shard {meta.get('shard')}, expected {shard}")
+    if table.num_rows != expected_rows or meta.get("rows") != expected_rows:
+        raise ValueError(f"shard {name} has {table.num_rows} rows, expected {expected_rows}")
+    if not table.schema.remove_metadata().equals(schema()):
+        raise ValueError(f"shard {name} has an unexpected schema")
+    return table
+
+
+class Dataset:
+    """A generated dataset on disk. ``Dataset(path)`` validates ``dataset.json``; shards are validated as they
+    are read (``validate()`` reads them all)."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+        meta_path = self.path / "dataset.json"
+        if not meta_path.is_file():
+            raise ValueError(f"'{self.path}' is not a latentctl dataset (no dataset.json)")
+        try:
+            self.metadata: dict[str, Any] = json.loads(meta_path.read_text())
+        except json.JSONDecodeError as e:
+            raise ValueError(f"'{meta_path}' is not valid JSON: {e}") from None
+        if self.metadata.get("format") != FORMAT:
+            raise ValueError(f"'{self.path}' is not a latentctl dataset (format {self.metadata.get('format')!r})")
+        if self.metadata.get("format_version") != FORMAT_VERSION:
+            raise ValueError(f"dataset format version {self.metadata.get('format_version')} is not supported "
+                             f"(this latentctl reads version {FORMAT_VERSION})")
+        self.config: dict[str, Any] = self.metadata["config"]
+        self.fingerprint: str = self.metadata["fingerprint"]
+
+    @property
+    def num_shards(self) -> int:
+        return -(-self.config["n"] // self.config["shard_size"])
+
+    def shard_rows(self, k: int) -> int:
+        n, size = self.config["n"], self.config["shard_size"]
+        return min(size, n - k * size)
+
+    def shard_path(self, k: int) -> Path:
+        return self.path / shard_name(k)
+
+    def missing_shards(self) -> list[int]:
+        return [k for k in range(self.num_shards) if not self.shard_path(k).is_file()]
+
+    def read_shard(self, k: int) -> pa.Table:
+        path = self.shard_path(k)
+        if not path.is_file():
+            raise ValueError(f"shard {path.name} is missing (the dataset is incomplete: rerun generate to finish it)")
+        return read_shard(path, self.fingerprint, self.shard_rows(k), k)
+
+    def validate(self) -> list[ShardProblem]:
+        """Problems of every shard (empty when the dataset is complete and intact)."""
+        problems = []
+        for k in range(self.num_shards):
+            try:
+                self.read_shard(k)
+            except ValueError as e:
+                problems.append(ShardProblem(shard_name(k), str(e)))
+        return problems
+
+    def table(self) -> pa.Table:
+        return pa.concat_tables([self.read_shard(k) for k in range(self.num_shards)])
+
+    def columns(self, split: str | None = None) -> dict[str, np.ndarray]:
+        """All columns as NumPy arrays (lists as (N, width)); split 'train', 'test' or None (all)."""
+        if split not in (None, "train", "test"):
+            raise ValueError(f"split must be 'train', 'test' or None, got '{split}'")
+        table = self.table()
+        out: dict[str, np.ndarray] = {}
+        for name, (width, _) in COLUMNS.items():
+            col = table.column(name).combine_chunks()
+            out[name] = np.asarray(col.flatten()).reshape(-1, width) if width else np.asarray(col)
+        if split is not None:
+            keep = out["test"] if split == "test" else ~out["test"]
+            out = {k: v[keep] for k, v in out.items()}
+        return out
+
+    def arrays(self, split: str = "train", forces: str = "star", locomotion: bool = False) -> dict[str, np.ndarray]:
+        """Torch-ready float32 arrays: x (N, 51) = [q, feet, tau, lambda, g_b] with lambda* ('star') or the
+        balance-only lambda_bal ('bal'), or x (N, 27) = [q, feet, g_b] ('none'); the locomotion variant appends
+        the CoM (3). y (N,) stability label, s (N, 4) stance label, stance (N,) index."""
+        if forces not in FORCE_SOURCES:
+            raise ValueError(f"forces must be one of {FORCE_SOURCES}, got '{forces}'")
+        c = self.columns(split)
+        blocks = [c["q"], c["feet"]]
+        if forces == "star":
+            blocks += [c["tau"], c["forces"]]
+        elif forces == "bal":
+            blocks += [c["tau_bal"], c["forces_bal"]]
+        blocks.append(c["g_b"])
+        if locomotion:
+            blocks.append(c["com"])
+        return {
+            "x": np.hstack(blocks).astype(np.float32),
+            "y": c["stable"].astype(np.float32),
+            "s": c["stance_label"].astype(np.float32),
+            "stance": c["stance"].astype(np.int64),
+            "index": c["index"],
+        }
+
+
+def x_layout(forces: str = "star", locomotion: bool = False) -> list[tuple[str, int]]:
+    """Blocks of x in order: (name, width)."""
+    blocks = [("q", 12), ("feet", 12)]
+    if forces != "none":
+        blocks += [("tau", 12), ("forces", 12)]
+    blocks.append(("g_b", 3))
+    if locomotion:
+        blocks.append(("com", 3))
+    return blocks

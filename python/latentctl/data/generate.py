@@ -1,0 +1,335 @@
+"""Dataset generation: static ANYmal states in the eight stances of a walk, labelled by the core.
+
+Work is split into shards of ``shard_size`` states; shard k draws from its own generator
+``SeedSequence([seed, k])`` and takes the states with indices [k * shard_size, ...), stance = index mod 8.
+So the data do not depend on how many workers run or in which order shards finish, and a rerun after an
+interruption regenerates exactly the missing shards.
+
+Sampling one state (DESIGN.md "Dataset"): nominal footholds from the standing configuration plus the
+stance's stride offsets (gait.py), the swing foot raised to a height drawn from ``swing_heights``; the CoM
+uniform within +-com_range_x / +-com_range_y of the four nominal footholds' centroid; base height and roll /
+pitch uniform around standing (so g_b varies); joint angles by IK (the base is shifted until the CoM lands
+on its target, ``com_iterations`` fixed-point passes). Rejected and counted: IK failures, joint-limit
+violations (the robot's limit profile), self-collisions. Labels: the lp oracle (a troubled solve is labelled
+by its minimum violation, never dropped), the feasible-region margin, the support-polygon margin, and both
+force distributions.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import json
+import multiprocessing as mp
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+import latentctl
+from latentctl.data import gait
+from latentctl.data.config import GenerationConfig
+from latentctl.data.dataset import (
+    FORMAT,
+    FORMAT_VERSION,
+    Dataset,
+    fingerprint,
+    read_shard,
+    shard_name,
+    write_json_atomic,
+    write_shard,
+)
+
+REJECTION_REASONS = ("ik", "joint_limits", "self_collision")
+G_WORLD = np.array([0.0, 0.0, -9.81])
+MAX_DRAWS_PER_STATE = 1000  # guards against settings under which almost nothing is accepted
+
+
+def robot_description(robot: latentctl.Robot) -> dict[str, Any]:
+    import hashlib
+
+    return {
+        "name": robot.name,
+        "urdf": robot.urdf_path.name,
+        "urdf_sha256": hashlib.sha256(robot.urdf_path.read_bytes()).hexdigest(),
+        "total_mass": robot.total_mass,
+        "joint_names": list(robot.joint_names),
+        "lower_limits": robot.lower_limits.tolist(),
+        "upper_limits": robot.upper_limits.tolist(),
+        "limits_source": robot.limits_source,
+    }
+
+
+def _rotation(roll: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) world-from-base rotations R = Ry(pitch) Rx(roll) (yaw 0: the walk goes along world x)."""
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    R = np.zeros((len(roll), 3, 3))
+    R[:, 0] = np.stack([cp, sp * sr, sp * cr], axis=1)
+    R[:, 1] = np.stack([np.zeros_like(cr), cr, -sr], axis=1)
+    R[:, 2] = np.stack([-sp, cp * sr, cp * cr], axis=1)
+    return R
+
+
+class ShardSampler:
+    """Samples and labels the states of one shard; one per process (it owns the robot and the oracle)."""
+
+    def __init__(self, config: GenerationConfig) -> None:
+        self.config = config
+        self.robot = latentctl.load_robot(config.robot)
+        self.oracle = latentctl.StabilityOracle(self.robot, friction=config.friction,
+                                                torque_limit=config.torque_limit, cone_edges=config.cone_edges)
+        standing_feet = self.robot.foot_positions(self.robot.standing)
+        self.standing_height = float(-standing_feet[:, 2].mean())
+        self.standing_feet_w = standing_feet + np.array([0.0, 0.0, self.standing_height])  # on z = 0
+
+    def _candidates(self, rng: np.random.Generator, stances: np.ndarray) -> dict[str, np.ndarray]:
+        c, m = self.config, len(stances)
+        feet_w = np.repeat(self.standing_feet_w[None], m, axis=0)
+        feet_w[:, :, 0] += np.stack([gait.foothold_offsets(int(s), c.step_length) for s in stances])
+        centroid = feet_w[:, :, :2].mean(axis=1)
+        swing = np.array([gait.swing_foot(int(s)) for s in stances])
+        heights = np.asarray(c.swing_heights)[rng.integers(0, len(c.swing_heights), size=m)]
+        heights = np.where(swing >= 0, heights, 0.0)
+        rows = np.flatnonzero(swing >= 0)
+        feet_w[rows, swing[rows], 2] = heights[rows]
+        com_target = centroid + rng.uniform([-c.com_range_x, -c.com_range_y], [c.com_range_x, c.com_range_y], size=(m, 2))
+        base_height = rng.uniform(*c.base_height_range, size=m)
+        roll, pitch = rng.uniform(-c.tilt_range, c.tilt_range, size=(2, m))
+        return dict(stance=stances, feet_w=feet_w, com_target=com_target, swing_height=heights,
+                    base_height=base_height, roll=roll, pitch=pitch)
+
+    def _solve_pose(self, cand: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """IK with the base placed so that the CoM projects onto its target: (q, converged (N,), g_b)."""
+        m = len(cand["stance"])
+        R = _rotation(cand["roll"], cand["pitch"])
+        Rt = np.transpose(R, (0, 2, 1))
+        base = np.zeros((m, 3))
+        base[:, 2] = self.standing_height + cand["base_height"]
+        com_b = np.repeat(self.robot.center_of_mass(self.robot.standing)[None], m, axis=0)
+        for _ in range(self.config.com_iterations):
+            base[:, :2] = cand["com_target"] - np.einsum("nij,nj->ni", R, com_b)[:, :2]
+            feet_b = np.einsum("nij,nkj->nki", Rt, cand["feet_w"] - base[:, None, :])
+            q, converged, _ = self.robot.inverse_kinematics(feet_b)
+            com_b = self.robot.center_of_mass(q)
+        g_b = np.einsum("nij,j->ni", Rt, G_WORLD)
+        return q, converged.all(axis=1), g_b
+
+    def sample(self, shard: int) -> tuple[dict[str, np.ndarray], dict[str, int]]:
+        """Columns of shard `shard` (in index order) and its rejection counts."""
+        c = self.config
+        start = shard * c.shard_size
+        indices = np.arange(start, min(c.n, start + c.shard_size))
+        rng = np.random.default_rng(np.random.SeedSequence([c.seed, shard]))
+        rejections = dict.fromkeys(REJECTION_REASONS, 0)
+        lower, upper = self.robot.lower_limits, self.robot.upper_limits
+        accepted: dict[int, dict[str, Any]] = {}
+        pending = indices.copy()
+        draws = 0
+        while pending.size:
+            draws += pending.size
+            if draws > MAX_DRAWS_PER_STATE * len(indices):
+                raise RuntimeError(f"shard {shard}: fewer than 1 in {MAX_DRAWS_PER_STATE} candidates accepted "
+                                   f"({rejections}); the sampling ranges do not fit the robot")
+            cand = self._candidates(rng, pending % gait.NUM_STANCES)
+            q, ik_ok, g_b = self._solve_pose(cand)
+            within = np.all((q >= lower - 1e-12) & (q <= upper + 1e-12), axis=1)
+            ok = ik_ok & within
+            collide = np.zeros(len(q), dtype=bool)
+            collide[ok] = self.robot.self_collision(q[ok]) if ok.any() else collide[ok]
+            rejections["ik"] += int((~ik_ok).sum())
+            rejections["joint_limits"] += int((ik_ok & ~within).sum())
+            rejections["self_collision"] += int(collide.sum())
+            good = ok & ~collide
+            for j in np.flatnonzero(good):
+                accepted[int(pending[j])] = {k: v[j] for k, v in cand.items()} | {"q": q[j], "g_b": g_b[j]}
+            pending = pending[~good]
+        return self._label([accepted[i] for i in indices], indices), rejections
+
+    def _label(self, states: list[dict[str, Any]], indices: np.ndarray) -> dict[str, np.ndarray]:
+        q = np.stack([s["q"] for s in states])
+        g_b = np.stack([s["g_b"] for s in states])
+        stance = np.array([s["stance"] for s in states], dtype=np.int8)
+        contacts = np.stack([gait.contacts(int(s)) for s in stance])
+        res = self.oracle.check_batch(q, g_b, contacts, margin=True)
+        forces_bal, tau_bal = self.oracle.balance_forces(q, g_b, contacts)
+        n_test = self.config.num_test
+        test_set = np.random.default_rng(np.random.SeedSequence([self.config.seed, 2**32 - 1])).permutation(self.config.n)[:n_test]
+        return {
+            "index": indices,
+            "stance": stance,
+            "stance_label": gait.stance_labels(stance),
+            "contacts": contacts,
+            "q": q,
+            "feet": self.robot.foot_positions(q).reshape(len(q), 12),
+            "tau": res["torques"],
+            "forces": res["forces"].reshape(len(q), 12),
+            "tau_bal": tau_bal,
+            "forces_bal": forces_bal.reshape(len(q), 12),
+            "g_b": g_b,
+            "com": self.robot.center_of_mass(q),
+            "stable": res["stable"],
+            "margin": res["margin"],
+            "support_margin": latentctl.support_margin(self.robot, q, g_b, contacts),
+            "depth": res["depth"],
+            "violation": res["violation"],
+            "status": res["status"].astype(np.int8),
+            "swing_height": np.array([s["swing_height"] for s in states]),
+            "base_height": np.array([s["base_height"] for s in states]),
+            "roll": np.array([s["roll"] for s in states]),
+            "pitch": np.array([s["pitch"] for s in states]),
+            "test": np.isin(indices, test_set),
+        }
+
+
+# --- worker processes ------------------------------------------------------------------------------------
+
+_SAMPLER: ShardSampler | None = None
+
+
+def _init_worker(config_dict: dict[str, Any]) -> None:
+    global _SAMPLER
+    latentctl.set_num_threads(1)  # one process per core: no nested threading
+    _SAMPLER = ShardSampler(GenerationConfig.from_dict(config_dict))
+
+
+def _work(args: tuple[int, str, str]) -> tuple[int, dict[str, int]]:
+    shard, out, fp = args
+    assert _SAMPLER is not None
+    return _produce(_SAMPLER, shard, Path(out), fp)
+
+
+def _produce(sampler: ShardSampler, shard: int, out: Path, fp: str) -> tuple[int, dict[str, int]]:
+    columns, rejections = sampler.sample(shard)
+    meta = {"fingerprint": fp, "shard": shard, "rows": len(columns["index"]), "rejections": rejections,
+            "latentctl_version": latentctl.__version__}
+    write_shard(out / shard_name(shard), columns, meta)
+    return shard, rejections
+
+
+# --- the driver ------------------------------------------------------------------------------------------
+
+def generate(config: GenerationConfig, out: str | Path, workers: int = 1, progress: bool = True,
+             log: Callable[[str], None] = print) -> Dataset:
+    """Generate (or finish) the dataset of `config` in directory `out`; returns it, validated.
+
+    Raises ValueError when `out` holds a dataset made with other parameters or another robot.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    robot = latentctl.load_robot(config.robot)
+    robot_meta = robot_description(robot)
+    fp = fingerprint(config.to_dict(), robot_meta)
+    meta_path = out / "dataset.json"
+    if meta_path.is_file():
+        existing = Dataset(out)
+        if existing.fingerprint != fp:
+            wanted = json.loads(json.dumps(config.to_dict()))  # tuples as lists, as stored
+            diff = {k: (existing.config.get(k), v) for k, v in wanted.items() if existing.config.get(k) != v}
+            raise ValueError(f"'{out}' holds a dataset made with other parameters {diff or '(robot differs)'}; "
+                             "use another directory")
+    else:
+        write_json_atomic(meta_path, {
+            "format": FORMAT, "format_version": FORMAT_VERSION, "fingerprint": fp, "config": config.to_dict(),
+            "robot": robot_meta, "latentctl_version": latentctl.__version__,
+            "columns": "see latentctl.data.dataset.COLUMNS",
+        })
+    dataset = Dataset(out)
+    todo = []
+    for k in range(config.num_shards):
+        path = dataset.shard_path(k)
+        if path.is_file():
+            try:
+                read_shard(path, fp, dataset.shard_rows(k), k)
+                continue
+            except ValueError as e:
+                log(f"regenerating {path.name}: {e}")
+        todo.append(k)
+    for stale in out.glob("*.tmp"):
+        stale.unlink()
+    done_states = config.n - sum(dataset.shard_rows(k) for k in todo)
+    if done_states:
+        log(f"resuming: {config.num_shards - len(todo)} of {config.num_shards} shards already complete")
+    bar = _progress_bar(config.n, done_states, progress)
+    t0 = time.perf_counter()
+    try:
+        if workers <= 1:
+            sampler = ShardSampler(config)
+            for k in todo:
+                _produce(sampler, k, out, fp)
+                bar.update(dataset.shard_rows(k))
+        else:
+            ctx = mp.get_context("spawn")
+            with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
+                                        initargs=(config.to_dict(),)) as pool:
+                for k, _ in pool.map(_work, [(k, str(out), fp) for k in todo]):
+                    bar.update(dataset.shard_rows(k))
+    finally:
+        bar.close()
+    elapsed = time.perf_counter() - t0
+    problems = dataset.validate()
+    if problems:
+        raise ValueError("dataset incomplete after generation: " + "; ".join(f"{p.name}: {p.reason}" for p in problems))
+    summary = summarize(dataset)
+    summary["generation_seconds_last_run"] = round(elapsed, 3)
+    write_json_atomic(out / "summary.json", summary)
+    return dataset
+
+
+def _progress_bar(total: int, initial: int, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit="state", unit_scale=True, desc="generate",
+                disable=not enabled, file=sys.stderr, smoothing=0.1)
+
+
+def summarize(dataset: Dataset) -> dict[str, Any]:
+    """Counts per stance, stable fraction per stance, rejections by reason, torque-decided fraction."""
+    import pyarrow.parquet as pq
+
+    cols = dataset.columns()
+    rejections = dict.fromkeys(REJECTION_REASONS, 0)
+    for k in range(dataset.num_shards):
+        meta = json.loads(pq.read_schema(dataset.shard_path(k)).metadata[b"latentctl"])
+        for reason, count in meta["rejections"].items():
+            rejections[reason] += count
+    stable = cols["stable"]
+    polygon = cols["support_margin"] > 0
+    decided = stable != polygon
+    per_stance = []
+    for s in range(gait.NUM_STANCES):
+        m = cols["stance"] == s
+        per_stance.append({
+            "stance": s,
+            "swing_foot": gait.LEGS[gait.swing_foot(s)] if gait.is_swing_stance(s) else None,
+            "count": int(m.sum()),
+            "stable_fraction": float(stable[m].mean()) if m.any() else float("nan"),
+            "torque_decided_fraction": float(decided[m].mean()) if m.any() else float("nan"),
+        })
+    attempts = len(stable) + sum(rejections.values())
+    return {
+        "states": int(len(stable)),
+        "train": int((~cols["test"]).sum()),
+        "test": int(cols["test"].sum()),
+        "stable_fraction": float(stable.mean()),
+        "torque_decided_fraction": float(decided.mean()),
+        "troubled_solves": int((cols["status"] != 0).sum()),
+        "rejections": rejections,
+        "acceptance_rate": float(len(stable) / attempts) if attempts else float("nan"),
+        "per_stance": per_stance,
+    }
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    lines = [
+        f"{summary['states']} states ({summary['train']} train / {summary['test']} test), "
+        f"stable {100 * summary['stable_fraction']:.1f} %, labels decided by the torque limits "
+        f"(differ from the support-polygon test) {100 * summary['torque_decided_fraction']:.2f} %",
+        f"rejected: " + ", ".join(f"{k} {v}" for k, v in summary["rejections"].items())
+        + f"  (acceptance {100 * summary['acceptance_rate']:.1f} %); troubled solves {summary['troubled_solves']}",
+        f"{'stance':>6s} {'swing':>6s} {'count':>7s} {'stable %':>9s} {'torque-decided %':>17s}",
+    ]
+    for row in summary["per_stance"]:
+        lines.append(f"{row['stance']:6d} {row['swing_foot'] or '-':>6s} {row['count']:7d} "
+                     f"{100 * row['stable_fraction']:9.1f} {100 * row['torque_decided_fraction']:17.2f}")
+    return "\n".join(lines)
