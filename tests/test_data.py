@@ -1,0 +1,245 @@
+"""Dataset generation: labels reproduced by the core, kinematics by Pinocchio, byte-identical seeds whatever
+the workers, resume after a kill, damaged shards reported by name, stance geometry and the loader."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import latentctl
+from latentctl.data import Dataset, generate, gait, make_config
+from latentctl.data.dataset import shard_name
+from reference.pinocchio_ref import PinocchioReference
+
+SMALL = dict(n=480, shard_size=120)
+
+
+def _bytes(path: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(path.glob("shard-*.parquet"))}
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory) -> Dataset:
+    return generate(make_config(**SMALL), tmp_path_factory.mktemp("small"), workers=1, progress=False)
+
+
+# --- geometry of the walk ----------------------------------------------------------------------------------
+
+def test_stance_labels_one_hot_and_two_hot():
+    labels = np.stack([gait.stance_label(s) for s in range(8)])
+    np.testing.assert_array_equal(labels[0::2], np.eye(4))
+    np.testing.assert_array_equal(labels[1::2], np.eye(4) + np.roll(np.eye(4), 1, axis=1))
+    assert [gait.LEGS[gait.swing_foot(s)] for s in (1, 3, 5, 7)] == ["LH", "LF", "RH", "RF"]  # footfall order
+    assert gait.contacts(3).tolist() == [False, True, True, True]
+
+
+def test_foothold_offsets():
+    L = 0.12
+    for k in range(4):
+        off = gait.foothold_offsets(2 * k, L)
+        np.testing.assert_allclose(sorted(off), np.array([-3, -1, 1, 3]) * L / 8)
+        about_to_swing = gait.swing_foot(2 * k + 1)
+        assert off[about_to_swing] == pytest.approx(-3 * L / 8)  # rearmost
+        swing = gait.foothold_offsets(2 * k + 1, L)
+        assert swing[about_to_swing] == pytest.approx(-3 * L / 8 + L / 2)  # mid-swing, L/2 ahead
+        nxt = gait.foothold_offsets((2 * k + 2) % 8, L)
+        assert nxt[about_to_swing] == pytest.approx(3 * L / 8)  # landed frontmost
+
+
+# --- the generated data ------------------------------------------------------------------------------------
+
+def test_labels_and_forces_are_reproduced_by_the_core(small):
+    c = small.columns()
+    robot = latentctl.load_robot(small.config["robot"])
+    oracle = latentctl.StabilityOracle(robot, friction=small.config["friction"],
+                                       torque_limit=small.config["torque_limit"], cone_edges=small.config["cone_edges"])
+    res = oracle.check_batch(c["q"], c["g_b"], c["contacts"], margin=True)
+    np.testing.assert_array_equal(res["stable"], c["stable"])
+    np.testing.assert_array_equal(res["forces"].reshape(-1, 12), c["forces"])
+    np.testing.assert_array_equal(res["torques"], c["tau"])
+    np.testing.assert_array_equal(res["margin"], c["margin"])
+    f_bal, t_bal = oracle.balance_forces(c["q"], c["g_b"], c["contacts"])
+    np.testing.assert_array_equal(f_bal.reshape(-1, 12), c["forces_bal"])
+    np.testing.assert_array_equal(t_bal, c["tau_bal"])
+    np.testing.assert_array_equal(latentctl.support_margin(robot, c["q"], c["g_b"], c["contacts"]), c["support_margin"])
+    # Contact flags and labels follow the stance.
+    for s in range(8):
+        m = c["stance"] == s
+        assert np.all(c["contacts"][m] == gait.contacts(s)) and np.all(c["stance_label"][m] == gait.stance_label(s))
+
+
+def test_kinematics_match_pinocchio(small):
+    c = small.columns()
+    robot = latentctl.load_robot(small.config["robot"])
+    ref = PinocchioReference(robot.urdf_path, tuple(robot.foot_names))
+    feet = np.array([ref.foot_positions(q) for q in c["q"]]).reshape(-1, 12)
+    com = np.array([ref.center_of_mass(q) for q in c["q"]])
+    np.testing.assert_allclose(c["feet"], feet, atol=1e-9)
+    np.testing.assert_allclose(c["com"], com, atol=1e-9)
+
+
+def test_states_follow_the_sampling_design(small):
+    c = small.columns()
+    cfg = small.config
+    robot = latentctl.load_robot(cfg["robot"])
+    assert np.all(np.abs(np.linalg.norm(c["g_b"], axis=1) - 9.81) < 1e-9)
+    assert np.all((c["q"] >= robot.lower_limits) & (c["q"] <= robot.upper_limits))
+    assert not robot.self_collision(c["q"]).any()
+    assert np.abs(c["roll"]).max() <= cfg["tilt_range"] and np.abs(c["pitch"]).max() <= cfg["tilt_range"]
+    swing = c["stance"] % 2 == 1
+    assert set(np.round(c["swing_height"][swing], 6)) <= set(cfg["swing_heights"]) and np.all(c["swing_height"][~swing] == 0)
+    # The feet stand on the ground plane (normal -g_b) at the stance's height: contact feet coplanar.
+    n = -c["g_b"] / 9.81
+    feet = c["feet"].reshape(-1, 4, 3)
+    height = -np.einsum("nkj,nj->nk", feet, n)  # distance below the base along the normal
+    for i in range(len(feet)):
+        down = c["contacts"][i]
+        assert np.ptp(height[i][down]) < 1e-9
+        if swing[i]:
+            lift = height[i][down].mean() - height[i][~down][0]
+            assert lift == pytest.approx(c["swing_height"][i], abs=1e-9)
+    # Stances are balanced and both labels appear in every swing stance.
+    assert np.all(np.bincount(c["stance"], minlength=8) == len(c["stance"]) // 8)
+    for s in (1, 3, 5, 7):
+        assert 0.15 < c["stable"][c["stance"] == s].mean() < 0.85
+
+
+def test_split_is_fixed_and_sized(small):
+    c = small.columns()
+    assert c["test"].sum() == round(0.2 * SMALL["n"])
+    train, test = small.arrays("train"), small.arrays("test")
+    assert len(train["x"]) + len(test["x"]) == SMALL["n"]
+    assert not set(train["index"]) & set(test["index"])
+
+
+def test_loader_arrays(small):
+    a = small.arrays("train")
+    assert a["x"].shape == (len(a["y"]), 51) and a["x"].dtype == np.float32
+    assert a["s"].shape == (len(a["y"]), 4)
+    c = small.columns("train")
+    np.testing.assert_allclose(a["x"][:, 36:48], c["forces"], rtol=1e-6, atol=1e-4)
+    bal = small.arrays("train", forces="bal")
+    np.testing.assert_allclose(bal["x"][:, 36:48], c["forces_bal"], rtol=1e-6, atol=1e-4)
+    assert small.arrays("train", forces="none")["x"].shape[1] == 27
+    assert small.arrays("test", locomotion=True)["x"].shape[1] == 54
+    with pytest.raises(ValueError, match="forces must be one of"):
+        small.arrays("train", forces="lambda")
+    with pytest.raises(ValueError, match="split must be"):
+        small.columns("val")
+
+
+def test_summary(small):
+    from latentctl.data import summarize
+
+    s = summarize(small)
+    assert s["states"] == SMALL["n"] and len(s["per_stance"]) == 8
+    assert s["torque_decided_fraction"] < 0.01  # DESIGN.md: at 40 N m the torque limits never bind
+    assert set(s["rejections"]) == {"ik", "joint_limits", "self_collision"}
+
+
+def test_actuation_preset_lets_torques_decide(tmp_path):
+    from latentctl.data import summarize
+
+    ds = generate(make_config("actuation", n=800, shard_size=400), tmp_path, workers=1, progress=False)
+    s = summarize(ds)
+    assert ds.config["torque_limit"] == 20.0 and ds.config["base_height_range"][0] == -0.12
+    assert s["torque_decided_fraction"] >= 0.05
+
+
+# --- reproducibility, resume, damage -----------------------------------------------------------------------
+
+def test_same_seed_is_byte_identical_whatever_the_workers(small, tmp_path):
+    two = generate(make_config(**SMALL), tmp_path / "two", workers=2, progress=False)
+    assert _bytes(two.path) == _bytes(small.path)
+    other_seed = generate(make_config(n=120, shard_size=120, seed=1), tmp_path / "seed1", workers=1, progress=False)
+    assert _bytes(other_seed.path)[shard_name(0)] != _bytes(small.path)[shard_name(0)]
+
+
+def test_killed_run_resumes_to_the_same_dataset(small, tmp_path):
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "latentctl.cli", "generate", "--out", str(out), "--n", str(SMALL["n"]),
+           "--shard-size", str(SMALL["shard_size"]), "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list(out.glob("shard-*.parquet")):
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    written = list(out.glob("shard-*.parquet"))
+    assert 1 <= len(written) < 4, "the kill should land mid-run"
+    resumed = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert "resuming" in resumed.stdout + resumed.stderr
+    assert _bytes(out) == _bytes(small.path)
+
+
+def test_damaged_shards_are_reported_by_name(small, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(small.path, copy)
+    victim = copy / shard_name(2)
+    victim.write_bytes(victim.read_bytes()[: victim.stat().st_size // 2])  # truncated
+    ds = Dataset(copy)
+    problems = ds.validate()
+    assert [p.name for p in problems] == [shard_name(2)] and "corrupt or truncated" in problems[0].reason
+    with pytest.raises(ValueError, match=f"shard {shard_name(2)} is corrupt"):
+        ds.arrays("train")
+    # A shard of another dataset is refused too.
+    other = generate(make_config(n=120, shard_size=120, seed=5), tmp_path / "other", workers=1, progress=False)
+    shutil.copy(other.path / shard_name(0), copy / shard_name(0))
+    assert {p.name for p in ds.validate()} == {shard_name(0), shard_name(2)}
+    assert "belongs to another dataset" in ds.validate()[0].reason
+    # inspect says so and exits 2; generate regenerates them and the result is identical again.
+    from latentctl.cli import main
+
+    assert main(["inspect", str(copy)]) == 2
+    generate(make_config(**SMALL), copy, workers=1, progress=False, log=lambda m: None)
+    assert _bytes(copy) == _bytes(small.path)
+
+
+def test_refuses_other_parameters_in_the_same_directory(small):
+    with pytest.raises(ValueError, match="holds a dataset made with other parameters.*'seed': \\(0, 3\\)"):
+        generate(make_config(**SMALL, seed=3), small.path, workers=1, progress=False)
+
+
+def test_bad_inputs(tmp_path):
+    with pytest.raises(ValueError, match="n must be positive"):
+        make_config(n=0)
+    with pytest.raises(ValueError, match="unknown preset 'fast'"):
+        make_config("fast")
+    with pytest.raises(ValueError, match=r"unknown generation parameter\(s\) \['steps'\]"):
+        make_config(steps=3)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(ValueError, match="is not valid JSON"):
+        make_config(config_file=bad)
+    with pytest.raises(ValueError, match="not a latentctl dataset"):
+        Dataset(tmp_path)
+    (tmp_path / "dataset.json").write_text(json.dumps({"format": "something-else"}))
+    with pytest.raises(ValueError, match="not a latentctl dataset"):
+        Dataset(tmp_path)
+
+
+def test_config_file_and_cli(tmp_path, capsys):
+    from latentctl.cli import main
+
+    cfg = tmp_path / "gen.toml"
+    cfg.write_text("n = 96\nshard_size = 48\nseed = 2\nstep_length = 0.1\n")
+    out = tmp_path / "ds"
+    assert main(["generate", "--out", str(out), "--config", str(cfg), "--workers", "1", "--quiet"]) == 0
+    ds = Dataset(out)
+    assert ds.config["step_length"] == 0.1 and ds.config["n"] == 96 and ds.config["seed"] == 2
+    assert ds.metadata["robot"]["name"] == "anymal" and ds.metadata["latentctl_version"] == latentctl.__version__
+    assert main(["inspect", str(out)]) == 0
+    assert "all 2 shards intact" in capsys.readouterr().out
+    assert main(["generate", "--out", str(out), "--n", "-5", "--quiet"]) == 2
+    assert "n must be positive" in capsys.readouterr().err
