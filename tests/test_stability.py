@@ -383,3 +383,24 @@ def test_label_only_path_gives_the_same_labels(oracle, robot):
     np.testing.assert_array_equal(fast["stable"], full["stable"])
     np.testing.assert_array_equal(fast["depth"], full["depth"])
     assert np.all(fast["forces"] == 0) and np.isnan(fast["violation"][~fast["stable"]]).all()
+
+
+def test_regression_state_that_crashed_the_qp(anymal_b):
+    # A crouched actuation-preset state on which a numerically zero step length once corrupted the
+    # active set (double free). It must be decided, with finite forces.
+    q = [-0.1616785326005445, 1.3523629197424971, -1.7260732976273234, -0.14004615950387647, -0.7603485889745237,
+         1.2909952651507164, 0.09892880071696497, 1.1779443045752316, -1.451967725143064, 0.09523086233346016,
+         -0.6202259051827855, 1.3114481888461584]
+    g = [0.11371887960004484, -0.6089242631761999, -9.790422833470362]
+    r = latentctl.StabilityOracle(anymal_b, torque_limit=20.0).check(q, g, [False, True, True, True], margin=True)
+    assert not r["stable"] and np.isfinite(r["forces"]).all() and r["violation"] > 0
+
+
+def test_many_extreme_states_never_crash(anymal_b):
+    # Wide joint spreads, steep tilts, tight and loose limits: every state gets a finite, decided result.
+    q, g, contacts = random_static_states(anymal_b, 3000, seed=19, spread=0.8, max_tilt=0.6)
+    for tau in (5.0, 20.0, 40.0):
+        res = latentctl.StabilityOracle(anymal_b, torque_limit=tau).check_batch(q, g, contacts, margin=True)
+        assert np.isfinite(res["forces"]).all() and np.isfinite(res["torques"]).all()
+        assert np.all(np.isfinite(res["violation"]))
+        assert (res["status"] == 0).mean() > 0.98

@@ -214,16 +214,19 @@ QpResult solveQp(const Eigen::MatrixXd& H, const Eigen::VectorXd& g, const Eigen
           drop = a;
         }
       }
-      const bool no_primal_step = z.norm() <= 1e-12 * std::max(1.0, np.norm());
-      const double t2 = no_primal_step ? inf : -sp / z.dot(np);
+      // z^T np >= 0 in exact arithmetic; a tiny value means np depends on the active normals numerically.
+      const double zn = z.dot(np);
+      const bool no_primal_step = z.norm() <= 1e-12 * std::max(1.0, np.norm()) || !(zn > 1e-14 * np.squaredNorm());
+      const double t2 = no_primal_step ? inf : -sp / zn;
       // np depends on the active normals: the constraint can only hold if it already does.
       if (no_primal_step && drop < 0) return equality ? std::abs(sp) <= tol : sp >= -tol;
       const double t = std::min(t1, t2);
+      if (!std::isfinite(t)) return false;  // numerically troubled: reported, never a crash
       if (!no_primal_step) x += t * z;
       for (int a = 0; a < p; ++a) act[a].u -= t * r[a];
       up += t;
       sp = np.dot(x) - bp;
-      if (t == t2) {
+      if (t == t2 || drop < 0) {
         act.push_back({k, np, up});
         return true;
       }
