@@ -404,3 +404,14 @@ def test_many_extreme_states_never_crash(anymal_b):
         assert np.isfinite(res["forces"]).all() and np.isfinite(res["torques"]).all()
         assert np.all(np.isfinite(res["violation"]))
         assert (res["status"] == 0).mean() > 0.98
+
+
+def test_unstable_forces_are_physically_sized(anymal_b):
+    # Regression: the slack QP once returned "optimal" forces of 1e16 N on ~0.1 % of unstable swing states
+    # (normal equations squared the conditioning of nearly dependent constraints). Forces of the least-
+    # violating distribution stay of the order of the weight, and no worse than y = 0 on the objective.
+    q, g, contacts = random_static_states(anymal_b, 4000, seed=20, three_contact_fraction=1.0)
+    res = latentctl.StabilityOracle(anymal_b).check_batch(q, g, contacts)
+    weight = anymal_b.total_mass * 9.81
+    assert np.abs(res["forces"]).max() < 10 * weight  # measured: at most 3.6 weights (1079 N)
+    assert (res["status"] == 0).mean() > 0.99

@@ -5,6 +5,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
+#include <Eigen/QR>
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -156,25 +157,29 @@ QpResult solveQp(const Eigen::MatrixXd& H, const Eigen::VectorXd& g, const Eigen
   const int me = static_cast<int>(CE.rows());
   const int mi = static_cast<int>(CI.rows());
   QpResult result;
-  // H^-1 explicitly: the problems are tiny. A diagonal H (the statics problems) is inverted entrywise and
-  // applied as a diagonal, which makes each active-set step O(n p^2) instead of O(n^2 p).
+  // Work in the metric of H = L L^T: with J = L^-T, the step for adding constraint np is
+  // z = J (I - Q Q^T) J^T np and the dual step r = R^-1 Q^T J^T np, where Q R is the QR factorisation of
+  // J^T N (N = active normals). QR keeps the conditioning of N, unlike the normal equations N^T H^-1 N,
+  // which square it (that produced wild steps on nearly dependent constraints).
   const bool diagonal = H.isDiagonal(0.0);
-  Eigen::MatrixXd Hinv;
-  Eigen::VectorXd hinv;
+  Eigen::MatrixXd Jt;       // J^T = L^-1 (dense case)
+  Eigen::VectorXd jdiag;    // diagonal of J (diagonal case)
   if (diagonal) {
     if ((H.diagonal().array() <= 0.0).any()) return result;
-    hinv = H.diagonal().cwiseInverse();
+    jdiag = H.diagonal().cwiseSqrt().cwiseInverse();
   } else {
     const Eigen::LLT<Eigen::MatrixXd> llt(H);
     if (llt.info() != Eigen::Success) return result;
-    const Eigen::MatrixXd Linv = llt.matrixL().solve(Eigen::MatrixXd::Identity(n, n));
-    Hinv = Linv.transpose() * Linv;
+    Jt = llt.matrixL().solve(Eigen::MatrixXd::Identity(n, n));
   }
-  auto applyHinv = [&](const auto& M) -> Eigen::MatrixXd {
-    return diagonal ? Eigen::MatrixXd(hinv.asDiagonal() * M) : Eigen::MatrixXd(Hinv * M);
+  auto applyJt = [&](const auto& M) -> Eigen::MatrixXd {
+    return diagonal ? Eigen::MatrixXd(jdiag.asDiagonal() * M) : Eigen::MatrixXd(Jt * M);
+  };
+  auto applyJ = [&](const auto& M) -> Eigen::MatrixXd {
+    return diagonal ? Eigen::MatrixXd(jdiag.asDiagonal() * M) : Eigen::MatrixXd(Jt.transpose() * M);
   };
 
-  Eigen::VectorXd x = -applyHinv(g);  // unconstrained minimum
+  Eigen::VectorXd x = -applyJ(applyJt(g));  // unconstrained minimum -H^-1 g
   struct Active {
     int k;               // < 0 for equalities, else the inequality row
     Eigen::VectorXd nrm; // normal as added (equalities possibly negated)
@@ -196,14 +201,17 @@ QpResult solveQp(const Eigen::MatrixXd& H, const Eigen::VectorXd& g, const Eigen
     for (; result.iterations < max_iterations; ++result.iterations) {
       const int p = static_cast<int>(act.size());
       Eigen::VectorXd z, r;
+      const Eigen::VectorXd d = applyJt(np);
       if (p == 0) {
-        z = applyHinv(np);
+        z = applyJ(d);
       } else {
         Eigen::MatrixXd N(n, p);
         for (int a = 0; a < p; ++a) N.col(a) = act[a].nrm;
-        const Eigen::MatrixXd HN = applyHinv(N);
-        r = (N.transpose() * HN).ldlt().solve(HN.transpose() * np);
-        z = applyHinv(np) - HN * r;
+        const Eigen::HouseholderQR<Eigen::MatrixXd> qr(applyJt(N));
+        const Eigen::MatrixXd Q = qr.householderQ() * Eigen::MatrixXd::Identity(n, p);
+        const Eigen::VectorXd qd = Q.transpose() * d;
+        r = qr.matrixQR().topLeftCorner(p, p).triangularView<Eigen::Upper>().solve(qd);
+        z = applyJ(Eigen::VectorXd(d - Q * qd));
       }
       double t1 = inf;
       int drop = -1;

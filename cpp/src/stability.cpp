@@ -68,11 +68,13 @@ StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces) {
   Eigen::VectorXd cost = Eigen::VectorXd::Zero(d + 1);
   cost[d] = 1.0;
   bool troubled = false;
+  Eigen::VectorXd depth_y;
   if (balance_possible) {
     const LpResult lp = solveLp(cost, L, lb);
     r.iterations += lp.iterations;
     if (lp.status == SolverStatus::kOptimal) {
       r.depth = -lp.objective;
+      depth_y = lp.y.head(d);
     } else {
       troubled = true;  // decided below by the minimum total violation
       r.depth = std::numeric_limits<double>::quiet_NaN();
@@ -102,15 +104,23 @@ StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces) {
   }
   double slack = 0.0;
   if (!have_forces) {  // unstable (or a troubled solve): L1-penalised slacks
+    // The objective at y = 0 bounds the optimum: a solution worse than that is numerically broken and is
+    // replaced by the depth LP's point (least uniform violation), reported as troubled.
+    auto objective = [&](const Eigen::VectorXd& yy) {
+      const Eigen::VectorXd s = (At * yy - bt).cwiseMax(0.0);
+      return yy.squaredNorm() + kViolationWeight * s.sum() + kSlackRegularisation * s.squaredNorm();
+    };
     const QpResult qp = solveSlackQp(At, bt);
     r.iterations += qp.iterations;
     r.status = qp.status;
-    if (qp.status == SolverStatus::kOptimal) {
+    const double bound = objective(Eigen::VectorXd::Zero(d));
+    if (qp.status == SolverStatus::kOptimal && objective(qp.x.head(d)) <= bound * (1.0 + 1e-9) + 1e-9) {
       y = qp.x.head(d);
-      slack = qp.x.tail(m).sum();
     } else {
-      slack = std::numeric_limits<double>::quiet_NaN();
+      r.status = SolverStatus::kIterationLimit;
+      y = depth_y.size() == d ? depth_y : Eigen::VectorXd::Zero(d);
     }
+    slack = (At * y - bt).cwiseMax(0.0).sum();
   }
   r.violation = slack + p.constant_violation + (balance_possible ? 0.0 : e.residual);
   if (troubled) r.depth = -r.violation;

@@ -1,0 +1,14 @@
+"""The learned models: the latent model (VAE + stability and stance heads) and the input-space baseline."""
+
+from latentctl.models.latent import (
+    InputClassifier,
+    LatentModel,
+    ModelConfig,
+    build_model,
+    kl_divergence,
+    loss_terms,
+    stance_from_logits,
+)
+
+__all__ = ["InputClassifier", "LatentModel", "ModelConfig", "build_model", "kl_divergence", "loss_terms",
+           "stance_from_logits"]

@@ -1,0 +1,150 @@
+"""The latent model of the paper: a VAE whose 64-d latent space is shaped by a stability head and a stance
+head trained jointly with it (DESIGN.md "Learning"), and the input-space baseline classifier.
+
+Both take physical x (base frame, SI; layout in latentctl.data.x_layout) and standardise it internally with
+the train-split statistics they carry, so callers never handle normalisation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from latentctl.data import gait
+from latentctl.models.modules import Standardizer, mlp
+
+NUM_STANCE_OUTPUTS = 4
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Architecture. kind: 'latent' (VAE + heads) or 'input' (classifier on x)."""
+
+    kind: str = "latent"
+    input_dim: int = 51
+    latent_dim: int = 64
+    hidden: int = 256          #: encoder/decoder width (two layers each)
+    head_hidden: int = 64      #: head width (three layers each)
+    forces: str = "star"       #: force source in x: 'star' (lambda*), 'bal' (lambda_bal) or 'none'
+    locomotion: bool = False   #: CoM appended to x
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("latent", "input"):
+            raise ValueError(f"model kind must be 'latent' or 'input', got '{self.kind}'")
+        if self.forces not in ("star", "bal", "none"):
+            raise ValueError(f"forces must be 'star', 'bal' or 'none', got '{self.forces}'")
+        for name in ("input_dim", "latent_dim", "hidden", "head_hidden"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be positive")
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+class LatentModel(nn.Module):
+    """VAE (encoder and decoder: two layers of 256, ELU; N(0, I) prior, diagonal Gaussian posterior) with a
+    stability head (1 logit) and a stance head (4 logits) on z, three layers of 64 each."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        d, h, k = config.input_dim, config.hidden, config.latent_dim
+        self.standardizer = Standardizer(d)
+        self.encoder = mlp(d, h, None, 2)
+        self.mu = nn.Linear(h, k)
+        self.logvar = nn.Linear(h, k)
+        self.decoder = mlp(k, h, d, 2)
+        self.stability_head = mlp(k, config.head_hidden, 1, 3)
+        self.stance_head = mlp(k, config.head_hidden, NUM_STANCE_OUTPUTS, 3)
+
+    def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Physical x (B, d) -> posterior mean and log-variance (B, latent_dim)."""
+        hidden = self.encoder(self.standardizer(x))
+        return self.mu(hidden), self.logvar(hidden)
+
+    def decode(self, z: torch.Tensor) -> torch.Tensor:
+        """z (B, latent_dim) -> physical x' (B, d)."""
+        return self.standardizer.inverse(self.decoder(z))
+
+    def decode_standardized(self, z: torch.Tensor) -> torch.Tensor:
+        return self.decoder(z)
+
+    def predict(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Heads on z: stability logit (B,) and stance logits (B, 4)."""
+        return self.stability_head(z).squeeze(-1), self.stance_head(z)
+
+    def stability_probability(self, x: torch.Tensor) -> torch.Tensor:
+        """The learned stability oracle: sigmoid of the head on the posterior mean (B,)."""
+        mu, _ = self.encode(x)
+        return torch.sigmoid(self.predict(mu)[0])
+
+    def forward(self, x: torch.Tensor, sample: bool = True) -> dict[str, torch.Tensor]:
+        mu, logvar = self.encode(x)
+        z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar) if sample else mu
+        stab, stance = self.predict(z)
+        return {"mu": mu, "logvar": logvar, "z": z, "x_rec_n": self.decoder(z), "stability": stab, "stance": stance}
+
+
+class InputClassifier(nn.Module):
+    """The baseline: three layers of 64 with ELU on standardised x, stability (1) and stance (4) outputs."""
+
+    def __init__(self, config: ModelConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.standardizer = Standardizer(config.input_dim)
+        self.trunk = mlp(config.input_dim, config.head_hidden, None, 3)
+        self.stability_out = nn.Linear(config.head_hidden, 1)
+        self.stance_out = nn.Linear(config.head_hidden, NUM_STANCE_OUTPUTS)
+
+    def predict_x(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Physical x (B, d) -> stability logit (B,), stance logits (B, 4)."""
+        h = self.trunk(self.standardizer(x))
+        return self.stability_out(h).squeeze(-1), self.stance_out(h)
+
+    def stability_probability(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.sigmoid(self.predict_x(x)[0])
+
+    def forward(self, x: torch.Tensor, sample: bool = True) -> dict[str, torch.Tensor]:
+        stab, stance = self.predict_x(x)
+        return {"stability": stab, "stance": stance}
+
+
+def build_model(config: ModelConfig) -> nn.Module:
+    return LatentModel(config) if config.kind == "latent" else InputClassifier(config)
+
+
+def kl_divergence(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
+    """KL(q(z|x) || N(0, I)) summed over latent dimensions, averaged over the batch."""
+    return (-0.5 * (1 + logvar - mu.pow(2) - logvar.exp()).sum(dim=1)).mean()
+
+
+def loss_terms(model: nn.Module, out: dict[str, torch.Tensor], x_n: torch.Tensor, y: torch.Tensor,
+               s: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The terms of L = MSE(x, x') + beta KL + mu1 BCE(y, y') + mu2 BCE(s, s') (DESIGN.md reductions):
+    MSE over standardised entries and batch, KL summed over latent dims and averaged over the batch, BCE
+    averaged. The input classifier has only the BCE terms."""
+    terms = {
+        "bce_stability": F.binary_cross_entropy_with_logits(out["stability"], y),
+        "bce_stance": F.binary_cross_entropy_with_logits(out["stance"], s),
+    }
+    if "x_rec_n" in out:
+        terms["mse"] = F.mse_loss(out["x_rec_n"], x_n)
+        terms["kl"] = kl_divergence(out["mu"], out["logvar"])
+    return terms
+
+
+#: (8, 4) the stance label of each stance (one-hot / two-hot, from the gait definition)
+STANCE_PATTERNS = torch.tensor(gait.stance_labels(np.arange(gait.NUM_STANCES)), dtype=torch.float32)
+
+
+def stance_from_logits(logits: torch.Tensor) -> torch.Tensor:
+    """The stance index (B,) whose one-/two-hot pattern is most likely under independent sigmoids."""
+    logp = F.logsigmoid(logits)
+    log1mp = F.logsigmoid(-logits)
+    pattern = STANCE_PATTERNS.to(logits.device)
+    score = logp @ pattern.T + log1mp @ (1 - pattern).T
+    return score.argmax(dim=1)

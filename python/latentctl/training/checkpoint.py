@@ -1,0 +1,67 @@
+"""Run directories: weights (torch tensors only, loaded with weights_only=True), config, normalisation and
+the dataset fingerprint as JSON. Loading never executes code from the files."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+import latentctl
+from latentctl.models import ModelConfig, build_model
+
+WEIGHTS = "weights.pt"
+CONFIG = "run.json"
+
+
+def save_checkpoint(run_dir: Path, model: torch.nn.Module, info: dict[str, Any]) -> None:
+    """Write weights and run.json atomically (temporary names, then rename)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    tmp = run_dir / (WEIGHTS + ".tmp")
+    torch.save({k: v.detach().cpu() for k, v in model.state_dict().items()}, tmp)
+    os.replace(tmp, run_dir / WEIGHTS)
+    meta = dict(info, model=model.config.to_dict(), latentctl_version=latentctl.__version__)
+    tmp = run_dir / (CONFIG + ".tmp")
+    tmp.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, run_dir / CONFIG)
+
+
+def load_checkpoint(run_dir: str | os.PathLike, device: str = "cpu") -> tuple[torch.nn.Module, dict[str, Any]]:
+    """Rebuild the model of a run. Raises ValueError for a missing or foreign run, or weights that do not fit
+    the recorded architecture."""
+    run_dir = Path(run_dir)
+    cfg_path, w_path = run_dir / CONFIG, run_dir / WEIGHTS
+    if not cfg_path.is_file() or not w_path.is_file():
+        raise ValueError(f"'{run_dir}' is not a latentctl run (expected {CONFIG} and {WEIGHTS})")
+    try:
+        info = json.loads(cfg_path.read_text())
+        model_cfg = ModelConfig(**info["model"])
+    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        raise ValueError(f"'{cfg_path}' is not a valid run description: {e}") from None
+    model = build_model(model_cfg)
+    try:
+        state = torch.load(w_path, map_location=device, weights_only=True)
+    except Exception as e:
+        raise ValueError(f"'{w_path}' could not be read as tensors: {e}") from None
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as e:
+        raise ValueError(f"the weights in '{w_path}' do not fit the model described in {CONFIG} "
+                         f"({model_cfg.kind}, input_dim {model_cfg.input_dim}): {str(e).splitlines()[0]}") from None
+    return model.to(device).eval(), info
+
+
+def check_dataset_layout(info: dict[str, Any], dataset: "latentctl.data.Dataset") -> None:
+    """Raise ValueError when `dataset` cannot feed the model of run `info` (robot or x layout differ)."""
+    trained = info.get("dataset", {})
+    model = info["model"]
+    if trained.get("robot") != dataset.config["robot"]:
+        raise ValueError(f"the run was trained on robot '{trained.get('robot')}', the dataset is for "
+                         f"'{dataset.config['robot']}'")
+    from latentctl.data import x_layout
+
+    if [list(b) for b in x_layout(model["forces"], model["locomotion"])] != trained.get("x_layout"):
+        raise ValueError("the run's x layout does not match its recorded dataset layout")

@@ -1,0 +1,188 @@
+"""Training of the latent model and the input-space baseline on a generated dataset (CPU by default).
+
+Seeded; the validation part is a seeded fraction of the training split; early stopping on the validation
+loss (evaluated with beta at its final value, so annealing does not fake improvement); the best weights are
+saved atomically; one metrics line per epoch in metrics.jsonl.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from latentctl.data import Dataset, x_layout
+from latentctl.models import ModelConfig, build_model, loss_terms, stance_from_logits
+from latentctl.training.checkpoint import save_checkpoint
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Training parameters. Defaults were chosen by measurement (docs/learning.md)."""
+
+    model: str = "latent"          #: 'latent' or 'input'
+    forces: str = "star"           #: force source in x: 'star', 'bal', 'none'
+    locomotion: bool = False       #: append the CoM to x
+    beta: float = 1e-2             #: KL weight
+    beta_warmup: int = 0           #: epochs of linear beta annealing from 0 (0 = none)
+    mu1: float = 1.0               #: stability BCE weight
+    mu2: float = 1.0               #: stance BCE weight
+    lr: float = 1e-3               #: Adam learning rate
+    batch_size: int = 256
+    epochs: int = 60               #: at most
+    patience: int = 8              #: epochs without validation improvement before stopping
+    val_fraction: float = 0.1      #: of the training split
+    seed: int = 0
+    device: str = "cpu"
+    threads: int = 0               #: torch CPU threads (0 = torch's default)
+    max_train_states: int | None = None  #: subsample the training split (quick runs)
+
+    def __post_init__(self) -> None:
+        checks = [
+            (self.model in ("latent", "input"), f"model must be 'latent' or 'input', got '{self.model}'"),
+            (self.forces in ("star", "bal", "none"), f"forces must be 'star', 'bal' or 'none', got '{self.forces}'"),
+            (self.beta >= 0 and self.mu1 >= 0 and self.mu2 >= 0, "beta, mu1, mu2 must be nonnegative"),
+            (self.lr > 0, "lr must be positive"),
+            (self.batch_size > 0 and self.epochs > 0 and self.patience > 0, "batch_size, epochs, patience must be positive"),
+            (0 < self.val_fraction < 1, "val_fraction must be in (0, 1)"),
+            (self.beta_warmup >= 0, "beta_warmup must be nonnegative"),
+        ]
+        for ok, msg in checks:
+            if not ok:
+                raise ValueError(msg)
+        if self.device.startswith("cuda") and not torch.cuda.is_available():
+            raise ValueError(f"device '{self.device}' requested but CUDA is not available")
+
+    def beta_at(self, epoch: int) -> float:
+        return self.beta if self.beta_warmup == 0 else self.beta * min(1.0, (epoch + 1) / self.beta_warmup)
+
+
+def _weighted_loss(terms: dict[str, torch.Tensor], cfg: TrainConfig, beta: float) -> torch.Tensor:
+    loss = cfg.mu1 * terms["bce_stability"] + cfg.mu2 * terms["bce_stance"]
+    if "mse" in terms:
+        loss = loss + terms["mse"] + beta * terms["kl"]
+    return loss
+
+
+def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: TrainConfig = TrainConfig(),
+          progress: bool = True) -> dict[str, Any]:
+    """Train a model on `data`'s training split into run directory `out`; returns the run summary."""
+    dataset = data if isinstance(data, Dataset) else Dataset(data)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if config.threads:
+        torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    arrays = dataset.arrays("train", forces=config.forces, locomotion=config.locomotion)
+    rng = np.random.default_rng(config.seed)
+    order = rng.permutation(len(arrays["x"]))
+    if config.max_train_states is not None:
+        order = order[: config.max_train_states]
+    n_val = max(1, int(round(config.val_fraction * len(order))))
+    val_idx, train_idx = order[:n_val], order[n_val:]
+    dev = torch.device(config.device)
+    tensors = {k: torch.as_tensor(arrays[k]) for k in ("x", "y", "s")}
+    tr = {k: v[train_idx].to(dev) for k, v in tensors.items()}
+    va = {k: v[val_idx].to(dev) for k, v in tensors.items()}
+
+    model_cfg = ModelConfig(kind=config.model, input_dim=arrays["x"].shape[1], forces=config.forces,
+                            locomotion=config.locomotion)
+    model = build_model(model_cfg).to(dev)
+    mean, std = tr["x"].mean(0), tr["x"].std(0)
+    model.standardizer.set(mean, std)
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+    info = {
+        "train": asdict(config),
+        "dataset": {"path": str(dataset.path), "fingerprint": dataset.fingerprint, "robot": dataset.config["robot"],
+                    "x_layout": [list(b) for b in x_layout(config.forces, config.locomotion)],
+                    "train_states": int(len(train_idx)), "val_states": int(len(val_idx))},
+        "normalization": {"mean": mean.cpu().tolist(), "std": model.standardizer.std.cpu().tolist()},
+    }
+    metrics_path = out / "metrics.jsonl"
+    metrics_path.write_text("")
+    best, best_epoch, stale = float("inf"), -1, 0
+    gen = torch.Generator(device="cpu").manual_seed(config.seed)
+    from tqdm import tqdm
+
+    bar = tqdm(range(config.epochs), desc=f"train {config.model}", unit="epoch", disable=not progress, file=sys.stderr)
+    t0 = time.perf_counter()
+    for epoch in bar:
+        model.train()
+        beta = config.beta_at(epoch)
+        perm = torch.randperm(len(train_idx), generator=gen).to(dev)
+        sums: dict[str, float] = {}
+        batches = 0
+        for start in range(0, len(perm), config.batch_size):
+            b = perm[start:start + config.batch_size]
+            x, y, s = tr["x"][b], tr["y"][b], tr["s"][b]
+            out_ = model(x)
+            terms = loss_terms(model, out_, model.standardizer(x), y, s)
+            loss = _weighted_loss(terms, config, beta)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            for k, v in terms.items():
+                sums[k] = sums.get(k, 0.0) + float(v)
+            sums["loss"] = sums.get("loss", 0.0) + float(loss)
+            batches += 1
+        val = evaluate_split(model, va, config)
+        record = {"epoch": epoch, "beta": beta, "seconds": round(time.perf_counter() - t0, 3),
+                  **{f"train_{k}": v / batches for k, v in sums.items()}, **{f"val_{k}": v for k, v in val.items()}}
+        with open(metrics_path, "a") as f:
+            f.write(json.dumps(record) + "\n")
+        bar.set_postfix(loss=f"{record['train_loss']:.4f}", val=f"{val['loss']:.4f}",
+                        acc=f"{val['stability_accuracy']:.4f}", stance=f"{val['stance_accuracy']:.4f}")
+        if val["loss"] < best - 1e-6:
+            best, best_epoch, stale = val["loss"], epoch, 0
+            save_checkpoint(out, model, dict(info, best_epoch=epoch, val=val))
+        else:
+            stale += 1
+            if stale >= config.patience and epoch + 1 >= config.beta_warmup:
+                break
+    bar.close()
+    summary = {"best_epoch": best_epoch, "best_val_loss": best, "epochs_run": epoch + 1,
+               "train_seconds": round(time.perf_counter() - t0, 2)}
+    meta = json.loads((out / "run.json").read_text())
+    meta["summary"] = summary
+    tmp = out / "run.json.tmp"
+    tmp.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, out / "run.json")
+    return summary
+
+
+@torch.no_grad()
+def evaluate_split(model: torch.nn.Module, data: dict[str, torch.Tensor], config: TrainConfig,
+                   batch: int = 8192) -> dict[str, float]:
+    """Validation loss (posterior means, final beta) and accuracies."""
+    model.eval()
+    sums: dict[str, float] = {}
+    correct_y = correct_s = 0
+    n = len(data["x"])
+    stance_true = stance_from_labels(data["s"])
+    for start in range(0, n, batch):
+        x, y, s = (data[k][start:start + batch] for k in ("x", "y", "s"))
+        out = model(x, sample=False)
+        terms = loss_terms(model, out, model.standardizer(x), y, s)
+        terms["loss"] = _weighted_loss(terms, config, config.beta)
+        for k, v in terms.items():
+            sums[k] = sums.get(k, 0.0) + float(v) * len(x)
+        correct_y += int(((out["stability"] > 0).float() == y).sum())
+        correct_s += int((stance_from_logits(out["stance"]) == stance_true[start:start + batch]).sum())
+    res = {k: v / n for k, v in sums.items()}
+    res["stability_accuracy"] = correct_y / n
+    res["stance_accuracy"] = correct_s / n
+    return res
+
+
+def stance_from_labels(s: torch.Tensor) -> torch.Tensor:
+    """Stance indices (B,) of exact one-/two-hot labels (B, 4)."""
+    from latentctl.models.latent import STANCE_PATTERNS
+
+    return (s[:, None, :] == STANCE_PATTERNS.to(s.device)[None]).all(-1).float().argmax(1)
