@@ -87,6 +87,66 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train_config(args: argparse.Namespace, **extra):
+    from latentctl.training import TrainConfig
+
+    fields = ("beta", "beta_warmup", "mu1", "mu2", "lr", "batch_size", "epochs", "patience", "seed", "device",
+              "max_train_states")
+    values = {k: getattr(args, k) for k in fields if getattr(args, k, None) is not None}
+    return TrainConfig(**{**values, **extra})
+
+
+def _add_train_flags(p: argparse.ArgumentParser) -> None:
+    from latentctl.training import TrainConfig
+
+    d = TrainConfig()
+    p.add_argument("--beta", type=float, default=None, help=f"KL weight (default {d.beta})")
+    p.add_argument("--beta-warmup", type=int, default=None, help="epochs of linear beta annealing (default 0)")
+    p.add_argument("--mu1", type=float, default=None, help=f"stability BCE weight (default {d.mu1})")
+    p.add_argument("--mu2", type=float, default=None, help=f"stance BCE weight (default {d.mu2})")
+    p.add_argument("--lr", type=float, default=None, help=f"Adam learning rate (default {d.lr})")
+    p.add_argument("--batch-size", type=int, default=None, help=f"(default {d.batch_size})")
+    p.add_argument("--epochs", type=int, default=None, help=f"at most (default {d.epochs})")
+    p.add_argument("--patience", type=int, default=None, help=f"early-stopping patience (default {d.patience})")
+    p.add_argument("--seed", type=int, default=None, help="(default 0)")
+    p.add_argument("--device", default=None, help="cpu (default) or cuda")
+    p.add_argument("--max-train-states", type=int, default=None, help="subsample the training split")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from latentctl.training import train
+    from latentctl.training.evaluate import evaluate_run, format_evaluation
+
+    config = _train_config(args, model=args.model, forces=args.forces, locomotion=args.locomotion)
+    summary = train(args.data, args.out, config, progress=not args.quiet)
+    print(f"run {args.out}: best epoch {summary['best_epoch']} of {summary['epochs_run']}, "
+          f"{summary['train_seconds']:.1f} s")
+    print(format_evaluation(evaluate_run(args.out, args.data)))
+    return 0
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from latentctl.training.evaluate import evaluate_run, format_evaluation
+
+    print(format_evaluation(evaluate_run(args.run, args.data, split=args.split)))
+    if args.figures:
+        from latentctl.analysis.figures import latent_figures
+
+        for path in latent_figures(args.run, args.data):
+            print(f"figure: {path}")
+    return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from latentctl.training.sweep import format_table, sweep
+
+    rows = sweep(args.data, args.out, betas=args.betas, forces=args.forces, base=_train_config(args),
+                 progress=not args.quiet)
+    print(format_table(rows))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from latentctl import __version__, available_robots
 
@@ -114,6 +174,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1), help="worker processes (default: cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_generate)
+
+    p = sub.add_parser("train", help="train the latent model or the input-space baseline")
+    p.add_argument("--data", required=True, help="dataset directory")
+    p.add_argument("--model", default="latent", choices=["latent", "input"])
+    p.add_argument("--forces", default="star", choices=["star", "bal", "none"], help="force source in x")
+    p.add_argument("--locomotion", action="store_true", help="append the CoM to x (locomotion variant)")
+    p.add_argument("--out", required=True, help="run directory")
+    _add_train_flags(p)
+    p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("evaluate", help="test-split metrics of a trained run")
+    p.add_argument("run", help="run directory")
+    p.add_argument("--data", required=True, help="dataset directory")
+    p.add_argument("--split", default="test", choices=["train", "test"])
+    p.add_argument("--figures", action="store_true", help="also write the latent-space figures (PNG)")
+    p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser("sweep", help="train a grid (beta x force source) and tabulate it")
+    p.add_argument("--data", required=True, help="dataset directory")
+    p.add_argument("--out", required=True, help="sweep directory (finished runs are kept)")
+    p.add_argument("--betas", type=float, nargs="+", default=[1e-3, 1e-2, 1e-1, 0.3])
+    p.add_argument("--forces", nargs="+", default=["star", "bal"], choices=["star", "bal", "none"])
+    _add_train_flags(p)
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("inspect", help="summarise a dataset and validate its shards")
     p.add_argument("dir", help="dataset directory")

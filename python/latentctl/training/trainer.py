@@ -129,8 +129,8 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
             loss.backward()
             optimizer.step()
             for k, v in terms.items():
-                sums[k] = sums.get(k, 0.0) + float(v)
-            sums["loss"] = sums.get("loss", 0.0) + float(loss)
+                sums[k] = sums.get(k, 0.0) + float(v.detach())
+            sums["loss"] = sums.get("loss", 0.0) + float(loss.detach())
             batches += 1
         val = evaluate_split(model, va, config)
         record = {"epoch": epoch, "beta": beta, "seconds": round(time.perf_counter() - t0, 3),

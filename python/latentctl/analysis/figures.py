@@ -1,0 +1,91 @@
+"""Figures of a trained latent model: the latent space projected to 2-D by kernel PCA with an RBF kernel,
+coloured by stance and by stability (the paper's Fig. 3 and Fig. 5), and the per-dimension posterior
+variance. PNG files, written with matplotlib's Agg backend."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+
+def kernel_pca(z: np.ndarray, components: int = 2, gamma: float | None = None) -> np.ndarray:
+    """RBF kernel PCA of points z (N, d) -> (N, components). gamma defaults to 1 / (2 median^2) of the
+    pairwise distances (the median heuristic)."""
+    sq = np.sum(z ** 2, axis=1)
+    d2 = np.maximum(sq[:, None] + sq[None, :] - 2 * z @ z.T, 0.0)
+    if gamma is None:
+        med = np.median(d2[np.triu_indices(len(z), 1)])
+        gamma = 1.0 / max(med, 1e-12)  # = 1 / (2 sigma^2) with sigma^2 = median / 2
+    K = np.exp(-gamma * d2)
+    n = len(z)
+    one = np.full((n, n), 1.0 / n)
+    Kc = K - one @ K - K @ one + one @ K @ one
+    vals, vecs = np.linalg.eigh(Kc)
+    idx = np.argsort(vals)[::-1][:components]
+    return vecs[:, idx] * np.sqrt(np.maximum(vals[idx], 0.0))
+
+
+def latent_figures(run: str | os.PathLike, data, points: int = 2000, seed: int = 0) -> list[Path]:
+    """Write RUN/figures/latent_kpca.png and posterior_variance.png; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from latentctl.data import Dataset, gait
+    from latentctl.training.checkpoint import check_dataset_layout, load_checkpoint
+    from latentctl.training.evaluate import ACTIVE_VARIANCE, model_outputs
+
+    run = Path(run)
+    model, info = load_checkpoint(run)
+    if info["model"]["kind"] != "latent":
+        raise ValueError("figures of the latent space need a latent model run")
+    dataset = data if isinstance(data, Dataset) else Dataset(data)
+    check_dataset_layout(info, dataset)
+    arrays = dataset.arrays("test", forces=info["model"]["forces"], locomotion=info["model"]["locomotion"])
+    rng = np.random.default_rng(seed)
+    pick = rng.choice(len(arrays["x"]), size=min(points, len(arrays["x"])), replace=False)
+    out = model_outputs(model, arrays["x"][pick])
+    proj = kernel_pca(out["mu"].astype(np.float64))
+    figdir = run / "figures"
+    figdir.mkdir(exist_ok=True)
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8))
+    stance = arrays["stance"][pick]
+    cmap = plt.get_cmap("tab10")
+    for s in range(gait.NUM_STANCES):
+        m = stance == s
+        name = f"{s}: all down" if not gait.is_swing_stance(s) else f"{s}: {gait.LEGS[gait.swing_foot(s)]} swings"
+        axes[0].scatter(proj[m, 0], proj[m, 1], s=4, color=cmap(s), label=name)
+    axes[0].set_title("latent space (RBF kernel PCA) by stance")
+    axes[0].legend(markerscale=3, fontsize=7, loc="best")
+    y = arrays["y"][pick].astype(bool)
+    axes[1].scatter(proj[~y, 0], proj[~y, 1], s=4, color="tab:red", label="unstable")
+    axes[1].scatter(proj[y, 0], proj[y, 1], s=4, color="tab:green", label="stable")
+    axes[1].set_title("latent space by stability label")
+    axes[1].legend(markerscale=3, fontsize=8)
+    for ax in axes:
+        ax.set_xlabel("kPCA 1")
+        ax.set_ylabel("kPCA 2")
+    fig.suptitle(f"{run.name}: beta {info['train']['beta']}, forces {info['model']['forces']}, {len(pick)} test states")
+    fig.tight_layout()
+    kpca_path = figdir / "latent_kpca.png"
+    fig.savefig(kpca_path, dpi=110)
+    plt.close(fig)
+
+    variance = np.exp(model_outputs(model, arrays["x"][: min(len(arrays["x"]), 20000)])["logvar"]).mean(axis=0)
+    order = np.argsort(variance)
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    ax.bar(np.arange(len(variance)), variance[order], color=["tab:blue" if v < ACTIVE_VARIANCE else "tab:gray" for v in variance[order]])
+    ax.axhline(ACTIVE_VARIANCE, color="k", lw=0.8, ls="--", label=f"active below {ACTIVE_VARIANCE}")
+    ax.set_xlabel("latent dimension (sorted)")
+    ax.set_ylabel("mean posterior variance")
+    ax.set_title(f"posterior variance per dimension: {(variance < ACTIVE_VARIANCE).sum()} active of {len(variance)}")
+    ax.legend()
+    fig.tight_layout()
+    var_path = figdir / "posterior_variance.png"
+    fig.savefig(var_path, dpi=110)
+    plt.close(fig)
+    return [kpca_path, var_path]

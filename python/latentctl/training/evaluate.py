@@ -1,0 +1,121 @@
+"""Evaluation of a trained run on the test split: stability accuracy, precision, recall and calibration;
+stance accuracy; reconstruction error per block of x in physical units (with the largest joint-angle error
+per state); the per-dimension posterior variance and the number of active latent dimensions."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from latentctl.data import Dataset, x_layout
+from latentctl.models import LatentModel, stance_from_logits
+from latentctl.training.checkpoint import check_dataset_layout, load_checkpoint
+
+UNITS = {"q": "rad", "feet": "m", "tau": "N m", "forces": "N", "g_b": "m/s^2", "com": "m"}
+#: A latent dimension is active when its mean posterior variance is below this (the prior's is 1).
+ACTIVE_VARIANCE = 0.5
+
+
+@torch.no_grad()
+def model_outputs(model: torch.nn.Module, x: np.ndarray, batch: int = 8192) -> dict[str, np.ndarray]:
+    """Stability probability, stance logits and (latent model) posterior mean/logvar and reconstruction."""
+    out: dict[str, list[np.ndarray]] = {}
+    for start in range(0, len(x), batch):
+        xb = torch.as_tensor(x[start:start + batch])
+        if isinstance(model, LatentModel):
+            mu, logvar = model.encode(xb)
+            stab, stance = model.predict(mu)
+            parts = {"mu": mu, "logvar": logvar, "x_rec": model.decode(mu)}
+        else:
+            stab, stance = model.predict_x(xb)
+            parts = {}
+        parts.update(p_stable=torch.sigmoid(stab), stance_logits=stance)
+        for k, v in parts.items():
+            out.setdefault(k, []).append(v.numpy())
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def calibration(p: np.ndarray, y: np.ndarray, bins: int = 10) -> dict[str, Any]:
+    """Expected calibration error and the reliability table (equal-width bins of predicted probability)."""
+    edges = np.linspace(0, 1, bins + 1)
+    which = np.clip(np.digitize(p, edges[1:-1]), 0, bins - 1)
+    table, ece = [], 0.0
+    for b in range(bins):
+        m = which == b
+        if not m.any():
+            continue
+        conf, acc = float(p[m].mean()), float(y[m].mean())
+        ece += m.mean() * abs(conf - acc)
+        table.append({"bin": [float(edges[b]), float(edges[b + 1])], "count": int(m.sum()), "confidence": conf,
+                      "frequency": acc})
+    return {"ece": float(ece), "reliability": table}
+
+
+def evaluate_run(run: str | os.PathLike, data: str | os.PathLike | Dataset, split: str = "test") -> dict[str, Any]:
+    """Metrics of run `run` on `data`'s split; written to RUN/evaluation.json."""
+    run = Path(run)
+    model, info = load_checkpoint(run)
+    dataset = data if isinstance(data, Dataset) else Dataset(data)
+    check_dataset_layout(info, dataset)
+    cfg = info["model"]
+    arrays = dataset.arrays(split, forces=cfg["forces"], locomotion=cfg["locomotion"])
+    if arrays["x"].shape[1] != cfg["input_dim"]:
+        raise ValueError(f"the dataset gives x of width {arrays['x'].shape[1]}, the model expects {cfg['input_dim']}")
+    out = model_outputs(model, arrays["x"])
+    y = arrays["y"].astype(bool)
+    pred = out["p_stable"] > 0.5
+    tp, fp, fn = int((pred & y).sum()), int((pred & ~y).sum()), int((~pred & y).sum())
+    stance_pred = stance_from_logits(torch.as_tensor(out["stance_logits"])).numpy()
+    metrics: dict[str, Any] = {
+        "split": split,
+        "states": int(len(y)),
+        "same_dataset_as_training": dataset.fingerprint == info["dataset"]["fingerprint"],
+        "stability_accuracy": float((pred == y).mean()),
+        "stability_precision": tp / (tp + fp) if tp + fp else float("nan"),
+        "stability_recall": tp / (tp + fn) if tp + fn else float("nan"),
+        "stable_fraction": float(y.mean()),
+        "calibration": calibration(out["p_stable"], y.astype(float)),
+        "stance_accuracy": float((stance_pred == arrays["stance"]).mean()),
+    }
+    if "x_rec" in out:
+        err = out["x_rec"] - arrays["x"]
+        blocks, start = {}, 0
+        for name, width in x_layout(cfg["forces"], cfg["locomotion"]):
+            e = err[:, start:start + width]
+            blocks[name] = {"unit": UNITS[name], "mae": float(np.abs(e).mean()), "rmse": float(np.sqrt((e ** 2).mean()))}
+            start += width
+        joint_max = np.abs(err[:, :12]).max(axis=1)
+        variance = np.exp(out["logvar"]).mean(axis=0)
+        metrics["reconstruction"] = blocks
+        metrics["joint_error_max_per_state"] = {"median": float(np.median(joint_max)),
+                                                "p95": float(np.percentile(joint_max, 95)), "unit": "rad"}
+        metrics["posterior_variance"] = variance.tolist()
+        metrics["active_dimensions"] = int((variance < ACTIVE_VARIANCE).sum())
+        metrics["active_dimensions_au"] = int((out["mu"].var(axis=0) > 0.01).sum())  # Burda et al.'s AU
+    tmp = run / "evaluation.json.tmp"
+    tmp.write_text(json.dumps(metrics, indent=2) + "\n")
+    os.replace(tmp, run / "evaluation.json")
+    return metrics
+
+
+def format_evaluation(m: dict[str, Any]) -> str:
+    lines = [
+        f"{m['split']} split, {m['states']} states ({100 * m['stable_fraction']:.1f} % stable)"
+        + ("" if m["same_dataset_as_training"] else "  [not the dataset the run was trained on]"),
+        f"stability: accuracy {100 * m['stability_accuracy']:.2f} %, precision {100 * m['stability_precision']:.2f} %, "
+        f"recall {100 * m['stability_recall']:.2f} %, ECE {m['calibration']['ece']:.4f}",
+        f"stance:    accuracy {100 * m['stance_accuracy']:.2f} %",
+    ]
+    if "reconstruction" in m:
+        lines.append("reconstruction (posterior mean): " + ", ".join(
+            f"{k} MAE {v['mae']:.4g} {v['unit']}" for k, v in m["reconstruction"].items()))
+        j = m["joint_error_max_per_state"]
+        lines.append(f"largest joint-angle error per state: median {j['median']:.4f} rad, 95th percentile {j['p95']:.4f} rad")
+        lines.append(f"active latent dimensions: {m['active_dimensions']} of {len(m['posterior_variance'])} "
+                     f"(mean posterior variance < {ACTIVE_VARIANCE}); AU (Var mu > 0.01): {m['active_dimensions_au']}")
+    return "\n".join(lines)

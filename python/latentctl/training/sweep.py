@@ -1,0 +1,71 @@
+"""A small grid of trainings (beta x force source, plus the input-space baseline per force source), each in
+its own run directory; finished runs (evaluation.json present) are not redone. The table sets accuracy,
+reconstruction and active dimensions side by side."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+from typing import Any, Sequence
+
+from latentctl.data import Dataset
+from latentctl.training.evaluate import evaluate_run
+from latentctl.training.trainer import TrainConfig, train
+
+DEFAULT_BETAS = (1e-3, 1e-2, 1e-1, 0.3)
+DEFAULT_FORCES = ("star", "bal")
+
+
+def run_name(kind: str, beta: float | None, forces: str) -> str:
+    return f"input-forces={forces}" if kind == "input" else f"latent-beta={beta:g}-forces={forces}"
+
+
+def sweep(data: str | os.PathLike, out: str | os.PathLike, betas: Sequence[float] = DEFAULT_BETAS,
+          forces: Sequence[str] = DEFAULT_FORCES, base: TrainConfig = TrainConfig(), baseline: bool = True,
+          progress: bool = True) -> list[dict[str, Any]]:
+    dataset = Dataset(data)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [("latent", b, f) for f in forces for b in betas] + ([("input", None, f) for f in forces] if baseline else [])
+    rows = []
+    for kind, beta, f in jobs:
+        run = out / run_name(kind, beta, f)
+        cfg = dataclasses.replace(base, model=kind, forces=f, beta=base.beta if beta is None else beta)
+        if not (run / "evaluation.json").is_file():
+            train(dataset, run, cfg, progress=progress)
+            evaluate_run(run, dataset)
+        rows.append(_row(run, kind, beta, f))
+    table = format_table(rows)
+    (out / "sweep.md").write_text(table + "\n")
+    (out / "sweep.json").write_text(json.dumps(rows, indent=2) + "\n")
+    return rows
+
+
+def _row(run: Path, kind: str, beta: float | None, forces: str) -> dict[str, Any]:
+    m = json.loads((run / "evaluation.json").read_text())
+    info = json.loads((run / "run.json").read_text())
+    row = {"run": run.name, "model": kind, "beta": beta, "forces": forces,
+           "stability_accuracy": m["stability_accuracy"], "stance_accuracy": m["stance_accuracy"],
+           "ece": m["calibration"]["ece"], "epochs": info["summary"]["epochs_run"],
+           "train_seconds": info["summary"]["train_seconds"]}
+    if "reconstruction" in m:
+        row.update(q_mae=m["reconstruction"]["q"]["mae"], feet_mae=m["reconstruction"]["feet"]["mae"],
+                   joint_max_median=m["joint_error_max_per_state"]["median"],
+                   joint_max_p95=m["joint_error_max_per_state"]["p95"], active=m["active_dimensions"],
+                   active_au=m["active_dimensions_au"])
+    return row
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    head = ("| model | beta | forces | stability acc % | stance acc % | ECE | q MAE rad | feet MAE mm | "
+            "max joint err median / p95 rad | active dims (var<0.5 / AU) | epochs | train s |")
+    lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
+    for r in rows:
+        rec = (f"{r['q_mae']:.4f} | {1e3 * r['feet_mae']:.2f} | {r['joint_max_median']:.3f} / {r['joint_max_p95']:.3f} | "
+               f"{r['active']} / {r['active_au']}") if "q_mae" in r else "- | - | - | -"
+        beta = "-" if r["beta"] is None else f"{r['beta']:g}"
+        lines.append(f"| {r['model']} | {beta} | {r['forces']} | {100 * r['stability_accuracy']:.2f} | "
+                     f"{100 * r['stance_accuracy']:.2f} | {r['ece']:.4f} | {rec} | {r['epochs']} | {r['train_seconds']:.0f} |")
+    return "\n".join(lines)
