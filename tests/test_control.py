@@ -1,0 +1,113 @@
+"""Activation maximisation and the physical judge of stabilisation trajectories."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+import latentctl
+from latentctl.control.am import AMTerm, activation_maximisation
+from latentctl.control.judge import Trajectories, judge, summarise, wilson_interval
+
+G0 = np.array([0.0, 0.0, -9.81])
+
+
+def test_wilson_interval_known_values():
+    np.testing.assert_allclose(wilson_interval(5, 10), (0.2366, 0.7634), atol=1e-4)
+    np.testing.assert_allclose(wilson_interval(0, 10), (0.0, 0.2775), atol=1e-4)
+    np.testing.assert_allclose(wilson_interval(946, 1000), (0.9302, 0.9584), atol=1e-4)  # the paper's 94.6 %
+
+
+def test_am_descends_each_episode_separately():
+    # Two quadratic bowls: each episode's variables go to their own minimum at their own rate.
+    target = torch.tensor([[1.0, -2.0], [3.0, 0.5]])
+    terms = [AMTerm("bowl", lambda v, out: ((v - target) ** 2).sum(1), 0.1)]
+    res = activation_maximisation(torch.zeros(2, 2), lambda v: {}, terms, steps=100)
+    assert res["variables"].shape == (101, 2, 2)
+    np.testing.assert_allclose(res["variables"][-1].numpy(), target.numpy(), atol=1e-6)
+    loss = res["loss_bowl"].numpy()
+    assert np.all(np.diff(loss, axis=0) <= 1e-12)
+    # Per-episode gradients: the step of episode 0 does not depend on episode 1.
+    one = activation_maximisation(torch.zeros(1, 2), lambda v: {}, [AMTerm("b", lambda v, o: ((v - target[:1]) ** 2).sum(1), 0.1)], 5)
+    np.testing.assert_allclose(one["variables"][-1, 0].numpy(), activation_maximisation(torch.zeros(2, 2), lambda v: {}, terms, 5)["variables"][-1, 0].numpy())
+
+
+@pytest.fixture(scope="module")
+def standing_episode(anymal_b):
+    """A trajectory that stays at a stable three-contact pose (RF lifted, CoM shifted into the triangle)."""
+    q = anymal_b.standing.copy()
+    contacts = np.array([True, True, False, True])
+    feet = anymal_b.foot_positions(q)
+    # Move the base (all feet shift opposite) so the CoM sits inside the LF-LH-RH triangle.
+    shift = np.array([0.05, 0.08, 0.0])
+    q_shift, ok, _ = anymal_b.inverse_kinematics(feet - shift)
+    assert ok.all()
+    assert latentctl.support_margin(anymal_b, q_shift, G0, contacts) > 0.01
+    return q_shift, contacts
+
+
+def _traj(q_steps, contacts, g=G0):
+    q = np.asarray(q_steps)[None]
+    return Trajectories(q=q, g_b=np.broadcast_to(g, q.shape[:-1] + (3,)).copy(), contacts=contacts[None])
+
+
+def test_a_still_stable_trajectory_passes(anymal_b, standing_episode):
+    q, contacts = standing_episode
+    v = judge(_traj([q] * 20, contacts), anymal_b, latentctl.StabilityOracle(anymal_b))
+    for key in ("success", "feasible", "no_slip", "gravity_consistent", "oracle_final", "success_and_feasible"):
+        assert v[key][0], key
+    assert v["max_speed"][0] == 0
+
+
+def test_joint_limit_violation_fails(anymal_b, standing_episode):
+    q, contacts = standing_episode
+    bad = q.copy()
+    bad[0] = anymal_b.upper_limits[0] + 0.05  # LF HAA past its limit for one step
+    steps = [q] * 5 + [bad] + [q] * 5
+    v = judge(_traj(steps, contacts), anymal_b, reading="loose")
+    assert not v["joint_limits_ok"][0] and not v["kinematic"][0] and not v["feasible"][0]
+
+
+def test_speed_limit_and_first_step_jump(anymal_b, standing_episode):
+    q, contacts = standing_episode
+    q_ramp = [q + np.array([0.0, 0.0, 0.0, 0, 0, 0, 0.0, 0.08 * t, 0, 0, 0, 0]) for t in range(10)]  # RF (lifted) leg
+    v = judge(_traj(q_ramp, contacts), anymal_b)
+    assert v["max_speed"][0] == pytest.approx(0.08 * 200) and not v["dynamic"][0]  # 16 rad/s > 12
+    # A jump only between the true state and the first decoded pose: strict fails it, loose does not see it.
+    jump = [q + np.r_[np.zeros(7), 0.1, np.zeros(4)]] + [q] * 9
+    assert not judge(_traj(jump, contacts), anymal_b)["dynamic"][0]
+    assert judge(_traj(jump, contacts), anymal_b, reading="loose")["dynamic"][0]
+
+
+def test_foot_slip_fails_the_strict_reading(anymal_b, standing_episode):
+    q, contacts = standing_episode
+    feet = anymal_b.foot_positions(q)
+    feet[1, 0] += 0.02  # LH (a contact foot) slides 2 cm
+    q_slid, ok, _ = anymal_b.inverse_kinematics(feet, q_seed=q)
+    assert ok.all()
+    steps = [q] * 5 + [q_slid] * 5
+    strict, loose = judge(_traj(steps, contacts), anymal_b), judge(_traj(steps, contacts), anymal_b, reading="loose")
+    assert not strict["no_slip"][0] and not strict["success"][0]
+    assert strict["max_slip"][0] == pytest.approx(0.02, abs=2e-3)
+    assert loose["success"][0]
+
+
+def test_turning_gravity_instead_of_moving_fails(anymal_b, standing_episode):
+    q, contacts = standing_episode
+    tilt = 0.1  # 5.7 degrees between decoded g_b and the feet's plane normal
+    g = 9.81 * np.array([np.sin(tilt), 0.0, -np.cos(tilt)])
+    traj = Trajectories(q=np.array([[q] * 6]), g_b=np.array([[G0] * 3 + [g] * 3]), contacts=contacts[None])
+    assert not judge(traj, anymal_b)["gravity_consistent"][0]
+
+
+def test_support_polygon_failure(anymal_b):
+    q = anymal_b.standing
+    contacts = np.array([True, True, False, True])
+    far = anymal_b.foot_positions(q)
+    q_out, ok, _ = anymal_b.inverse_kinematics(far + np.array([0.1, 0.1, 0.0]))  # CoM pushed towards RF
+    assert ok.all() and latentctl.support_margin(anymal_b, q_out, G0, contacts) < 0
+    v = judge(_traj([q_out] * 4, contacts), anymal_b)
+    assert not v["support_0"][0] and not v["success"][0]
+    s = summarise(v)
+    assert s["rates"]["success"]["rate"] == 0 and s["episodes"] == 1
