@@ -111,3 +111,49 @@ def test_support_polygon_failure(anymal_b):
     assert not v["support_0"][0] and not v["success"][0]
     s = summarise(v)
     assert s["rates"]["success"]["rate"] == 0 and s["episodes"] == 1
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory):
+    from latentctl.data import generate, make_config
+    from latentctl.training import TrainConfig, train
+
+    root = tmp_path_factory.mktemp("am")
+    data = generate(make_config(n=960, shard_size=480, seed=4), root / "data", workers=1, progress=False)
+    train(data, root / "latent", TrainConfig(epochs=40, patience=40, beta=0.3), progress=False)
+    train(data, root / "input", TrainConfig(model="input", epochs=40, patience=40), progress=False)
+    return data, root
+
+
+@pytest.mark.parametrize("kind,kwargs", [("latent", {}), ("latent", {"delta_decoding": True}),
+                                         ("latent", {"reencode": True}), ("latent", {"loss": "hinge"}),
+                                         ("latent", {"foot_weight": 1e-3}), ("input", {})])
+def test_stabilisation_raises_predicted_stability(tiny_runs, kind, kwargs):
+    from latentctl.control.stabilise import StabiliseConfig, stabilise
+
+    data, root = tiny_runs
+    cfg = StabiliseConfig(episodes=30, steps=40, alpha=0.5, split="train", **kwargs)
+    res = stabilise(root / kind, data, cfg)
+    p = res["p_stable"]
+    assert p.shape == (30, 41) and res["x"].shape[:2] == (30, 41)
+    assert p[:, 0].mean() < 0.5  # unstable states, recognised as such
+    assert p[:, -1].mean() > p[:, 0].mean() + 0.2  # the AM loss -log p falls
+    np.testing.assert_array_equal(res["x"][:, 0], res["x0"])  # strict: starts at the true state
+    if kwargs.get("delta_decoding"):
+        np.testing.assert_allclose(res["x_first_decoded"], res["x0"], atol=1e-5)
+
+
+def test_stabilise_cli_and_table(tiny_runs, tmp_path, capsys):
+    from latentctl.cli import main
+
+    data, root = tiny_runs
+    out = tmp_path / "res"
+    args = ["stabilise", str(root / "latent"), "--data", str(data.path), "--out", str(out), "--episodes", "20",
+            "--steps", "20", "--split", "train", "--alpha", "0.05", "--delta-decoding"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "| latent-AM | strict |" in text and "| latent-AM | loose |" in text
+    assert (out / "trajectories.npz").is_file() and (out / "results.json").is_file()
+    assert main(["table", str(out)]) == 0
+    assert main(["stabilise", str(root / "latent"), "--data", str(data.path), "--out", str(out), "--episodes", "100000"]) == 2
+    assert "unstable states" in capsys.readouterr().err

@@ -6,8 +6,10 @@ Errors a user can fix (bad arguments, unknown robot, missing files) print one li
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import sys
+from pathlib import Path
 import time
 from typing import Callable, Sequence
 
@@ -147,6 +149,29 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_stabilise(args: argparse.Namespace) -> int:
+    from latentctl.control.stabilise import StabiliseConfig, stabilise
+    from latentctl.control.table import evaluate_result, format_table
+
+    config = StabiliseConfig(episodes=args.episodes, steps=args.steps, alpha=args.alpha, split=args.split,
+                             seed=args.seed, delta_decoding=args.delta_decoding, reencode=args.reencode,
+                             loss=args.loss, target_logit=args.target_logit, foot_weight=args.foot_weight)
+    stabilise(args.run, args.data, config, out=args.out)
+    print(format_table([evaluate_result(args.out, collisions=not args.no_collisions)]))
+    return 0
+
+
+def _cmd_table(args: argparse.Namespace) -> int:
+    from latentctl.control.table import evaluate_result, format_table
+
+    results = []
+    for res in args.results:
+        path = Path(res) / "results.json"
+        results.append(json.loads(path.read_text()) if path.is_file() else evaluate_result(res))
+    print(format_table(results))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from latentctl import __version__, available_robots
 
@@ -198,6 +223,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--forces", nargs="+", default=["star", "bal"], choices=["star", "bal", "none"])
     _add_train_flags(p)
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("stabilise", help="latent-AM / input-AM stabilisation of unstable states, judged by physics")
+    p.add_argument("run", help="run directory of a latent model (latent-AM) or an input classifier (input-AM)")
+    p.add_argument("--data", required=True, help="dataset directory")
+    p.add_argument("--out", required=True, help="result directory (trajectories.npz, results.json)")
+    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--steps", type=int, default=300)
+    p.add_argument("--alpha", type=float, default=1e-3)
+    p.add_argument("--split", default="test", choices=["train", "test"],
+                   help="choose settings on 'train'; the test split is for the final table")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--delta-decoding", action="store_true", help="x_t = x0 + dec(z_t) - dec(z_0)")
+    p.add_argument("--reencode", action="store_true", help="re-encode the decoded pose after each step")
+    p.add_argument("--loss", default="bce", choices=["bce", "hinge"])
+    p.add_argument("--target-logit", type=float, default=5.0)
+    p.add_argument("--foot-weight", type=float, default=0.0, help="step size of the keep-the-contact-feet term")
+    p.add_argument("--no-collisions", action="store_true", help="skip the self-collision check (faster)")
+    p.set_defaults(func=_cmd_stabilise)
+
+    p = sub.add_parser("table", help="print Table I of stabilisation results beside the paper's")
+    p.add_argument("results", nargs="+", help="result directories of `latentctl stabilise`")
+    p.set_defaults(func=_cmd_table)
 
     p = sub.add_parser("inspect", help="summarise a dataset and validate its shards")
     p.add_argument("dir", help="dataset directory")

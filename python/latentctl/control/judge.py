@@ -151,8 +151,6 @@ def summarise(verdicts: dict[str, np.ndarray]) -> dict[str, Any]:
         if v.dtype == bool:
             s = int(v.sum())
             rates[k] = {"rate": s / n, "ci95": wilson_interval(s, n), "count": s}
-    dist = {k: {p: float(np.percentile(verdicts[k], p)) for p in (50, 90, 99, 100)}
-            for k in ("max_speed", "max_acceleration") if k in verdicts}
-    if "max_slip" in verdicts:
-        dist["max_slip"] = {p: float(np.percentile(verdicts["max_slip"], p)) for p in (50, 90, 99, 100)}
+    dist = {k: {f"p{p}": float(np.percentile(verdicts[k], p)) for p in (50, 90, 99, 100)}
+            for k in ("max_speed", "max_acceleration", "max_slip") if k in verdicts}
     return {"episodes": n, "rates": rates, "distributions": dist}

@@ -141,8 +141,7 @@ def stabilise(run: str | os.PathLike, data: str | os.PathLike | Dataset, config:
         for t in range(config.steps + 1):
             res = activation_maximisation(v, forward, terms, 1 if t < config.steps else 0, None)
             with torch.no_grad():
-                out = forward(v)
-                record(t, v, out)
+                record(t, v, forward(v))
                 v = res["variables"][-1]
                 if t < config.steps:
                     v, _ = model.encode(decode(v))
