@@ -125,7 +125,7 @@ def tiny_runs(tmp_path_factory):
     return data, root
 
 
-@pytest.mark.parametrize("kind,kwargs", [("latent", {}), ("latent", {"delta_decoding": True}),
+@pytest.mark.parametrize("kind,kwargs", [("latent", {"delta_decoding": False}), ("latent", {"delta_decoding": True}),
                                          ("latent", {"reencode": True}), ("latent", {"loss": "hinge"}),
                                          ("latent", {"foot_weight": 1e-3}), ("input", {})])
 def test_stabilisation_raises_predicted_stability(tiny_runs, kind, kwargs):
@@ -139,7 +139,7 @@ def test_stabilisation_raises_predicted_stability(tiny_runs, kind, kwargs):
     assert p[:, 0].mean() < 0.5  # unstable states, recognised as such
     assert p[:, -1].mean() > p[:, 0].mean() + 0.2  # the AM loss -log p falls
     np.testing.assert_array_equal(res["x"][:, 0], res["x0"])  # strict: starts at the true state
-    if kwargs.get("delta_decoding"):
+    if kind == "latent" and cfg.delta_decoding:
         np.testing.assert_allclose(res["x_first_decoded"], res["x0"], atol=1e-5)
 
 
@@ -157,3 +157,19 @@ def test_stabilise_cli_and_table(tiny_runs, tmp_path, capsys):
     assert main(["table", str(out)]) == 0
     assert main(["stabilise", str(root / "latent"), "--data", str(data.path), "--out", str(out), "--episodes", "100000"]) == 2
     assert "unstable states" in capsys.readouterr().err
+
+
+def test_stabilisation_figures(tiny_runs, tmp_path):
+    from latentctl.analysis.stabilisation import stabilisation_figures
+    from latentctl.control.stabilise import StabiliseConfig, stabilise
+
+    data, root = tiny_runs
+    results = []
+    for kind in ("latent", "input"):
+        out = tmp_path / kind
+        stabilise(root / kind, data, StabiliseConfig(episodes=10, steps=12, split="train"), out=out)
+        results.append(out)
+    paths = stabilisation_figures(results, tmp_path / "fig")
+    assert [p.name for p in paths] == ["joint_velocity_acceleration.png", "latent_trajectory.png",
+                                       "trajectory_snapshots.png"]
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths)

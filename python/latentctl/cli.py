@@ -169,6 +169,11 @@ def _cmd_table(args: argparse.Namespace) -> int:
         path = Path(res) / "results.json"
         results.append(json.loads(path.read_text()) if path.is_file() else evaluate_result(res))
     print(format_table(results))
+    if args.figures:
+        from latentctl.analysis.stabilisation import stabilisation_figures
+
+        for path in stabilisation_figures(args.results, args.figures):
+            print(f"figure: {path}")
     return 0
 
 
@@ -230,11 +235,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="result directory (trajectories.npz, results.json)")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--steps", type=int, default=300)
-    p.add_argument("--alpha", type=float, default=1e-3)
+    p.add_argument("--alpha", type=float, default=1e-2, help="step size (default 1e-2; the paper's: 1e-3)")
     p.add_argument("--split", default="test", choices=["train", "test"],
                    help="choose settings on 'train'; the test split is for the final table")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--delta-decoding", action="store_true", help="x_t = x0 + dec(z_t) - dec(z_0)")
+    p.add_argument("--delta-decoding", action=argparse.BooleanOptionalAction, default=True,
+                   help="x_t = x0 + dec(z_t) - dec(z_0) (default on; --no-delta-decoding: the paper's decoding)")
     p.add_argument("--reencode", action="store_true", help="re-encode the decoded pose after each step")
     p.add_argument("--loss", default="bce", choices=["bce", "hinge"])
     p.add_argument("--target-logit", type=float, default=5.0)
@@ -244,6 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("table", help="print Table I of stabilisation results beside the paper's")
     p.add_argument("results", nargs="+", help="result directories of `latentctl stabilise`")
+    p.add_argument("--figures", default=None, help="also write the figures (PNG) into this directory")
     p.set_defaults(func=_cmd_table)
 
     p = sub.add_parser("inspect", help="summarise a dataset and validate its shards")

@@ -29,18 +29,21 @@ from latentctl.models import LatentModel
 from latentctl.training.checkpoint import check_dataset_layout, load_checkpoint
 
 RATE_HZ = 200.0
+KEEP_VARIABLES = 16  #: episodes whose AM variables (latents or standardised x) are saved
 
 
 @dataclass(frozen=True)
 class StabiliseConfig:
-    """Parameters of one stabilisation experiment (defaults: the paper's)."""
+    """Parameters of one stabilisation experiment. The paper's setting is alpha 1e-3 without delta
+    decoding; the defaults (delta decoding, alpha 1e-2) were chosen on unstable training-split states
+    (docs/stabilisation.md)."""
 
     episodes: int = 1000
     steps: int = 300
-    alpha: float = 1e-3             #: step size of the stability term
+    alpha: float = 1e-2             #: step size of the stability term
     split: str = "test"             #: unstable states drawn from this split ('train' to choose settings)
     seed: int = 0
-    delta_decoding: bool = False
+    delta_decoding: bool = True
     reencode: bool = False
     loss: str = "bce"               #: 'bce' (BCE(1, y')) or 'hinge' (max(0, target - logit))
     target_logit: float = 5.0       #: for the hinge
@@ -128,12 +131,13 @@ def stabilise(run: str | os.PathLike, data: str | os.PathLike | Dataset, config:
     if config.foot_weight > 0:
         terms.append(AMTerm("feet", lambda v, out: ((out["feet_n"] - feet0_n) ** 2 * foot_mask).sum(1), config.foot_weight))
 
-    xs, ps = [], []
+    xs, ps, vs = [], [], []
 
     def record(t: int, v: torch.Tensor, out: dict[str, torch.Tensor]) -> None:
         with torch.no_grad():
             xs.append(decode(v))
             ps.append(torch.sigmoid(out["stability"]))
+            vs.append(v[:KEEP_VARIABLES].clone())  # latents of the first episodes, for the figures
 
     if config.reencode and latent:
         # One step at a time, re-encoding the decoded pose before the next step.
@@ -159,6 +163,7 @@ def stabilise(run: str | os.PathLike, data: str | os.PathLike | Dataset, config:
         "stance": cols["stance"][pick],
         "contacts": cols["contacts"][pick],
         "x0": x0.numpy().astype(np.float64),
+        "variables": torch.stack(vs, dim=1).numpy(),
     }
     meta = {"config": dataclasses.asdict(config), "run": str(run), "model": mcfg, "method": "latent" if latent else "input",
             "x_layout": [list(b) for b in layout], "dataset": str(dataset.path), "dataset_fingerprint": dataset.fingerprint,

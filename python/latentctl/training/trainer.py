@@ -30,7 +30,7 @@ class TrainConfig:
     model: str = "latent"          #: 'latent' or 'input'
     forces: str = "star"           #: force source in x: 'star', 'bal', 'none'
     locomotion: bool = False       #: append the CoM to x
-    beta: float = 1e-2             #: KL weight
+    beta: float = 0.3              #: KL weight (measured: the setting under which latent control works)
     beta_warmup: int = 0           #: epochs of linear beta annealing from 0 (0 = none)
     mu1: float = 1.0               #: stability BCE weight
     mu2: float = 1.0               #: stance BCE weight

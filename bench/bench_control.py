@@ -1,0 +1,40 @@
+"""The whole stabilisation experiment on the CPU: 1000 episodes x 300 AM steps (latent-AM with delta
+decoding, every step decoded), and its physical judgement by the core (strict reading, self-collision at
+every step). Needs a trained model: it trains a small one on a small dataset first (not timed), so the
+timing is of the experiment's size, not of a good model's results."""
+
+from __future__ import annotations
+
+import pytest
+
+from latentctl.control.judge import Trajectories, judge
+from latentctl.control.stabilise import StabiliseConfig, stabilise
+from latentctl.data import generate, make_config
+from latentctl.training import TrainConfig, train
+
+EPISODES, STEPS = 1000, 300
+
+
+@pytest.fixture(scope="module")
+def setup(tmp_path_factory, anymal_b):
+    root = tmp_path_factory.mktemp("control")
+    data = generate(make_config(n=8000, shard_size=2000), root / "data", workers=1, progress=False)
+    train(data, root / "latent", TrainConfig(epochs=2), progress=False)
+    return data, root / "latent"
+
+
+@pytest.mark.benchmark(group="stabilisation experiment")
+def test_latent_am_1000x300(benchmark, setup):
+    data, run = setup
+    cfg = StabiliseConfig(episodes=EPISODES, steps=STEPS, split="train")
+    benchmark.extra_info.update(episodes=EPISODES, steps=STEPS)
+    benchmark.pedantic(stabilise, args=(run, data, cfg), rounds=1, iterations=1)
+
+
+@pytest.mark.benchmark(group="stabilisation experiment")
+def test_judge_1000x300_strict_with_collisions(benchmark, setup, anymal_b):
+    data, run = setup
+    res = stabilise(run, data, StabiliseConfig(episodes=EPISODES, steps=STEPS, split="train"))
+    traj = Trajectories.from_x(res["x"], res["contacts"], res["meta"]["x_layout"], res["p_stable"])
+    benchmark.extra_info.update(episodes=EPISODES, steps=STEPS)
+    benchmark.pedantic(judge, args=(traj, anymal_b), kwargs={"reading": "strict"}, rounds=1, iterations=1)
