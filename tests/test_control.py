@@ -126,7 +126,7 @@ def tiny_runs(tmp_path_factory):
 
 
 @pytest.mark.parametrize("kind,kwargs", [("latent", {"delta_decoding": False}), ("latent", {"delta_decoding": True}),
-                                         ("latent", {"reencode": True}), ("latent", {"loss": "hinge"}),
+                                         ("latent", {"reencode": True, "delta_decoding": False}), ("latent", {"loss": "hinge"}),
                                          ("latent", {"foot_weight": 1e-3}), ("input", {})])
 def test_stabilisation_raises_predicted_stability(tiny_runs, kind, kwargs):
     from latentctl.control.stabilise import StabiliseConfig, stabilise
