@@ -173,3 +173,19 @@ def test_stabilisation_figures(tiny_runs, tmp_path):
     assert [p.name for p in paths] == ["joint_velocity_acceleration.png", "latent_trajectory.png",
                                        "trajectory_snapshots.png"]
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths)
+
+
+def test_ablation_table(tiny_runs, tmp_path):
+    from latentctl.control.ablations import ablate
+    from latentctl.training import TrainConfig
+    from latentctl.training.sweep import sweep
+
+    data, _ = tiny_runs
+    sweep(data.path, tmp_path / "sweep", betas=[0.3], forces=["star"], base=TrainConfig(epochs=2), progress=False)
+    rows = ablate(tmp_path / "sweep", data.path, tmp_path / "abl", episodes=8, steps=6)
+    settings = [r["setting"] for r in rows]
+    assert "beta 0.3, delta decoding, alpha 1e-2" in settings and "input-AM, alpha 0.001" in settings
+    assert all(0 <= r["strict_success_and_feasible"] <= r["strict_success"] <= 1 for r in rows)
+    assert (tmp_path / "abl" / "ablations.md").read_text().count("\n") == len(rows) + 4
+    again = ablate(tmp_path / "sweep", data.path, tmp_path / "abl", episodes=8, steps=6)  # cached rows
+    assert again == rows

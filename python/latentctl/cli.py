@@ -177,6 +177,16 @@ def _cmd_table(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_ablate(args: argparse.Namespace) -> int:
+    from latentctl.control.ablations import ablate, format_ablations
+
+    rows = ablate(args.models, args.data, args.out, episodes=args.episodes, steps=args.steps, seed=args.seed)
+    if not rows:
+        raise ValueError(f"no models of the ablations found in '{args.models}' (run `latentctl sweep` there first)")
+    print(format_ablations(rows, args.episodes))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from latentctl import __version__, available_robots
 
@@ -252,6 +262,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("results", nargs="+", help="result directories of `latentctl stabilise`")
     p.add_argument("--figures", default=None, help="also write the figures (PNG) into this directory")
     p.set_defaults(func=_cmd_table)
+
+    p = sub.add_parser("ablate", help="the stabilisation ablation table on training-split states")
+    p.add_argument("--models", required=True, help="a `latentctl sweep` directory (beta x forces runs, input runs)")
+    p.add_argument("--data", required=True, help="dataset directory")
+    p.add_argument("--out", required=True, help="output directory (rows are cached and not redone)")
+    p.add_argument("--episodes", type=int, default=300)
+    p.add_argument("--steps", type=int, default=300)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_ablate)
 
     p = sub.add_parser("inspect", help="summarise a dataset and validate its shards")
     p.add_argument("dir", help="dataset directory")
