@@ -140,6 +140,7 @@ class Dataset:
                              f"(this latentctl reads version {FORMAT_VERSION})")
         self.config: dict[str, Any] = self.metadata["config"]
         self.fingerprint: str = self.metadata["fingerprint"]
+        self._columns: dict[str, np.ndarray] | None = None  # all columns, read once (shards never change)
 
     @property
     def num_shards(self) -> int:
@@ -178,11 +179,13 @@ class Dataset:
         """All columns as NumPy arrays (lists as (N, width)); split 'train', 'test' or None (all)."""
         if split not in (None, "train", "test"):
             raise ValueError(f"split must be 'train', 'test' or None, got '{split}'")
-        table = self.table()
-        out: dict[str, np.ndarray] = {}
-        for name, (width, _) in COLUMNS.items():
-            col = table.column(name).combine_chunks()
-            out[name] = np.asarray(col.flatten()).reshape(-1, width) if width else np.asarray(col)
+        if self._columns is None:
+            table = self.table()
+            self._columns = {}
+            for name, (width, _) in COLUMNS.items():
+                col = table.column(name).combine_chunks()
+                self._columns[name] = np.asarray(col.flatten()).reshape(-1, width) if width else np.asarray(col)
+        out = dict(self._columns)
         if split is not None:
             keep = out["test"] if split == "test" else ~out["test"]
             out = {k: v[keep] for k, v in out.items()}
