@@ -6,6 +6,10 @@ project(latentctl LANGUAGES CXX VERSION 0.1.0)
 # ctest suite without Python.
 option(LATENTCTL_BUILD_PYTHON "Build the pybind11 module latentctl._core" ON)
 option(LATENTCTL_BUILD_TESTS "Build the C++ ctest suite" OFF)
+# The package builds from source on the machine that uses it, so it may use that CPU's vector units (the
+# network oracle's matrix products run ~4x faster with AVX-512 than with the SSE2 baseline). Turn off to
+# build a portable binary.
+option(LATENTCTL_NATIVE "Compile for the building machine's CPU (-march=native)" ON)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -36,6 +40,7 @@ add_library(latentctl_core STATIC
   cpp/src/stability.cpp
   cpp/src/feasible_region.cpp
   cpp/src/ipopt_backend.cpp
+  cpp/src/network.cpp
 )
 target_include_directories(latentctl_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
 target_include_directories(latentctl_core PRIVATE ${TINYXML_INCLUDE_DIR})
@@ -43,6 +48,9 @@ target_link_libraries(latentctl_core PUBLIC Eigen3::Eigen Threads::Threads
                       PRIVATE urdfdom::urdfdom_model ${TINYXML_LIBRARY} PkgConfig::IPOPT)
 target_compile_definitions(latentctl_core PUBLIC EIGEN_MPL2_ONLY)
 target_compile_options(latentctl_core PRIVATE -Wall -Wextra)
+if(LATENTCTL_NATIVE)
+  target_compile_options(latentctl_core PUBLIC -march=native)
+endif()
 
 if(LATENTCTL_BUILD_PYTHON)
   find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
@@ -51,6 +59,7 @@ if(LATENTCTL_BUILD_PYTHON)
     cpp/bindings/module.cpp
     cpp/bindings/expose_robot_model.cpp
     cpp/bindings/expose_stability.cpp
+    cpp/bindings/expose_network.cpp
   )
   target_link_libraries(_core PRIVATE latentctl_core)
   target_compile_definitions(_core PRIVATE LATENTCTL_VERSION="${PROJECT_VERSION}")

@@ -10,6 +10,7 @@ namespace py = pybind11;
 namespace latentctl::bind {
 void exposeRobotModel(py::module_& m);
 void exposeStability(py::module_& m);
+void exposeNetwork(py::module_& m);
 }
 
 PYBIND11_MODULE(_core, m) {
@@ -20,4 +21,5 @@ PYBIND11_MODULE(_core, m) {
         "Set the number of threads used by batch calls (0 = all hardware threads).");
   latentctl::bind::exposeRobotModel(m);
   latentctl::bind::exposeStability(m);
+  latentctl::bind::exposeNetwork(m);
 }

@@ -1,0 +1,67 @@
+/// \file expose_network.cpp
+/// Bindings of network.hpp: the learned stability oracle without torch.
+
+#include <pybind11/eigen.h>
+#include <pybind11/stl.h>
+
+#include "common.hpp"
+#include "latentctl/network.hpp"
+
+namespace latentctl::bind {
+
+void exposeNetwork(py::module_& m) {
+  using FArray = py::array_t<float, py::array::c_style | py::array::forcecast>;
+  py::class_<NetworkOracle>(m, "NetworkOracle", R"doc(
+The learned stability oracle in C++ (Eigen, float32): standardise x, a chain of dense layers (ELU), one
+logit, sigmoid. Build it from a trained run with `latentctl.export_network(run)` or load an exported file.
+)doc")
+      .def(py::init([](const std::vector<std::tuple<Eigen::MatrixXf, Eigen::VectorXf, bool>>& layers,
+                       const Eigen::VectorXf& mean, const Eigen::VectorXf& std) {
+             std::vector<DenseLayer> ls;
+             for (const auto& [w, b, elu] : layers) ls.push_back({w, b, elu});
+             try {
+               return NetworkOracle(std::move(ls), mean, std);
+             } catch (const std::invalid_argument& e) {
+               throw py::value_error(e.what());
+             }
+           }),
+           py::arg("layers"), py::arg("mean"), py::arg("std"),
+           "layers: [(weight (out, in), bias (out,), elu: bool)], the last giving one logit; mean, std (in,).")
+      .def_static("load", [](const std::string& path) {
+             try {
+               return NetworkOracle::load(path);
+             } catch (const std::invalid_argument& e) {
+               throw py::value_error(e.what());
+             }
+           }, py::arg("path"), "Read a file written by `save` / `latentctl export`.")
+      .def("save", &NetworkOracle::save, py::arg("path"))
+      .def_property_readonly("input_dim", &NetworkOracle::inputDim)
+      .def_property_readonly("num_layers", [](const NetworkOracle& o) { return o.layers().size(); })
+      .def("probabilities", [](const NetworkOracle& o, const py::handle& x_obj) {
+             // float32 end to end (torch's precision): one cast of the input, no float64 detour.
+             FArray xf;
+             try {
+               xf = py::cast<FArray>(x_obj);
+             } catch (const std::exception&) {
+               throw py::value_error("x: expected an array of floats with shape " + expectedShapes({o.inputDim()}));
+             }
+             const bool batched = xf.ndim() == 2;
+             if (!(xf.ndim() == 1 || batched) || xf.shape(xf.ndim() - 1) != o.inputDim())
+               throw py::value_error("x: expected shape " + expectedShapes({o.inputDim()}) + ", got " + shapeString(xf));
+             const py::ssize_t n = batched ? xf.shape(0) : 1;
+             const float* xp = xf.data();
+             for (py::ssize_t i = 0; i < xf.size(); ++i)
+               if (!std::isfinite(xp[i])) throw py::value_error("x: contains NaN or infinite values");
+             FArray out(std::vector<py::ssize_t>{n});
+             float* op = out.mutable_data();
+             {
+               py::gil_scoped_release release;
+               o.probabilities(xp, n, op);
+             }
+             if (!batched) return py::object(py::float_(op[0]));
+             return py::object(out);
+           }, py::arg("x"),
+           "Stability probability: x (d,) -> float, x (N, d) -> (N,) float32 (GIL released, threads).");
+}
+
+}  // namespace latentctl::bind

@@ -1,0 +1,130 @@
+/// \file network.cpp
+
+#include "latentctl/network.hpp"
+
+#include <cstdint>
+#include <cstring>
+#include <fstream>
+#include <stdexcept>
+
+#include "latentctl/parallel.hpp"
+
+namespace latentctl {
+
+namespace {
+constexpr char kMagic[8] = {'L', 'C', 'N', 'E', 'T', '0', '0', '1'};
+constexpr long kBlock = 512;  // rows per matrix-matrix block
+
+template <class T>
+void readExact(std::ifstream& in, T* data, size_t count, const std::string& path) {
+  in.read(reinterpret_cast<char*>(data), static_cast<std::streamsize>(count * sizeof(T)));
+  if (!in) throw std::invalid_argument("network file '" + path + "' is truncated");
+}
+}  // namespace
+
+NetworkOracle::NetworkOracle(std::vector<DenseLayer> layers, Eigen::VectorXf mean, Eigen::VectorXf std)
+    : layers_(std::move(layers)), mean_(std::move(mean)) {
+  if (layers_.empty()) throw std::invalid_argument("a network needs at least one layer");
+  if (std.size() != mean_.size()) throw std::invalid_argument("mean and std must have the same size");
+  if ((std.array() <= 0.0f).any()) throw std::invalid_argument("std must be positive");
+  inv_std_ = std.cwiseInverse();
+  Eigen::Index width = mean_.size();
+  for (size_t k = 0; k < layers_.size(); ++k) {
+    const auto& l = layers_[k];
+    if (l.weight.cols() != width || l.bias.size() != l.weight.rows())
+      throw std::invalid_argument("layer " + std::to_string(k) + " does not chain: weight " +
+                                  std::to_string(l.weight.rows()) + "x" + std::to_string(l.weight.cols()) +
+                                  " after width " + std::to_string(width));
+    width = l.weight.rows();
+  }
+  if (width != 1) throw std::invalid_argument("the last layer must give one logit");
+}
+
+void NetworkOracle::forwardBlock(const float* X, long rows, float* out) const {
+  using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const Eigen::Map<const RowMat> x(X, rows, mean_.size());
+  // Columns are samples: H (width x rows).
+  Eigen::MatrixXf h = (x.rowwise() - mean_.transpose()).array().rowwise() * inv_std_.transpose().array();
+  h.transposeInPlace();
+  for (const auto& l : layers_) {
+    Eigen::MatrixXf next = l.weight * h;
+    next.colwise() += l.bias;
+    if (l.elu) next = (next.array() > 0.0f).select(next.array(), next.array().exp() - 1.0f).matrix();  // vectorised
+    h.swap(next);
+  }
+  for (long i = 0; i < rows; ++i) out[i] = 1.0f / (1.0f + std::exp(-h(0, i)));
+}
+
+void NetworkOracle::probabilities(const float* X, long n, float* out) const {
+  const long blocks = (n + kBlock - 1) / kBlock;
+  const long d = mean_.size();
+  parallelFor(blocks, [&](long b0, long b1) {
+    for (long b = b0; b < b1; ++b) {
+      const long start = b * kBlock, rows = std::min(kBlock, n - start);
+      forwardBlock(X + start * d, rows, out + start);
+    }
+  }, /*min_chunk=*/4);
+}
+
+float NetworkOracle::probability(const Eigen::VectorXf& x) const {
+  if (x.size() != mean_.size()) throw std::invalid_argument("x has the wrong size");
+  float p = 0.0f;
+  forwardBlock(x.data(), 1, &p);
+  return p;
+}
+
+void NetworkOracle::save(const std::string& path) const {
+  std::ofstream out(path, std::ios::binary);
+  if (!out) throw std::invalid_argument("cannot write '" + path + "'");
+  out.write(kMagic, 8);
+  const uint32_t d = static_cast<uint32_t>(mean_.size()), nl = static_cast<uint32_t>(layers_.size());
+  out.write(reinterpret_cast<const char*>(&d), 4);
+  out.write(reinterpret_cast<const char*>(&nl), 4);
+  const Eigen::VectorXf std = inv_std_.cwiseInverse();
+  out.write(reinterpret_cast<const char*>(mean_.data()), d * 4);
+  out.write(reinterpret_cast<const char*>(std.data()), d * 4);
+  for (const auto& l : layers_) {
+    const uint32_t rows = static_cast<uint32_t>(l.weight.rows()), cols = static_cast<uint32_t>(l.weight.cols());
+    const uint32_t elu = l.elu ? 1 : 0;
+    out.write(reinterpret_cast<const char*>(&rows), 4);
+    out.write(reinterpret_cast<const char*>(&cols), 4);
+    out.write(reinterpret_cast<const char*>(&elu), 4);
+    const Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> w = l.weight;
+    out.write(reinterpret_cast<const char*>(w.data()), static_cast<std::streamsize>(rows) * cols * 4);
+    out.write(reinterpret_cast<const char*>(l.bias.data()), rows * 4);
+  }
+  if (!out) throw std::invalid_argument("failed writing '" + path + "'");
+}
+
+NetworkOracle NetworkOracle::load(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::invalid_argument("network file not found: '" + path + "'");
+  char magic[8];
+  readExact(in, magic, 8, path);
+  if (std::memcmp(magic, kMagic, 8) != 0)
+    throw std::invalid_argument("'" + path + "' is not a latentctl network file (expected LCNET001)");
+  uint32_t d = 0, nl = 0;
+  readExact(in, &d, 1, path);
+  readExact(in, &nl, 1, path);
+  if (d == 0 || d > 100000 || nl == 0 || nl > 1000) throw std::invalid_argument("'" + path + "' has an invalid header");
+  Eigen::VectorXf mean(d), std(d);
+  readExact(in, mean.data(), d, path);
+  readExact(in, std.data(), d, path);
+  std::vector<DenseLayer> layers(nl);
+  for (auto& l : layers) {
+    uint32_t rows = 0, cols = 0, elu = 0;
+    readExact(in, &rows, 1, path);
+    readExact(in, &cols, 1, path);
+    readExact(in, &elu, 1, path);
+    if (rows == 0 || cols == 0 || rows > 100000 || cols > 100000) throw std::invalid_argument("'" + path + "' has an invalid layer");
+    Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> w(rows, cols);
+    readExact(in, w.data(), static_cast<size_t>(rows) * cols, path);
+    l.weight = w;
+    l.bias.resize(rows);
+    readExact(in, l.bias.data(), rows, path);
+    l.elu = elu != 0;
+  }
+  return NetworkOracle(std::move(layers), mean, std);
+}
+
+}  // namespace latentctl
