@@ -5,6 +5,7 @@ re-exports what users need. Everything is SI and in the base frame (DESIGN.md).
 """
 
 from latentctl._core import (
+    NetworkOracle,
     RobotModel,
     StabilityOracle,
     __version__,
@@ -28,6 +29,7 @@ from latentctl.robots import (
 __all__ = [
     "DEFAULT_FEET",
     "LEG_NAMES",
+    "NetworkOracle",
     "Robot",
     "RobotModel",
     "StabilityOracle",

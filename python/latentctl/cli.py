@@ -187,6 +187,38 @@ def _cmd_ablate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from latentctl.pipeline import reproduce
+
+    reproduce(args.out, preset="quick" if args.quick else "full", workers=args.workers)
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    import latentctl
+    from latentctl.data import Dataset
+    from latentctl.timing import format_timings, oracle_timings
+    from latentctl.training.checkpoint import load_checkpoint
+
+    dataset = Dataset(args.data)
+    _, info = load_checkpoint(args.run)
+    cols = dataset.columns("test")
+    x = dataset.arrays("test", forces=info["model"]["forces"], locomotion=info["model"]["locomotion"])["x"]
+    n = min(args.states, len(x))
+    robot = latentctl.load_robot(dataset.config["robot"])
+    rows = oracle_timings(args.run, x[:n], cols["q"][:n], cols["g_b"][:n], cols["contacts"][:n], robot)
+    print(format_timings(rows))
+    print("The paper: 0.72 ms (network) vs 6.56 ms (analytical) per state.")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from latentctl.export import export_to_file
+
+    print(f"wrote {export_to_file(args.run, args.out)}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from latentctl import __version__, available_robots
 
@@ -271,6 +303,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_cmd_ablate)
+
+    p = sub.add_parser("reproduce", help="the whole pipeline with a report (resumes finished stages)")
+    p.add_argument("--out", required=True, help="run directory")
+    p.add_argument("--quick", action="store_true", help="small preset: a few minutes on 2 cores")
+    p.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1))
+    p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("bench", help="time the learned oracle against the analytical one on the same states")
+    p.add_argument("run", help="run directory of a trained model")
+    p.add_argument("--data", required=True, help="dataset directory (its test states are timed)")
+    p.add_argument("--states", type=int, default=1000)
+    p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("export", help="export a run's stability path to the C++ network oracle file")
+    p.add_argument("run", help="run directory")
+    p.add_argument("--out", required=True, help="output file (.lcnet)")
+    p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("inspect", help="summarise a dataset and validate its shards")
     p.add_argument("dir", help="dataset directory")

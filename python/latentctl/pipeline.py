@@ -1,0 +1,150 @@
+"""`latentctl reproduce`: the whole pipeline, generate -> train (latent and input models) -> evaluate ->
+stabilise -> benchmark -> report, each stage skipped when its output is already complete (so an interrupted
+run resumes). `--quick` is a small preset for a few minutes on 2 cores; the full preset is the paper's
+scale. Walking (the locomotion issue) is not part of the pipeline yet; the report says so."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Preset:
+    n: int
+    epochs: int
+    episodes: int
+    seed: int = 0
+
+
+PRESETS = {"quick": Preset(n=8000, epochs=30, episodes=200), "full": Preset(n=88_000, epochs=60, episodes=1000),
+           "tiny": Preset(n=960, epochs=3, episodes=20)}  # tiny: for tests
+
+
+def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
+              log: Callable[[str], None] = print) -> Path:
+    """Run (or finish) the pipeline in `out`; returns the report's path."""
+    import latentctl
+    from latentctl.analysis.figures import latent_figures
+    from latentctl.analysis.stabilisation import stabilisation_figures
+    from latentctl.control.stabilise import StabiliseConfig, stabilise
+    from latentctl.control.table import evaluate_result
+    from latentctl.data import Dataset, generate, make_config
+    from latentctl.training import TrainConfig, train
+    from latentctl.training.evaluate import evaluate_run
+
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset '{preset}'; known: {', '.join(PRESETS)}")
+    p = PRESETS[preset]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    params_path = out / "pipeline.json"
+    params = {"preset": preset, **asdict(p), "latentctl_version": latentctl.__version__}
+    if params_path.is_file() and json.loads(params_path.read_text())["preset"] != preset:
+        raise ValueError(f"'{out}' holds a '{json.loads(params_path.read_text())['preset']}' run; use another directory")
+    params_path.write_text(json.dumps(params, indent=2) + "\n")
+    timings: dict[str, float] = {}
+
+    def stage(name: str, done: bool, fn: Callable[[], Any]) -> None:
+        if done:
+            log(f"[reproduce] {name}: already complete")
+            return
+        log(f"[reproduce] {name} ...")
+        t0 = time.perf_counter()
+        fn()
+        timings[name] = round(time.perf_counter() - t0, 1)
+
+    data_dir = out / "data"
+    stage("generate", (data_dir / "summary.json").is_file() and not Dataset(data_dir).missing_shards()
+          if (data_dir / "dataset.json").is_file() else False,
+          lambda: generate(make_config(n=p.n, seed=p.seed), data_dir, workers=workers, progress=False))
+    dataset = Dataset(data_dir)
+    runs = {"latent": TrainConfig(epochs=p.epochs, seed=p.seed), "input": TrainConfig(model="input", epochs=p.epochs, seed=p.seed)}
+    for kind, cfg in runs.items():
+        run = out / kind
+        stage(f"train {kind}", (run / "evaluation.json").is_file(),
+              lambda run=run, cfg=cfg: (train(dataset, run, cfg, progress=False), evaluate_run(run, dataset)))
+    stage("latent figures", (out / "latent" / "figures" / "latent_kpca.png").is_file(),
+          lambda: latent_figures(out / "latent", dataset))
+    experiments = {
+        "stab-latent": (out / "latent", StabiliseConfig(episodes=p.episodes, seed=p.seed)),
+        "stab-latent-paper": (out / "latent", StabiliseConfig(episodes=p.episodes, seed=p.seed, alpha=1e-3, delta_decoding=False)),
+        "stab-input": (out / "input", StabiliseConfig(episodes=p.episodes, seed=p.seed, alpha=1e-3)),
+    }
+    for name, (run, cfg) in experiments.items():
+        res = out / name
+        stage(name, (res / "results.json").is_file(),
+              lambda run=run, cfg=cfg, res=res: (stabilise(run, dataset, cfg, out=res), evaluate_result(res)))
+    stage("stabilisation figures", (out / "figures" / "joint_velocity_acceleration.png").is_file(),
+          lambda: stabilisation_figures([out / n for n in experiments], out / "figures"))
+    stage("benchmark", (out / "bench.json").is_file(), lambda: _bench(out, dataset))
+    report = write_report(out, dataset, params, timings)
+    log(f"[reproduce] report: {report}")
+    return report
+
+
+def _bench(out: Path, dataset) -> None:
+    import latentctl
+    from latentctl.timing import oracle_timings
+
+    info = json.loads((out / "latent" / "run.json").read_text())
+    cols = dataset.columns("test")
+    arrays = dataset.arrays("test", forces=info["model"]["forces"])
+    n = min(1000, len(cols["q"]))
+    robot = latentctl.load_robot(dataset.config["robot"])
+    rows = []
+    for kind in ("latent", "input"):
+        rows += [r for r in oracle_timings(str(out / kind), arrays["x"][:n], cols["q"][:n], cols["g_b"][:n],
+                                           cols["contacts"][:n], robot) if kind in r["oracle"] or r["family"] == "analytical"]
+    unique = {r["oracle"]: r for r in rows}  # analytical rows measured twice: keep the last
+    (out / "bench.json").write_text(json.dumps(list(unique.values()), indent=2) + "\n")
+
+
+def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, float]) -> Path:
+    import latentctl
+    from latentctl.control.table import format_table
+    from latentctl.data import format_summary, summarize
+    from latentctl.timing import format_timings
+    from latentctl.training.evaluate import format_evaluation
+
+    def load(path: Path) -> Any:
+        return json.loads(path.read_text())
+
+    results = [load(out / n / "results.json") for n in ("stab-latent", "stab-latent-paper", "stab-input")]
+    lines = [
+        "# latentctl: reproduction of *First Steps: Latent-Space Control with Semantic Constraints for Quadruped "
+        "Locomotion* (Mitchell et al., IROS 2020)", "",
+        f"Preset **{params['preset']}** ({params['n']} states, {params['epochs']} epochs at most, {params['episodes']} "
+        f"stabilisation episodes, seed {params['seed']}); latentctl {latentctl.__version__}, Python "
+        f"{platform.python_version()}, torch {__import__('torch').__version__}, robot {dataset.config['robot']}, "
+        f"{os.cpu_count()} CPU cores.", "",
+        "## Dataset", "", "```", format_summary(summarize(dataset)), "```", "",
+        "## Models (test split)", "",
+        "Latent model (VAE + stability and stance heads):", "", "```", format_evaluation(load(out / "latent" / "evaluation.json")), "```", "",
+        "Input-space baseline:", "", "```", format_evaluation(load(out / "input" / "evaluation.json")), "```", "",
+        "Latent space by stance and by stability (the paper's Fig. 3 and 5), and the posterior variance per dimension:", "",
+        "![latent space](latent/figures/latent_kpca.png)", "", "![posterior variance](latent/figures/posterior_variance.png)", "",
+        "## Table I: stabilisation", "",
+        "Rows: latent-AM with latentctl's defaults (delta decoding, alpha 1e-2), latent-AM with the paper's setting "
+        "(alpha 1e-3, plain decoding), input-AM (alpha 1e-3). The strict protocol is the headline; the paper's "
+        "looser reading beside it.", "",
+        format_table(results), "",
+        "![joint velocity and acceleration](figures/joint_velocity_acceleration.png)", "",
+        "![latent trajectory](figures/latent_trajectory.png)", "", "![snapshots](figures/trajectory_snapshots.png)", "",
+        "## Walking", "", "Not part of this pipeline yet (the locomotion issue).", "",
+        "## Oracle timing (same states, this machine)", "", format_timings(load(out / "bench.json")), "",
+        "The paper: 0.72 ms (network) vs 6.56 ms (analytical) per state.", "",
+        "## Stage times of this run (s)", "", json.dumps(timings) if timings else "(all stages were already complete)", "",
+    ]
+    path = out / "report.md"
+    tmp = out / "report.md.tmp"
+    tmp.write_text("\n".join(lines))
+    os.replace(tmp, path)
+    return path
