@@ -66,6 +66,8 @@ def oracle_timings(run: str, x: np.ndarray, q: np.ndarray, g: np.ndarray, contac
         (f"analytical lp (label), batch of {n}", "analytical", lambda: lp.check_batch(q, g, contacts, False, False), n),
         ("analytical lp (label + forces), single state", "analytical",
          lambda: [lp.check(q[i], g[i], contacts[i]) for i in range(single)], single),
+        ("analytical lp feasible-region polygon + margin, single state", "analytical",
+         lambda: [lp.feasible_region(q[i], g[i], contacts[i]) for i in range(min(50, n))], min(50, n)),
         ("analytical ipopt (exact cone), single state", "analytical",
          lambda: [ipopt.check(q[i], g[i], contacts[i]) for i in range(ipopt_states)], ipopt_states),
     ]
