@@ -63,7 +63,8 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
     overrides = {k: getattr(args, k) for k in ("robot", "n", "seed", "shard_size", "friction", "torque_limit")}
     config = make_config(args.preset, args.config, **overrides)
-    dataset = generate(config, args.out, workers=args.workers, progress=not args.quiet)
+    dataset = generate(config, args.out, workers=args.workers, progress=not args.quiet, scheduler=args.scheduler,
+                       cluster=args.scheduler is not None or args.workers > 1)
     print(f"dataset in {args.out} (preset {config.preset}, robot {config.robot}, seed {config.seed})")
     print(format_summary(summarize(dataset)))
     return 0
@@ -144,7 +145,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from latentctl.training.sweep import format_table, sweep
 
     rows = sweep(args.data, args.out, betas=args.betas, forces=args.forces, base=_train_config(args),
-                 progress=not args.quiet)
+                 progress=not args.quiet, scheduler=args.scheduler, workers=args.workers)
     print(format_table(rows))
     return 0
 
@@ -180,7 +181,8 @@ def _cmd_table(args: argparse.Namespace) -> int:
 def _cmd_ablate(args: argparse.Namespace) -> int:
     from latentctl.control.ablations import ablate, format_ablations
 
-    rows = ablate(args.models, args.data, args.out, episodes=args.episodes, steps=args.steps, seed=args.seed)
+    rows = ablate(args.models, args.data, args.out, episodes=args.episodes, steps=args.steps, seed=args.seed,
+                  scheduler=args.scheduler, workers=args.workers)
     if not rows:
         raise ValueError(f"no models of the ablations found in '{args.models}' (run `latentctl sweep` there first)")
     print(format_ablations(rows, args.episodes))
@@ -243,7 +245,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shard-size", type=int, default=None, help="states per shard (default 2000)")
     p.add_argument("--friction", type=float, default=None, help="oracle friction coefficient (default 0.5)")
     p.add_argument("--torque-limit", type=float, default=None, help="oracle torque limit [N m] (default 40)")
-    p.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1), help="worker processes (default: cores)")
+    p.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1),
+                   help="local worker processes: a local Dask cluster on 127.0.0.1 when > 1 (default: cores)")
+    p.add_argument("--scheduler", default=None, help="a running Dask scheduler, tcp://HOST:PORT (docs/cluster.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_generate)
 
@@ -268,6 +272,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="sweep directory (finished runs are kept)")
     p.add_argument("--betas", type=float, nargs="+", default=[1e-3, 1e-2, 1e-1, 0.3])
     p.add_argument("--forces", nargs="+", default=["star", "bal"], choices=["star", "bal", "none"])
+    p.add_argument("--scheduler", default=None, help="run every training as a task on this Dask scheduler")
+    p.add_argument("--workers", type=int, default=1, help="> 1: a local Dask cluster of this many processes")
     _add_train_flags(p)
     p.set_defaults(func=_cmd_sweep)
 
@@ -302,6 +308,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=300)
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--scheduler", default=None, help="run every ablation as a task on this Dask scheduler")
+    p.add_argument("--workers", type=int, default=1, help="> 1: a local Dask cluster of this many processes")
     p.set_defaults(func=_cmd_ablate)
 
     p = sub.add_parser("reproduce", help="the whole pipeline with a report (resumes finished stages)")

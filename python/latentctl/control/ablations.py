@@ -32,37 +32,57 @@ ABLATIONS: list[tuple[str, str, float | None, str, dict[str, Any]]] = [
 ]
 
 
-def ablate(models: str | os.PathLike, data: str | os.PathLike, out: str | os.PathLike, episodes: int = 300,
-           steps: int = 300, seed: int = 0) -> list[dict[str, Any]]:
-    """Run every ablation whose model exists in `models`; rows are cached in out/ablations.json."""
-    models, out = Path(models), Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+def _ablation_row(label: str, run: str, data: str, cfg: StabiliseConfig) -> dict[str, Any]:
+    """One row (a cluster task too): stabilise on training states, judge both readings."""
     dataset = Dataset(data)
     robot = latentctl.load_robot(dataset.config["robot"])
     oracle = latentctl.StabilityOracle(robot)
+    res = stabilise(run, dataset, cfg)
+    layout = res["meta"]["x_layout"]
+    strict = summarise(judge(Trajectories.from_x(res["x"], res["contacts"], layout, res["p_stable"]), robot, oracle,
+                             "strict", collisions=False))["rates"]
+    loose_x = res["x"].copy()
+    loose_x[:, 0] = res["x_first_decoded"]
+    loose = summarise(judge(Trajectories.from_x(loose_x, res["contacts"], layout, res["p_stable"]), robot, oracle,
+                            "loose", collisions=False))["rates"]
+    return {"setting": label, "run": Path(run).name, "config": dataclasses.asdict(cfg),
+            **{f"strict_{k}": strict[k]["rate"] for k in ("success_and_feasible", "success", "no_slip", "dynamic", "fooled")},
+            "loose_success": loose["success"]["rate"]}
+
+
+def ablate(models: str | os.PathLike, data: str | os.PathLike, out: str | os.PathLike, episodes: int = 300,
+           steps: int = 300, seed: int = 0, scheduler: str | None = None, workers: int = 1) -> list[dict[str, Any]]:
+    """Run every ablation whose model exists in `models`; rows are cached in out/ablations.json. With
+    `scheduler` (or workers > 1, a local Dask cluster) every row is a cluster task."""
+    models, out = Path(models), Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    dataset = Dataset(data)
     cache_path = out / "ablations.json"
     cache = {r["setting"]: r for r in json.loads(cache_path.read_text())} if cache_path.is_file() else {}
-    rows = []
+    jobs = []
     for label, kind, beta, forces, overrides in ABLATIONS:
         run = models / run_name(kind, beta, forces)
-        if not (run / "run.json").is_file():
-            continue
-        if label not in cache:
+        if (run / "run.json").is_file():
             cfg = dataclasses.replace(StabiliseConfig(episodes=episodes, steps=steps, split="train", seed=seed), **overrides)
-            res = stabilise(run, dataset, cfg)
-            layout = res["meta"]["x_layout"]
-            strict = summarise(judge(Trajectories.from_x(res["x"], res["contacts"], layout, res["p_stable"]), robot, oracle,
-                                     "strict", collisions=False))["rates"]
-            loose_x = res["x"].copy()
-            loose_x[:, 0] = res["x_first_decoded"]
-            loose = summarise(judge(Trajectories.from_x(loose_x, res["contacts"], layout, res["p_stable"]), robot, oracle,
-                                    "loose", collisions=False))["rates"]
-            cache[label] = {"setting": label, "run": run.name, "config": dataclasses.asdict(cfg),
-                            **{f"strict_{k}": strict[k]["rate"] for k in ("success_and_feasible", "success", "no_slip",
-                                                                          "dynamic", "fooled")},
-                            "loose_success": loose["success"]["rate"]}
-            cache_path.write_text(json.dumps(list(cache.values()), indent=1) + "\n")
-        rows.append(cache[label])
+            jobs.append((label, str(run), str(dataset.path), cfg))
+    todo = [j for j in jobs if j[0] not in cache]
+
+    def keep(row: dict[str, Any]) -> None:
+        cache[row["setting"]] = row
+        cache_path.write_text(json.dumps(list(cache.values()), indent=1) + "\n")
+
+    if scheduler is not None or workers > 1:
+        from latentctl.cluster import cluster_client, run_tasks
+
+        with cluster_client(scheduler, workers) as client:
+            failed = run_tasks(client, _ablation_row, todo, [j[0] for j in todo], lambda i, row: keep(row))
+        if failed:
+            raise ValueError(f"{len(failed)} ablation(s) failed on the cluster after retries: " +
+                             "; ".join(f"{k}: {v}" for k, v in sorted(failed.items())))
+    else:
+        for job in todo:
+            keep(_ablation_row(*job))
+    rows = [cache[label] for label, *_ in jobs]
     (out / "ablations.md").write_text(format_ablations(rows, episodes) + "\n")
     return rows
 

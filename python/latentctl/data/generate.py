@@ -193,6 +193,18 @@ def _init_worker(config_dict: dict[str, Any]) -> None:
     _SAMPLER = ShardSampler(GenerationConfig.from_dict(config_dict))
 
 
+_CLUSTER_SAMPLERS: dict[str, ShardSampler] = {}
+
+
+def _cluster_task(config_dict: dict[str, Any], shard: int, out: str, fp: str) -> tuple[int, dict[str, int]]:
+    """One shard on a cluster worker; the sampler (robot, oracle, collision model) is built once per process."""
+    sampler = _CLUSTER_SAMPLERS.get(fp)
+    if sampler is None:
+        latentctl.set_num_threads(1)
+        sampler = _CLUSTER_SAMPLERS.setdefault(fp, ShardSampler(GenerationConfig.from_dict(config_dict)))
+    return _produce(sampler, shard, Path(out), fp)
+
+
 def _work(args: tuple[int, str, str]) -> tuple[int, dict[str, int]]:
     shard, out, fp = args
     assert _SAMPLER is not None
@@ -210,10 +222,13 @@ def _produce(sampler: ShardSampler, shard: int, out: Path, fp: str) -> tuple[int
 # --- the driver ------------------------------------------------------------------------------------------
 
 def generate(config: GenerationConfig, out: str | Path, workers: int = 1, progress: bool = True,
-             log: Callable[[str], None] = print) -> Dataset:
+             log: Callable[[str], None] = print, scheduler: str | None = None, cluster: bool = False) -> Dataset:
     """Generate (or finish) the dataset of `config` in directory `out`; returns it, validated.
 
-    Raises ValueError when `out` holds a dataset made with other parameters or another robot.
+    workers = 1 runs in this process; workers > 1 uses that many local processes (a local Dask cluster on
+    127.0.0.1 when `cluster`, else a process pool); `scheduler` sends the shards to a running Dask cluster.
+    Raises ValueError when `out` holds a dataset made with other parameters or another robot, or when shards
+    fail on a cluster after their retries (named in the message).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -252,8 +267,26 @@ def generate(config: GenerationConfig, out: str | Path, workers: int = 1, progre
         log(f"resuming: {config.num_shards - len(todo)} of {config.num_shards} shards already complete")
     bar = _progress_bar(config.n, done_states, progress)
     t0 = time.perf_counter()
+    cluster_address = None
     try:
-        if workers <= 1:
+        if scheduler is not None or cluster:
+            from latentctl.cluster import address, cluster_client, run_tasks
+
+            with cluster_client(scheduler, workers) as client:
+                cluster_address = address(client)
+                failures: dict[str, int] = {}
+
+                def done(i: int, result: Any) -> None:
+                    bar.update(dataset.shard_rows(todo[i]))
+                    bar.set_postfix(failed=len(failures))
+
+                failed = run_tasks(client, _cluster_task, [(config.to_dict(), k, str(out), fp) for k in todo],
+                                   [shard_name(k) for k in todo], done)
+            if failed:
+                raise ValueError(f"{len(failed)} shard(s) failed on the cluster after retries: " +
+                                 "; ".join(f"{name}: {err}" for name, err in sorted(failed.items())) +
+                                 " (the other shards are complete; rerun to retry)")
+        elif workers <= 1:
             sampler = ShardSampler(config)
             for k in todo:
                 _produce(sampler, k, out, fp)
@@ -272,6 +305,7 @@ def generate(config: GenerationConfig, out: str | Path, workers: int = 1, progre
         raise ValueError("dataset incomplete after generation: " + "; ".join(f"{p.name}: {p.reason}" for p in problems))
     summary = summarize(dataset)
     summary["generation_seconds_last_run"] = round(elapsed, 3)
+    summary["cluster_address_last_run"] = cluster_address
     write_json_atomic(out / "summary.json", summary)
     return dataset
 

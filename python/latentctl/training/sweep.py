@@ -22,21 +22,39 @@ def run_name(kind: str, beta: float | None, forces: str) -> str:
     return f"input-forces={forces}" if kind == "input" else f"latent-beta={beta:g}-forces={forces}"
 
 
+def _train_and_evaluate(data: str, run: str, cfg: TrainConfig, progress: bool = False) -> str:
+    """One sweep job (a cluster task too): train into `run`, then evaluate; idempotent per run directory."""
+    if not (Path(run) / "evaluation.json").is_file():
+        train(data, run, cfg, progress=progress)
+        evaluate_run(run, data)
+    return run
+
+
 def sweep(data: str | os.PathLike, out: str | os.PathLike, betas: Sequence[float] = DEFAULT_BETAS,
           forces: Sequence[str] = DEFAULT_FORCES, base: TrainConfig = TrainConfig(), baseline: bool = True,
-          progress: bool = True) -> list[dict[str, Any]]:
+          progress: bool = True, scheduler: str | None = None, workers: int = 1) -> list[dict[str, Any]]:
+    """Train the grid; with `scheduler` (or workers > 1, a local Dask cluster) every run is a cluster task."""
     dataset = Dataset(data)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [("latent", b, f) for f in forces for b in betas] + ([("input", None, f) for f in forces] if baseline else [])
-    rows = []
-    for kind, beta, f in jobs:
-        run = out / run_name(kind, beta, f)
-        cfg = dataclasses.replace(base, model=kind, forces=f, beta=base.beta if beta is None else beta)
-        if not (run / "evaluation.json").is_file():
-            train(dataset, run, cfg, progress=progress)
-            evaluate_run(run, dataset)
-        rows.append(_row(run, kind, beta, f))
+    configs = [dataclasses.replace(base, model=k, forces=f, beta=base.beta if b is None else b) for k, b, f in jobs]
+    runs = [out / run_name(k, b, f) for k, b, f in jobs]
+    todo = [i for i, run in enumerate(runs) if not (run / "evaluation.json").is_file()]
+    if scheduler is not None or workers > 1:
+        from latentctl.cluster import cluster_client, run_tasks
+
+        with cluster_client(scheduler, workers) as client:
+            failed = run_tasks(client, _train_and_evaluate,
+                               [(str(dataset.path), str(runs[i]), dataclasses.replace(configs[i], threads=1)) for i in todo],
+                               [runs[i].name for i in todo])
+        if failed:
+            raise ValueError(f"{len(failed)} sweep run(s) failed on the cluster after retries: " +
+                             "; ".join(f"{k}: {v}" for k, v in sorted(failed.items())))
+    else:
+        for i in todo:
+            _train_and_evaluate(str(dataset.path), str(runs[i]), configs[i], progress)
+    rows = [_row(run, k, b, f) for run, (k, b, f) in zip(runs, jobs)]
     table = format_table(rows)
     (out / "sweep.md").write_text(table + "\n")
     (out / "sweep.json").write_text(json.dumps(rows, indent=2) + "\n")
