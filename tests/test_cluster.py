@@ -78,6 +78,7 @@ def test_failing_shard_is_retried_then_reported(tmp_path, monkeypatch):
     monkeypatch.setattr(ShardSampler, "sample", flaky)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None,
                                   silence_logs=50) as cluster:
+        assert cluster.scheduler_address.startswith("inproc://")  # in this process: no socket at all
         with pytest.raises(ValueError, match=r"1 shard\(s\) failed on the cluster after retries: shard-00001.parquet: "
                                              r"RuntimeError: injected core failure"):
             generate(make_config(n=240, shard_size=60), tmp_path, scheduler=cluster.scheduler_address, progress=False)
