@@ -1,0 +1,189 @@
+"""MuJoCo model of a bundled robot from the same URDF as the core, and PD tracking of a joint trajectory.
+
+Facts this relies on (NOTES.md): the raw ANYmal URDFs do not load, because ANYmal B's dummy base inertia and
+ANYmal C's camera and hatch inertias are not positive definite: each rejected tensor is replaced by its
+diagonal. The floating base gets a free joint; inertias come from the URDF, never from geometry (otherwise
+ANYmal C's base silently weighs 29 kg more). Contacts: elliptic cones with impratio 100 (pyramidal cones
+let standing feet creep), robot-floor pairs only (the thigh protectors overlap the base at standing).
+MuJoCo orders joints as the URDF lists them; everything here maps by joint name to the core's order.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+
+import numpy as np
+
+import latentctl
+
+
+def _sanitised_urdf(path) -> str:
+    """URDF text for MuJoCo: every non-positive-definite inertia replaced by its diagonal (see the module
+    docstring), static links kept as bodies, visuals discarded."""
+    tree = ET.parse(path)
+    for inertia in tree.getroot().iter("inertia"):
+        keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+        v = {k: float(inertia.get(k, 0.0)) for k in keys}
+        I = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]])
+        d = np.diag(I)
+        ev = np.linalg.eigvalsh(I)  # MuJoCo checks positivity and the triangle inequality of these
+        if not (np.all(ev > 0) and ev[0] + ev[1] >= ev[2]):
+            for k in ("ixy", "ixz", "iyz"):
+                inertia.set(k, "0")
+            dd = np.maximum(d, 1e-9)
+            # keep the principal moments physical (triangle inequality) when the diagonal alone is not
+            if not (dd[0] + dd[1] >= dd[2] and dd[1] + dd[2] >= dd[0] and dd[0] + dd[2] >= dd[1]):
+                dd[:] = dd.max()
+            for k, val in zip(("ixx", "iyy", "izz"), dd):
+                inertia.set(k, repr(float(val)))
+    # Keep the feet (fixed-joint links) as bodies of their own, and drop the .dae visuals MuJoCo cannot read.
+    extension = ET.Element("mujoco")
+    ET.SubElement(extension, "compiler", fusestatic="false", discardvisual="true")
+    tree.getroot().insert(0, extension)
+    return ET.tostring(tree.getroot(), encoding="unicode")
+
+
+def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 1e-3):
+    """(mujoco.MjModel, joint qpos addresses (nq,), dof addresses (nq,)) in the core's joint order."""
+    import mujoco
+
+    spec = mujoco.MjSpec.from_string(_sanitised_urdf(robot.urdf_path))
+    spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.option.timestep = timestep
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 100
+    base = spec.body("base")
+    base.add_freejoint()
+    for geom in spec.geoms:
+        geom.contype, geom.conaffinity = 1, 2  # robot geoms touch only the floor
+        geom.friction = [friction, 0.005, 0.0001]
+    floor = spec.worldbody.add_geom()
+    floor.type = mujoco.mjtGeom.mjGEOM_PLANE
+    floor.size = [20, 20, 0.1]
+    floor.contype, floor.conaffinity = 2, 1
+    floor.friction = [friction, 0.005, 0.0001]
+    floor.name = "floor"
+    model = spec.compile()
+    qadr, dadr = [], []
+    for name in robot.joint_names:
+        j = model.joint(name)
+        qadr.append(int(j.qposadr[0]))
+        dadr.append(int(j.dofadr[0]))
+    return model, np.array(qadr), np.array(dadr)
+
+
+@dataclass
+class SimulationResult:
+    """Signals sampled at the trajectory's rate: time (T,), base position (T, 3) [m], roll/pitch/yaw (T, 3)
+    [rad], joint angles (T, nq), foot contact flags (T, 4), foot positions in the world (T, 4, 3) [m]."""
+
+    time: np.ndarray
+    base_position: np.ndarray
+    base_rpy: np.ndarray
+    q: np.ndarray
+    contacts: np.ndarray
+    feet_world: np.ndarray
+    fell: bool = False
+    fall_time: float | None = None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def forward_distance(self) -> float:
+        return float(self.base_position[-1, 0] - self.base_position[0, 0])
+
+
+def _rpy(quat: np.ndarray) -> np.ndarray:
+    w, x, y, z = quat
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1, 1))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.array([roll, pitch, yaw])
+
+
+class Simulation:
+    """PD tracking (torques clipped to the URDF effort limits) of joint trajectories on flat ground.
+
+    A fall: the base lower than `min_height` [m] or |roll|, |pitch| above `max_tilt` [rad]."""
+
+    def __init__(self, robot: latentctl.Robot, kp: float = 300.0, kd: float = 6.0, friction: float = 1.0,
+                 min_height: float = 0.25, max_tilt: float = 0.6, timestep: float = 1e-3) -> None:
+        import mujoco
+
+        self.robot, self.kp, self.kd = robot, kp, kd
+        self.min_height, self.max_tilt = min_height, max_tilt
+        self.model, self.qadr, self.dadr = load_model(robot, friction, timestep)
+        self.data = mujoco.MjData(self.model)
+        self.effort = np.minimum(robot.effort_limits, 1e6)
+        self.foot_bodies = [self.model.body(f).id for f in robot.foot_names]
+        self.floor = self.model.geom("floor").id
+
+    def reset(self, q0: np.ndarray) -> None:
+        """The robot at joint angles q0 with its lowest foot on the floor, at rest."""
+        import mujoco
+
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        d.qpos[3:7] = [1, 0, 0, 0]
+        d.qpos[self.qadr] = q0
+        feet = self.robot.foot_positions(q0)
+        d.qpos[2] = -feet[:, 2].min() + 0.022  # the foot spheres' radius above the contact point
+        mujoco.mj_forward(self.model, d)
+
+    def _foot_contacts(self) -> np.ndarray:
+        flags = np.zeros(4, dtype=bool)
+        d = self.data
+        for c in d.contact[: d.ncon]:
+            for g in (c.geom1, c.geom2):
+                body = self.model.geom_bodyid[g]
+                other = c.geom2 if g == c.geom1 else c.geom1
+                if other == self.floor and body in self.foot_bodies:
+                    flags[self.foot_bodies.index(body)] = True
+        return flags
+
+    def run(self, q_traj: np.ndarray, rate: float = 200.0, settle: float = 0.5) -> SimulationResult:
+        """Track q_traj (T, nq) at `rate` [Hz] (linear interpolation at the physics rate) after holding its
+        first pose for `settle` seconds; signals are sampled at `rate`."""
+        import mujoco
+
+        q_traj = np.asarray(q_traj, dtype=float)
+        if q_traj.ndim != 2 or q_traj.shape[1] != self.robot.nq or len(q_traj) < 1:
+            raise ValueError(f"q_traj: expected shape (T, {self.robot.nq}), got {q_traj.shape}")
+        if not np.isfinite(q_traj).all():
+            raise ValueError("q_traj: contains NaN or infinite values")
+        self.reset(q_traj[0])
+        m, d = self.model, self.data
+        dt = m.opt.timestep
+        substeps = max(1, int(round(1.0 / (rate * dt))))
+
+        def step_to(q_ref: np.ndarray) -> None:
+            q = d.qpos[self.qadr]
+            qd = d.qvel[self.dadr]
+            tau = np.clip(self.kp * (q_ref - q) - self.kd * qd, -self.effort, self.effort)
+            d.qfrc_applied[:] = 0.0
+            d.qfrc_applied[self.dadr] = tau
+            mujoco.mj_step(m, d)
+
+        for _ in range(int(settle / dt)):
+            step_to(q_traj[0])
+        rows = {k: [] for k in ("time", "base", "rpy", "q", "contacts", "feet")}
+        fell, fall_time = False, None
+        t0 = d.time
+        for i in range(len(q_traj)):
+            nxt = q_traj[min(i + 1, len(q_traj) - 1)]
+            for s in range(substeps):
+                step_to(q_traj[i] + (nxt - q_traj[i]) * s / substeps)
+            rpy = _rpy(d.qpos[3:7])
+            rows["time"].append(d.time - t0)
+            rows["base"].append(d.qpos[:3].copy())
+            rows["rpy"].append(rpy)
+            rows["q"].append(d.qpos[self.qadr].copy())
+            rows["contacts"].append(self._foot_contacts())
+            rows["feet"].append(np.array([d.xpos[b] for b in self.foot_bodies]))
+            if not fell and (d.qpos[2] < self.min_height or abs(rpy[0]) > self.max_tilt or abs(rpy[1]) > self.max_tilt):
+                fell, fall_time = True, float(d.time - t0)
+        return SimulationResult(time=np.array(rows["time"]), base_position=np.array(rows["base"]),
+                                base_rpy=np.array(rows["rpy"]), q=np.array(rows["q"]),
+                                contacts=np.array(rows["contacts"]), feet_world=np.array(rows["feet"]),
+                                fell=fell, fall_time=fall_time,
+                                info={"kp": self.kp, "kd": self.kd, "rate": rate, "settle": settle})
