@@ -243,3 +243,9 @@ def test_config_file_and_cli(tmp_path, capsys):
     assert "all 2 shards intact" in capsys.readouterr().out
     assert main(["generate", "--out", str(out), "--n", "-5", "--quiet"]) == 2
     assert "n must be positive" in capsys.readouterr().err
+    flagged = tmp_path / "flags"
+    assert main(["generate", "--out", str(flagged), "--n", "48", "--shard-size", "48", "--workers", "1", "--quiet",
+                 "--set", "swing_heights=[0.0, 0.05]", "--set", "tilt_range=0.05"]) == 0
+    assert Dataset(flagged).config["swing_heights"] == [0.0, 0.05] and Dataset(flagged).config["tilt_range"] == 0.05
+    assert main(["generate", "--out", str(tmp_path / "x"), "--set", "wobble=1", "--quiet"]) == 2
+    assert "unknown generation parameter" in capsys.readouterr().err

@@ -82,13 +82,35 @@ class StabilityOracle:
                     forces: bool = True) -> dict:
         """N states -> dict of arrays (stable (N,), margin (N,), forces (N, 4, 3), torques (N, nq), depth,
         violation, status)."""
+    def balance_forces(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike) -> tuple[NDArray, NDArray]:
+        """Balance-only minimum-norm forces ((4, 3) or (N, 4, 3) [N]) and their torques ((nq,) or (N, nq))."""
     def feasible_region(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, tolerance: float = 1e-4) -> dict:
         """dict(vertices (V, 2) [m], com (2,), margin [m], lp_calls, complete, t1 (3,), t2 (3,))."""
 
 def ground_frame(g_b: ArrayLike) -> tuple[NDArray, NDArray, NDArray]: ...
 def support_polygon(robot: RobotModel, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike,
                     shrink: float = 0.0) -> NDArray: ...
+def support_margin(robot: RobotModel, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, shrink: float = 0.0,
+                   com: ArrayLike | None = None) -> float | NDArray:
+    """Signed distance [m] of the CoM projection to the shrunk support polygon: float or (N,)."""
 def signed_distance(polygon: ArrayLike, point: ArrayLike) -> float: ...
+
+VIOLATION_WEIGHT: float
+SLACK_REGULARISATION: float
+
+class NetworkOracle:
+    """The learned stability oracle in C++ (Eigen, float32)."""
+
+    def __init__(self, layers: Sequence[tuple[ArrayLike, ArrayLike, bool]], mean: ArrayLike, std: ArrayLike) -> None: ...
+    @staticmethod
+    def load(path: str) -> NetworkOracle: ...
+    def save(self, path: str) -> None: ...
+    @property
+    def input_dim(self) -> int: ...
+    @property
+    def num_layers(self) -> int: ...
+    def probabilities(self, x: ArrayLike) -> float | npt.NDArray[np.float32]:
+        """x (d,) -> float; x (N, d) -> (N,) float32."""
 def _solve_lp(c: ArrayLike, A: ArrayLike, b: ArrayLike) -> tuple[str, NDArray, float]: ...
 def _solve_qp(H: ArrayLike, g: ArrayLike, CE: ArrayLike, ce: ArrayLike, CI: ArrayLike,
               ci: ArrayLike) -> tuple[str, NDArray, float]: ...

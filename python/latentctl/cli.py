@@ -62,6 +62,14 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     from latentctl.data import format_summary, generate, make_config, summarize
 
     overrides = {k: getattr(args, k) for k in ("robot", "n", "seed", "shard_size", "friction", "torque_limit")}
+    for item in args.set or []:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set expects KEY=VALUE, got '{item}'")
+        try:
+            overrides[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            overrides[key.strip()] = value
     config = make_config(args.preset, args.config, **overrides)
     dataset = generate(config, args.out, workers=args.workers, progress=not args.quiet, scheduler=args.scheduler,
                        cluster=args.scheduler is not None or args.workers > 1)
@@ -247,6 +255,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--torque-limit", type=float, default=None, help="oracle torque limit [N m] (default 40)")
     p.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1),
                    help="local worker processes: a local Dask cluster on 127.0.0.1 when > 1 (default: cores)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="any generation parameter, e.g. --set step_length=0.1 --set 'swing_heights=[0, 0.05]' "
+                        "(JSON values; names in docs/dataset.md and latentctl.data.GenerationConfig)")
     p.add_argument("--scheduler", default=None, help="a running Dask scheduler, tcp://HOST:PORT (docs/cluster.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_generate)
