@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import latentctl
-from latentctl.control.judge import Trajectories, judge, summarise
+from latentctl.control.judge import judge_readings
 from latentctl.control.stabilise import StabiliseConfig, stabilise
 from latentctl.data import Dataset
 from latentctl.training.sweep import run_name
@@ -38,13 +38,9 @@ def _ablation_row(label: str, run: str, data: str, cfg: StabiliseConfig) -> dict
     robot = latentctl.load_robot(dataset.config["robot"])
     oracle = latentctl.StabilityOracle(robot)
     res = stabilise(run, dataset, cfg)
-    layout = res["meta"]["x_layout"]
-    strict = summarise(judge(Trajectories.from_x(res["x"], res["contacts"], layout, res["p_stable"]), robot, oracle,
-                             "strict", collisions=False))["rates"]
-    loose_x = res["x"].copy()
-    loose_x[:, 0] = res["x_first_decoded"]
-    loose = summarise(judge(Trajectories.from_x(loose_x, res["contacts"], layout, res["p_stable"]), robot, oracle,
-                            "loose", collisions=False))["rates"]
+    readings = judge_readings(res["x"], res["x_first_decoded"], res["contacts"], res["meta"]["x_layout"], robot, oracle,
+                              res["p_stable"], collisions=False)
+    strict, loose = readings["strict"]["rates"], readings["loose"]["rates"]
     return {"setting": label, "run": Path(run).name, "config": dataclasses.asdict(cfg),
             **{f"strict_{k}": strict[k]["rate"] for k in ("success_and_feasible", "success", "no_slip", "dynamic", "fooled")},
             "loose_success": loose["success"]["rate"]}

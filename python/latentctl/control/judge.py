@@ -154,3 +154,18 @@ def summarise(verdicts: dict[str, np.ndarray]) -> dict[str, Any]:
     dist = {k: {f"p{p}": float(np.percentile(verdicts[k], p)) for p in (50, 90, 99, 100)}
             for k in ("max_speed", "max_acceleration", "max_slip") if k in verdicts}
     return {"episodes": n, "rates": rates, "distributions": dist}
+
+
+def judge_readings(x: np.ndarray, x_first_decoded: np.ndarray, contacts: np.ndarray, layout: list,
+                   robot: latentctl.Robot, oracle: latentctl.StabilityOracle | None = None,
+                   p_stable: np.ndarray | None = None, rate: float = 200.0,
+                   collisions: bool = True) -> dict[str, dict[str, Any]]:
+    """Summaries of a stabilisation result in both readings: strict (x starts at the true state) and loose
+    (the first pose replaced by the first decoded one)."""
+    loose_x = x.copy()
+    loose_x[:, 0] = x_first_decoded
+    out = {}
+    for reading, xs in (("strict", x), ("loose", loose_x)):
+        traj = Trajectories.from_x(xs, contacts, layout, p_stable, rate)
+        out[reading] = summarise(judge(traj, robot, oracle, reading, collisions=collisions))
+    return out

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 import latentctl
-from latentctl.control.judge import MARGINS, Trajectories, judge, summarise
+from latentctl.control.judge import MARGINS, judge_readings
 
 PAPER = {"latent": {"success": 0.946, "feasible": 1.0, "success_and_feasible": 0.946},
          "input": {"success": 0.626, "feasible": 0.593, "success_and_feasible": 0.259}}
@@ -25,12 +25,8 @@ def evaluate_result(res_dir: str | os.PathLike, collisions: bool = True) -> dict
     robot = latentctl.load_robot(json.loads((Path(meta["dataset"]) / "dataset.json").read_text())["config"]["robot"])
     oracle = latentctl.StabilityOracle(robot)
     out: dict[str, Any] = {"method": meta["method"], "config": meta["config"], "run": meta["run"]}
-    for reading in ("strict", "loose"):
-        x = data["x"].copy()
-        if reading == "loose":
-            x[:, 0] = data["x_first_decoded"]
-        traj = Trajectories.from_x(x, data["contacts"], meta["x_layout"], data["p_stable"], meta["rate_hz"])
-        out[reading] = summarise(judge(traj, robot, oracle, reading, collisions=collisions))
+    out.update(judge_readings(data["x"], data["x_first_decoded"], data["contacts"], meta["x_layout"], robot, oracle,
+                              data["p_stable"], meta["rate_hz"], collisions))
     tmp = res_dir / "results.json.tmp"
     tmp.write_text(json.dumps(out, indent=2) + "\n")
     os.replace(tmp, res_dir / "results.json")
