@@ -92,19 +92,17 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
 
 def _bench(out: Path, dataset) -> None:
     import latentctl
-    from latentctl.timing import oracle_timings
+    from latentctl.timing import add_speed_ups, oracle_timings
 
     info = json.loads((out / "latent" / "run.json").read_text())
     cols = dataset.columns("test")
     arrays = dataset.arrays("test", forces=info["model"]["forces"])
     n = min(1000, len(cols["q"]))
     robot = latentctl.load_robot(dataset.config["robot"])
-    rows = []
-    for kind in ("latent", "input"):
-        rows += [r for r in oracle_timings(str(out / kind), arrays["x"][:n], cols["q"][:n], cols["g_b"][:n],
-                                           cols["contacts"][:n], robot) if kind in r["oracle"] or r["family"] == "analytical"]
-    unique = {r["oracle"]: r for r in rows}  # analytical rows measured twice: keep the last
-    (out / "bench.json").write_text(json.dumps(list(unique.values()), indent=2) + "\n")
+    inputs = (arrays["x"][:n], cols["q"][:n], cols["g_b"][:n], cols["contacts"][:n], robot)
+    rows = oracle_timings(str(out / "latent"), *inputs) + oracle_timings(str(out / "input"), *inputs, analytical=False)
+    add_speed_ups(rows)  # the analytical oracle is timed once, for both models
+    (out / "bench.json").write_text(json.dumps(rows, indent=2) + "\n")
 
 
 def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, float]) -> Path:

@@ -32,8 +32,10 @@ def _time(fn: Callable[[], Any], states: int, min_seconds: float = 0.3, repeats:
 
 
 def oracle_timings(run: str, x: np.ndarray, q: np.ndarray, g: np.ndarray, contacts: np.ndarray,
-                   robot: latentctl.Robot, single: int = 200, ipopt_states: int = 20) -> list[dict[str, Any]]:
-    """Per-state seconds of each oracle on the same states (x: model inputs (N, d) of those states)."""
+                   robot: latentctl.Robot, single: int = 200, ipopt_states: int = 20,
+                   analytical: bool = True) -> list[dict[str, Any]]:
+    """Per-state seconds of each oracle on the same states (x: model inputs (N, d) of those states); the
+    analytical rows (and the speed-up column against Ipopt) only with `analytical`."""
     from latentctl.export import export_network
     from latentctl.training.checkpoint import load_checkpoint
 
@@ -81,13 +83,18 @@ def oracle_timings(run: str, x: np.ndarray, q: np.ndarray, g: np.ndarray, contac
             torch.cuda.synchronize()
 
         rows.append((f"network ({kind}), torch CUDA, batch of {n}", "network", cuda_batch, n))
-    out = []
-    for name, family, fn, states in rows:
-        out.append({"oracle": name, "family": family, "seconds_per_state": _time(fn, states)})
-    ref = next(r["seconds_per_state"] for r in out if r["oracle"].startswith("analytical ipopt"))
-    for r in out:
-        r["speed_up_vs_ipopt"] = ref / r["seconds_per_state"]
+    out = [{"oracle": name, "family": family, "seconds_per_state": _time(fn, states)}
+           for name, family, fn, states in rows if analytical or family == "network"]
+    if analytical:
+        add_speed_ups(out)
     return out
+
+
+def add_speed_ups(rows: list[dict[str, Any]]) -> None:
+    """Set each row's speed-up against the Ipopt row."""
+    ref = next(r["seconds_per_state"] for r in rows if r["oracle"].startswith("analytical ipopt"))
+    for r in rows:
+        r["speed_up_vs_ipopt"] = ref / r["seconds_per_state"]
 
 
 def format_timings(rows: list[dict[str, Any]]) -> str:

@@ -67,7 +67,3 @@ def foothold_offsets(stance: int, step_length: float) -> np.ndarray:
     offsets = 0.5 * (_all_down_offsets(k, step_length) + _all_down_offsets(k + 1, step_length))
     offsets[swing_foot(stance)] = -3 * step_length / 8 + step_length / 2
     return offsets
-
-
-def next_stance(stance: int) -> int:
-    return (stance + 1) % NUM_STANCES

@@ -82,6 +82,9 @@ class ShardSampler:
         standing_feet = self.robot.foot_positions(self.robot.standing)
         self.standing_height = float(-standing_feet[:, 2].mean())
         self.standing_feet_w = standing_feet + np.array([0.0, 0.0, self.standing_height])  # on z = 0
+        # The fixed seeded split: the first round(0.2 n) of a permutation of all indices are the test states.
+        split_rng = np.random.default_rng(np.random.SeedSequence([config.seed, 2**32 - 1]))
+        self.test_indices = split_rng.permutation(config.n)[: config.num_test]
 
     def _candidates(self, rng: np.random.Generator, stances: np.ndarray) -> dict[str, np.ndarray]:
         c, m = self.config, len(stances)
@@ -153,8 +156,6 @@ class ShardSampler:
         contacts = np.stack([gait.contacts(int(s)) for s in stance])
         res = self.oracle.check_batch(q, g_b, contacts, margin=True)
         forces_bal, tau_bal = self.oracle.balance_forces(q, g_b, contacts)
-        n_test = self.config.num_test
-        test_set = np.random.default_rng(np.random.SeedSequence([self.config.seed, 2**32 - 1])).permutation(self.config.n)[:n_test]
         return {
             "index": indices,
             "stance": stance,
@@ -178,7 +179,7 @@ class ShardSampler:
             "base_height": np.array([s["base_height"] for s in states]),
             "roll": np.array([s["roll"] for s in states]),
             "pitch": np.array([s["pitch"] for s in states]),
-            "test": np.isin(indices, test_set),
+            "test": np.isin(indices, self.test_indices),
         }
 
 

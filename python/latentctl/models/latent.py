@@ -70,9 +70,6 @@ class LatentModel(nn.Module):
         """z (B, latent_dim) -> physical x' (B, d)."""
         return self.standardizer.inverse(self.decoder(z))
 
-    def decode_standardized(self, z: torch.Tensor) -> torch.Tensor:
-        return self.decoder(z)
-
     def predict(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Heads on z: stability logit (B,) and stance logits (B, 4)."""
         return self.stability_head(z).squeeze(-1), self.stance_head(z)
