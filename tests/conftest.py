@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+os.environ.setdefault("MUJOCO_GL", "egl")  # before any test imports MuJoCo: offscreen rendering
 
 import latentctl  # noqa: E402
 from reference.pinocchio_ref import PinocchioReference  # noqa: E402

@@ -49,3 +49,24 @@ def test_bad_trajectory_input(sim):
         sim.run(np.zeros((5, 11)))
     with pytest.raises(ValueError, match="NaN"):
         sim.run(np.full((5, 12), np.nan))
+
+
+def test_static_torque_feedforward_carries_the_knees(sim):
+    """The planned static torques (the oracle's force distribution) as feed-forward: the knees no longer need a
+    PD error to carry the weight, and the torque enters with the right sign (reversed, it doubles the sag).
+    On four feet the load split is statically indeterminate, so the other joints settle elsewhere."""
+    robot = sim.robot
+    oracle = latentctl.StabilityOracle(robot, friction=0.5, torque_limit=80.0)
+    tau = oracle.check(robot.standing, [0.0, 0.0, -9.81], np.ones(4, dtype=bool))["torques"]
+    q_ref = np.tile(robot.standing, (200, 1))
+    knees = slice(2, None, 3)
+
+    def knee_error(ff):
+        res = sim.run(q_ref, feedforward=None if ff is None else np.tile(ff, (200, 1)))
+        assert not res.fell
+        return np.abs(res.q[-1, knees] - robot.standing[knees]).max()
+
+    plain, fed, reversed_ = knee_error(None), knee_error(tau), knee_error(-tau)
+    assert fed < 0.8 * plain and reversed_ > 2 * plain
+    with pytest.raises(ValueError, match="feedforward"):
+        sim.run(q_ref, feedforward=np.zeros((3, 12)))

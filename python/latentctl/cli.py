@@ -229,6 +229,55 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_walk(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from latentctl.control.walk import WalkConfig, walk
+
+    fields = {f.name for f in dataclasses.fields(WalkConfig)}
+    overrides = {k: v for k, v in vars(args).items() if k in fields and v is not None}
+    config = WalkConfig(**overrides)
+    res = walk(args.run, config, out=args.out, data=args.data, progress=not args.quiet)
+    s = res["meta"]["summary"]
+    print(f"planned {s['seconds']:.1f} s ({config.cycles} cycles, {s['samples']} samples at 200 Hz) into {args.out}")
+    print(f"  oracle: {100 * s['oracle_stable_fraction']:.1f} % of planned poses stable "
+          f"(min margin {1e3 * s['min_oracle_margin_m']:+.1f} mm); stance head agrees with the plan "
+          f"{100 * s['predicted_stance_agreement']:.1f} %")
+    print(f"  max joint speed {s['max_joint_speed_rad_s']:.2f} rad/s (limit {s['speed_limit_rad_s']:.0f}); within "
+          f"joint limits: {s['within_joint_limits']}; self-collisions: {s['self_collisions']}")
+    print(f"next: latentctl simulate {args.out}")
+    return 0
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from latentctl.sim.walk_sim import simulate_walk
+
+    r = simulate_walk(args.walk, friction=args.friction, kp=args.kp, kd=args.kd, feedforward=args.feedforward,
+                      render=not args.no_render)
+    m = r["metrics"]
+    cycles = ", ".join(f"{100 * d:.1f}" for d in m["distance_per_cycle_m"])
+    print(f"MuJoCo, mu {r['friction']}, PD Kp {r['kp']} Kd {r['kd']}, feed-forward {r['feedforward']}:")
+    print(f"  walked: {m['walked']}  fell: {m['fell']}  forward {100 * m['forward_distance_m']:.1f} cm "
+          f"(per cycle: {cycles} cm), lateral drift {100 * m['lateral_drift_m']:+.1f} cm")
+    h = m["base_height_deviation_m"]
+    print(f"  base height {1e3 * h['min']:+.1f} .. {1e3 * h['max']:+.1f} mm from standing, |roll| <= "
+          f"{m['max_abs_roll_rad']:.3f}, |pitch| <= {m['max_abs_pitch_rad']:.3f} rad (bounds "
+          f"{1e3 * m['bounds']['height_m']:.0f} mm, {m['bounds']['tilt_rad']} rad)")
+    print(f"  contacts as planned: {100 * m['contact_agreement_all_feet']:.1f} % of samples (all four feet), "
+          f"{100 * m['contact_agreement_feet']:.1f} % of foot-samples; swing feet in the air "
+          f"{100 * m['planned_swing_in_air']:.1f} %")
+    sl = m["slip_per_contact_phase_m"]
+    print(f"  foot slip per contact phase: median {1e3 * sl['median']:.1f} mm, max {1e3 * sl['max']:.1f} mm; "
+          f"{100 * m['contact_phases_held']:.0f} % of phases within 10 mm")
+    t = m["tracking_error_rad"]
+    print(f"  tracking error rms {t['rms']:.4f} rad, max {t['max']:.3f} rad; planned poses stable by the oracle "
+          f"{100 * m['planned_poses_stable_by_oracle']:.1f} %; max planned joint speed "
+          f"{m['max_planned_joint_speed_rad_s']:.2f} rad/s")
+    for f in r["files"]:
+        print(f"wrote {f}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from latentctl import __version__, available_robots
 
@@ -339,6 +388,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run", help="run directory")
     p.add_argument("--out", required=True, help="output file (.lcnet)")
     p.set_defaults(func=_cmd_export)
+
+    p = sub.add_parser("walk", help="optimise a walking trajectory in the latent space of a locomotion model")
+    p.add_argument("run", help="run directory of a latent model trained with --locomotion")
+    p.add_argument("--out", required=True, help="walk directory (walk.npz, walk.json; resumes finished windows)")
+    p.add_argument("--data", default=None, help="dataset directory (default: the run's; gives the oracle's mu, tau)")
+    p.add_argument("--cycles", type=int, default=None, help="gait cycles of eight stances (default 2)")
+    p.add_argument("--horizon", type=int, default=None, help="samples per stance transition at 200 Hz (default 400)")
+    p.add_argument("--iterations", type=int, default=None, help="gradient steps per window (default 300)")
+    p.add_argument("--alpha", type=float, default=None, help="step size (default 2e-4)")
+    for name in ("lambda_stability", "lambda_stance", "smooth_weight", "speed_weight", "max_speed",
+                 "support_weight", "support_margin", "shift_fraction", "contact_weight", "clearance_weight",
+                 "clearance"):
+        p.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
+                       help="see latentctl.control.walk.WalkConfig (0 switches a term off)")
+    p.add_argument("--no-delta-decoding", dest="delta_decoding", action="store_false", default=None)
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_walk)
+
+    p = sub.add_parser("simulate", help="track a planned walk in MuJoCo and report how it walks")
+    p.add_argument("walk", help="walk directory of `latentctl walk`")
+    p.add_argument("--friction", type=float, default=None, help="ground friction (default: the oracle's)")
+    p.add_argument("--kp", type=float, default=300.0, help="PD stiffness [N m/rad]")
+    p.add_argument("--kd", type=float, default=6.0, help="PD damping [N m s/rad]")
+    p.add_argument("--feedforward", action=argparse.BooleanOptionalAction, default=True,
+                   help="add the planned static joint torques to the PD law (default on)")
+    p.add_argument("--no-render", action="store_true", help="skip the GIF")
+    p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("inspect", help="summarise a dataset and validate its shards")
     p.add_argument("dir", help="dataset directory")

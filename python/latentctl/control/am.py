@@ -28,35 +28,41 @@ class AMTerm:
 def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], dict[str, torch.Tensor]],
                             terms: list[AMTerm], steps: int,
                             record: Callable[[int, torch.Tensor, dict[str, torch.Tensor]], None] | None = None,
-                            ) -> dict[str, torch.Tensor]:
-    """Run `steps` AM steps from v0 (B, D).
+                            history: str = "full") -> dict[str, torch.Tensor]:
+    """Run `steps` AM steps from v0 (B, D): v <- v - sum_k alpha_k grad L_k(v).
 
-    Returns the trajectory of the variables (steps + 1, B, D) and of each term's loss (steps + 1, B).
+    history 'full' returns the trajectory of the variables (steps + 1, B, D) and of each term's per-episode
+    loss (steps + 1, B); 'sums' (for long optimisations of large batches, such as a whole trajectory) returns
+    only the final variables (1, B, D) and each term's loss summed over the batch (steps + 1,).
     `record(t, v_t, outputs_t)` is called at every step t = 0..steps (outputs without gradient).
     """
     if steps < 0:
         raise ValueError("steps must be nonnegative")
     if not terms:
         raise ValueError("at least one AM term is needed")
+    if history not in ("full", "sums"):
+        raise ValueError("history must be 'full' or 'sums'")
     v = v0.detach().clone()
     path = [v.clone()]
     losses: dict[str, list[torch.Tensor]] = {t.name: [] for t in terms}
+    # One backward pass of sum_k (alpha_k / alpha_0) L_k, scaled by alpha_0 outside the graph: with a single
+    # term this is exactly alpha_0 * grad L_0.
+    scale = terms[0].alpha or 1.0
     for t in range(steps + 1):
         v.requires_grad_(True)
         out = forward(v)
-        total = torch.zeros((), dtype=v.dtype)
-        grads = torch.zeros_like(v)
+        weighted = torch.zeros((), dtype=v.dtype)
         for term in terms:
             per_episode = term.loss(v, out)
-            losses[term.name].append(per_episode.detach())
-            if t < steps:
-                (g,) = torch.autograd.grad(per_episode.sum(), v, retain_graph=True)
-                grads = grads + term.alpha * g
-            total = total + per_episode.sum().detach()
+            losses[term.name].append(per_episode.detach() if history == "full" else per_episode.detach().sum())
+            weighted = weighted + (term.alpha / scale) * per_episode.sum()
         if record is not None:
             record(t, v.detach(), {k: o.detach() for k, o in out.items()})
         if t == steps:
             break
-        v = (v.detach() - grads).detach()
-        path.append(v.clone())
-    return {"variables": torch.stack(path), **{f"loss_{k}": torch.stack(l) for k, l in losses.items()}}
+        (g,) = torch.autograd.grad(weighted, v)
+        v = (v.detach() - scale * g).detach()
+        if history == "full":
+            path.append(v.clone())
+    variables = torch.stack(path) if history == "full" else v.detach()[None]
+    return {"variables": variables, **{f"loss_{k}": torch.stack(l) for k, l in losses.items()}}

@@ -76,7 +76,8 @@ def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 
 @dataclass
 class SimulationResult:
     """Signals sampled at the trajectory's rate: time (T,), base position (T, 3) [m], roll/pitch/yaw (T, 3)
-    [rad], joint angles (T, nq), foot contact flags (T, 4), foot positions in the world (T, 4, 3) [m]."""
+    [rad], joint angles (T, nq), foot contact flags (T, 4), foot positions in the world (T, 4, 3) [m], base
+    orientation quaternion (T, 4) (w, x, y, z)."""
 
     time: np.ndarray
     base_position: np.ndarray
@@ -84,6 +85,7 @@ class SimulationResult:
     q: np.ndarray
     contacts: np.ndarray
     feet_world: np.ndarray
+    quaternion: np.ndarray | None = None
     fell: bool = False
     fall_time: float | None = None
     info: dict = field(default_factory=dict)
@@ -141,9 +143,11 @@ class Simulation:
                     flags[self.foot_bodies.index(body)] = True
         return flags
 
-    def run(self, q_traj: np.ndarray, rate: float = 200.0, settle: float = 0.5) -> SimulationResult:
+    def run(self, q_traj: np.ndarray, rate: float = 200.0, settle: float = 0.5,
+            feedforward: np.ndarray | None = None) -> SimulationResult:
         """Track q_traj (T, nq) at `rate` [Hz] (linear interpolation at the physics rate) after holding its
-        first pose for `settle` seconds; signals are sampled at `rate`."""
+        first pose for `settle` seconds; signals are sampled at `rate`. `feedforward` (T, nq) [N m]: joint
+        torques added to the PD law (for instance the planned static torques), interpolated the same way."""
         import mujoco
 
         q_traj = np.asarray(q_traj, dtype=float)
@@ -151,32 +155,39 @@ class Simulation:
             raise ValueError(f"q_traj: expected shape (T, {self.robot.nq}), got {q_traj.shape}")
         if not np.isfinite(q_traj).all():
             raise ValueError("q_traj: contains NaN or infinite values")
+        if feedforward is None:
+            feedforward = np.zeros_like(q_traj)
+        feedforward = np.asarray(feedforward, dtype=float)
+        if feedforward.shape != q_traj.shape or not np.isfinite(feedforward).all():
+            raise ValueError(f"feedforward: expected finite torques of shape {q_traj.shape}, got {feedforward.shape}")
         self.reset(q_traj[0])
         m, d = self.model, self.data
         dt = m.opt.timestep
         substeps = max(1, int(round(1.0 / (rate * dt))))
 
-        def step_to(q_ref: np.ndarray) -> None:
+        def step_to(q_ref: np.ndarray, tau_ff: np.ndarray) -> None:
             q = d.qpos[self.qadr]
             qd = d.qvel[self.dadr]
-            tau = np.clip(self.kp * (q_ref - q) - self.kd * qd, -self.effort, self.effort)
+            tau = np.clip(self.kp * (q_ref - q) - self.kd * qd + tau_ff, -self.effort, self.effort)
             d.qfrc_applied[:] = 0.0
             d.qfrc_applied[self.dadr] = tau
             mujoco.mj_step(m, d)
 
         for _ in range(int(settle / dt)):
-            step_to(q_traj[0])
-        rows = {k: [] for k in ("time", "base", "rpy", "q", "contacts", "feet")}
+            step_to(q_traj[0], feedforward[0])
+        rows = {k: [] for k in ("time", "base", "rpy", "q", "contacts", "feet", "quat")}
         fell, fall_time = False, None
         t0 = d.time
         for i in range(len(q_traj)):
-            nxt = q_traj[min(i + 1, len(q_traj) - 1)]
+            j = min(i + 1, len(q_traj) - 1)
             for s in range(substeps):
-                step_to(q_traj[i] + (nxt - q_traj[i]) * s / substeps)
+                u = s / substeps
+                step_to(q_traj[i] + (q_traj[j] - q_traj[i]) * u, feedforward[i] + (feedforward[j] - feedforward[i]) * u)
             rpy = _rpy(d.qpos[3:7])
             rows["time"].append(d.time - t0)
             rows["base"].append(d.qpos[:3].copy())
             rows["rpy"].append(rpy)
+            rows["quat"].append(d.qpos[3:7].copy())
             rows["q"].append(d.qpos[self.qadr].copy())
             rows["contacts"].append(self._foot_contacts())
             rows["feet"].append(np.array([d.xpos[b] for b in self.foot_bodies]))
@@ -185,5 +196,6 @@ class Simulation:
         return SimulationResult(time=np.array(rows["time"]), base_position=np.array(rows["base"]),
                                 base_rpy=np.array(rows["rpy"]), q=np.array(rows["q"]),
                                 contacts=np.array(rows["contacts"]), feet_world=np.array(rows["feet"]),
+                                quaternion=np.array(rows["quat"]),
                                 fell=fell, fall_time=fall_time,
                                 info={"kp": self.kp, "kd": self.kd, "rate": rate, "settle": settle})

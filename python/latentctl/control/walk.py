@@ -1,0 +1,437 @@
+"""Walking by latent trajectory optimisation (the paper's locomotion result; DESIGN.md "Locomotion").
+
+A trajectory Z (N, 64) of latents is optimised by gradient descent (the AM API of am.py) in windows of
+N = 400 samples at 200 Hz, each window taking the gait from one of the eight stances to the next:
+
+    L = sum_t |dq_t|^2 + |ddq_t|^2 + lambda0 BCE(1, y'_t) + lambda1 BCE(s_t, s'_t)        (the paper's loss)
+
+with dq, ddq forward-Euler differences per sample [rad/sample] of the decoded joint angles and s_t the stance
+target, whose next-stance part ramps linearly over the window. Windows chain through full cycles (each starts
+where the previous ended, its first latents initialised with the last one repeated); the first starts at the
+encoding of the true standing state, which counts as stance 0 (all feet down, LH about to swing).
+
+The paper's loss alone does not give an executable walk (DESIGN.md's prototype: the CoM sits outside the
+support triangle while the stability head says stable, and the stance feet slide). Three optional terms act
+on what the robot would execute, the forward kinematics of the decoded joint angles (control/kinematics.py),
+each with its own weight (0 switches it off; docs/walking.md has the ablation):
+
+- support: the CoM projection inside the support polygon of the planned contacts, shrunk by a margin; in the
+  first part of each lift-off window the CoM is moved over the coming support triangle while all four feet
+  are still down (the weight ramps from 0 to 1 over `shift_fraction` of the window);
+- contact: planned contact feet move rigidly together in the base frame (no slip: only the base moves) and at
+  one height (the base stays level on flat ground);
+- clearance: the swing foot at least h(t) = clearance * sin(pi u) above the contact feet, u the swing phase.
+
+Every planned pose is then checked by the C++ oracle with the planned contacts and gravity normal to the
+plane of the planned contact feet (the ground the robot would stand on).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+import latentctl
+from latentctl.control.am import AMTerm, activation_maximisation
+from latentctl.control.judge import SPEED_LIMIT, _plane_residual_and_normal
+from latentctl.control.kinematics import feet_and_com
+from latentctl.data import Dataset, gait, x_layout
+from latentctl.data.generate import G_WORLD
+from latentctl.models import LatentModel
+from latentctl.models.latent import stance_from_logits
+from latentctl.training.checkpoint import load_checkpoint
+
+RATE_HZ = 200.0
+#: the feet (core order LF, LH, RF, RH) counter-clockwise seen from above: LF, LH, RH, RF
+CCW = (0, 1, 3, 2)
+FORMAT = "latentctl-walk"
+
+
+@dataclass(frozen=True)
+class WalkConfig:
+    """Parameters of one walking optimisation. The paper's: horizon 400, alpha 2e-4, lambda0 = lambda1 =
+    100; the executability weights (0: off) and the rest were chosen on the trajectory itself
+    (docs/walking.md)."""
+
+    cycles: int = 2
+    horizon: int = 400               #: new samples per window (one stance transition) at 200 Hz
+    iterations: int = 300            #: gradient steps per window (2000: further, but the feet slide; docs/walking.md)
+    alpha: float = 2e-4              #: step size
+    lambda_stability: float = 100.0  #: lambda0
+    lambda_stance: float = 100.0     #: lambda1
+    smooth_weight: float = 1.0       #: multiplies |dq|^2 + |ddq|^2 (the paper: 1)
+    speed_weight: float = 1e4        #: [sample^2/rad^2] hinge on joint speeds above `max_speed`
+    max_speed: float = 10.0          #: [rad/s] kept below the judge's 12 rad/s limit
+    delta_decoding: bool = True      #: x_t = x_standing + dec(z_t) - dec(z_0): the walk starts exactly at standing
+    support_weight: float = 0.0      #: [1/m^2] CoM inside the shrunk support polygon (ablation: 3e4)
+    support_margin: float = 0.03     #: [m] distance the CoM keeps from the support polygon's edges
+    shift_fraction: float = 0.4      #: of a lift-off window, to move the CoM over the coming support triangle
+    contact_weight: float = 0.0      #: [1/m^2] contact feet rigid and level (ablation: 3e5)
+    clearance_weight: float = 0.0    #: [1/m^2] swing-foot clearance (ablation: 3e4)
+    clearance: float = 0.06          #: [m] peak swing-foot height above the contact feet
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.cycles <= 0 or self.horizon < 4 or self.iterations < 0:
+            raise ValueError("cycles must be positive, horizon at least 4 and iterations nonnegative")
+        if not self.alpha > 0:
+            raise ValueError("alpha must be positive")
+        for name in ("smooth_weight", "speed_weight", "max_speed", "lambda_stability", "lambda_stance", "support_weight", "support_margin", "contact_weight",
+                     "clearance_weight", "clearance"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ValueError(f"{name} must be finite and nonnegative")
+        if not 0 < self.shift_fraction <= 0.5:
+            raise ValueError("shift_fraction must lie in (0, 0.5]")
+
+    @property
+    def windows(self) -> int:
+        return gait.NUM_STANCES * self.cycles
+
+
+@dataclass
+class WindowPlan:
+    """What one window asks for, per new sample (horizon,): stance target (H, 4), planned stance index and
+    contacts (H, 4), the support polygon's feet (H, 4) and weight, the swing foot (-1: none) and its
+    clearance [m], and the constant-contact segments' first samples (window-relative)."""
+
+    start: int
+    end: int
+    target: np.ndarray
+    stance: np.ndarray
+    contacts: np.ndarray
+    support_feet: np.ndarray
+    support_weight: np.ndarray
+    swing_foot: int
+    clearance: np.ndarray
+    segments: list[int]
+
+
+def plan_window(start: int, horizon: int, config: WalkConfig) -> WindowPlan:
+    """The plan of the window from stance `start` to the next one (mod 8)."""
+    end = (start + 1) % gait.NUM_STANCES
+    r = np.arange(1, horizon + 1) / horizon                  # ramp over the new samples, 1/H .. 1
+    target = (1 - r)[:, None] * gait.stance_label(start) + r[:, None] * gait.stance_label(end)
+    second = r >= 0.5                                        # the planned stance switches halfway
+    stance = np.where(second, end, start)
+    contacts = np.stack([gait.contacts(int(s)) for s in stance])
+    foot = gait.swing_foot(end if gait.is_swing_stance(end) else start)
+    triangle = np.ones(4, dtype=bool)
+    triangle[foot] = False
+    support_feet = np.tile(triangle, (horizon, 1))
+    weight = np.ones(horizon)
+    clearance = np.zeros(horizon)
+    if gait.is_swing_stance(end):   # lift-off window: shift the CoM over the triangle first, then lift
+        weight = np.where(second, 1.0, np.minimum(1.0, r / config.shift_fraction))
+        clearance = np.where(second, config.clearance * np.sin(np.pi * (r - 0.5)), 0.0)
+    else:                           # touch-down window: on three feet, then on four
+        support_feet[second] = True
+        clearance = np.where(second, 0.0, config.clearance * np.sin(np.pi * (r + 0.5)))
+    segments = [0, int(np.argmax(second))]
+    return WindowPlan(start, end, target, stance, contacts, support_feet, weight, foot, clearance, segments)
+
+
+def standing_state(robot: latentctl.Robot, oracle: latentctl.StabilityOracle, layout: list) -> np.ndarray:
+    """x (d,) of the standing configuration on flat ground, all feet down, in the model's layout."""
+    q = robot.standing
+    contacts = np.ones(4, dtype=bool)
+    res = oracle.check(q, G_WORLD, contacts)
+    blocks = {"q": q, "feet": robot.foot_positions(q).ravel(), "g_b": G_WORLD, "com": robot.center_of_mass(q)}
+    names = [name for name, _ in layout]
+    if "forces" in names:
+        # the model's force source: lambda* for 'star'; the layout alone cannot tell 'bal', the caller passes it
+        blocks["tau"], blocks["forces"] = res["torques"], res["forces"].ravel()
+    return np.concatenate([blocks[name] for name in names])
+
+
+def polygon_distances(points: torch.Tensor, feet: torch.Tensor, members: torch.Tensor) -> torch.Tensor:
+    """Signed distances [m] (N, 4) of points (N, 2) to the edges of the convex polygons whose vertices are the
+    feet (N, 4, 2) selected by members (N, 4) bool (3 or 4 of them), positive inside; the edge ending at an
+    unselected foot is skipped (+inf)."""
+    ccw = list(CCW)
+    out = torch.full(points.shape[:1] + (4,), float("inf"), dtype=points.dtype)
+    m = members[:, ccw]
+    p = feet[:, ccw]                                          # (N, 4, 2) in counter-clockwise order
+    for i in range(4):
+        # the edge from vertex i to the next selected vertex (i+1, or i+2 when i+1 is not selected)
+        nxt1, nxt2 = (i + 1) % 4, (i + 2) % 4
+        q = torch.where(m[:, nxt1, None], p[:, nxt1], p[:, nxt2])
+        e = q - p[:, i]
+        rel = points - p[:, i]
+        cross = e[:, 0] * rel[:, 1] - e[:, 1] * rel[:, 0]
+        d = cross / torch.linalg.norm(e, dim=1).clamp_min(1e-9)
+        out[:, i] = torch.where(m[:, i], d, out[:, i])
+    return out
+
+
+class _Problem:
+    """The decoder, heads, kinematics and loss terms of one walk (shared by every window)."""
+
+    def __init__(self, model: LatentModel, robot: latentctl.Robot, x_stand: torch.Tensor, z0: torch.Tensor,
+                 config: WalkConfig) -> None:
+        self.model, self.robot, self.config = model, robot, config
+        self.x_stand, self.z0 = x_stand, z0
+        with torch.no_grad():
+            self.dec0 = model.decode(z0[None])[0]
+
+    def decode(self, z: torch.Tensor) -> torch.Tensor:
+        """Physical x (N, d) of latents z (N, 64)."""
+        x = self.model.decode(z)
+        return self.x_stand + x - self.dec0 if self.config.delta_decoding else x
+
+    def window_terms(self, plan: WindowPlan, context: torch.Tensor) -> tuple[list[AMTerm], Any]:
+        """AM terms over the window's new latents v (H, 64), `context` (2, 64) the fixed latents before it."""
+        cfg = self.config
+        target = torch.as_tensor(plan.target, dtype=torch.float32)
+        contacts = torch.as_tensor(plan.contacts)
+        support = torch.as_tensor(plan.support_feet)
+        s_weight = torch.as_tensor(plan.support_weight, dtype=torch.float32)
+        clearance = torch.as_tensor(plan.clearance, dtype=torch.float32)
+        H = len(plan.target)
+        seg_id = torch.zeros(H, dtype=torch.long)
+        seg_id[plan.segments[1]:] = 1
+        # (H,) row of out['feet_all'] where each sample's constant-contact segment begins: the window's fixed
+        # start for the first segment, the last sample before the switch for the second
+        seg_start = torch.as_tensor(plan.segments)[seg_id]
+
+        def forward(v: torch.Tensor) -> dict[str, torch.Tensor]:
+            z = torch.cat([context, v])
+            x = self.decode(z)
+            q = x[:, : self.robot.nq]
+            stab, stance = self.model.predict(v)
+            out = {"q": q, "stability": stab, "stance": stance}
+            if cfg.support_weight > 0 or cfg.contact_weight > 0 or cfg.clearance_weight > 0:
+                # from the last fixed sample on: row 0 is where the window starts
+                feet, com = feet_and_com(self.robot, q[1:])
+                out["feet_all"], out["feet"], out["com"] = feet, feet[1:], com[1:]
+            return out
+
+        def smooth(_v, out):
+            q = out["q"]
+            dq = q[1:] - q[:-1]                                   # (H + 1, nq): dq[k] = q[k+1] - q[k]
+            ddq = dq[1:] - dq[:-1]                                # (H, nq)
+            return (dq[1:] ** 2).sum(1) + (ddq ** 2).sum(1)       # per new sample
+
+        speed_cap = cfg.max_speed / RATE_HZ                        # [rad/sample]
+
+        def speed(_v, out):
+            dq = out["q"][2:] - out["q"][1:-1]
+            return (torch.relu(dq.abs() - speed_cap) ** 2).sum(1)
+
+        def stability(_v, out):
+            return F.binary_cross_entropy_with_logits(out["stability"], torch.ones(H), reduction="none")
+
+        def stance(_v, out):
+            return F.binary_cross_entropy_with_logits(out["stance"], target, reduction="none").mean(1)
+
+        def support_term(_v, out):
+            d = polygon_distances(out["com"][:, :2], out["feet"][:, :, :2], support)
+            return s_weight * (torch.relu(cfg.support_margin - d) ** 2).sum(1)
+
+        def contact_term(_v, out):
+            feet = out["feet"]                                      # (H, 4, 3)
+            # displacement since the segment began; the reference is held fixed (no gradient), otherwise the
+            # one sample every other one refers to gets a gradient ~H times larger and the descent diverges
+            disp = feet - out["feet_all"][seg_start].detach()
+            c = contacts.float()[:, :, None]
+            n = c.sum(1, keepdim=True)
+            mean_disp = (disp * c).sum(1, keepdim=True) / n
+            slip = ((disp - mean_disp) ** 2 * c).sum((1, 2))
+            z = feet[:, :, 2:]
+            level = ((z - (z * c).sum(1, keepdim=True) / n) ** 2 * c).sum((1, 2))
+            return slip + level
+
+        def clearance_term(_v, out):
+            feet = out["feet"]
+            c = contacts.float()
+            ground = (feet[:, :, 2] * c).sum(1) / c.sum(1)
+            lift = feet[:, plan.swing_foot, 2] - ground
+            swinging = (~contacts[:, plan.swing_foot]).float()
+            return swinging * torch.relu(clearance - lift) ** 2
+
+        a = cfg.alpha
+        terms = [AMTerm("smooth", smooth, a * cfg.smooth_weight), AMTerm("stability", stability, a * cfg.lambda_stability),
+                 AMTerm("stance", stance, a * cfg.lambda_stance)]
+        if cfg.speed_weight > 0:
+            terms.append(AMTerm("speed", speed, a * cfg.speed_weight))
+        if cfg.support_weight > 0:
+            terms.append(AMTerm("support", support_term, a * cfg.support_weight))
+        if cfg.contact_weight > 0:
+            terms.append(AMTerm("contact", contact_term, a * cfg.contact_weight))
+        if cfg.clearance_weight > 0:
+            terms.append(AMTerm("clearance", clearance_term, a * cfg.clearance_weight))
+        return terms, forward
+
+
+def planned_gravity(feet: np.ndarray, contacts: np.ndarray) -> np.ndarray:
+    """g_b (T, 3) [m/s^2] normal to the least-squares plane of the planned contact feet (T, 4, 3), pointing
+    from the base towards them: the flat ground the robot would stand on."""
+    g = np.empty((len(feet), 3))
+    for t in range(len(feet)):
+        _, normal = _plane_residual_and_normal(feet[t, contacts[t]])
+        g[t] = -9.81 * normal * np.sign(normal[2] if normal[2] != 0 else 1.0)
+    return g
+
+
+def _config_hash(run: str, config: WalkConfig) -> str:
+    weights = Path(run) / "weights.pt"
+    h = hashlib.sha256(json.dumps(dataclasses.asdict(config), sort_keys=True).encode())
+    h.update(weights.read_bytes() if weights.exists() else b"")
+    return h.hexdigest()[:16]
+
+
+def _save_npz_atomic(path: Path, **arrays: np.ndarray) -> None:
+    tmp = path.with_name(path.stem + ".tmp.npz")
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | os.PathLike | None = None,
+         data: str | os.PathLike | None = None, progress: bool = True) -> dict[str, Any]:
+    """Optimise a walk with the locomotion model of `run`; returns the trajectory (and, with `out`, writes
+    out/walk.npz and out/walk.json, resuming after an interruption from out/windows.npz).
+
+    The oracle uses the friction and torque limits of the run's dataset (`data` overrides its path)."""
+    model, info = load_checkpoint(run)
+    if not isinstance(model, LatentModel):
+        raise ValueError(f"{run}: walking needs a latent model, the run holds an input classifier")
+    mcfg = info["model"]
+    if not mcfg["locomotion"]:
+        raise ValueError(f"{run}: walking needs the locomotion variant of the model (CoM in x; train it with "
+                         f"`latentctl train --locomotion`)")
+    if mcfg["forces"] == "bal":
+        raise ValueError(f"{run}: walking supports models with forces 'star' or 'none', this one has 'bal'")
+    dataset = Dataset(data if data is not None else info["dataset"]["path"])
+    dcfg = dataset.config
+    if dcfg["robot"] != info["dataset"]["robot"]:
+        raise ValueError(f"the run was trained on robot '{info['dataset']['robot']}', the dataset is for '{dcfg['robot']}'")
+    robot = latentctl.load_robot(dcfg["robot"])
+    oracle = latentctl.StabilityOracle(robot, friction=dcfg["friction"], torque_limit=dcfg["torque_limit"])
+    layout = x_layout(mcfg["forces"], mcfg["locomotion"])
+    torch.manual_seed(config.seed)
+    model.eval()
+    for p in model.parameters():
+        p.requires_grad_(False)
+
+    x_stand = torch.as_tensor(standing_state(robot, oracle, layout), dtype=torch.float32)
+    with torch.no_grad():
+        z0 = model.encode(x_stand[None])[0][0]
+    problem = _Problem(model, robot, x_stand, z0, config)
+    H = config.horizon
+    plans = [plan_window(w % gait.NUM_STANCES, H, config) for w in range(config.windows)]
+
+    out_dir = Path(out) if out is not None else None
+    key = _config_hash(str(run), config)
+    done: list[np.ndarray] = []
+    histories: list[dict[str, np.ndarray]] = []
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        partial = out_dir / "windows.npz"
+        if partial.exists():
+            saved = np.load(partial)
+            if str(saved["key"]) == key:
+                n = int(saved["done"])
+                done = [saved[f"z{w}"] for w in range(n)]
+                histories = [{k[len(f"h{w}_"):]: saved[k] for k in saved.files if k.startswith(f"h{w}_")} for w in range(n)]
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=config.windows * config.iterations, desc="walk", unit="it", disable=not progress, file=sys.stderr,
+               initial=len(done) * config.iterations)
+    Z = [z0[None].numpy()] + done
+    for w in range(len(done), config.windows):
+        prev = torch.as_tensor(np.concatenate(Z)[-2:] if sum(len(z) for z in Z) >= 2 else np.repeat(Z[0], 2, 0))
+        terms, forward = problem.window_terms(plans[w], prev)
+        v0 = prev[-1:].repeat(H, 1)
+
+        bar.set_postfix(window=f"{w + 1}/{config.windows}", stance=f"{plans[w].start}->{plans[w].end}")
+        res = activation_maximisation(v0, forward, terms, config.iterations,
+                                      lambda t, _v, _o: bar.update(1 if t < config.iterations else 0),
+                                      history="sums")
+        Z.append(res["variables"][0].numpy())
+        histories.append({k[5:]: v.numpy() for k, v in res.items() if k.startswith("loss_")})
+        if out_dir is not None:
+            arrays = {"key": np.array(key), "done": np.array(w + 1)}
+            for i, z in enumerate(Z[1:]):
+                arrays[f"z{i}"] = z
+            for i, h in enumerate(histories):
+                arrays.update({f"h{i}_{k}": v for k, v in h.items()})
+            _save_npz_atomic(out_dir / "windows.npz", **arrays)
+    bar.close()
+
+    z = torch.as_tensor(np.concatenate(Z))                        # (T, 64), T = 1 + windows * H
+    with torch.no_grad():
+        x = problem.decode(z)
+        stab, stance_logits = model.predict(z)
+    x = x.double().numpy()
+    x[0] = x_stand.double().numpy()
+    q = x[:, : robot.nq]
+    offsets = np.cumsum([0] + [wd for _, wd in layout])
+    block = {name: x[:, offsets[i]:offsets[i + 1]] for i, (name, _) in enumerate(layout)}
+    contacts = np.vstack([np.ones((1, 4), bool)] + [p.contacts for p in plans])
+    planned_stance = np.concatenate([[0]] + [p.stance for p in plans])
+    target = np.vstack([gait.stance_label(0)[None]] + [p.target for p in plans])
+    feet = robot.foot_positions(q)
+    com = robot.center_of_mass(q)
+    g_b = planned_gravity(feet, contacts)
+    verdict = oracle.check_batch(q, g_b, contacts, margin=True)
+    torques = verdict["torques"]
+    result = {
+        "time": np.arange(len(q)) / RATE_HZ, "q": q, "z": z.numpy(), "x": x, "feet": feet, "com": com,
+        "feet_decoded": block["feet"].reshape(-1, 4, 3), "com_decoded": block["com"],
+        "p_stable": torch.sigmoid(stab).numpy(), "p_stance": torch.sigmoid(stance_logits).numpy(),
+        "predicted_stance": stance_from_logits(stance_logits).numpy(),
+        "stance_target": target, "planned_stance": planned_stance, "contacts": contacts, "g_b": g_b,
+        "oracle_stable": verdict["stable"], "oracle_margin": verdict["margin"], "torques": torques,
+        "support_margin": latentctl.support_margin(robot, q, g_b, contacts),
+    }
+    summary = summarise_plan(result, robot)
+    meta = {"format": FORMAT, "latentctl_version": latentctl.__version__, "config": dataclasses.asdict(config),
+            "run": str(run), "robot": dcfg["robot"], "dataset": str(dataset.path),
+            "dataset_fingerprint": dataset.fingerprint, "oracle": {"friction": dcfg["friction"],
+                                                                   "torque_limit": dcfg["torque_limit"]},
+            "rate_hz": RATE_HZ, "x_layout": [list(b) for b in layout], "summary": summary,
+            "final_losses": [{k: float(v[-1]) for k, v in h.items()} for h in histories]}
+    result["meta"] = meta
+    result["histories"] = histories
+    if out_dir is not None:
+        _save_npz_atomic(out_dir / "walk.npz", **{k: v for k, v in result.items() if k not in ("meta", "histories")})
+        _save_npz_atomic(out_dir / "losses.npz", **{f"w{i}_{k}": v for i, h in enumerate(histories) for k, v in h.items()})
+        tmp = out_dir / "walk.json.tmp"
+        tmp.write_text(json.dumps(meta, indent=2) + "\n")
+        os.replace(tmp, out_dir / "walk.json")
+    return result
+
+
+def summarise_plan(result: dict[str, np.ndarray], robot: latentctl.Robot) -> dict[str, Any]:
+    """Facts of a planned walk: oracle verdicts, support margins, joint speeds, limits, collisions, slip of
+    the planned contact feet in the base frame, predicted stance against the plan."""
+    q = result["q"]
+    speed = np.abs(np.diff(q, axis=0)) * RATE_HZ
+    within = (q >= robot.lower_limits) & (q <= robot.upper_limits)
+    collisions = robot.self_collision(q)
+    com_x = result["com"][:, 0] - result["feet"][:, :, 0].mean(1)
+    return {
+        "samples": int(len(q)), "seconds": float((len(q) - 1) / RATE_HZ),
+        "oracle_stable_fraction": float(result["oracle_stable"].mean()),
+        "oracle_unstable_samples": int((~result["oracle_stable"]).sum()),
+        "min_oracle_margin_m": float(result["oracle_margin"].min()),
+        "min_support_margin_m": float(result["support_margin"].min()),
+        "p_stable_min": float(result["p_stable"].min()),
+        "max_joint_speed_rad_s": float(speed.max()),
+        "speed_limit_rad_s": SPEED_LIMIT,
+        "within_joint_limits": bool(within.all()),
+        "self_collisions": int(np.sum(collisions)),
+        "predicted_stance_agreement": float((result["predicted_stance"] == result["planned_stance"]).mean()),
+        "com_forward_of_feet_range_m": [float(com_x.min()), float(com_x.max())],
+        "max_abs_torque_nm": float(np.abs(result["torques"]).max()),
+    }

@@ -1,0 +1,232 @@
+"""Physics validation of a planned walk (`latentctl simulate WALK`): MuJoCo tracks the planned joint
+trajectory with PD control (plus, by default, the planned static joint torques as feed-forward, as a real
+robot's controller would), on flat ground with the oracle's friction coefficient.
+
+Reported: forward distance (per cycle), base height and attitude over time against documented bounds, falls,
+foot contacts against the planned contacts, foot slip in the world while a foot is planned in contact, joint
+tracking error, joint speeds, and the oracle's verdict on every planned pose (from the plan). Plots and a
+rendered GIF show the result.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import latentctl
+from latentctl.sim.mujoco_sim import Simulation, SimulationResult
+
+#: "walks without falling": bounds on the base over the whole walk (documented in docs/walking.md)
+HEIGHT_TOLERANCE = 0.06   #: [m] |base height - standing height|
+TILT_LIMIT = 0.2          #: [rad] |roll|, |pitch|
+SLIP_TOLERANCE = 0.01     #: [m] horizontal travel of a foot over one planned contact phase counted as held
+
+
+def load_walk(walk_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """(arrays of walk.npz, walk.json) of a walk directory, with a clear error for anything else."""
+    walk_dir = Path(walk_dir)
+    meta_path, npz = walk_dir / "walk.json", walk_dir / "walk.npz"
+    if not meta_path.exists() or not npz.exists():
+        raise ValueError(f"{walk_dir}: not a walk directory (expected walk.json and walk.npz from `latentctl walk`)")
+    meta = json.loads(meta_path.read_text())
+    if meta.get("format") != "latentctl-walk":
+        raise ValueError(f"{meta_path}: not a latentctl walk (format {meta.get('format')!r})")
+    return dict(np.load(npz)), meta
+
+
+def contact_phases(planned: np.ndarray) -> list[tuple[int, int, int]]:
+    """(foot, first sample, end sample) of every run of planned contact (T, 4)."""
+    phases = []
+    for f in range(planned.shape[1]):
+        c = np.concatenate([[False], planned[:, f], [False]])
+        edges = np.flatnonzero(np.diff(c.astype(int)))
+        phases += [(f, int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+    return phases
+
+
+def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], robot: latentctl.Robot, rate: float,
+                 cycle_samples: int) -> dict[str, Any]:
+    """Everything `latentctl simulate` reports, from the simulated signals and the plan."""
+    planned = plan["contacts"].astype(bool)
+    contacts = sim.contacts
+    standing_height = -robot.foot_positions(robot.standing)[:, 2].mean()
+    height_dev = sim.base_position[:, 2] - standing_height
+    tilt = np.abs(sim.base_rpy[:, :2])
+    slips = []
+    for f, a, b in contact_phases(planned):
+        xy = sim.feet_world[a:b, f, :2]
+        slips.append(float(np.linalg.norm(xy - xy[0], axis=1).max()))
+    slips = np.array(slips)
+    swing = ~planned
+    travel = np.linalg.norm(np.diff(sim.feet_world[:, :, :2], axis=0), axis=2)   # (T-1, 4)
+    held = planned[1:] & planned[:-1]
+    err = sim.q - plan["q"]
+    speed = np.abs(np.diff(plan["q"], axis=0)) * rate
+    speed_sim = np.abs(np.diff(sim.q, axis=0)) * rate
+    x = sim.base_position[:, 0]
+    n_cycles = (len(x) - 1) // cycle_samples
+    per_cycle = [float(x[(k + 1) * cycle_samples] - x[k * cycle_samples]) for k in range(n_cycles)]
+    within = bool(np.abs(height_dev).max() <= HEIGHT_TOLERANCE and tilt.max() <= TILT_LIMIT)
+    return {
+        "fell": bool(sim.fell), "fall_time_s": sim.fall_time,
+        "forward_distance_m": sim.forward_distance, "distance_per_cycle_m": per_cycle,
+        "lateral_drift_m": float(sim.base_position[-1, 1] - sim.base_position[0, 1]),
+        "yaw_drift_rad": float(sim.base_rpy[-1, 2] - sim.base_rpy[0, 2]),
+        "base_height_deviation_m": {"min": float(height_dev.min()), "max": float(height_dev.max())},
+        "max_abs_roll_rad": float(tilt[:, 0].max()), "max_abs_pitch_rad": float(tilt[:, 1].max()),
+        "within_bounds": within, "bounds": {"height_m": HEIGHT_TOLERANCE, "tilt_rad": TILT_LIMIT},
+        "walked": bool(not sim.fell and within and per_cycle and min(per_cycle) > 0),
+        "contact_agreement_feet": float((contacts == planned).mean()),
+        "contact_agreement_all_feet": float((contacts == planned).all(axis=1).mean()),
+        "planned_contact_in_contact": float(contacts[planned].mean()),
+        "planned_swing_in_air": float((~contacts[swing]).mean()) if swing.any() else 1.0,
+        "slip_per_contact_phase_m": {"median": float(np.median(slips)), "p95": float(np.percentile(slips, 95)),
+                                     "max": float(slips.max())},
+        "contact_phases_held": float((slips <= SLIP_TOLERANCE).mean()),
+        "foot_travel_while_planned_in_contact_m": [float(v) for v in (travel * held).sum(axis=0)],
+        "foot_travel_total_m": [float(v) for v in travel.sum(axis=0)],
+        "tracking_error_rad": {"rms": float(np.sqrt(np.mean(err ** 2))), "max": float(np.abs(err).max())},
+        "max_planned_joint_speed_rad_s": float(speed.max()),
+        "max_simulated_joint_speed_rad_s": float(speed_sim.max()),
+        "planned_poses_stable_by_oracle": float(plan["oracle_stable"].mean()),
+    }
+
+
+def render_gif(sim: Simulation, result: SimulationResult, path: Path, fps: float = 10.0, size=(320, 240),
+               rate: float = 200.0) -> Path:
+    """Replay the simulated states offscreen (MUJOCO_GL=egl by default) into an animated GIF."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import mujoco
+    from PIL import Image
+
+    m, d = sim.model, sim.data
+    renderer = mujoco.Renderer(m, height=size[1], width=size[0])
+    camera = mujoco.MjvCamera()
+    camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+    camera.distance, camera.elevation, camera.azimuth = 2.0, -20.0, 120.0
+    frames = []
+    every = max(1, int(round(rate / fps)))
+    for i in range(0, len(result.time), every):
+        d.qpos[:3] = result.base_position[i]
+        d.qpos[3:7] = result.quaternion[i]
+        d.qpos[sim.qadr] = result.q[i]
+        mujoco.mj_forward(m, d)
+        camera.lookat[:] = [result.base_position[i, 0], result.base_position[i, 1], 0.3]
+        renderer.update_scene(d, camera)
+        frames.append(Image.fromarray(renderer.render()))
+    renderer.close()
+    tmp = path.with_name(path.stem + ".tmp.gif")
+    frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
+    os.replace(tmp, path)
+    return path
+
+
+def walk_figures(sim: SimulationResult, plan: dict[str, np.ndarray], robot: latentctl.Robot, out: Path) -> list[Path]:
+    """joints.png (planned and simulated joint angles), stances.png (planned stance, predicted stance
+    probabilities, planned and simulated contacts), base.png (base position and attitude)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = plan["time"]
+    paths = []
+    fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
+    for leg, ax in enumerate(axes):
+        for j in range(3):
+            k = 3 * leg + j
+            line, = ax.plot(t, plan["q"][:, k], lw=1.2, label=f"{robot.joint_names[k]} planned")
+            ax.plot(t, sim.q[:, k], lw=0.8, ls="--", color=line.get_color(), label="simulated")
+        ax.set_ylabel(f"{robot.foot_names[leg].split('_')[0]} [rad]")
+        ax.legend(fontsize=6, ncol=6, loc="upper right")
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle("joint trajectories: planned (solid) and tracked in MuJoCo (dashed)")
+    fig.tight_layout()
+    paths.append(out / "joints.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
+    axes[0].step(t, plan["planned_stance"], where="post", label="planned", lw=1.5)
+    axes[0].step(t, plan["predicted_stance"], where="post", label="stance head", lw=0.8, ls="--")
+    axes[0].set_ylabel("stance")
+    axes[0].set_yticks(range(8))
+    axes[0].legend(fontsize=7)
+    for k in range(4):
+        axes[1].plot(t, plan["p_stance"][:, k], lw=1, label=f"output {k}")
+    axes[1].plot(t, plan["p_stable"], color="k", lw=1, label="p(stable)")
+    axes[1].set_ylabel("probability")
+    axes[1].legend(fontsize=7, ncol=5)
+    for f in range(4):
+        axes[2].fill_between(t, f + 0.05, f + 0.45, where=plan["contacts"][:, f], color="tab:blue", step="post",
+                             label="planned" if f == 0 else None)
+        axes[2].fill_between(t, f - 0.45, f - 0.05, where=sim.contacts[:, f], color="tab:orange", step="post",
+                             label="simulated" if f == 0 else None)
+    axes[2].set_yticks(range(4), [n.split("_")[0] for n in robot.foot_names])
+    axes[2].set_ylabel("contact")
+    axes[2].legend(fontsize=7, loc="upper right")
+    axes[2].set_xlabel("time [s]")
+    fig.tight_layout()
+    paths.append(out / "stances.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(3, 1, figsize=(10, 6), sharex=True)
+    axes[0].plot(sim.time, sim.base_position[:, 0], label="x (forward)")
+    axes[0].plot(sim.time, sim.base_position[:, 1], label="y")
+    axes[0].set_ylabel("base [m]")
+    axes[0].legend(fontsize=7)
+    axes[1].plot(sim.time, sim.base_position[:, 2])
+    axes[1].set_ylabel("height [m]")
+    axes[2].plot(sim.time, sim.base_rpy[:, 0], label="roll")
+    axes[2].plot(sim.time, sim.base_rpy[:, 1], label="pitch")
+    axes[2].axhline(TILT_LIMIT, color="grey", ls=":")
+    axes[2].axhline(-TILT_LIMIT, color="grey", ls=":")
+    axes[2].set_ylabel("attitude [rad]")
+    axes[2].legend(fontsize=7)
+    axes[2].set_xlabel("time [s]")
+    fig.tight_layout()
+    paths.append(out / "base.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, kp: float = 300.0, kd: float = 6.0,
+                  feedforward: bool = True, render: bool = True, figures: bool = True) -> dict[str, Any]:
+    """Simulate WALK/walk.npz; writes WALK/simulation.json, WALK/simulation.npz, the figures and walk.gif.
+    friction: the ground's (default: the oracle's, from walk.json)."""
+    walk_dir = Path(walk_dir)
+    plan, meta = load_walk(walk_dir)
+    robot = latentctl.load_robot(meta["robot"])
+    mu = float(meta["oracle"]["friction"] if friction is None else friction)
+    sim = Simulation(robot, kp=kp, kd=kd, friction=mu)
+    rate = float(meta["rate_hz"])
+    tau_ff = plan["torques"] if feedforward else None
+    result = sim.run(plan["q"], rate=rate, feedforward=tau_ff)
+    cycle = 8 * int(meta["config"]["horizon"])
+    metrics = walk_metrics(result, plan, robot, rate, cycle)
+    report = {"walk": str(walk_dir), "robot": meta["robot"], "friction": mu, "kp": kp, "kd": kd,
+              "feedforward": feedforward, "latentctl_version": latentctl.__version__, "metrics": metrics,
+              "plan": meta["summary"]}
+    files = []
+    if figures:
+        files += [str(p) for p in walk_figures(result, plan, robot, walk_dir)]
+    if render:
+        try:
+            files.append(str(render_gif(sim, result, walk_dir / "walk.gif", rate=rate)))
+        except Exception as exc:  # rendering needs an OpenGL context: report and keep the metrics
+            print(f"warning: no GIF rendered ({type(exc).__name__}: {exc})", file=sys.stderr)
+    report["files"] = files
+    np.savez_compressed(walk_dir / "simulation.tmp.npz", time=result.time, base_position=result.base_position,
+                        base_rpy=result.base_rpy, q=result.q, contacts=result.contacts, feet_world=result.feet_world)
+    os.replace(walk_dir / "simulation.tmp.npz", walk_dir / "simulation.npz")
+    tmp = walk_dir / "simulation.json.tmp"
+    tmp.write_text(json.dumps(report, indent=2) + "\n")
+    os.replace(tmp, walk_dir / "simulation.json")
+    return report

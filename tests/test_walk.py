@@ -1,0 +1,164 @@
+"""Walking by latent trajectory optimisation: the differentiable kinematics against finite differences, the
+support-polygon distances against the core, the gait plan against the cycle of eight stances, the
+locomotion loss falling on a tiny model, resuming, bad input, and the simulated walk's report."""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+import torch
+
+import latentctl
+from latentctl.control.kinematics import feet_and_com
+from latentctl.control.walk import WalkConfig, plan_window, polygon_distances, walk
+from latentctl.data import gait
+
+
+def test_feet_and_com_gradients_match_finite_differences(robot):
+    rng = np.random.default_rng(3)
+    q = torch.tensor(robot.standing + 0.2 * rng.standard_normal((4, robot.nq)), dtype=torch.float64, requires_grad=True)
+    feet, com = feet_and_com(robot, q)
+    np.testing.assert_allclose(feet.detach().numpy(), robot.foot_positions(q.detach().numpy()), atol=1e-12)
+    np.testing.assert_allclose(com.detach().numpy(), robot.center_of_mass(q.detach().numpy()), atol=1e-12)
+    assert torch.autograd.gradcheck(lambda q: feet_and_com(robot, q), (q,), eps=1e-6, atol=1e-6)
+    with pytest.raises(ValueError, match=r"expected shape \(N, 12\)"):
+        feet_and_com(robot, q[:, :5])
+
+
+def test_polygon_distances_match_the_core_support_margin(anymal_b):
+    rng = np.random.default_rng(5)
+    n = 200
+    q = anymal_b.standing + 0.15 * rng.standard_normal((n, 12))
+    contacts = np.ones((n, 4), dtype=bool)
+    lifted = rng.integers(-1, 4, n)
+    contacts[np.arange(n)[lifted >= 0], lifted[lifted >= 0]] = False
+    com = rng.uniform(-0.25, 0.25, (n, 3))
+    g = np.tile([0.0, 0.0, -9.81], (n, 1))
+    feet = anymal_b.foot_positions(q)
+    d = polygon_distances(torch.as_tensor(com[:, :2]), torch.as_tensor(feet[:, :, :2]), torch.as_tensor(contacts))
+    ours = d.min(dim=1).values.numpy()
+    ref = np.array([latentctl.support_margin(anymal_b, q[i], g[i], contacts[i], com=com[i]) for i in range(n)])
+    inside = ref > 0
+    # inside, the nearest edge is the margin; outside, the distance to an edge line is at most the true one
+    np.testing.assert_allclose(ours[inside], ref[inside], atol=1e-9)
+    assert np.all(ours[~inside] < 0) and np.all(ours[~inside] >= ref[~inside] - 1e-9)
+
+
+def test_plan_follows_the_cycle_of_eight_stances():
+    cfg = WalkConfig(horizon=40)
+    for start in range(gait.NUM_STANCES):
+        p = plan_window(start, 40, cfg)
+        end = (start + 1) % 8
+        assert p.end == end
+        np.testing.assert_allclose(p.target[-1], gait.stance_label(end))
+        np.testing.assert_allclose(p.target[0], 39 / 40 * gait.stance_label(start) + 1 / 40 * gait.stance_label(end))
+        assert np.all(np.diff(p.target, axis=0) @ (gait.stance_label(end) - gait.stance_label(start)) > 0)  # ramps
+        assert p.segments == [0, 19]  # r = t / 40 reaches 1/2 at the 20th new sample
+        assert set(p.stance[:19]) == {start} and set(p.stance[19:]) == {end}
+        swing = gait.swing_foot(start if gait.is_swing_stance(start) else end)
+        assert p.swing_foot == swing
+        for t in range(40):
+            np.testing.assert_array_equal(p.contacts[t], gait.contacts(int(p.stance[t])))
+        assert not p.support_feet[:, swing][:19].any()          # the triangle before lift-off and on three feet
+        assert np.all(p.clearance[p.contacts[:, swing]] == 0) and p.clearance.max() == pytest.approx(cfg.clearance, rel=0.02)
+        if not gait.is_swing_stance(start):
+            assert p.support_weight[0] < 0.1 and p.support_weight[18] == 1.0   # CoM shifted before lift-off
+
+
+@pytest.fixture(scope="module")
+def loco_run(tmp_path_factory):
+    from latentctl.data import generate, make_config
+    from latentctl.training import TrainConfig, train
+
+    root = tmp_path_factory.mktemp("walk")
+    data = generate(make_config(n=960, shard_size=480, seed=4), root / "data", workers=1, progress=False)
+    train(data, root / "loco", TrainConfig(epochs=30, patience=30, beta=0.3, locomotion=True), progress=False)
+    train(data, root / "plain", TrainConfig(epochs=2, patience=2, beta=0.3), progress=False)
+    return data, root
+
+
+SMALL = dict(cycles=1, horizon=16, iterations=30, alpha=1e-3)
+
+
+def test_locomotion_loss_falls_and_stances_follow_the_cycle(loco_run):
+    _, root = loco_run
+    res = walk(root / "loco", WalkConfig(**SMALL), progress=False)
+    T = 1 + 8 * 16
+    assert res["q"].shape == (T, 12) and res["z"].shape == (T, 64) and res["feet"].shape == (T, 4, 3)
+    np.testing.assert_allclose(res["q"][0], latentctl.load_robot("anymal_b").standing, atol=1e-6)  # starts standing
+    for h in res["histories"]:
+        total = sum(h[k] * w for k, w in [("smooth", 1.0), ("stability", 100.0), ("stance", 100.0)])
+        assert total[-1] < total[0]
+        assert h["stance"][-1] < h["stance"][0]
+    planned = res["planned_stance"]
+    assert [k for k, _ in itertools.groupby(planned.tolist())] == [0, 1, 2, 3, 4, 5, 6, 7, 0]
+    np.testing.assert_array_equal(res["contacts"][1:], np.stack([gait.contacts(int(s)) for s in planned[1:]]))
+    assert res["oracle_stable"].shape == (T,) and res["meta"]["summary"]["samples"] == T
+
+
+def test_walk_resumes_to_the_same_trajectory(loco_run, tmp_path):
+    _, root = loco_run
+    cfg = WalkConfig(**SMALL)
+    full = walk(root / "loco", cfg, out=tmp_path / "a", progress=False)
+    # an interruption after window 3: keep only the first three windows of the partial file
+    saved = dict(np.load(tmp_path / "a" / "windows.npz"))
+    keep = {k: v for k, v in saved.items() if not (k[0] in "zh" and int(k[1:].split("_")[0]) >= 3)}
+    keep["done"] = np.array(3)
+    (tmp_path / "b").mkdir()
+    np.savez(tmp_path / "b" / "windows.npz", **keep)
+    resumed = walk(root / "loco", cfg, out=tmp_path / "b", progress=False)
+    np.testing.assert_array_equal(resumed["z"], full["z"])
+    meta = json.loads((tmp_path / "b" / "walk.json").read_text())
+    assert meta["config"]["cycles"] == 1 and meta["robot"] == "anymal_b" and meta["latentctl_version"]
+
+
+def test_walk_refuses_wrong_models_and_config(loco_run):
+    _, root = loco_run
+    with pytest.raises(ValueError, match="locomotion variant"):
+        walk(root / "plain", WalkConfig(**SMALL), progress=False)
+    with pytest.raises(ValueError, match="shift_fraction"):
+        WalkConfig(shift_fraction=0.9)
+    with pytest.raises(ValueError, match="support_weight must be finite"):
+        WalkConfig(support_weight=float("nan"))
+
+
+def test_walk_and_simulate_from_the_command_line(loco_run, tmp_path, capsys):
+    pytest.importorskip("mujoco")
+    from latentctl.cli import main
+
+    _, root = loco_run
+    out = tmp_path / "walk"
+    assert main(["walk", str(root / "loco"), "--out", str(out), "--cycles", "1", "--horizon", "16",
+                 "--iterations", "10", "--quiet"]) == 0
+    assert "latentctl simulate" in capsys.readouterr().out
+    assert main(["simulate", str(out), "--no-render"]) == 0
+    report = json.loads((out / "simulation.json").read_text())
+    m = report["metrics"]
+    for key in ("forward_distance_m", "contact_agreement_all_feet", "slip_per_contact_phase_m", "tracking_error_rad",
+                "planned_poses_stable_by_oracle", "fell"):
+        assert key in m
+    assert 0.0 <= m["contact_agreement_all_feet"] <= 1.0 and report["friction"] == 0.5
+    for name in ("joints.png", "stances.png", "base.png"):
+        assert (out / name).stat().st_size > 1000
+    assert main(["simulate", str(tmp_path)]) == 2
+    assert "not a walk directory" in capsys.readouterr().err
+
+
+def test_rendered_gif(anymal_b, tmp_path):
+    pytest.importorskip("mujoco")
+    from latentctl.sim import Simulation
+    from latentctl.sim.walk_sim import render_gif
+
+    sim = Simulation(anymal_b)
+    res = sim.run(np.tile(anymal_b.standing, (40, 1)), settle=0.1)
+    try:
+        path = render_gif(sim, res, tmp_path / "stand.gif", fps=20)
+    except Exception as exc:  # no OpenGL context on this machine
+        pytest.skip(f"offscreen rendering unavailable: {exc}")
+    from PIL import Image
+
+    with Image.open(path) as im:
+        assert im.n_frames == 4 and im.size == (320, 240)
