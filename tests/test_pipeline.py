@@ -23,10 +23,11 @@ def test_report_builds(tiny_pipeline):
     out, report, messages = tiny_pipeline
     text = report.read_text()
     for section in ("## Dataset", "## Models (test split)", "## Table I: stabilisation", "## Oracle timing",
-                    "| latent-AM | strict |", "| input-AM | loose |", "0.72 ms (network) vs 6.56 ms"):
+                    "| latent-AM | strict |", "| input-AM | loose |", "0.72 ms (network) vs 6.56 ms",
+                    "## Walking", "| contacts as planned (all four feet / per foot) |"):
         assert section in text, section
     for png in ("latent/figures/latent_kpca.png", "figures/joint_velocity_acceleration.png",
-                "figures/trajectory_snapshots.png"):
+                "figures/trajectory_snapshots.png", "walk/stances.png", "walk/joints.png"):
         assert (out / png).is_file() and png in text
     assert not any("already complete" in m for m in messages)
 
@@ -34,10 +35,11 @@ def test_report_builds(tiny_pipeline):
 def test_reproduce_resumes_without_redoing(tiny_pipeline):
     out, report, _ = tiny_pipeline
     stamps = {p: p.stat().st_mtime_ns for p in (out / "latent" / "weights.pt", out / "stab-latent" / "results.json",
-                                                out / "bench.json")}
+                                                out / "bench.json",
+                                                out / "walk" / "walk.npz", out / "walk" / "simulation.json")}
     messages: list[str] = []
     reproduce(out, preset="tiny", log=messages.append)
-    assert sum("already complete" in m for m in messages) == 9  # every stage
+    assert sum("already complete" in m for m in messages) == 12  # every stage
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
     with pytest.raises(ValueError, match="holds a 'tiny' run"):
         reproduce(out, preset="quick")

@@ -1,7 +1,7 @@
 """`latentctl reproduce`: the whole pipeline, generate -> train (latent and input models) -> evaluate ->
-stabilise -> benchmark -> report, each stage skipped when its output is already complete (so an interrupted
-run resumes). `--quick` is a small preset for a few minutes on 2 cores; the full preset is the paper's
-scale. Walking (the locomotion issue) is not part of the pipeline yet; the report says so."""
+stabilise -> benchmark -> walk (locomotion model, latent trajectory optimisation, MuJoCo) -> report, each
+stage skipped when its output is already complete (so an interrupted run resumes). `--quick` is a small
+preset for a few minutes on 2 cores; the full preset is the paper's scale."""
 
 from __future__ import annotations
 
@@ -21,11 +21,14 @@ class Preset:
     n: int
     epochs: int
     episodes: int
+    walk_cycles: int = 2
+    walk_horizon: int = 400
+    walk_iterations: int = 300
     seed: int = 0
 
 
 PRESETS = {"quick": Preset(n=8000, epochs=30, episodes=200), "full": Preset(n=88_000, epochs=60, episodes=1000),
-           "tiny": Preset(n=960, epochs=3, episodes=20)}  # tiny: for tests
+           "tiny": Preset(n=960, epochs=3, episodes=20, walk_cycles=1, walk_horizon=16, walk_iterations=5)}  # tests
 
 
 def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
@@ -36,7 +39,9 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     from latentctl.analysis.stabilisation import stabilisation_figures
     from latentctl.control.stabilise import StabiliseConfig, stabilise
     from latentctl.control.table import evaluate_result
+    from latentctl.control.walk import WalkConfig, walk
     from latentctl.data import Dataset, generate, make_config
+    from latentctl.sim.walk_sim import simulate_walk
     from latentctl.training import TrainConfig, train
     from latentctl.training.evaluate import evaluate_run
 
@@ -66,7 +71,8 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
           if (data_dir / "dataset.json").is_file() else False,
           lambda: generate(make_config(n=p.n, seed=p.seed), data_dir, workers=workers, progress=False))
     dataset = Dataset(data_dir)
-    runs = {"latent": TrainConfig(epochs=p.epochs, seed=p.seed), "input": TrainConfig(model="input", epochs=p.epochs, seed=p.seed)}
+    runs = {"latent": TrainConfig(epochs=p.epochs, seed=p.seed), "input": TrainConfig(model="input", epochs=p.epochs, seed=p.seed),
+            "locomotion": TrainConfig(epochs=p.epochs, seed=p.seed, locomotion=True)}
     for kind, cfg in runs.items():
         run = out / kind
         stage(f"train {kind}", (run / "evaluation.json").is_file(),
@@ -85,6 +91,10 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     stage("stabilisation figures", (out / "figures" / "joint_velocity_acceleration.png").is_file(),
           lambda: stabilisation_figures([out / n for n in experiments], out / "figures"))
     stage("benchmark", (out / "bench.json").is_file(), lambda: _bench(out, dataset))
+    walk_cfg = WalkConfig(cycles=p.walk_cycles, horizon=p.walk_horizon, iterations=p.walk_iterations, seed=p.seed)
+    stage("walk", (out / "walk" / "walk.json").is_file(),
+          lambda: walk(out / "locomotion", walk_cfg, out=out / "walk", data=data_dir, progress=False))
+    stage("simulate walk", (out / "walk" / "simulation.json").is_file(), lambda: simulate_walk(out / "walk"))
     report = write_report(out, dataset, params, timings)
     log(f"[reproduce] report: {report}")
     return report
@@ -136,7 +146,9 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         format_table(results), "",
         "![joint velocity and acceleration](figures/joint_velocity_acceleration.png)", "",
         "![latent trajectory](figures/latent_trajectory.png)", "", "![snapshots](figures/trajectory_snapshots.png)", "",
-        "## Walking", "", "Not part of this pipeline yet (the locomotion issue).", "",
+        "## Walking (latent trajectory optimisation, tracked in MuJoCo)", "", format_walk(load(out / "walk" / "simulation.json")), "",
+        "![walk](walk/walk.gif)", "", "![stances and contacts](walk/stances.png)", "", "![joints](walk/joints.png)", "",
+        "![base](walk/base.png)", "",
         "## Oracle timing (same states, this machine)", "", format_timings(load(out / "bench.json")), "",
         "The paper: 0.72 ms (network) vs 6.56 ms (analytical) per state.", "",
         "## Stage times of this run (s)", "", json.dumps(timings) if timings else "(all stages were already complete)", "",
@@ -146,3 +158,28 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
     tmp.write_text("\n".join(lines))
     os.replace(tmp, path)
     return path
+
+
+def format_walk(report: dict[str, Any]) -> str:
+    """A Markdown table of `latentctl simulate`'s report."""
+    m, plan = report["metrics"], report["plan"]
+    h, sl, tr = m["base_height_deviation_m"], m["slip_per_contact_phase_m"], m["tracking_error_rad"]
+    rows = [
+        ("walked (no fall, base within bounds, forward every cycle)", str(m["walked"])),
+        ("forward distance", f"{100 * m['forward_distance_m']:.1f} cm (per cycle: "
+                             + ", ".join(f"{100 * d:.1f}" for d in m["distance_per_cycle_m"]) + " cm)"),
+        ("base height from standing", f"{1e3 * h['min']:+.1f} .. {1e3 * h['max']:+.1f} mm (bound "
+                                      f"{1e3 * m['bounds']['height_m']:.0f} mm)"),
+        ("max abs roll / pitch", f"{m['max_abs_roll_rad']:.3f} / {m['max_abs_pitch_rad']:.3f} rad (bound "
+                                 f"{m['bounds']['tilt_rad']} rad)"),
+        ("contacts as planned (all four feet / per foot)", f"{100 * m['contact_agreement_all_feet']:.1f} % / "
+                                                           f"{100 * m['contact_agreement_feet']:.1f} %"),
+        ("swing feet in the air", f"{100 * m['planned_swing_in_air']:.1f} %"),
+        ("foot slip per contact phase (median / max)", f"{1e3 * sl['median']:.1f} / {1e3 * sl['max']:.1f} mm"),
+        ("joint tracking error (rms / max)", f"{tr['rms']:.4f} / {tr['max']:.3f} rad"),
+        ("planned poses stable by the oracle", f"{100 * m['planned_poses_stable_by_oracle']:.1f} %"),
+        ("max planned joint speed", f"{m['max_planned_joint_speed_rad_s']:.2f} rad/s (limit {plan['speed_limit_rad_s']:.0f})"),
+    ]
+    lines = [f"MuJoCo, friction {report['friction']}, PD Kp {report['kp']} Kd {report['kd']}, static-torque "
+             f"feed-forward {report['feedforward']}.", "", "| quantity | value |", "|---|---|"]
+    return "\n".join(lines + [f"| {a} | {b} |" for a, b in rows])

@@ -50,6 +50,7 @@ def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 
 
     spec = mujoco.MjSpec.from_string(_sanitised_urdf(robot.urdf_path))
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    spec.compiler.discardvisual = False  # the URDF visuals are gone already; keep the floor material below
     spec.option.timestep = timestep
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 100
@@ -64,6 +65,21 @@ def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 
     floor.contype, floor.conaffinity = 2, 1
     floor.friction = [friction, 0.005, 0.0001]
     floor.name = "floor"
+    # Appearance only (no effect on the physics): a checkered floor, so that motion shows in renderings,
+    # a light following the robot, and the robot in a light grey.
+    tex = spec.add_texture()
+    tex.name, tex.type, tex.builtin = "grid", mujoco.mjtTexture.mjTEXTURE_2D, mujoco.mjtBuiltin.mjBUILTIN_CHECKER
+    tex.rgb1, tex.rgb2, tex.width, tex.height = [0.25, 0.3, 0.35], [0.45, 0.5, 0.55], 256, 256
+    mat = spec.add_material()
+    mat.name, mat.texrepeat, mat.texuniform = "grid", [8, 8], True
+    mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "grid"
+    floor.material = "grid"
+    light = spec.worldbody.add_light()
+    light.pos, light.dir, light.diffuse = [0, 0, 4], [0, 0, -1], [0.8, 0.8, 0.8]
+    light.mode = mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM
+    for geom in spec.geoms:
+        if geom.name != "floor":
+            geom.rgba = [0.75, 0.72, 0.68, 1.0]
     model = spec.compile()
     qadr, dadr = [], []
     for name in robot.joint_names:
@@ -77,7 +93,18 @@ def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 
 class SimulationResult:
     """Signals sampled at the trajectory's rate: time (T,), base position (T, 3) [m], roll/pitch/yaw (T, 3)
     [rad], joint angles (T, nq), foot contact flags (T, 4), foot positions in the world (T, 4, 3) [m], base
-    orientation quaternion (T, 4) (w, x, y, z)."""
+    orientation quaternion (T, 4) (w, x, y, z), contact points with the floor (T, 4, 3) [m] (NaN: no contact),
+    foot body orientations (T, 4, 3, 3)."""
+
+    def contact_slip(self) -> np.ndarray:
+        """(T-1, 4, 3) [m] sliding of each foot at its contact between consecutive samples: the displacement
+        of the foot's material point that touched the floor (a rolling foot moves its centre, not this
+        point); zero where the foot is not in contact at both samples."""
+        p, R, c = self.feet_world, self.feet_rotation, self.contact_points
+        local = np.einsum("tfji,tfj->tfi", R[:-1], np.nan_to_num(c[:-1] - p[:-1]))   # contact point in the foot frame
+        moved = p[1:] + np.einsum("tfij,tfj->tfi", R[1:], local) - np.nan_to_num(c[:-1])
+        both = self.contacts[1:] & self.contacts[:-1]
+        return np.where(both[..., None], moved, 0.0)
 
     time: np.ndarray
     base_position: np.ndarray
@@ -86,6 +113,8 @@ class SimulationResult:
     contacts: np.ndarray
     feet_world: np.ndarray
     quaternion: np.ndarray | None = None
+    contact_points: np.ndarray | None = None
+    feet_rotation: np.ndarray | None = None
     fell: bool = False
     fall_time: float | None = None
     info: dict = field(default_factory=dict)
@@ -132,16 +161,20 @@ class Simulation:
         d.qpos[2] = -feet[:, 2].min() + 0.022  # the foot spheres' radius above the contact point
         mujoco.mj_forward(self.model, d)
 
-    def _foot_contacts(self) -> np.ndarray:
+    def _foot_contacts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Flags (4,) of feet touching the floor and their contact points (4, 3) [m] (NaN: none)."""
         flags = np.zeros(4, dtype=bool)
+        points = np.full((4, 3), np.nan)
         d = self.data
         for c in d.contact[: d.ncon]:
             for g in (c.geom1, c.geom2):
                 body = self.model.geom_bodyid[g]
                 other = c.geom2 if g == c.geom1 else c.geom1
                 if other == self.floor and body in self.foot_bodies:
-                    flags[self.foot_bodies.index(body)] = True
-        return flags
+                    k = self.foot_bodies.index(body)
+                    flags[k] = True
+                    points[k] = c.pos
+        return flags, points
 
     def run(self, q_traj: np.ndarray, rate: float = 200.0, settle: float = 0.5,
             feedforward: np.ndarray | None = None) -> SimulationResult:
@@ -175,7 +208,7 @@ class Simulation:
 
         for _ in range(int(settle / dt)):
             step_to(q_traj[0], feedforward[0])
-        rows = {k: [] for k in ("time", "base", "rpy", "q", "contacts", "feet", "quat")}
+        rows = {k: [] for k in ("time", "base", "rpy", "q", "contacts", "feet", "quat", "points", "rot")}
         fell, fall_time = False, None
         t0 = d.time
         for i in range(len(q_traj)):
@@ -189,13 +222,17 @@ class Simulation:
             rows["rpy"].append(rpy)
             rows["quat"].append(d.qpos[3:7].copy())
             rows["q"].append(d.qpos[self.qadr].copy())
-            rows["contacts"].append(self._foot_contacts())
+            flags, points = self._foot_contacts()
+            rows["contacts"].append(flags)
+            rows["points"].append(points)
             rows["feet"].append(np.array([d.xpos[b] for b in self.foot_bodies]))
+            rows["rot"].append(np.array([d.xmat[b].reshape(3, 3) for b in self.foot_bodies]))
             if not fell and (d.qpos[2] < self.min_height or abs(rpy[0]) > self.max_tilt or abs(rpy[1]) > self.max_tilt):
                 fell, fall_time = True, float(d.time - t0)
         return SimulationResult(time=np.array(rows["time"]), base_position=np.array(rows["base"]),
                                 base_rpy=np.array(rows["rpy"]), q=np.array(rows["q"]),
                                 contacts=np.array(rows["contacts"]), feet_world=np.array(rows["feet"]),
-                                quaternion=np.array(rows["quat"]),
+                                quaternion=np.array(rows["quat"]), contact_points=np.array(rows["points"]),
+                                feet_rotation=np.array(rows["rot"]),
                                 fell=fell, fall_time=fall_time,
                                 info={"kp": self.kp, "kd": self.kd, "rate": rate, "settle": settle})

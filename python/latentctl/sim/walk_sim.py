@@ -24,7 +24,7 @@ from latentctl.sim.mujoco_sim import Simulation, SimulationResult
 #: "walks without falling": bounds on the base over the whole walk (documented in docs/walking.md)
 HEIGHT_TOLERANCE = 0.06   #: [m] |base height - standing height|
 TILT_LIMIT = 0.2          #: [rad] |roll|, |pitch|
-SLIP_TOLERANCE = 0.01     #: [m] horizontal travel of a foot over one planned contact phase counted as held
+SLIP_TOLERANCE = 0.01     #: [m] sliding at a foot's contact over one planned contact phase counted as held
 
 
 def load_walk(walk_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -57,11 +57,12 @@ def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
     standing_height = -robot.foot_positions(robot.standing)[:, 2].mean()
     height_dev = sim.base_position[:, 2] - standing_height
     tilt = np.abs(sim.base_rpy[:, :2])
-    slips = []
-    for f, a, b in contact_phases(planned):
-        xy = sim.feet_world[a:b, f, :2]
-        slips.append(float(np.linalg.norm(xy - xy[0], axis=1).max()))
-    slips = np.array(slips)
+    # slip: the path length of the contact's material point along the floor over each planned contact phase
+    sliding = np.linalg.norm(sim.contact_slip()[:, :, :2], axis=2)                # (T-1, 4)
+    slips = np.array([sliding[a:b - 1, f].sum() for f, a, b in contact_phases(planned)])
+    # the foot frame's own excursion over the phase, rolling included (what the prototype reported)
+    excursion = np.array([np.linalg.norm(sim.feet_world[a:b, f, :2] - sim.feet_world[a, f, :2], axis=1).max()
+                          for f, a, b in contact_phases(planned)])
     swing = ~planned
     travel = np.linalg.norm(np.diff(sim.feet_world[:, :, :2], axis=0), axis=2)   # (T-1, 4)
     held = planned[1:] & planned[:-1]
@@ -88,6 +89,7 @@ def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
         "slip_per_contact_phase_m": {"median": float(np.median(slips)), "p95": float(np.percentile(slips, 95)),
                                      "max": float(slips.max())},
         "contact_phases_held": float((slips <= SLIP_TOLERANCE).mean()),
+        "foot_excursion_per_contact_phase_m": {"median": float(np.median(excursion)), "max": float(excursion.max())},
         "foot_travel_while_planned_in_contact_m": [float(v) for v in (travel * held).sum(axis=0)],
         "foot_travel_total_m": [float(v) for v in travel.sum(axis=0)],
         "tracking_error_rad": {"rms": float(np.sqrt(np.mean(err ** 2))), "max": float(np.abs(err).max())},
