@@ -31,6 +31,7 @@ def test_standing_trajectory_stands_still(sim):
     assert np.abs(res.base_position[:, 2] - standing_height).max() < 0.01
     assert np.abs(res.feet_world - res.feet_world[0]).max() < 0.002  # no creep (elliptic cones)
     assert abs(res.forward_distance) < 0.002
+    assert np.linalg.norm(res.contact_slip()[:, :, :2], axis=2).sum(axis=0).max() < 0.002  # no sliding
     # PD steady-state error under load: |tau| / Kp, about 14 N m / 300 N m/rad = 0.05 rad on the knees
     np.testing.assert_allclose(res.q, np.tile(robot.standing, (400, 1)), atol=0.07)
 

@@ -162,3 +162,42 @@ def test_rendered_gif(anymal_b, tmp_path):
 
     with Image.open(path) as im:
         assert im.n_frames == 4 and im.size == (320, 240)
+
+
+def test_planned_slip_is_zero_for_rigid_motion_only(anymal_b):
+    from latentctl.control.walk import planned_slip
+
+    T = 50
+    feet = np.repeat(anymal_b.foot_positions(anymal_b.standing)[None], T, 0)
+    feet = feet - np.linspace(0, 0.05, T)[:, None, None] * np.array([1.0, 0.3, 0.1])  # the base translates
+    contacts = np.ones((T, 4), dtype=bool)
+    contacts[20:30, 2] = False
+    feet[20:30, 2, 0] += 0.01 * np.arange(10)                                           # RF swings: not slip
+    np.testing.assert_allclose(planned_slip(feet, contacts), 0.0, atol=1e-12)
+    feet[35:, 1, 0] += 0.002                                                            # LH slides 2 mm
+    slip = planned_slip(feet, contacts)
+    assert slip[34, 1] == pytest.approx(0.002 * 3 / 4, rel=1e-6) and slip[:34].max() < 1e-12
+
+
+def test_contact_projection_holds_the_feet_and_keeps_the_swing(loco_run):
+    from latentctl.control.walk import contact_phases, planned_slip, project_contacts
+
+    _, root = loco_run
+    res = walk(root / "loco", WalkConfig(**SMALL), progress=False)
+    robot = latentctl.load_robot("anymal_b")
+    q, contacts = res["q_decoded"], res["contacts"]
+    q_proj, info = project_contacts(robot, q, contacts, clearance=0.04)
+    assert info["max_ik_residual_m"] < 1e-8
+    feet = robot.foot_positions(q_proj)
+    assert planned_slip(robot.foot_positions(q), contacts).max() > 1e-4    # the decoded plan slides
+    np.testing.assert_allclose(planned_slip(feet, contacts), 0.0, atol=1e-7)
+    for t in range(len(q)):                                                 # held feet on one level ground
+        z = feet[t, contacts[t], 2]
+        np.testing.assert_allclose(z, z[0], atol=1e-8)
+    for f, a, b in contact_phases(contacts, value=False):                   # swing: lifted, lands on the ground
+        ground = feet[a:b][:, contacts[a]][:, :, 2].mean(1)
+        u = (np.arange(a, b) - a + 1) / (b - a + 1)
+        assert np.all(feet[a:b, f, 2] - ground >= 0.04 * np.sin(np.pi * u) - 1e-8)
+    projected = walk(root / "loco", WalkConfig(**SMALL, contact_projection=True, clearance=0.04), progress=False)
+    np.testing.assert_allclose(projected["q"], q_proj, atol=1e-12)
+    assert projected["meta"]["summary"]["planned_slip_per_contact_phase_m"]["max"] < 1e-6

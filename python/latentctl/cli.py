@@ -403,6 +403,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
                        help="see latentctl.control.walk.WalkConfig (0 switches a term off)")
     p.add_argument("--no-delta-decoding", dest="delta_decoding", action="store_false", default=None)
+    p.add_argument("--contact-projection", action=argparse.BooleanOptionalAction, default=None,
+                   help="make the decoded trajectory contact-consistent by IK before saving it (default off; "
+                        "docs/walking.md)")
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_walk)

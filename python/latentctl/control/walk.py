@@ -69,16 +69,17 @@ class WalkConfig:
     alpha: float = 2e-4              #: step size
     lambda_stability: float = 100.0  #: lambda0
     lambda_stance: float = 100.0     #: lambda1
-    smooth_weight: float = 1.0       #: multiplies |dq|^2 + |ddq|^2 (the paper: 1)
-    speed_weight: float = 1e4        #: [sample^2/rad^2] hinge on joint speeds above `max_speed`
-    max_speed: float = 10.0          #: [rad/s] kept below the judge's 12 rad/s limit
+    smooth_weight: float = 100.0     #: multiplies |dq|^2 + |ddq|^2 (the paper: 1)
+    speed_weight: float = 1e4        #: [sample^2/rad^2] hinge on joint speeds above `max_speed` (0: off)
+    max_speed: float = 3.0           #: [rad/s] well below the judge's 12 rad/s: no lurch at window starts
     delta_decoding: bool = True      #: x_t = x_standing + dec(z_t) - dec(z_0): the walk starts exactly at standing
+    contact_projection: bool = False  #: make the decoded trajectory contact-consistent by IK (project_contacts)
     support_weight: float = 0.0      #: [1/m^2] CoM inside the shrunk support polygon (ablation: 3e4)
     support_margin: float = 0.03     #: [m] distance the CoM keeps from the support polygon's edges
     shift_fraction: float = 0.4      #: of a lift-off window, to move the CoM over the coming support triangle
     contact_weight: float = 0.0      #: [1/m^2] contact feet rigid and level (ablation: 3e5)
     clearance_weight: float = 0.0    #: [1/m^2] swing-foot clearance (ablation: 3e4)
-    clearance: float = 0.06          #: [m] peak swing-foot height above the contact feet
+    clearance: float = 0.06          #: [m] peak swing-foot height (clearance term; the least in the projection)
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -282,6 +283,81 @@ def planned_gravity(feet: np.ndarray, contacts: np.ndarray) -> np.ndarray:
     return g
 
 
+def contact_phases(contacts: np.ndarray, value: bool = True) -> list[tuple[int, int, int]]:
+    """(foot, first sample, end sample) of every run of `value` in contact flags (T, 4)."""
+    phases = []
+    for f in range(contacts.shape[1]):
+        c = np.concatenate([[False], contacts[:, f] == value, [False]])
+        edges = np.flatnonzero(np.diff(c.astype(int)))
+        phases += [(f, int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+    return phases
+
+
+def planned_slip(feet: np.ndarray, contacts: np.ndarray) -> np.ndarray:
+    """(T-1, 4) [m] how far each planned contact foot moves, between consecutive samples, against the common
+    (rigid) motion of the feet held through both samples: zero for a plan an ideal robot executes without
+    sliding; 0 for feet not held."""
+    held = contacts[1:] & contacts[:-1]
+    step = np.diff(feet, axis=0)                                               # (T-1, 4, 3)
+    n = np.maximum(held.sum(1, keepdims=True), 1)
+    common = (step * held[..., None]).sum(1, keepdims=True) / n[..., None]
+    return np.where(held, np.linalg.norm(step - common, axis=2), 0.0)
+
+
+def project_contacts(robot: latentctl.Robot, q: np.ndarray, contacts: np.ndarray,
+                     clearance: float = 0.0) -> tuple[np.ndarray, dict[str, Any]]:
+    """Make a decoded joint trajectory q (T, nq) contact-consistent (what a whole-body controller does on the
+    real robot): the base moves by the mean motion of the held feet, every foot in contact stays where it
+    touched down in the world, on the ground plane of the first sample; a swing foot moves from where it
+    lifted off to the decoder's foothold along a smooth step (at rest at both ends, so that it does not land
+    sliding), as high as the decoder lifts it and at least clearance * sin(pi u) [m] (u: swing phase). Joint angles by the core's IK,
+    seeded with the decoded ones. Assumes a level base (the base frame only translates).
+
+    Returns (q_projected (T, nq), info with the IK residuals and the largest joint change [rad])."""
+    feet = robot.foot_positions(q)                                             # (T, 4, 3) base frame
+    T = len(q)
+    held = contacts[1:] & contacts[:-1]
+    n = np.maximum(held.sum(1, keepdims=True), 1)
+    common = (np.diff(feet, axis=0) * held[..., None]).sum(1) / n             # (T-1, 3) held feet's motion
+    base = np.zeros((T, 3))
+    base[0, 2] = -feet[0, contacts[0], 2].mean()                               # ground at world z = 0
+    base[1:] = base[0] - np.cumsum(common, axis=0)
+    targets = feet.copy()
+    world = base[0] + feet[0]                                                  # (4, 3) world feet
+    world[:, 2] = 0.0
+    swing = {(f, a): b for f, a, b in contact_phases(contacts, value=False)}
+    for t in range(T):
+        for f in range(4):
+            if contacts[t, f]:
+                if t > 0 and not contacts[t - 1, f]:                            # touch-down: stays here
+                    world[f] = base[t] + feet[t, f]
+                    world[f, 2] = 0.0
+                targets[t, f] = world[f] - base[t]
+    for (f, a), b in swing.items():
+        last = min(b, T - 1)
+        u = (np.arange(a, b) - a + 1) / (b - a + 1)                            # swing phase, 0 < u < 1
+        ease = u * u * (3 - 2 * u)                                              # zero velocity at both ends
+        # x, y: from where the foot was held to the decoder's foothold (both seen from the base), leaving and
+        # landing at rest so that the touch-down does not slide
+        held_xy = targets[a - 1, f, :2] + base[a - 1, :2] if a > 0 else base[a, :2] + feet[a, f, :2]
+        land_xy = base[last, :2] + feet[last, f, :2]
+        targets[a:b, f, :2] = held_xy + ease[:, None] * (land_xy - held_xy) - base[a:b, :2]
+        # height: the decoded clearance above the other feet, shifted to leave and reach the ground exactly,
+        # and at least clearance * sin(pi u)
+        others = np.arange(4) != f
+        ground = np.array([feet[t, contacts[t] & others, 2].mean() for t in range(max(a - 1, 0), last + 1)])
+        rel = feet[max(a - 1, 0):last + 1, f, 2] - ground
+        lift = rel[1:b - a + 1] - ((1 - u) * rel[0] + u * rel[-1])
+        targets[a:b, f, 2] = np.maximum(lift, clearance * np.sin(np.pi * u)) - base[a:b, 2]
+    q_proj, converged, residual = robot.inverse_kinematics(targets, q)
+    if not converged.all():
+        bad = np.argwhere(~converged)
+        raise ValueError(f"contact projection: IK failed at {len(bad)} foot-samples (first: sample {bad[0, 0]}, "
+                         f"foot {robot.foot_names[bad[0, 1]]}, residual {residual[tuple(bad[0])]:.2e} m); rerun without "
+                         f"the projection to keep the decoded trajectory")
+    return q_proj, {"max_ik_residual_m": float(residual.max()), "max_joint_change_rad": float(np.abs(q_proj - q).max())}
+
+
 def _config_hash(run: str, config: WalkConfig) -> str:
     weights = Path(run) / "weights.pt"
     h = hashlib.sha256(json.dumps(dataclasses.asdict(config), sort_keys=True).encode())
@@ -357,6 +433,10 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
         res = activation_maximisation(v0, forward, terms, config.iterations,
                                       lambda t, _v, _o: bar.update(1 if t < config.iterations else 0),
                                       history="sums")
+        if not torch.isfinite(res["variables"]).all() or any(not torch.isfinite(v[-1]) for k, v in res.items()
+                                                              if k.startswith("loss_")):
+            raise ValueError(f"window {w} ({plans[w].start} -> {plans[w].end}): the descent diverged (non-finite "
+                             f"latents or losses); lower alpha or the term weights")
         Z.append(res["variables"][0].numpy())
         histories.append({k[5:]: v.numpy() for k, v in res.items() if k.startswith("loss_")})
         if out_dir is not None:
@@ -374,10 +454,15 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
         stab, stance_logits = model.predict(z)
     x = x.double().numpy()
     x[0] = x_stand.double().numpy()
-    q = x[:, : robot.nq]
+    q_decoded = x[:, : robot.nq].copy()
+    contacts = np.vstack([np.ones((1, 4), bool)] + [p.contacts for p in plans])
+    projection: dict[str, Any] = {}
+    if config.contact_projection:
+        q, projection = project_contacts(robot, q_decoded, contacts, config.clearance)
+    else:
+        q = q_decoded
     offsets = np.cumsum([0] + [wd for _, wd in layout])
     block = {name: x[:, offsets[i]:offsets[i + 1]] for i, (name, _) in enumerate(layout)}
-    contacts = np.vstack([np.ones((1, 4), bool)] + [p.contacts for p in plans])
     planned_stance = np.concatenate([[0]] + [p.stance for p in plans])
     target = np.vstack([gait.stance_label(0)[None]] + [p.target for p in plans])
     feet = robot.foot_positions(q)
@@ -386,7 +471,7 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
     verdict = oracle.check_batch(q, g_b, contacts, margin=True)
     torques = verdict["torques"]
     result = {
-        "time": np.arange(len(q)) / RATE_HZ, "q": q, "z": z.numpy(), "x": x, "feet": feet, "com": com,
+        "time": np.arange(len(q)) / RATE_HZ, "q": q, "q_decoded": q_decoded, "z": z.numpy(), "x": x, "feet": feet, "com": com,
         "feet_decoded": block["feet"].reshape(-1, 4, 3), "com_decoded": block["com"],
         "p_stable": torch.sigmoid(stab).numpy(), "p_stance": torch.sigmoid(stance_logits).numpy(),
         "predicted_stance": stance_from_logits(stance_logits).numpy(),
@@ -395,6 +480,8 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
         "support_margin": latentctl.support_margin(robot, q, g_b, contacts),
     }
     summary = summarise_plan(result, robot)
+    summary["decoded_slip_per_contact_phase_m"] = _phase_slip(robot.foot_positions(q_decoded), contacts)
+    summary["contact_projection"] = projection or None
     meta = {"format": FORMAT, "latentctl_version": latentctl.__version__, "config": dataclasses.asdict(config),
             "run": str(run), "robot": dcfg["robot"], "dataset": str(dataset.path),
             "dataset_fingerprint": dataset.fingerprint, "oracle": {"friction": dcfg["friction"],
@@ -434,4 +521,12 @@ def summarise_plan(result: dict[str, np.ndarray], robot: latentctl.Robot) -> dic
         "predicted_stance_agreement": float((result["predicted_stance"] == result["planned_stance"]).mean()),
         "com_forward_of_feet_range_m": [float(com_x.min()), float(com_x.max())],
         "max_abs_torque_nm": float(np.abs(result["torques"]).max()),
+        "planned_slip_per_contact_phase_m": _phase_slip(result["feet"], result["contacts"]),
     }
+
+
+def _phase_slip(feet: np.ndarray, contacts: np.ndarray) -> dict[str, float]:
+    """Median and largest planned slip (path length, planned_slip) over the contact phases [m]."""
+    slip = planned_slip(feet, contacts)
+    per_phase = np.array([slip[a:b - 1, f].sum() for f, a, b in contact_phases(contacts)])
+    return {"median": float(np.median(per_phase)), "max": float(per_phase.max())}

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 import latentctl
+from latentctl.control.walk import contact_phases
 from latentctl.sim.mujoco_sim import Simulation, SimulationResult
 
 #: "walks without falling": bounds on the base over the whole walk (documented in docs/walking.md)
@@ -37,16 +38,6 @@ def load_walk(walk_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[
     if meta.get("format") != "latentctl-walk":
         raise ValueError(f"{meta_path}: not a latentctl walk (format {meta.get('format')!r})")
     return dict(np.load(npz)), meta
-
-
-def contact_phases(planned: np.ndarray) -> list[tuple[int, int, int]]:
-    """(foot, first sample, end sample) of every run of planned contact (T, 4)."""
-    phases = []
-    for f in range(planned.shape[1]):
-        c = np.concatenate([[False], planned[:, f], [False]])
-        edges = np.flatnonzero(np.diff(c.astype(int)))
-        phases += [(f, int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
-    return phases
 
 
 def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], robot: latentctl.Robot, rate: float,
