@@ -155,7 +155,7 @@ def test_rendered_gif(anymal_b, tmp_path):
     sim = Simulation(anymal_b)
     res = sim.run(np.tile(anymal_b.standing, (40, 1)), settle=0.1)
     try:
-        path = render_gif(sim, res, tmp_path / "stand.gif", fps=20)
+        path = render_gif(sim, res, tmp_path / "stand.gif", fps=20, speedup=1.0)
     except Exception as exc:  # no OpenGL context on this machine
         pytest.skip(f"offscreen rendering unavailable: {exc}")
     from PIL import Image

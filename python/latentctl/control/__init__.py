@@ -1,2 +1,3 @@
 """Latent-space control: activation maximisation (am.py), stabilisation (stabilise.py), its physical judge
-(judge.py), Table I (table.py) and the ablations (ablations.py)."""
+(judge.py), Table I (table.py), the ablations (ablations.py), and walking by latent trajectory optimisation
+(walk.py) with differentiable core kinematics for torch (kinematics.py)."""

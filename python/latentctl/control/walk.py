@@ -293,15 +293,21 @@ def contact_phases(contacts: np.ndarray, value: bool = True) -> list[tuple[int, 
     return phases
 
 
-def planned_slip(feet: np.ndarray, contacts: np.ndarray) -> np.ndarray:
-    """(T-1, 4) [m] how far each planned contact foot moves, between consecutive samples, against the common
-    (rigid) motion of the feet held through both samples: zero for a plan an ideal robot executes without
-    sliding; 0 for feet not held."""
+def _relative_steps(feet: np.ndarray, contacts: np.ndarray) -> np.ndarray:
+    """(T-1, 4, 3) [m] each held foot's step between consecutive samples minus the common step of the feet
+    held through both samples (the base's motion); zero for feet not held."""
     held = contacts[1:] & contacts[:-1]
     step = np.diff(feet, axis=0)                                               # (T-1, 4, 3)
     n = np.maximum(held.sum(1, keepdims=True), 1)
     common = (step * held[..., None]).sum(1, keepdims=True) / n[..., None]
-    return np.where(held, np.linalg.norm(step - common, axis=2), 0.0)
+    return np.where(held[..., None], step - common, 0.0)
+
+
+def planned_slip(feet: np.ndarray, contacts: np.ndarray) -> np.ndarray:
+    """(T-1, 4) [m] how far each planned contact foot moves, between consecutive samples, against the common
+    (rigid) motion of the feet held through both samples: zero for a plan an ideal robot executes without
+    sliding; 0 for feet not held."""
+    return np.linalg.norm(_relative_steps(feet, contacts), axis=2)
 
 
 def project_contacts(robot: latentctl.Robot, q: np.ndarray, contacts: np.ndarray,
@@ -526,7 +532,9 @@ def summarise_plan(result: dict[str, np.ndarray], robot: latentctl.Robot) -> dic
 
 
 def _phase_slip(feet: np.ndarray, contacts: np.ndarray) -> dict[str, float]:
-    """Median and largest planned slip (path length, planned_slip) over the contact phases [m]."""
-    slip = planned_slip(feet, contacts)
-    per_phase = np.array([slip[a:b - 1, f].sum() for f, a, b in contact_phases(contacts)])
-    return {"median": float(np.median(per_phase)), "max": float(per_phase.max())}
+    """Median and largest planned slip over the contact phases [m]: the farthest a held foot drifts from
+    the rigid motion of the others within its phase."""
+    steps = _relative_steps(feet, contacts)
+    drift = [np.linalg.norm(np.cumsum(steps[a:b - 1, f], axis=0), axis=1).max() if b - a > 1 else 0.0
+             for f, a, b in contact_phases(contacts)]
+    return {"median": float(np.median(drift)), "max": float(np.max(drift))}

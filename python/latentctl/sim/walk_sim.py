@@ -91,8 +91,9 @@ def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
 
 
 def render_gif(sim: Simulation, result: SimulationResult, path: Path, fps: float = 10.0, size=(320, 240),
-               rate: float = 200.0) -> Path:
-    """Replay the simulated states offscreen (MUJOCO_GL=egl by default) into an animated GIF."""
+               rate: float = 200.0, speedup: float = 2.0, colors: int = 64) -> Path:
+    """Replay the simulated states offscreen (MUJOCO_GL=egl by default) into an animated GIF played
+    `speedup` times faster than real time, `fps` frames per second, a palette of `colors`."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     import mujoco
     from PIL import Image
@@ -103,7 +104,7 @@ def render_gif(sim: Simulation, result: SimulationResult, path: Path, fps: float
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
     camera.distance, camera.elevation, camera.azimuth = 2.0, -20.0, 120.0
     frames = []
-    every = max(1, int(round(rate / fps)))
+    every = max(1, int(round(rate * speedup / fps)))
     for i in range(0, len(result.time), every):
         d.qpos[:3] = result.base_position[i]
         d.qpos[3:7] = result.quaternion[i]
@@ -111,10 +112,10 @@ def render_gif(sim: Simulation, result: SimulationResult, path: Path, fps: float
         mujoco.mj_forward(m, d)
         camera.lookat[:] = [result.base_position[i, 0], result.base_position[i, 1], 0.3]
         renderer.update_scene(d, camera)
-        frames.append(Image.fromarray(renderer.render()))
+        frames.append(Image.fromarray(renderer.render()).quantize(colors, method=Image.Quantize.MEDIANCUT))
     renderer.close()
     tmp = path.with_name(path.stem + ".tmp.gif")
-    frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
+    frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0, optimize=True)
     os.replace(tmp, path)
     return path
 
