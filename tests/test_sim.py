@@ -24,6 +24,8 @@ def test_mass_matches_the_core(sim):
 def test_standing_trajectory_stands_still(sim):
     robot = sim.robot
     res = sim.run(np.tile(robot.standing, (400, 1)))  # 2 s at 200 Hz
+    assert len(res.time) == 400 and res.time[0] == 0.0  # row i is the state at time i / rate
+    np.testing.assert_allclose(np.diff(res.time), 1 / 200, atol=1e-9)
     assert not res.fell
     assert res.contacts.all()
     assert np.abs(res.base_rpy[:, :2]).max() < 0.01

@@ -176,7 +176,8 @@ def test_planned_slip_is_zero_for_rigid_motion_only(anymal_b):
     np.testing.assert_allclose(planned_slip(feet, contacts), 0.0, atol=1e-12)
     feet[35:, 1, 0] += 0.002                                                            # LH slides 2 mm
     slip = planned_slip(feet, contacts)
-    assert slip[34, 1] == pytest.approx(0.002 * 3 / 4, rel=1e-6) and slip[:34].max() < 1e-12
+    assert slip[34, 1] == pytest.approx(0.002, rel=1e-6) and slip[:34].max() < 1e-12
+    assert slip[34, [0, 2, 3]] == pytest.approx(0.002 / 3, rel=1e-6)  # each other foot against a mean with LH
 
 
 def test_contact_projection_holds_the_feet_and_keeps_the_swing(loco_run):

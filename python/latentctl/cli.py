@@ -260,7 +260,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     print(f"  walked: {m['walked']}  fell: {m['fell']}  forward {100 * m['forward_distance_m']:.1f} cm "
           f"(per cycle: {cycles} cm), lateral drift {100 * m['lateral_drift_m']:+.1f} cm")
     h = m["base_height_deviation_m"]
-    print(f"  base height {1e3 * h['min']:+.1f} .. {1e3 * h['max']:+.1f} mm from standing, |roll| <= "
+    print(f"  base height {1e3 * h['min']:+.1f} .. {1e3 * h['max']:+.1f} mm from the unloaded standing height, |roll| <= "
           f"{m['max_abs_roll_rad']:.3f}, |pitch| <= {m['max_abs_pitch_rad']:.3f} rad (bounds "
           f"{1e3 * m['bounds']['height_m']:.0f} mm, {m['bounds']['tilt_rad']} rad)")
     print(f"  contacts as planned: {100 * m['contact_agreement_all_feet']:.1f} % of samples (all four feet), "
@@ -268,7 +268,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
           f"{100 * m['planned_swing_in_air']:.1f} %")
     sl = m["slip_per_contact_phase_m"]
     print(f"  foot slip per contact phase: median {1e3 * sl['median']:.1f} mm, max {1e3 * sl['max']:.1f} mm; "
-          f"{100 * m['contact_phases_held']:.0f} % of phases within 10 mm")
+          f"{100 * m['contact_phases_held']:.0f} % of phases held (within 10 mm, in contact 90 % of the time)")
     t = m["tracking_error_rad"]
     print(f"  tracking error rms {t['rms']:.4f} rad, max {t['max']:.3f} rad; planned poses stable by the oracle "
           f"{100 * m['planned_poses_stable_by_oracle']:.1f} %; max planned joint speed "

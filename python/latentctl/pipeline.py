@@ -173,7 +173,7 @@ def format_walk(report: dict[str, Any]) -> str:
         ("walked (no fall, base within bounds, forward every cycle)", str(m["walked"])),
         ("forward distance", f"{100 * m['forward_distance_m']:.1f} cm (per cycle: "
                              + ", ".join(f"{100 * d:.1f}" for d in m["distance_per_cycle_m"]) + " cm)"),
-        ("base height from standing", f"{1e3 * h['min']:+.1f} .. {1e3 * h['max']:+.1f} mm (bound "
+        ("base height from the unloaded standing height", f"{1e3 * h['min']:+.1f} .. {1e3 * h['max']:+.1f} mm (bound "
                                       f"{1e3 * m['bounds']['height_m']:.0f} mm)"),
         ("max abs roll / pitch", f"{m['max_abs_roll_rad']:.3f} / {m['max_abs_pitch_rad']:.3f} rad (bound "
                                  f"{m['bounds']['tilt_rad']} rad)"),

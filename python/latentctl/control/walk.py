@@ -156,8 +156,9 @@ def standing_state(robot: latentctl.Robot, oracle: latentctl.StabilityOracle, la
 
 def polygon_distances(points: torch.Tensor, feet: torch.Tensor, members: torch.Tensor) -> torch.Tensor:
     """Signed distances [m] (N, 4) of points (N, 2) to the edges of the convex polygons whose vertices are the
-    feet (N, 4, 2) selected by members (N, 4) bool (3 or 4 of them), positive inside; the edge ending at an
-    unselected foot is skipped (+inf)."""
+    feet (N, 4, 2, core order) selected by members (N, 4) bool (3 or 4 of them), positive inside. Column i is
+    the edge that starts at the i-th foot counter-clockwise (LF, LH, RH, RF) and ends at the next selected
+    one; the column of an unselected foot is +inf."""
     ccw = list(CCW)
     out = torch.full(points.shape[:1] + (4,), float("inf"), dtype=points.dtype)
     m = members[:, ccw]
@@ -294,19 +295,19 @@ def contact_phases(contacts: np.ndarray, value: bool = True) -> list[tuple[int, 
 
 
 def _relative_steps(feet: np.ndarray, contacts: np.ndarray) -> np.ndarray:
-    """(T-1, 4, 3) [m] each held foot's step between consecutive samples minus the common step of the feet
-    held through both samples (the base's motion); zero for feet not held."""
+    """(T-1, 4, 3) [m] each held foot's step between consecutive samples minus the mean step of the other
+    feet held through both samples (the base's motion, as they see it); zero for feet not held or held alone."""
     held = contacts[1:] & contacts[:-1]
-    step = np.diff(feet, axis=0)                                               # (T-1, 4, 3)
-    n = np.maximum(held.sum(1, keepdims=True), 1)
-    common = (step * held[..., None]).sum(1, keepdims=True) / n[..., None]
-    return np.where(held[..., None], step - common, 0.0)
+    step = np.diff(feet, axis=0) * held[..., None]                              # (T-1, 4, 3)
+    others = held.sum(1, keepdims=True) - 1                                     # (T-1, 1)
+    common = (step.sum(1, keepdims=True) - step) / np.maximum(others, 1)[..., None]
+    return np.where((held & (others > 0))[..., None], step - common, 0.0)
 
 
 def planned_slip(feet: np.ndarray, contacts: np.ndarray) -> np.ndarray:
-    """(T-1, 4) [m] how far each planned contact foot moves, between consecutive samples, against the common
-    (rigid) motion of the feet held through both samples: zero for a plan an ideal robot executes without
-    sliding; 0 for feet not held."""
+    """(T-1, 4) [m] how far each planned contact foot moves, between consecutive samples, against the mean
+    (rigid) motion of the other feet held through both samples: zero for a plan an ideal robot executes
+    without sliding; 0 for feet not held."""
     return np.linalg.norm(_relative_steps(feet, contacts), axis=2)
 
 
@@ -364,9 +365,17 @@ def project_contacts(robot: latentctl.Robot, q: np.ndarray, contacts: np.ndarray
     return q_proj, {"max_ik_residual_m": float(residual.max()), "max_joint_change_rad": float(np.abs(q_proj - q).max())}
 
 
-def _config_hash(run: str, config: WalkConfig) -> str:
+def _config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentctl.StabilityOracle) -> str:
+    """Fingerprint of what the optimised latents depend on: the model's weights, the dataset and the oracle
+    (they give the standing state's x and so z_0) and the optimisation's settings; not the settings applied
+    after it (the contact projection, and the clearance when only the projection uses it)."""
+    fields = dataclasses.asdict(config)
+    fields.pop("contact_projection")
+    if config.clearance_weight == 0:
+        fields.pop("clearance")
+    h = hashlib.sha256(json.dumps(fields, sort_keys=True).encode())
+    h.update(json.dumps([dataset.fingerprint, oracle.friction, oracle.torque_limits.tolist()]).encode())
     weights = Path(run) / "weights.pt"
-    h = hashlib.sha256(json.dumps(dataclasses.asdict(config), sort_keys=True).encode())
     h.update(weights.read_bytes() if weights.exists() else b"")
     return h.hexdigest()[:16]
 
@@ -412,7 +421,7 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
     plans = [plan_window(w % gait.NUM_STANCES, H, config) for w in range(config.windows)]
 
     out_dir = Path(out) if out is not None else None
-    key = _config_hash(str(run), config)
+    key = _config_hash(str(run), config, dataset, oracle)
     done: list[np.ndarray] = []
     histories: list[dict[str, np.ndarray]] = []
     if out_dir is not None:
@@ -532,8 +541,8 @@ def summarise_plan(result: dict[str, np.ndarray], robot: latentctl.Robot) -> dic
 
 
 def _phase_slip(feet: np.ndarray, contacts: np.ndarray) -> dict[str, float]:
-    """Median and largest planned slip over the contact phases [m]: the farthest a held foot drifts from
-    the rigid motion of the others within its phase."""
+    """Median and largest planned drift over the contact phases [m]: the farthest a held foot drifts, within
+    its phase, from the mean motion of the other held feet."""
     steps = _relative_steps(feet, contacts)
     drift = [np.linalg.norm(np.cumsum(steps[a:b - 1, f], axis=0), axis=1).max() if b - a > 1 else 0.0
              for f, a, b in contact_phases(contacts)]

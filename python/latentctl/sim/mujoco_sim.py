@@ -148,6 +148,9 @@ class Simulation:
         self.effort = np.minimum(robot.effort_limits, 1e6)
         self.foot_bodies = [self.model.body(f).id for f in robot.foot_names]
         self.floor = self.model.geom("floor").id
+        # the feet's contact spheres (ANYmal C's foot bodies also carry a shank cylinder)
+        on_feet = [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] in self.foot_bodies]
+        self.foot_geoms = [g for g in on_feet if self.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE] or on_feet
 
     def reset(self, q0: np.ndarray) -> None:
         """The robot at joint angles q0 with its lowest foot on the floor, at rest."""
@@ -157,8 +160,9 @@ class Simulation:
         mujoco.mj_resetData(self.model, d)
         d.qpos[3:7] = [1, 0, 0, 0]
         d.qpos[self.qadr] = q0
-        feet = self.robot.foot_positions(q0)
-        d.qpos[2] = -feet[:, 2].min() + 0.022  # the foot spheres' radius above the contact point
+        mujoco.mj_forward(self.model, d)
+        # lift the base until the lowest point of the feet's collision geometry touches the floor
+        d.qpos[2] = -min(d.geom_xpos[g, 2] - self.model.geom_rbound[g] for g in self.foot_geoms)
         mujoco.mj_forward(self.model, d)
 
     def _foot_contacts(self) -> tuple[np.ndarray, np.ndarray]:
@@ -195,6 +199,7 @@ class Simulation:
             raise ValueError(f"feedforward: expected finite torques of shape {q_traj.shape}, got {feedforward.shape}")
         self.reset(q_traj[0])
         m, d = self.model, self.data
+        touch_height = float(d.qpos[2])  # base height of the first pose with its feet just on the floor
         dt = m.opt.timestep
         substeps = max(1, int(round(1.0 / (rate * dt))))
 
@@ -212,10 +217,12 @@ class Simulation:
         fell, fall_time = False, None
         t0 = d.time
         for i in range(len(q_traj)):
-            j = min(i + 1, len(q_traj) - 1)
-            for s in range(substeps):
-                u = s / substeps
-                step_to(q_traj[i] + (q_traj[j] - q_traj[i]) * u, feedforward[i] + (feedforward[j] - feedforward[i]) * u)
+            # row i is the state at time i / rate: the reference moves from sample i - 1 to sample i before it
+            if i > 0:
+                for s in range(1, substeps + 1):
+                    u = s / substeps
+                    step_to(q_traj[i - 1] + (q_traj[i] - q_traj[i - 1]) * u,
+                            feedforward[i - 1] + (feedforward[i] - feedforward[i - 1]) * u)
             rpy = _rpy(d.qpos[3:7])
             rows["time"].append(d.time - t0)
             rows["base"].append(d.qpos[:3].copy())
@@ -235,4 +242,5 @@ class Simulation:
                                 quaternion=np.array(rows["quat"]), contact_points=np.array(rows["points"]),
                                 feet_rotation=np.array(rows["rot"]),
                                 fell=fell, fall_time=fall_time,
-                                info={"kp": self.kp, "kd": self.kd, "rate": rate, "settle": settle})
+                                info={"kp": self.kp, "kd": self.kd, "rate": rate, "settle": settle,
+                                      "touch_height": touch_height})

@@ -45,12 +45,16 @@ def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
     """Everything `latentctl simulate` reports, from the simulated signals and the plan."""
     planned = plan["contacts"].astype(bool)
     contacts = sim.contacts
-    standing_height = -robot.foot_positions(robot.standing)[:, 2].mean()
-    height_dev = sim.base_position[:, 2] - standing_height
+    # against the height at which the standing pose (the walk's first) just touches the floor, unloaded
+    height_dev = sim.base_position[:, 2] - sim.info["touch_height"]
     tilt = np.abs(sim.base_rpy[:, :2])
     # slip: the path length of the contact's material point along the floor over each planned contact phase
     sliding = np.linalg.norm(sim.contact_slip()[:, :, :2], axis=2)                # (T-1, 4)
-    slips = np.array([sliding[a:b - 1, f].sum() for f, a, b in contact_phases(planned)])
+    phases = contact_phases(planned)
+    slips = np.array([sliding[a:b - 1, f].sum() for f, a, b in phases])
+    # a phase is held when the foot slid less than SLIP_TOLERANCE and touched the floor 90 % of the time
+    # (a foot that hops or drags in the air slides at no contact, which the slip alone would not see)
+    touching = np.array([contacts[a:b, f].mean() for f, a, b in phases])
     # the foot frame's own excursion over the phase, rolling included (what the prototype reported)
     excursion = np.array([np.linalg.norm(sim.feet_world[a:b, f, :2] - sim.feet_world[a, f, :2], axis=1).max()
                           for f, a, b in contact_phases(planned)])
@@ -79,7 +83,8 @@ def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
         "planned_swing_in_air": float((~contacts[swing]).mean()) if swing.any() else 1.0,
         "slip_per_contact_phase_m": {"median": float(np.median(slips)), "p95": float(np.percentile(slips, 95)),
                                      "max": float(slips.max())},
-        "contact_phases_held": float((slips <= SLIP_TOLERANCE).mean()),
+        "contact_phases_held": float(((slips <= SLIP_TOLERANCE) & (touching >= 0.9)).mean()),
+        "contact_phases_touching_90pct": float((touching >= 0.9).mean()),
         "foot_excursion_per_contact_phase_m": {"median": float(np.median(excursion)), "max": float(excursion.max())},
         "foot_travel_while_planned_in_contact_m": [float(v) for v in (travel * held).sum(axis=0)],
         "foot_travel_total_m": [float(v) for v in travel.sum(axis=0)],
