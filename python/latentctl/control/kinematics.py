@@ -7,7 +7,6 @@ on the decoder's own, approximate, foot and CoM blocks.
 
 from __future__ import annotations
 
-import numpy as np
 import torch
 
 import latentctl
