@@ -19,7 +19,7 @@ REF = "test_core_kinematics_forward_backward"
 
 @pytest.fixture(scope="module")
 def loco_run(tmp_path_factory):
-    pytest.importorskip("mujoco")
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
     root = tmp_path_factory.mktemp("walk")
     data = generate(make_config(n=4000, shard_size=2000), root / "data", workers=1, progress=False)
     train(data, root / "loco", TrainConfig(epochs=2, locomotion=True), progress=False)

@@ -4,7 +4,6 @@ the workers, resume after a kill, damaged shards reported by name, stance geomet
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import latentctl
-from helpers import random_configurations, random_static_states
+from helpers import random_static_states
 from reference import statics as ref
 from reference.pinocchio_ref import PinocchioReference
 

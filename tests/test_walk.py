@@ -126,7 +126,7 @@ def test_walk_refuses_wrong_models_and_config(loco_run):
 
 
 def test_walk_and_simulate_from_the_command_line(loco_run, tmp_path, capsys):
-    pytest.importorskip("mujoco")
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
     from latentctl.cli import main
 
     _, root = loco_run
@@ -135,6 +135,7 @@ def test_walk_and_simulate_from_the_command_line(loco_run, tmp_path, capsys):
                  "--iterations", "10", "--quiet"]) == 0
     assert "latentctl simulate" in capsys.readouterr().out
     assert main(["simulate", str(out), "--no-render"]) == 0
+    assert "| contacts as planned (all four feet / per foot) |" in capsys.readouterr().out
     report = json.loads((out / "simulation.json").read_text())
     m = report["metrics"]
     for key in ("forward_distance_m", "contact_agreement_all_feet", "slip_per_contact_phase_m", "tracking_error_rad",
@@ -148,16 +149,16 @@ def test_walk_and_simulate_from_the_command_line(loco_run, tmp_path, capsys):
 
 
 def test_rendered_gif(anymal_b, tmp_path):
-    pytest.importorskip("mujoco")
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
     from latentctl.sim import Simulation
-    from latentctl.sim.walk_sim import render_gif
+    from latentctl.sim.walk_sim import RenderingUnavailable, render_gif
 
     sim = Simulation(anymal_b)
     res = sim.run(np.tile(anymal_b.standing, (40, 1)), settle=0.1)
     try:
         path = render_gif(sim, res, tmp_path / "stand.gif", fps=20, speedup=1.0)
-    except Exception as exc:  # no OpenGL context on this machine
-        pytest.skip(f"offscreen rendering unavailable: {exc}")
+    except RenderingUnavailable as exc:  # scripts/setup.sh installs Mesa's EGL; without it, no context
+        pytest.skip(f"no OpenGL context for offscreen rendering (install libegl1 libegl-mesa0): {exc}")
     from PIL import Image
 
     with Image.open(path) as im:

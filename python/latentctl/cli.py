@@ -250,30 +250,12 @@ def _cmd_walk(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from latentctl.sim.walk_sim import simulate_walk
+    from latentctl.sim.walk_sim import format_walk, simulate_walk
 
-    r = simulate_walk(args.walk, friction=args.friction, kp=args.kp, kd=args.kd, feedforward=args.feedforward,
-                      render=not args.no_render)
-    m = r["metrics"]
-    cycles = ", ".join(f"{100 * d:.1f}" for d in m["distance_per_cycle_m"])
-    print(f"MuJoCo, mu {r['friction']}, PD Kp {r['kp']} Kd {r['kd']}, feed-forward {r['feedforward']}:")
-    print(f"  walked: {m['walked']}  fell: {m['fell']}  forward {100 * m['forward_distance_m']:.1f} cm "
-          f"(per cycle: {cycles} cm), lateral drift {100 * m['lateral_drift_m']:+.1f} cm")
-    h = m["base_height_deviation_m"]
-    print(f"  base height {1e3 * h['min']:+.1f} .. {1e3 * h['max']:+.1f} mm from the unloaded standing height, |roll| <= "
-          f"{m['max_abs_roll_rad']:.3f}, |pitch| <= {m['max_abs_pitch_rad']:.3f} rad (bounds "
-          f"{1e3 * m['bounds']['height_m']:.0f} mm, {m['bounds']['tilt_rad']} rad)")
-    print(f"  contacts as planned: {100 * m['contact_agreement_all_feet']:.1f} % of samples (all four feet), "
-          f"{100 * m['contact_agreement_feet']:.1f} % of foot-samples; swing feet in the air "
-          f"{100 * m['planned_swing_in_air']:.1f} %")
-    sl = m["slip_per_contact_phase_m"]
-    print(f"  foot slip per contact phase: median {1e3 * sl['median']:.1f} mm, max {1e3 * sl['max']:.1f} mm; "
-          f"{100 * m['contact_phases_held']:.0f} % of phases held (within 10 mm, in contact 90 % of the time)")
-    t = m["tracking_error_rad"]
-    print(f"  tracking error rms {t['rms']:.4f} rad, max {t['max']:.3f} rad; planned poses stable by the oracle "
-          f"{100 * m['planned_poses_stable_by_oracle']:.1f} %; max planned joint speed "
-          f"{m['max_planned_joint_speed_rad_s']:.2f} rad/s")
-    for f in r["files"]:
+    report = simulate_walk(args.walk, friction=args.friction, kp=args.kp, kd=args.kd, feedforward=args.feedforward,
+                           render=not args.no_render)
+    print(format_walk(report))
+    for f in report["files"]:
         print(f"wrote {f}")
     return 0
 

@@ -7,7 +7,6 @@ what is missing. A task that keeps failing is retried a bounded number of times,
 from __future__ import annotations
 
 import contextlib
-import sys
 from typing import Any, Callable, Iterator, Sequence
 
 #: attempts of a failing task beyond the first

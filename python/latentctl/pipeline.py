@@ -13,6 +13,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+from latentctl.io import write_text_atomic
+
 
 
 @dataclass(frozen=True)
@@ -118,6 +120,7 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
     import latentctl
     from latentctl.control.table import format_table
     from latentctl.data import format_summary, summarize
+    from latentctl.sim.walk_sim import format_walk
     from latentctl.timing import format_timings
     from latentctl.training.evaluate import format_evaluation
 
@@ -157,33 +160,5 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         "The paper: 0.72 ms (network) vs 6.56 ms (analytical) per state.", "",
         "## Stage times of this run (s)", "", json.dumps(timings) if timings else "(all stages were already complete)", "",
     ]
-    path = out / "report.md"
-    tmp = out / "report.md.tmp"
-    tmp.write_text("\n".join(lines))
-    os.replace(tmp, path)
-    return path
+    return write_text_atomic(out / "report.md", "\n".join(lines))
 
-
-def format_walk(report: dict[str, Any]) -> str:
-    """A Markdown table of `latentctl simulate`'s report."""
-    m, plan = report["metrics"], report["plan"]
-    h, sl, tr = m["base_height_deviation_m"], m["slip_per_contact_phase_m"], m["tracking_error_rad"]
-    rows = [
-        ("walked (no fall, base within bounds, forward every cycle)", str(m["walked"])),
-        ("forward distance", f"{100 * m['forward_distance_m']:.1f} cm (per cycle: "
-                             + ", ".join(f"{100 * d:.1f}" for d in m["distance_per_cycle_m"]) + " cm)"),
-        ("base height from the unloaded standing height", f"{1e3 * h['min']:+.1f} .. {1e3 * h['max']:+.1f} mm (bound "
-                                      f"{1e3 * m['bounds']['height_m']:.0f} mm)"),
-        ("max abs roll / pitch", f"{m['max_abs_roll_rad']:.3f} / {m['max_abs_pitch_rad']:.3f} rad (bound "
-                                 f"{m['bounds']['tilt_rad']} rad)"),
-        ("contacts as planned (all four feet / per foot)", f"{100 * m['contact_agreement_all_feet']:.1f} % / "
-                                                           f"{100 * m['contact_agreement_feet']:.1f} %"),
-        ("swing feet in the air", f"{100 * m['planned_swing_in_air']:.1f} %"),
-        ("foot slip per contact phase (median / max)", f"{1e3 * sl['median']:.1f} / {1e3 * sl['max']:.1f} mm"),
-        ("joint tracking error (rms / max)", f"{tr['rms']:.4f} / {tr['max']:.3f} rad"),
-        ("planned poses stable by the oracle", f"{100 * m['planned_poses_stable_by_oracle']:.1f} %"),
-        ("max planned joint speed", f"{m['max_planned_joint_speed_rad_s']:.2f} rad/s (limit {plan['speed_limit_rad_s']:.0f})"),
-    ]
-    lines = [f"MuJoCo, friction {report['friction']}, PD Kp {report['kp']} Kd {report['kd']}, static-torque "
-             f"feed-forward {report['feedforward']}.", "", "| quantity | value |", "|---|---|"]
-    return "\n".join(lines + [f"| {a} | {b} |" for a, b in rows])

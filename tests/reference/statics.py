@@ -178,7 +178,6 @@ def build_lp(
     nc = idx.size
     nx = 3 * nc
     n, _, _, F = pyramid_faces(g, mu, cone_edges)
-    k = F.shape[0]
 
     mg = mass * g
     A_eq = np.zeros((6, nx))

@@ -10,6 +10,16 @@ from pathlib import Path
 import numpy as np
 
 
+def save_figure(fig, path: Path) -> Path:
+    """Lay out, write (PNG, 110 dpi) and close a matplotlib figure; returns the path."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def kernel_pca(z: np.ndarray, components: int = 2, gamma: float | None = None) -> np.ndarray:
     """RBF kernel PCA of points z (N, d) -> (N, components). gamma defaults to 1 / (2 median^2) of the
     pairwise distances (the median heuristic)."""
@@ -70,10 +80,7 @@ def latent_figures(run: str | os.PathLike, data, points: int = 2000, seed: int =
         ax.set_xlabel("kPCA 1")
         ax.set_ylabel("kPCA 2")
     fig.suptitle(f"{run.name}: beta {info['train']['beta']}, forces {info['model']['forces']}, {len(pick)} test states")
-    fig.tight_layout()
-    kpca_path = figdir / "latent_kpca.png"
-    fig.savefig(kpca_path, dpi=110)
-    plt.close(fig)
+    kpca_path = save_figure(fig, figdir / "latent_kpca.png")
 
     variance = np.exp(model_outputs(model, arrays["x"][: min(len(arrays["x"]), 20000)])["logvar"]).mean(axis=0)
     order = np.argsort(variance)
@@ -84,8 +91,5 @@ def latent_figures(run: str | os.PathLike, data, points: int = 2000, seed: int =
     ax.set_ylabel("mean posterior variance")
     ax.set_title(f"posterior variance per dimension: {(variance < ACTIVE_VARIANCE).sum()} active of {len(variance)}")
     ax.legend()
-    fig.tight_layout()
-    var_path = figdir / "posterior_variance.png"
-    fig.savefig(var_path, dpi=110)
-    plt.close(fig)
+    var_path = save_figure(fig, figdir / "posterior_variance.png")
     return [kpca_path, var_path]

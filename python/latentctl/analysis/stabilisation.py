@@ -22,7 +22,7 @@ def stabilisation_figures(results: list[str | os.PathLike], out: str | os.PathLi
     import matplotlib.pyplot as plt
 
     import latentctl
-    from latentctl.analysis.figures import kernel_pca
+    from latentctl.analysis.figures import kernel_pca, save_figure
     from latentctl.control.judge import SPEED_LIMIT, Trajectories
     from latentctl.data import Dataset
     from latentctl.training.checkpoint import load_checkpoint
@@ -46,10 +46,7 @@ def stabilisation_figures(results: list[str | os.PathLike], out: str | os.PathLi
     for ax in axes:
         ax.set_ylabel("trajectories")
         ax.legend(fontsize=7)
-    fig.tight_layout()
-    paths.append(out / "joint_velocity_acceleration.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "joint_velocity_acceleration.png"))
 
     latent = [(r, m, d) for r, m, d in loaded if m["method"] == "latent"]
     if latent:
@@ -72,10 +69,7 @@ def stabilisation_figures(results: list[str | os.PathLike], out: str | os.PathLi
         ax.scatter(*tz[-1], color="k", marker="*", s=120, zorder=3)
         ax.set_title("a latent trajectory over the latent map (RBF kernel PCA)")
         ax.legend(fontsize=7)
-        fig.tight_layout()
-        paths.append(out / "latent_trajectory.png")
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        paths.append(save_figure(fig, out / "latent_trajectory.png"))
 
         robot = latentctl.load_robot(ds.config["robot"])
         tr = Trajectories.from_x(data["x"][episode:episode + 1], data["contacts"][episode:episode + 1], meta["x_layout"])
@@ -99,8 +93,5 @@ def stabilisation_figures(results: list[str | os.PathLike], out: str | os.PathLi
             ax.set_title(f"step {t} ({t / meta['rate_hz']:.2f} s): margin {1000 * margin:+.0f} mm", fontsize=9)
             ax.set_aspect("equal")
         fig.suptitle(f"decoded trajectory, episode {episode}: feet (orange: swing), support polygon, CoM projection")
-        fig.tight_layout()
-        paths.append(out / "trajectory_snapshots.png")
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        paths.append(save_figure(fig, out / "trajectory_snapshots.png"))
     return paths

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 import latentctl
+from latentctl.data import layout_slices
 
 MARGINS = (0.0, 0.07, 0.13, 0.19, 0.25, 0.31)
 SPEED_LIMIT = 12.0          # rad/s
@@ -41,12 +42,8 @@ class Trajectories:
     @classmethod
     def from_x(cls, x: np.ndarray, contacts: np.ndarray, layout: list, p_stable: np.ndarray | None = None,
                rate: float = 200.0) -> "Trajectories":
-        offsets, start = {}, 0
-        for name, width in layout:
-            offsets[name] = (start, start + width)
-            start += width
-        q = x[..., offsets["q"][0]:offsets["q"][1]]
-        g = x[..., offsets["g_b"][0]:offsets["g_b"][1]]
+        cols = layout_slices(layout)
+        q, g = x[..., cols["q"]], x[..., cols["g_b"]]
         return cls(q=np.ascontiguousarray(q, dtype=np.float64), g_b=np.ascontiguousarray(g, dtype=np.float64),
                    contacts=np.asarray(contacts, dtype=bool), p_stable=p_stable, rate=rate)
 
@@ -82,7 +79,6 @@ def judge(traj: Trajectories, robot: latentctl.Robot, oracle: latentctl.Stabilit
     flat_q, flat_g = q.reshape(-1, nq), g.reshape(-1, 3)
     g_norm = np.linalg.norm(flat_g, axis=1, keepdims=True)
     flat_g = np.where(g_norm > 1e-6, flat_g, np.array([0.0, 0.0, -9.81]))  # a decoded zero vector: no gravity
-    contacts = np.repeat(traj.contacts, T1, axis=0)
     out: dict[str, np.ndarray] = {}
     final_q, final_g = q[:, -1], np.where(np.linalg.norm(g[:, -1], axis=1, keepdims=True) > 1e-6, g[:, -1], [0, 0, -9.81])
     for k in MARGINS:

@@ -13,7 +13,6 @@ Remedies of DESIGN.md's prototype, each an option (and an ablation row):
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,7 +23,8 @@ import torch
 import torch.nn.functional as F
 
 from latentctl.control.am import AMTerm, activation_maximisation
-from latentctl.data import Dataset, x_layout
+from latentctl.data import Dataset, layout_slices, x_layout
+from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.models import LatentModel
 from latentctl.training.checkpoint import check_dataset_layout, load_checkpoint
 
@@ -95,8 +95,7 @@ def stabilise(run: str | os.PathLike, data: str | os.PathLike | Dataset, config:
     pick = select_unstable(dataset, config.split, config.episodes, config.seed)
     x0 = torch.as_tensor(arrays["x"][pick])
     layout = x_layout(mcfg["forces"], mcfg["locomotion"])
-    offsets = np.cumsum([0] + [w for _, w in layout])
-    feet_slice = slice(int(offsets[1]), int(offsets[2]))  # the feet block follows q
+    feet_slice = layout_slices(layout)["feet"]
     contacts = torch.as_tensor(cols["contacts"][pick])
     foot_mask = contacts.repeat_interleave(3, dim=1).float()  # (E, 12) over the feet block
     terms = [AMTerm("stability", _stability_loss(config), config.alpha)]
@@ -172,8 +171,6 @@ def stabilise(run: str | os.PathLike, data: str | os.PathLike | Dataset, config:
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        tmp = out / "trajectories.tmp.npz"
-        np.savez_compressed(tmp, **{k: v for k, v in result.items() if k != "meta"})
-        os.replace(tmp, out / "trajectories.npz")
-        (out / "config.json").write_text(json.dumps(meta, indent=2) + "\n")
+        write_npz_atomic(out / "trajectories.npz", **{k: v for k, v in result.items() if k != "meta"})
+        write_json_atomic(out / "config.json", meta)
     return result

@@ -12,6 +12,7 @@ import numpy as np
 
 import latentctl
 from latentctl.control.judge import MARGINS, judge_readings
+from latentctl.io import write_json_atomic
 
 PAPER = {"latent": {"success": 0.946, "feasible": 1.0, "success_and_feasible": 0.946},
          "input": {"success": 0.626, "feasible": 0.593, "success_and_feasible": 0.259}}
@@ -27,9 +28,7 @@ def evaluate_result(res_dir: str | os.PathLike, collisions: bool = True) -> dict
     out: dict[str, Any] = {"method": meta["method"], "config": meta["config"], "run": meta["run"]}
     out.update(judge_readings(data["x"], data["x_first_decoded"], data["contacts"], meta["x_layout"], robot, oracle,
                               data["p_stable"], meta["rate_hz"], collisions))
-    tmp = res_dir / "results.json.tmp"
-    tmp.write_text(json.dumps(out, indent=2) + "\n")
-    os.replace(tmp, res_dir / "results.json")
+    write_json_atomic(res_dir / "results.json", out)
     return out
 
 

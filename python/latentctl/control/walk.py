@@ -45,8 +45,9 @@ import latentctl
 from latentctl.control.am import AMTerm, activation_maximisation
 from latentctl.control.judge import SPEED_LIMIT, _plane_residual_and_normal
 from latentctl.control.kinematics import feet_and_com
-from latentctl.data import Dataset, gait, x_layout
+from latentctl.data import Dataset, gait, layout_slices, x_layout
 from latentctl.data.generate import G_WORLD
+from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.models import LatentModel
 from latentctl.models.latent import stance_from_logits
 from latentctl.training.checkpoint import load_checkpoint
@@ -149,7 +150,7 @@ def standing_state(robot: latentctl.Robot, oracle: latentctl.StabilityOracle, la
     blocks = {"q": q, "feet": robot.foot_positions(q).ravel(), "g_b": G_WORLD, "com": robot.center_of_mass(q)}
     names = [name for name, _ in layout]
     if "forces" in names:
-        # the model's force source: lambda* for 'star'; the layout alone cannot tell 'bal', the caller passes it
+        # lambda* and its torques, the 'star' force source (walk() refuses 'bal' models)
         blocks["tau"], blocks["forces"] = res["torques"], res["forces"].ravel()
     return np.concatenate([blocks[name] for name in names])
 
@@ -380,12 +381,6 @@ def _config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentc
     return h.hexdigest()[:16]
 
 
-def _save_npz_atomic(path: Path, **arrays: np.ndarray) -> None:
-    tmp = path.with_name(path.stem + ".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, path)
-
-
 def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | os.PathLike | None = None,
          data: str | os.PathLike | None = None, progress: bool = True) -> dict[str, Any]:
     """Optimise a walk with the locomotion model of `run`; returns the trajectory (and, with `out`, writes
@@ -440,7 +435,8 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
                initial=len(done) * config.iterations)
     Z = [z0[None].numpy()] + done
     for w in range(len(done), config.windows):
-        prev = torch.as_tensor(np.concatenate(Z)[-2:] if sum(len(z) for z in Z) >= 2 else np.repeat(Z[0], 2, 0))
+        # context: the last two latents of the previous window (the first window: z_0 twice)
+        prev = torch.as_tensor(Z[-1][-2:] if len(Z) > 1 else np.repeat(Z[0], 2, 0))
         terms, forward = problem.window_terms(plans[w], prev)
         v0 = prev[-1:].repeat(H, 1)
 
@@ -460,7 +456,7 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
                 arrays[f"z{i}"] = z
             for i, h in enumerate(histories):
                 arrays.update({f"h{i}_{k}": v for k, v in h.items()})
-            _save_npz_atomic(out_dir / "windows.npz", **arrays)
+            write_npz_atomic(out_dir / "windows.npz", **arrays)
     bar.close()
 
     z = torch.as_tensor(np.concatenate(Z))                        # (T, 64), T = 1 + windows * H
@@ -476,8 +472,7 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
         q, projection = project_contacts(robot, q_decoded, contacts, config.clearance)
     else:
         q = q_decoded
-    offsets = np.cumsum([0] + [wd for _, wd in layout])
-    block = {name: x[:, offsets[i]:offsets[i + 1]] for i, (name, _) in enumerate(layout)}
+    block = {name: x[:, cols] for name, cols in layout_slices(layout).items()}
     planned_stance = np.concatenate([[0]] + [p.stance for p in plans])
     target = np.vstack([gait.stance_label(0)[None]] + [p.target for p in plans])
     feet = robot.foot_positions(q)
@@ -506,11 +501,9 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
     result["meta"] = meta
     result["histories"] = histories
     if out_dir is not None:
-        _save_npz_atomic(out_dir / "walk.npz", **{k: v for k, v in result.items() if k not in ("meta", "histories")})
-        _save_npz_atomic(out_dir / "losses.npz", **{f"w{i}_{k}": v for i, h in enumerate(histories) for k, v in h.items()})
-        tmp = out_dir / "walk.json.tmp"
-        tmp.write_text(json.dumps(meta, indent=2) + "\n")
-        os.replace(tmp, out_dir / "walk.json")
+        write_npz_atomic(out_dir / "walk.npz", **{k: v for k, v in result.items() if k not in ("meta", "histories")})
+        write_npz_atomic(out_dir / "losses.npz", **{f"w{i}_{k}": v for i, h in enumerate(histories) for k, v in h.items()})
+        write_json_atomic(out_dir / "walk.json", meta)
     return result
 
 

@@ -1,8 +1,8 @@
 """Dataset generation and loading (DESIGN.md "Dataset")."""
 
 from latentctl.data.config import PRESETS, GenerationConfig, make_config
-from latentctl.data.dataset import Dataset, x_layout
+from latentctl.data.dataset import Dataset, layout_slices, x_layout
 from latentctl.data.generate import format_summary, generate, summarize
 
 __all__ = ["PRESETS", "Dataset", "GenerationConfig", "format_summary", "generate", "make_config", "summarize",
-           "x_layout"]
+           "x_layout", "layout_slices"]

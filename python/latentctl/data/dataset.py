@@ -65,12 +65,6 @@ def fingerprint(config: dict[str, Any], robot: dict[str, Any]) -> str:
     return hashlib.sha256(blob).hexdigest()
 
 
-def write_json_atomic(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)
-
-
 def write_shard(path: Path, columns: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
     """Write one shard atomically: a temporary file, fsync, rename."""
     arrays = []
@@ -224,3 +218,12 @@ def x_layout(forces: str = "star", locomotion: bool = False) -> list[tuple[str, 
     if locomotion:
         blocks.append(("com", 3))
     return blocks
+
+
+def layout_slices(layout: list) -> dict[str, slice]:
+    """The column slice of each block of x in `layout` ((name, width) pairs, as x_layout returns)."""
+    slices, start = {}, 0
+    for name, width in layout:
+        slices[name] = slice(start, start + int(width))
+        start += int(width)
+    return slices

@@ -37,9 +37,9 @@ from latentctl.data.dataset import (
     fingerprint,
     read_shard,
     shard_name,
-    write_json_atomic,
     write_shard,
 )
+from latentctl.io import write_json_atomic
 
 REJECTION_REASONS = ("ik", "joint_limits", "self_collision")
 G_WORLD = np.array([0.0, 0.0, -9.81])
@@ -245,7 +245,7 @@ def generate(config: GenerationConfig, out: str | Path, workers: int = 1, progre
             raise ValueError(f"'{out}' holds a dataset made with other parameters {diff or '(robot differs)'}; "
                              "use another directory")
     else:
-        write_json_atomic(meta_path, {
+        write_json_atomic(meta_path, sort_keys=True, data={
             "format": FORMAT, "format_version": FORMAT_VERSION, "fingerprint": fp, "config": config.to_dict(),
             "robot": robot_meta, "latentctl_version": latentctl.__version__,
             "columns": "see latentctl.data.dataset.COLUMNS",
@@ -307,7 +307,7 @@ def generate(config: GenerationConfig, out: str | Path, workers: int = 1, progre
     summary = summarize(dataset)
     summary["generation_seconds_last_run"] = round(elapsed, 3)
     summary["cluster_address_last_run"] = cluster_address
-    write_json_atomic(out / "summary.json", summary)
+    write_json_atomic(out / "summary.json", summary, sort_keys=True)
     return dataset
 
 
@@ -360,7 +360,7 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"{summary['states']} states ({summary['train']} train / {summary['test']} test), "
         f"stable {100 * summary['stable_fraction']:.1f} %, labels decided by the torque limits "
         f"(differ from the support-polygon test) {100 * summary['torque_decided_fraction']:.2f} %",
-        f"rejected: " + ", ".join(f"{k} {v}" for k, v in summary["rejections"].items())
+        "rejected: " + ", ".join(f"{k} {v}" for k, v in summary["rejections"].items())
         + f"  (acceptance {100 * summary['acceptance_rate']:.1f} %); troubled solves {summary['troubled_solves']}",
         f"{'stance':>6s} {'swing':>6s} {'count':>7s} {'stable %':>9s} {'torque-decided %':>17s}",
     ]

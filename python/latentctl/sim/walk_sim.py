@@ -19,13 +19,14 @@ from typing import Any
 import numpy as np
 
 import latentctl
+from latentctl.control.judge import SLIP_TOLERANCE  # [m] sliding over a contact phase still counted as held
 from latentctl.control.walk import contact_phases
+from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.sim.mujoco_sim import Simulation, SimulationResult
 
 #: "walks without falling": bounds on the base over the whole walk (documented in docs/walking.md)
 HEIGHT_TOLERANCE = 0.06   #: [m] |base height - standing height|
 TILT_LIMIT = 0.2          #: [rad] |roll|, |pitch|
-SLIP_TOLERANCE = 0.01     #: [m] sliding at a foot's contact over one planned contact phase counted as held
 
 
 def load_walk(walk_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -40,8 +41,7 @@ def load_walk(walk_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[
     return dict(np.load(npz)), meta
 
 
-def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], robot: latentctl.Robot, rate: float,
-                 cycle_samples: int) -> dict[str, Any]:
+def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], rate: float, cycle_samples: int) -> dict[str, Any]:
     """Everything `latentctl simulate` reports, from the simulated signals and the plan."""
     planned = plan["contacts"].astype(bool)
     contacts = sim.contacts
@@ -57,7 +57,7 @@ def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
     touching = np.array([contacts[a:b, f].mean() for f, a, b in phases])
     # the foot frame's own excursion over the phase, rolling included (what the prototype reported)
     excursion = np.array([np.linalg.norm(sim.feet_world[a:b, f, :2] - sim.feet_world[a, f, :2], axis=1).max()
-                          for f, a, b in contact_phases(planned)])
+                          for f, a, b in phases])
     swing = ~planned
     travel = np.linalg.norm(np.diff(sim.feet_world[:, :, :2], axis=0), axis=2)   # (T-1, 4)
     held = planned[1:] & planned[:-1]
@@ -95,16 +95,24 @@ def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
     }
 
 
+class RenderingUnavailable(RuntimeError):
+    """No OpenGL context for offscreen rendering on this machine (no EGL or OSMesa library)."""
+
+
 def render_gif(sim: Simulation, result: SimulationResult, path: Path, fps: float = 10.0, size=(320, 240),
                rate: float = 200.0, speedup: float = 2.0, colors: int = 64) -> Path:
-    """Replay the simulated states offscreen (MUJOCO_GL=egl by default) into an animated GIF played
-    `speedup` times faster than real time, `fps` frames per second, a palette of `colors`."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
+    """Replay the simulated states offscreen (MUJOCO_GL=egl by default, set by latentctl.sim) into an
+    animated GIF played `speedup` times faster than real time, `fps` frames per second, a palette of
+    `colors`. Raises RenderingUnavailable when no OpenGL context can be made."""
     import mujoco
     from PIL import Image
 
     m, d = sim.model, sim.data
-    renderer = mujoco.Renderer(m, height=size[1], width=size[0])
+    try:
+        renderer = mujoco.Renderer(m, height=size[1], width=size[0])
+    except Exception as exc:  # MuJoCo raises several types when no OpenGL context can be made
+        raise RenderingUnavailable(f"offscreen rendering unavailable (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): "
+                                   f"{exc}") from exc
     camera = mujoco.MjvCamera()
     camera.type = mujoco.mjtCamera.mjCAMERA_FREE
     camera.distance, camera.elevation, camera.azimuth = 2.0, -20.0, 120.0
@@ -133,6 +141,8 @@ def walk_figures(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from latentctl.analysis.figures import save_figure
+
     t = plan["time"]
     paths = []
     fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
@@ -145,10 +155,7 @@ def walk_figures(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
         ax.legend(fontsize=6, ncol=6, loc="upper right")
     axes[-1].set_xlabel("time [s]")
     fig.suptitle("joint trajectories: planned (solid) and tracked in MuJoCo (dashed)")
-    fig.tight_layout()
-    paths.append(out / "joints.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "joints.png"))
 
     fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True)
     axes[0].step(t, plan["planned_stance"], where="post", label="planned", lw=1.5)
@@ -170,10 +177,7 @@ def walk_figures(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
     axes[2].set_ylabel("contact")
     axes[2].legend(fontsize=7, loc="upper right")
     axes[2].set_xlabel("time [s]")
-    fig.tight_layout()
-    paths.append(out / "stances.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "stances.png"))
 
     fig, axes = plt.subplots(3, 1, figsize=(10, 6), sharex=True)
     axes[0].plot(sim.time, sim.base_position[:, 0], label="x (forward)")
@@ -189,10 +193,7 @@ def walk_figures(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
     axes[2].set_ylabel("attitude [rad]")
     axes[2].legend(fontsize=7)
     axes[2].set_xlabel("time [s]")
-    fig.tight_layout()
-    paths.append(out / "base.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(save_figure(fig, out / "base.png"))
     return paths
 
 
@@ -209,7 +210,7 @@ def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, kp
     tau_ff = plan["torques"] if feedforward else None
     result = sim.run(plan["q"], rate=rate, feedforward=tau_ff)
     cycle = 8 * int(meta["config"]["horizon"])
-    metrics = walk_metrics(result, plan, robot, rate, cycle)
+    metrics = walk_metrics(result, plan, rate, cycle)
     report = {"walk": str(walk_dir), "robot": meta["robot"], "friction": mu, "kp": kp, "kd": kd,
               "feedforward": feedforward, "latentctl_version": latentctl.__version__, "metrics": metrics,
               "plan": meta["summary"]}
@@ -219,13 +220,36 @@ def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, kp
     if render:
         try:
             files.append(str(render_gif(sim, result, walk_dir / "walk.gif", rate=rate)))
-        except Exception as exc:  # rendering needs an OpenGL context: report and keep the metrics
-            print(f"warning: no GIF rendered ({type(exc).__name__}: {exc})", file=sys.stderr)
+        except RenderingUnavailable as exc:  # keep the metrics and figures; say why there is no GIF
+            print(f"warning: no GIF rendered: {exc}", file=sys.stderr)
     report["files"] = files
-    np.savez_compressed(walk_dir / "simulation.tmp.npz", time=result.time, base_position=result.base_position,
-                        base_rpy=result.base_rpy, q=result.q, contacts=result.contacts, feet_world=result.feet_world)
-    os.replace(walk_dir / "simulation.tmp.npz", walk_dir / "simulation.npz")
-    tmp = walk_dir / "simulation.json.tmp"
-    tmp.write_text(json.dumps(report, indent=2) + "\n")
-    os.replace(tmp, walk_dir / "simulation.json")
+    write_npz_atomic(walk_dir / "simulation.npz", time=result.time, base_position=result.base_position,
+                     base_rpy=result.base_rpy, q=result.q, contacts=result.contacts, feet_world=result.feet_world)
+    write_json_atomic(walk_dir / "simulation.json", report)
     return report
+
+
+def format_walk(report: dict[str, Any]) -> str:
+    """A Markdown table of `simulate_walk`'s report (printed by `latentctl simulate`, used in report.md)."""
+    m, plan = report["metrics"], report["plan"]
+    h, sl, tr = m["base_height_deviation_m"], m["slip_per_contact_phase_m"], m["tracking_error_rad"]
+    rows = [
+        ("walked (no fall, base within bounds, forward every cycle)", str(m["walked"])),
+        ("forward distance", f"{100 * m['forward_distance_m']:.1f} cm (per cycle: "
+                             + ", ".join(f"{100 * d:.1f}" for d in m["distance_per_cycle_m"]) + " cm)"),
+        ("base height from the unloaded standing height", f"{1e3 * h['min']:+.1f} .. {1e3 * h['max']:+.1f} mm (bound "
+                                      f"{1e3 * m['bounds']['height_m']:.0f} mm)"),
+        ("max abs roll / pitch", f"{m['max_abs_roll_rad']:.3f} / {m['max_abs_pitch_rad']:.3f} rad (bound "
+                                 f"{m['bounds']['tilt_rad']} rad)"),
+        ("contacts as planned (all four feet / per foot)", f"{100 * m['contact_agreement_all_feet']:.1f} % / "
+                                                           f"{100 * m['contact_agreement_feet']:.1f} %"),
+        ("swing feet in the air", f"{100 * m['planned_swing_in_air']:.1f} %"),
+        ("foot slip per contact phase (median / max)", f"{1e3 * sl['median']:.1f} / {1e3 * sl['max']:.1f} mm"),
+        ("contact phases held (slip under 10 mm, in contact 90 % of the time)", f"{100 * m['contact_phases_held']:.0f} %"),
+        ("joint tracking error (rms / max)", f"{tr['rms']:.4f} / {tr['max']:.3f} rad"),
+        ("planned poses stable by the oracle", f"{100 * m['planned_poses_stable_by_oracle']:.1f} %"),
+        ("max planned joint speed", f"{m['max_planned_joint_speed_rad_s']:.2f} rad/s (limit {plan['speed_limit_rad_s']:.0f})"),
+    ]
+    lines = [f"MuJoCo, friction {report['friction']}, PD Kp {report['kp']} Kd {report['kd']}, static-torque "
+             f"feed-forward {report['feedforward']}.", "", "| quantity | value |", "|---|---|"]
+    return "\n".join(lines + [f"| {a} | {b} |" for a, b in rows])

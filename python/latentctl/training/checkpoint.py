@@ -11,6 +11,7 @@ from typing import Any
 import torch
 
 import latentctl
+from latentctl.io import write_json_atomic
 from latentctl.models import ModelConfig, build_model
 
 WEIGHTS = "weights.pt"
@@ -24,9 +25,7 @@ def save_checkpoint(run_dir: Path, model: torch.nn.Module, info: dict[str, Any])
     torch.save({k: v.detach().cpu() for k, v in model.state_dict().items()}, tmp)
     os.replace(tmp, run_dir / WEIGHTS)
     meta = dict(info, model=model.config.to_dict(), latentctl_version=latentctl.__version__)
-    tmp = run_dir / (CONFIG + ".tmp")
-    tmp.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, run_dir / CONFIG)
+    write_json_atomic(run_dir / CONFIG, meta, sort_keys=True)
 
 
 def load_checkpoint(run_dir: str | os.PathLike, device: str = "cpu") -> tuple[torch.nn.Module, dict[str, Any]]:

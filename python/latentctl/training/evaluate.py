@@ -4,7 +4,6 @@ per state); the per-dimension posterior variance and the number of active latent
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -12,7 +11,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from latentctl.data import Dataset, x_layout
+from latentctl.data import Dataset, layout_slices, x_layout
+from latentctl.io import write_json_atomic
 from latentctl.models import LatentModel, stance_from_logits
 from latentctl.training.checkpoint import check_dataset_layout, load_checkpoint
 
@@ -84,11 +84,10 @@ def evaluate_run(run: str | os.PathLike, data: str | os.PathLike | Dataset, spli
     }
     if "x_rec" in out:
         err = out["x_rec"] - arrays["x"]
-        blocks, start = {}, 0
-        for name, width in x_layout(cfg["forces"], cfg["locomotion"]):
-            e = err[:, start:start + width]
+        blocks = {}
+        for name, cols in layout_slices(x_layout(cfg["forces"], cfg["locomotion"])).items():
+            e = err[:, cols]
             blocks[name] = {"unit": UNITS[name], "mae": float(np.abs(e).mean()), "rmse": float(np.sqrt((e ** 2).mean()))}
-            start += width
         joint_max = np.abs(err[:, :12]).max(axis=1)
         variance = np.exp(out["logvar"]).mean(axis=0)
         metrics["reconstruction"] = blocks
@@ -97,9 +96,7 @@ def evaluate_run(run: str | os.PathLike, data: str | os.PathLike | Dataset, spli
         metrics["posterior_variance"] = variance.tolist()
         metrics["active_dimensions"] = int((variance < ACTIVE_VARIANCE).sum())
         metrics["active_dimensions_au"] = int((out["mu"].var(axis=0) > 0.01).sum())  # Burda et al.'s AU
-    tmp = run / "evaluation.json.tmp"
-    tmp.write_text(json.dumps(metrics, indent=2) + "\n")
-    os.replace(tmp, run / "evaluation.json")
+    write_json_atomic(run / "evaluation.json", metrics)
     return metrics
 
 

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from latentctl.data import Dataset, x_layout
+from latentctl.io import write_json_atomic
 from latentctl.models import ModelConfig, build_model, loss_terms, stance_from_logits
 from latentctl.training.checkpoint import save_checkpoint
 
@@ -151,9 +152,7 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
                "train_seconds": round(time.perf_counter() - t0, 2)}
     meta = json.loads((out / "run.json").read_text())
     meta["summary"] = summary
-    tmp = out / "run.json.tmp"
-    tmp.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, out / "run.json")
+    write_json_atomic(out / "run.json", meta, sort_keys=True)
     return summary
 
 
