@@ -27,14 +27,16 @@ class AMTerm:
 
 def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], dict[str, torch.Tensor]],
                             terms: list[AMTerm], steps: int,
-                            record: Callable[[int, torch.Tensor, dict[str, torch.Tensor]], None] | None = None,
+                            record: Callable[[int, torch.Tensor, dict[str, torch.Tensor]], torch.Tensor | None] | None = None,
                             history: str = "full") -> dict[str, torch.Tensor]:
     """Run `steps` AM steps from v0 (B, D): v <- v - sum_k alpha_k grad L_k(v).
 
     history 'full' returns the trajectory of the variables (steps + 1, B, D) and of each term's per-episode
     loss (steps + 1, B); 'sums' (for long optimisations of large batches, such as a whole trajectory) returns
     only the final variables (1, B, D) and each term's loss summed over the batch (steps + 1,).
-    `record(t, v_t, outputs_t)` is called at every step t = 0..steps (outputs without gradient).
+    `record(t, v_t, outputs_t)` is called at every step t = 0..steps (outputs without gradient); it may
+    return a (B,) bool mask of episodes that stop there (certified stopping): their variables stay fixed from
+    then on.
     """
     if steps < 0:
         raise ValueError("steps must be nonnegative")
@@ -48,6 +50,7 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
     # One backward pass of sum_k (alpha_k / alpha_0) L_k, scaled by alpha_0 outside the graph: with a single
     # term this is exactly alpha_0 * grad L_0.
     scale = terms[0].alpha or 1.0
+    stopped = torch.zeros(len(v), dtype=torch.bool)
     for t in range(steps + 1):
         v.requires_grad_(True)
         out = forward(v)
@@ -57,11 +60,13 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
             losses[term.name].append(per_episode.detach() if history == "full" else per_episode.detach().sum())
             weighted = weighted + (term.alpha / scale) * per_episode.sum()
         if record is not None:
-            record(t, v.detach(), {k: o.detach() for k, o in out.items()})
+            stop = record(t, v.detach(), {k: o.detach() for k, o in out.items()})
+            if stop is not None:
+                stopped |= stop
         if t == steps:
             break
         (g,) = torch.autograd.grad(weighted, v)
-        v = (v.detach() - scale * g).detach()
+        v = (v.detach() - scale * g * (~stopped).to(g.dtype).reshape(-1, *([1] * (g.ndim - 1)))).detach()
         if history == "full":
             path.append(v.clone())
     variables = torch.stack(path) if history == "full" else v.detach()[None]

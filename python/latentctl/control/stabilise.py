@@ -8,6 +8,14 @@ Remedies of DESIGN.md's prototype, each an option (and an ablation row):
 - a hinge on the stability logit (push to a target logit, then stop) instead of BCE(1, y');
 - a term that keeps the contact feet where they are: |feet_t - feet_0|^2 on the decoded feet of the contact
   feet (in the standardised units of x).
+
+Levers of the robust latent space (docs/stabilisation.md):
+- the head AM climbs: 'latent' (the paper's head on z), 'pose' (the pose head on the decoded pose's
+  kinematics, latentctl.models.pose_head) or, for an input classifier, its own;
+- contact-consistent decoding (contact='project', latentctl.control.contact): every decoded pose is corrected
+  so that the initial contact feet stay where they are and gravity stays normal to their plane;
+- certified stopping: an episode stops moving once the C++ oracle (the dataset's physics), not the head,
+  certifies its pose with a support margin of at least `certify` metres.
 """
 
 from __future__ import annotations
@@ -22,6 +30,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+import latentctl
+
 from latentctl.control.am import AMTerm, activation_maximisation
 from latentctl.data import Dataset, layout_slices, x_layout
 from latentctl.io import write_json_atomic, write_npz_atomic
@@ -35,7 +45,7 @@ KEEP_VARIABLES = 16  #: episodes whose AM variables (latents or standardised x) 
 @dataclass(frozen=True)
 class StabiliseConfig:
     """Parameters of one stabilisation experiment. The paper's setting is alpha 1e-3 without delta
-    decoding; the defaults (delta decoding, alpha 1e-2) were chosen on unstable training-split states
+    decoding, the latent head and free contacts; the defaults were chosen on unstable training-split states
     (docs/stabilisation.md)."""
 
     episodes: int = 1000
@@ -48,6 +58,9 @@ class StabiliseConfig:
     loss: str = "bce"               #: 'bce' (BCE(1, y')) or 'hinge' (max(0, target - logit))
     target_logit: float = 5.0       #: for the hinge
     foot_weight: float = 0.0        #: step size of the keep-the-feet term (0: off)
+    head: str = "auto"              #: 'auto' (the pose head when the model has one), 'latent' or 'pose'
+    contact: str = "project"        #: 'project' (contact-consistent decoding) or 'free' (as decoded)
+    certify: float | None = None    #: m; stop an episode once the oracle certifies it with this support margin
 
     def __post_init__(self) -> None:
         if self.episodes <= 0 or self.steps <= 0:
@@ -60,6 +73,12 @@ class StabiliseConfig:
             raise ValueError("loss must be 'bce' or 'hinge'")
         if self.foot_weight < 0:
             raise ValueError("foot_weight must be nonnegative")
+        if self.head not in ("auto", "latent", "pose"):
+            raise ValueError(f"head must be 'auto', 'latent' or 'pose', got '{self.head}'")
+        if self.contact not in ("project", "free"):
+            raise ValueError(f"contact must be 'project' or 'free', got '{self.contact}'")
+        if self.certify is not None and not (np.isfinite(self.certify) and self.certify >= 0):
+            raise ValueError("certify must be a nonnegative margin in metres (or None)")
 
 
 def select_unstable(dataset: Dataset, split: str, episodes: int, seed: int) -> np.ndarray:
@@ -81,26 +100,53 @@ def _stability_loss(cfg: StabiliseConfig):
     return loss
 
 
-def stabilise(run: str | os.PathLike, data: str | os.PathLike | Dataset, config: StabiliseConfig = StabiliseConfig(),
-              out: str | os.PathLike | None = None) -> dict[str, Any]:
-    """Run the experiment; returns (and, with `out`, saves to out/trajectories.npz and out/config.json) the
-    trajectories: x (E, T+1, d) physical, starting at the true state, p_stable (E, T+1), and the episodes'
-    stances and contact flags."""
-    model, info = load_checkpoint(run)
-    dataset = data if isinstance(data, Dataset) else Dataset(data)
-    check_dataset_layout(info, dataset)
-    mcfg = info["model"]
+def head_kind(model: torch.nn.Module, config: StabiliseConfig) -> str:
+    """The head AM climbs: 'input' (an input classifier), 'latent' (the head on z) or 'pose'."""
+    if not isinstance(model, LatentModel):
+        return "input"
+    has_pose = getattr(model, "pose_head", None) is not None
+    if config.head == "pose" and not has_pose:
+        raise ValueError("head 'pose' needs a model with a pose head (train with --pose-head, or `latentctl robustify`)")
+    if config.head == "auto":
+        return "pose" if has_pose else "latent"
+    return config.head
+
+
+def run_am(model: torch.nn.Module, dataset: Dataset, config: StabiliseConfig, robot: "latentctl.Robot | None" = None,
+           oracle: "latentctl.StabilityOracle | None" = None, pick: np.ndarray | None = None,
+           collect_every: int = 0) -> dict[str, Any]:
+    """Activation maximisation of a loaded model on unstable states of `dataset` (positions `pick` of the
+    split, default: `config.episodes` drawn by select_unstable). Returns x (E, T+1, d) physical, starting at the
+    true state, x_first_decoded (E, d), p_stable (E, T+1), steps (E,) the steps each episode moved (fewer than
+    T with certified stopping), and the episodes' stances and contacts. With collect_every = k > 0 it also
+    returns `mined`: the head's inputs at every k-th step and the last (n, ...), with their poses q (n, 12),
+    g_b (n, 3), contacts (n, 4), for oracle-in-the-loop training."""
+    from latentctl.control.contact import ContactProjection
+    from latentctl.control.kinematics import feet_and_com
+    from latentctl.models.pose_head import pose_features
+
+    mcfg = model.config.to_dict()
     arrays = dataset.arrays(config.split, forces=mcfg["forces"], locomotion=mcfg["locomotion"])
     cols = dataset.columns(config.split)
-    pick = select_unstable(dataset, config.split, config.episodes, config.seed)
+    if pick is None:
+        pick = select_unstable(dataset, config.split, config.episodes, config.seed)
+    kind = head_kind(model, config)
+    needs_fk = kind == "pose" or config.contact == "project"
+    if (needs_fk or config.certify is not None) and robot is None:
+        robot = dataset.robot()
+    if config.certify is not None and oracle is None:
+        oracle = dataset.oracle(robot)
     x0 = torch.as_tensor(arrays["x"][pick])
     layout = x_layout(mcfg["forces"], mcfg["locomotion"])
-    feet_slice = layout_slices(layout)["feet"]
-    contacts = torch.as_tensor(cols["contacts"][pick])
+    sl = layout_slices(layout)
+    contacts_np = cols["contacts"][pick]
+    contacts = torch.as_tensor(contacts_np)
     foot_mask = contacts.repeat_interleave(3, dim=1).float()  # (E, 12) over the feet block
     terms = [AMTerm("stability", _stability_loss(config), config.alpha)]
-    latent = isinstance(model, LatentModel)
+    latent = kind != "input"
     torch.manual_seed(config.seed)
+    projection = (ContactProjection(robot, cols["q"][pick], cols["g_b"][pick], contacts_np)
+                  if config.contact == "project" else None)
 
     with torch.no_grad():
         if latent:
@@ -108,35 +154,67 @@ def stabilise(run: str | os.PathLike, data: str | os.PathLike | Dataset, config:
             dec0 = model.decode(v0)
         else:
             v0 = model.standardizer(x0)  # input-AM steps in standardised x (alpha per standard deviation)
-    feet0_n = (model.standardizer(x0)[:, feet_slice]).detach()
+    feet0_n = (model.standardizer(x0)[:, sl["feet"]]).detach()
 
     def decode(v: torch.Tensor) -> torch.Tensor:
-        """Physical x of variables v (with delta decoding when configured)."""
+        """Physical x of variables v, as decoded (with delta decoding when configured)."""
         if not latent:
             return model.standardizer.inverse(v)
         x = model.decode(v)
         return x0 + x - dec0 if config.delta_decoding else x
 
     def forward(v: torch.Tensor) -> dict[str, torch.Tensor]:
-        if latent:
-            stab, stance = model.predict(v)
-            out = {"stability": stab, "stance": stance}
-            if config.foot_weight > 0:
-                out["feet_n"] = model.standardizer(decode(v))[:, feet_slice]
-            return out
-        stab, stance = model.predict_x(model.standardizer.inverse(v))
-        return {"stability": stab, "stance": stance, "feet_n": v[:, feet_slice]}
+        x = decode(v)
+        out: dict[str, torch.Tensor] = {}
+        if needs_fk:
+            q, g = x[:, sl["q"]].double(), x[:, sl["g_b"]].double()
+            if projection is not None:
+                q, g = projection.project(q, g)
+            feet, com = feet_and_com(robot, q)
+            blocks = {"q": q, "feet": feet.reshape(len(q), 12), "g_b": g, "com": com}
+            x = torch.cat([blocks[name].to(x) if name in blocks and (projection is not None or name == "com")
+                           else x[:, sl[name]] for name, _ in layout], dim=1)
+            if kind == "pose":
+                out["inputs"] = pose_features(feet, com, g, contacts).to(x)
+                out["stability"], out["margin"] = model.pose_head(out["inputs"])
+        if kind == "latent":
+            out["inputs"] = v
+            out["stability"], out["stance"] = model.predict(v)
+        elif kind == "input":
+            out["inputs"] = x
+            out["stability"], out["stance"] = model.predict_x(x)
+        out["x"] = x
+        if config.foot_weight > 0:
+            out["feet_n"] = model.standardizer(x)[:, sl["feet"]]
+        return out
 
     if config.foot_weight > 0:
         terms.append(AMTerm("feet", lambda v, out: ((out["feet_n"] - feet0_n) ** 2 * foot_mask).sum(1), config.foot_weight))
 
     xs, ps, vs = [], [], []
+    mined: dict[str, list] = {"inputs": [], "q": [], "g_b": [], "contacts": []}
+    steps_moved = torch.full((len(pick),), config.steps, dtype=torch.int64)
+    stopped = torch.zeros(len(pick), dtype=torch.bool)
 
-    def record(t: int, v: torch.Tensor, out: dict[str, torch.Tensor]) -> None:
-        with torch.no_grad():
-            xs.append(decode(v))
-            ps.append(torch.sigmoid(out["stability"]))
-            vs.append(v[:KEEP_VARIABLES].clone())  # latents of the first episodes, for the figures
+    def record(t: int, v: torch.Tensor, out: dict[str, torch.Tensor]) -> torch.Tensor | None:
+        x = out["x"]
+        xs.append(x)
+        ps.append(torch.sigmoid(out["stability"]))
+        vs.append(v[:KEEP_VARIABLES].clone())  # variables of the first episodes, for the figures
+        if collect_every and (t % collect_every == 0 or t == config.steps) and t > 0:
+            mined["inputs"].append(out["inputs"].float())
+            mined["q"].append(x[:, sl["q"]].double().numpy())
+            mined["g_b"].append(x[:, sl["g_b"]].double().numpy())
+            mined["contacts"].append(contacts_np)
+        if config.certify is None:
+            return None
+        q, g = x[:, sl["q"]].double().numpy(), x[:, sl["g_b"]].double().numpy()
+        ok = oracle.check_batch(q, g, contacts_np, forces=False)["stable"] & \
+            (latentctl.support_margin(robot, q, g, contacts_np) >= config.certify)
+        new = torch.as_tensor(ok) & ~stopped
+        steps_moved[new] = t
+        stopped.logical_or_(new)
+        return new
 
     if config.reencode and latent:
         # One step at a time, re-encoding the decoded pose before the next step.
@@ -144,7 +222,7 @@ def stabilise(run: str | os.PathLike, data: str | os.PathLike | Dataset, config:
         for t in range(config.steps + 1):
             res = activation_maximisation(v, forward, terms, 1 if t < config.steps else 0, None)
             with torch.no_grad():
-                record(t, v, forward(v))
+                record(t, v, {k: o.detach() for k, o in forward(v).items()})
                 v = res["variables"][-1]
                 if t < config.steps:
                     v, _ = model.encode(decode(v))
@@ -158,19 +236,34 @@ def stabilise(run: str | os.PathLike, data: str | os.PathLike | Dataset, config:
         "x": x.astype(np.float64),
         "x_first_decoded": x_loose[:, 0].astype(np.float64),
         "p_stable": torch.stack(ps, dim=1).numpy(),
+        "steps": steps_moved.numpy(),
         "state_index": cols["index"][pick],
         "stance": cols["stance"][pick],
-        "contacts": cols["contacts"][pick],
+        "contacts": contacts_np,
         "x0": x0.numpy().astype(np.float64),
         "variables": torch.stack(vs, dim=1).numpy(),
     }
-    meta = {"config": dataclasses.asdict(config), "run": str(run), "model": mcfg, "method": "latent" if latent else "input",
-            "x_layout": [list(b) for b in layout], "dataset": str(dataset.path), "dataset_fingerprint": dataset.fingerprint,
-            "rate_hz": RATE_HZ}
-    result["meta"] = meta
+    if collect_every:
+        result["mined"] = {"inputs": torch.cat(mined["inputs"]), "q": np.concatenate(mined["q"]),
+                           "g_b": np.concatenate(mined["g_b"]), "contacts": np.concatenate(mined["contacts"])}
+    result["meta"] = {"config": dataclasses.asdict(config), "model": mcfg, "head": kind,
+                      "method": "latent" if latent else "input", "x_layout": [list(b) for b in layout],
+                      "dataset": str(dataset.path), "dataset_fingerprint": dataset.fingerprint, "rate_hz": RATE_HZ}
+    return result
+
+
+def stabilise(run: str | os.PathLike, data: str | os.PathLike | Dataset, config: StabiliseConfig = StabiliseConfig(),
+              out: str | os.PathLike | None = None) -> dict[str, Any]:
+    """Run the experiment with the model of `run`; returns (and, with `out`, saves to out/trajectories.npz and
+    out/config.json) the trajectories of run_am."""
+    model, info = load_checkpoint(run)
+    dataset = data if isinstance(data, Dataset) else Dataset(data)
+    check_dataset_layout(info, dataset)
+    result = run_am(model, dataset, config)
+    result["meta"]["run"] = str(run)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
         write_npz_atomic(out / "trajectories.npz", **{k: v for k, v in result.items() if k != "meta"})
-        write_json_atomic(out / "config.json", meta)
+        write_json_atomic(out / "config.json", result["meta"])
     return result

@@ -136,6 +136,20 @@ class Dataset:
         self.fingerprint: str = self.metadata["fingerprint"]
         self._columns: dict[str, np.ndarray] | None = None  # all columns, read once (shards never change)
 
+    def robot(self) -> "latentctl.Robot":
+        """The robot that generated the dataset."""
+        import latentctl
+
+        return latentctl.load_robot(self.config["robot"])
+
+    def oracle(self, robot: "latentctl.Robot | None" = None) -> "latentctl.StabilityOracle":
+        """The stability oracle with the physical parameters that labelled the dataset (friction, torque limit,
+        cone edges, lp backend): states labelled by it follow the dataset's physics."""
+        import latentctl
+
+        return latentctl.StabilityOracle(robot if robot is not None else self.robot(), friction=self.config["friction"],
+                                         torque_limit=self.config["torque_limit"], cone_edges=self.config["cone_edges"])
+
     @property
     def num_shards(self) -> int:
         return -(-self.config["n"] // self.config["shard_size"])

@@ -1,5 +1,6 @@
 """The learned models: the latent model (VAE + stability and stance heads) and the input-space baseline."""
 
+from latentctl.models.pose_head import PoseHead, pose_features
 from latentctl.models.latent import (
     InputClassifier,
     LatentModel,
@@ -10,5 +11,5 @@ from latentctl.models.latent import (
     stance_from_logits,
 )
 
-__all__ = ["InputClassifier", "LatentModel", "ModelConfig", "build_model", "kl_divergence", "loss_terms",
+__all__ = ["InputClassifier", "LatentModel", "ModelConfig", "PoseHead", "build_model", "kl_divergence", "loss_terms", "pose_features",
            "stance_from_logits"]

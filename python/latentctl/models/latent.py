@@ -16,6 +16,7 @@ from torch import nn
 
 from latentctl.data import gait
 from latentctl.models.modules import Standardizer, mlp
+from latentctl.models.pose_head import PoseHead
 
 NUM_STANCE_OUTPUTS = 4
 
@@ -31,6 +32,7 @@ class ModelConfig:
     head_hidden: int = 64      #: head width (three layers each)
     forces: str = "star"       #: force source in x: 'star' (lambda*), 'bal' (lambda_bal) or 'none'
     locomotion: bool = False   #: CoM appended to x
+    pose_head: bool = False    #: also a stability head on the decoded pose's kinematics (models.pose_head)
 
     def __post_init__(self) -> None:
         if self.kind not in ("latent", "input"):
@@ -47,7 +49,8 @@ class ModelConfig:
 
 class LatentModel(nn.Module):
     """VAE (encoder and decoder: two layers of 256, ELU; N(0, I) prior, diagonal Gaussian posterior) with a
-    stability head (1 logit) and a stance head (4 logits) on z, three layers of 64 each."""
+    stability head (1 logit) and a stance head (4 logits) on z, three layers of 64 each; optionally a pose
+    head (latentctl.models.pose_head) on the kinematics of a pose, fitted after the VAE (training.robustify)."""
 
     def __init__(self, config: ModelConfig) -> None:
         super().__init__()
@@ -60,6 +63,7 @@ class LatentModel(nn.Module):
         self.decoder = mlp(k, h, d, 2)
         self.stability_head = mlp(k, config.head_hidden, 1, 3)
         self.stance_head = mlp(k, config.head_hidden, NUM_STANCE_OUTPUTS, 3)
+        self.pose_head = PoseHead(config.head_hidden) if config.pose_head else None
 
     def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Physical x (B, d) -> posterior mean and log-variance (B, latent_dim)."""

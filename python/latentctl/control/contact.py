@@ -1,0 +1,141 @@
+"""Contact-consistent decoding: the initial contact feet stay where they are on the ground, by construction.
+
+A decoded pose (q, g_b) is corrected so that it is one the robot could reach without moving its contact
+feet. The feet are rigid in the world, so in the base frame they can only move together, by the inverse of
+the base's motion. From the decoded pose:
+
+1. the base's rotation R: the minimal rotation that takes the initial gravity direction to the decoded one
+   (roll and pitch), then the yaw about gravity that best aligns the rotated initial contact feet with the
+   decoded ones (2-D Procrustes, closed form);
+2. its translation t: the least-squares fit of the rotated initial feet to the decoded ones;
+3. the contact feet's targets R p_i(0) + t, reached by the core's leg inverse kinematics seeded with the
+   decoded angles (so the branch is the decoded one); swing legs keep their decoded angles;
+4. gravity R g_b(0): the decoded direction at |g_b(0)|.
+
+Every step is differentiable: the IK solution's derivative is the inverse of each contact leg's 3x3 foot
+Jacobian (implicit function theorem), the rest is closed-form torch. The corrected trajectory therefore
+satisfies the strict protocol's no-slip (pairwise distances and coplanarity of the contact feet) and gravity
+(g_b along the contact plane's normal) conditions exactly, up to the IK tolerance, while AM still moves the
+body through the decoder.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+import latentctl
+from latentctl.control.kinematics import feet_and_com
+
+IK_TOLERANCE = 1e-9      #: m, foot position residual of the core's IK
+
+
+class _LegIK(torch.autograd.Function):
+    """Joint angles (N, 12) that put each contact foot at its target (N, 4, 3); other legs keep q_seed."""
+
+    @staticmethod
+    def forward(ctx, targets: torch.Tensor, q_seed: torch.Tensor, contacts: torch.Tensor,  # type: ignore[override]
+                robot: latentctl.Robot):
+        seed = q_seed.detach().cpu().double().numpy()
+        feet_seed = robot.foot_positions(seed)
+        c = contacts.cpu().numpy()
+        goal = np.where(c[:, :, None], targets.detach().cpu().double().numpy(), feet_seed)
+        q, converged, residual = robot.inverse_kinematics(goal, q_seed=seed, tolerance=IK_TOLERANCE)
+        legs = np.repeat(c, 3, axis=1)
+        q = np.where(legs, q, seed)
+        jac = torch.from_numpy(robot.foot_jacobians(q)).to(targets)   # (N, 4, 3, 12)
+        n = len(q)
+        blocks = torch.stack([jac[:, i, :, 3 * i:3 * i + 3] for i in range(4)], dim=1)  # (N, 4, 3, 3)
+        ctx.save_for_backward(blocks, torch.as_tensor(c))
+        return torch.from_numpy(q).to(targets).reshape(n, 12)
+
+    @staticmethod
+    def backward(ctx, grad_q: torch.Tensor):  # type: ignore[override]
+        blocks, c = ctx.saved_tensors
+        g = grad_q.reshape(-1, 4, 3, 1)
+        # q_leg = IK(target): dq_leg = J_leg^-1 dtarget, so dL/dtarget = J_leg^-T dL/dq_leg
+        grad_t = torch.linalg.solve(blocks.transpose(-1, -2), g).squeeze(-1) * c[..., None].to(g)
+        grad_seed = grad_q * (~c).repeat_interleave(3, dim=1).to(grad_q)  # swing legs pass through
+        return grad_t, grad_seed, None, None
+
+
+def _rotation_between(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Minimal rotations (N, 3, 3) taking unit vectors a (N, 3) to unit vectors b (N, 3) (Rodrigues; a != -b)."""
+    v = torch.linalg.cross(a, b)
+    c = (a * b).sum(-1)
+    vx = _skew(v)
+    return torch.eye(3, dtype=a.dtype).expand_as(vx) + vx + vx @ vx / (1.0 + c)[:, None, None]
+
+
+def _skew(v: torch.Tensor) -> torch.Tensor:
+    z = torch.zeros_like(v[:, 0])
+    return torch.stack([torch.stack([z, -v[:, 2], v[:, 1]], -1),
+                        torch.stack([v[:, 2], z, -v[:, 0]], -1),
+                        torch.stack([-v[:, 1], v[:, 0], z], -1)], dim=1)
+
+
+def _rotation_about(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
+    """Rotations (N, 3, 3) by angle (N,) about unit axes (N, 3)."""
+    k = _skew(axis)
+    s, c = torch.sin(angle)[:, None, None], torch.cos(angle)[:, None, None]
+    return torch.eye(3, dtype=axis.dtype).expand_as(k) + s * k + (1 - c) * (k @ k)
+
+
+class ContactProjection:
+    """Holds each episode's initial contact feet fixed on the ground while its pose changes.
+
+    Built from the episodes' initial joint angles q0 (E, 12) [rad], gravity g0 (E, 3) [m/s^2] in the base
+    frame and contact flags (E, 4); `project(q, g_b)` maps decoded poses (E, 12), (E, 3) to contact-consistent
+    ones, differentiably.
+    """
+
+    def __init__(self, robot: latentctl.Robot, q0: np.ndarray, g0: np.ndarray, contacts: np.ndarray) -> None:
+        q0, g0, contacts = np.asarray(q0, float), np.asarray(g0, float), np.asarray(contacts, bool)
+        if q0.ndim != 2 or q0.shape[1] != robot.nq:
+            raise ValueError(f"q0: expected shape (E, {robot.nq}), got {q0.shape}")
+        if g0.shape != (len(q0), 3) or contacts.shape != (len(q0), 4):
+            raise ValueError(f"g0 and contacts: expected shapes ({len(q0)}, 3) and ({len(q0)}, 4), "
+                             f"got {g0.shape} and {contacts.shape}")
+        if not (np.isfinite(q0).all() and np.isfinite(g0).all()):
+            raise ValueError("q0 and g0 must be finite")
+        if (contacts.sum(1) < 1).any():
+            raise ValueError("every episode needs at least one contact foot")
+        self.robot = robot
+        self.contacts = torch.as_tensor(contacts)
+        self.feet0 = torch.as_tensor(robot.foot_positions(q0))                 # (E, 4, 3)
+        self.g_norm = torch.as_tensor(np.linalg.norm(g0, axis=1))              # (E,)
+        self.g0_hat = torch.as_tensor(g0) / self.g_norm[:, None]
+
+    def rigid_motion(self, feet: torch.Tensor, g_b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Base-frame rotation R (E, 3, 3) and translation t (E, 3) of the contact feet that best explain
+        decoded feet (E, 4, 3) under decoded gravity g_b (E, 3)."""
+        g_hat = g_b / torch.linalg.norm(g_b, dim=1, keepdim=True)
+        r_tilt = _rotation_between(self.g0_hat.to(g_b), g_hat)
+        a = torch.einsum("eij,efj->efi", r_tilt, self.feet0.to(feet))          # rotated initial feet
+        w = self.contacts.to(feet)[..., None]                                   # (E, 4, 1)
+        n = w.sum(1)
+        a_mean, b_mean = (a * w).sum(1) / n, (feet * w).sum(1) / n
+        ac, bc = (a - a_mean[:, None]) * w, (feet - b_mean[:, None]) * w
+        # yaw about g_hat maximising sum <R a_i, b_i>: atan2(sum g.(a x b), sum a_perp.b_perp)
+        sin_sum = (torch.linalg.cross(ac, bc, dim=-1) * g_hat[:, None]).sum((1, 2))
+        a_perp = ac - (ac * g_hat[:, None]).sum(-1, keepdim=True) * g_hat[:, None]
+        cos_sum = (a_perp * bc).sum((1, 2))
+        yaw = torch.atan2(sin_sum, cos_sum + 1e-12)
+        rot = _rotation_about(g_hat, yaw) @ r_tilt
+        t = b_mean - torch.einsum("eij,ej->ei", _rotation_about(g_hat, yaw), a_mean)
+        return rot, t
+
+    def project(self, q: torch.Tensor, g_b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Contact-consistent joint angles (E, 12) [rad] and gravity (E, 3) [m/s^2] of decoded ones."""
+        if q.shape != (len(self.contacts), self.robot.nq) or g_b.shape != (len(self.contacts), 3):
+            raise ValueError(f"q and g_b: expected shapes ({len(self.contacts)}, {self.robot.nq}) and "
+                             f"({len(self.contacts)}, 3), got {tuple(q.shape)} and {tuple(g_b.shape)}")
+        feet, _ = feet_and_com(self.robot, q)
+        rot, t = self.rigid_motion(feet, g_b)
+        targets = torch.einsum("eij,efj->efi", rot, self.feet0.to(q)) + t[:, None]
+        q_c = _LegIK.apply(targets, q, self.contacts, self.robot)
+        g_c = torch.einsum("eij,ej->ei", rot, self.g0_hat.to(g_b)) * self.g_norm.to(g_b)[:, None]
+        return q_c, g_c
+
+
+__all__ = ["ContactProjection"]

@@ -1,0 +1,229 @@
+"""The oracle in the loop: heads trained on the states that activation maximisation visits, labelled by the
+C++ core with the dataset's physics, for rounds (DESIGN.md "Definitions for the next experiments").
+
+One round:
+1. run AM (latentctl.control.stabilise.run_am, the run's stabilisation settings) on unstable training-split
+   states that the ablations and the table never use (their own seeded draw);
+2. take the head's inputs and poses at every `collect_every`-th step and the last;
+3. label the poses with the dataset's oracle (each with its episode's contact feet and its decoded, or
+   contact-consistent, g_b): the stability label and the support-polygon margin;
+4. fine-tune the head on the training split and everything mined so far.
+
+The fooled rate of each round's AM run (head p > 0.5 at the final step, support-polygon test unstable) is
+recorded: it is the quantity the rounds drive down.
+
+Heads: 'pose' (the pose head, fitted on the dataset first when the run has none), 'latent' (the paper's head
+on z: hard-negative mining of the head alone) and 'input' (the input classifier, the fair baseline).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+import latentctl
+from latentctl.data import Dataset
+from latentctl.io import write_json_atomic
+from latentctl.models import LatentModel, ModelConfig, build_model, pose_features
+from latentctl.models.pose_head import MARGIN_UNIT
+from latentctl.training.checkpoint import check_dataset_layout, load_checkpoint, save_checkpoint
+
+MARGIN_CLIP = 0.10       #: m; the margin target is clipped to +-10 cm (far from the boundary its value is moot)
+MINING_SEED = 1000       #: mining episodes are drawn with seed MINING_SEED + round (the ablations use seed 0)
+
+
+@dataclass(frozen=True)
+class RobustifyConfig:
+    """Oracle-in-the-loop rounds. The stabilisation settings of the mining runs are `stabilise`'s."""
+
+    rounds: int = 3
+    head: str = "auto"             #: 'auto' (pose for latent models, input for classifiers), 'pose', 'latent'
+    episodes: int = 2000           #: mining AM episodes per round (unstable training-split states)
+    collect_every: int = 10        #: steps between mined poses
+    fit_epochs: int = 60           #: epochs fitting a new pose head on the dataset
+    tune_epochs: int = 4           #: epochs of fine-tuning per round
+    margin_weight: float = 0.1     #: weight of the margin regression (cm^2) against the BCE (pose head)
+    lr: float = 2e-3               #: initial step size fitting a new pose head
+    tune_lr: float = 3e-4          #: initial step size of each round's fine-tuning
+    batch_size: int = 512
+    seed: int = 0
+    stabilise: dict[str, Any] = dataclasses.field(default_factory=dict)  #: StabiliseConfig overrides
+
+    def __post_init__(self) -> None:
+        if self.rounds < 0 or self.episodes <= 0 or self.collect_every <= 0:
+            raise ValueError("rounds must be nonnegative; episodes and collect_every positive")
+        if self.head not in ("auto", "pose", "latent"):
+            raise ValueError(f"head must be 'auto', 'pose' or 'latent', got '{self.head}'")
+        if min(self.fit_epochs, self.tune_epochs, self.batch_size) <= 0 or min(self.lr, self.tune_lr) <= 0:
+            raise ValueError("fit_epochs, tune_epochs, batch_size, lr and tune_lr must be positive")
+
+
+class _HeadView:
+    """What fine-tuning touches: the head's parameters, its logits (and margin) of inputs, and the training
+    split's inputs and targets."""
+
+    def __init__(self, model: torch.nn.Module, kind: str, dataset: Dataset) -> None:
+        self.model, self.kind = model, kind
+        cols = dataset.columns("train")
+        mcfg = model.config
+        arrays = dataset.arrays("train", forces=mcfg.forces, locomotion=mcfg.locomotion)
+        n = len(arrays["x"])
+        self.y = torch.as_tensor(arrays["y"])
+        self.s = torch.as_tensor(arrays["s"])
+        self.margin = torch.as_tensor(np.clip(cols["support_margin"], -MARGIN_CLIP, MARGIN_CLIP) / MARGIN_UNIT).float()
+        with torch.no_grad():
+            if kind == "pose":
+                self.module = model.pose_head
+                self.inputs = pose_features(torch.as_tensor(cols["feet"]).reshape(n, 4, 3), torch.as_tensor(cols["com"]),
+                                            torch.as_tensor(cols["g_b"]), torch.as_tensor(cols["contacts"])).float()
+            elif kind == "latent":
+                self.module = model.stability_head
+                self.inputs = model.encode(torch.as_tensor(arrays["x"]))[0]
+            else:
+                self.module = model
+                self.inputs = torch.as_tensor(arrays["x"])
+
+    def outputs(self, inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
+        """Stability logit, margin [cm] (pose head) and stance logits (input classifier) of inputs."""
+        if self.kind == "pose":
+            logit, margin = self.model.pose_head(inputs)
+            return logit, margin, None
+        if self.kind == "latent":
+            return self.model.stability_head(inputs).squeeze(-1), None, None
+        logit, stance = self.model.predict_x(inputs)
+        return logit, None, stance
+
+    def fit(self, inputs: torch.Tensor, y: torch.Tensor, margin: torch.Tensor, s: torch.Tensor, epochs: int,
+            lr: float, cfg: RobustifyConfig, generator: torch.Generator) -> float:
+        """Adam on BCE (+ margin MSE, + stance BCE) over (inputs, targets), the step size decaying from `lr`
+        to lr / 20 on a cosine; returns the last epoch's mean loss."""
+        self.module.train()
+        opt = torch.optim.Adam(self.module.parameters(), lr=lr)
+        batches = -(-len(inputs) // cfg.batch_size)
+        sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs * batches, eta_min=lr / 20)
+        n, last = len(inputs), float("nan")
+        for _ in range(epochs):
+            perm = torch.randperm(n, generator=generator)
+            total = 0.0
+            for start in range(0, n, cfg.batch_size):
+                b = perm[start:start + cfg.batch_size]
+                logit, m, stance = self.outputs(inputs[b])
+                loss = F.binary_cross_entropy_with_logits(logit, y[b])
+                if m is not None:
+                    loss = loss + cfg.margin_weight * F.mse_loss(m, margin[b])
+                if stance is not None:
+                    loss = loss + F.binary_cross_entropy_with_logits(stance, s[b])
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                sched.step()
+                total += float(loss.detach()) * len(b)
+            last = total / n
+        self.module.eval()
+        return last
+
+    @torch.no_grad()
+    def accuracy(self, inputs: torch.Tensor, y: torch.Tensor) -> float:
+        logit = torch.cat([self.outputs(inputs[i:i + 16384])[0] for i in range(0, len(inputs), 16384)])
+        return float(((logit > 0).float() == y).float().mean())
+
+
+def with_pose_head(model: LatentModel) -> LatentModel:
+    """A copy of a latent model with a new (untrained) pose head and the same VAE and heads."""
+    cfg = ModelConfig(**dict(model.config.to_dict(), pose_head=True))
+    new = build_model(cfg)
+    missing, unexpected = new.load_state_dict(model.state_dict(), strict=False)
+    if unexpected or any(not k.startswith("pose_head.") for k in missing):
+        raise ValueError(f"cannot extend the model with a pose head (missing {missing}, unexpected {unexpected})")
+    return new.eval()
+
+
+def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: str | os.PathLike,
+              config: RobustifyConfig = RobustifyConfig(), progress: bool = True) -> dict[str, Any]:
+    """Oracle-in-the-loop rounds on the model of `run`; writes the robustified run to `out` (weights, run.json
+    with a `robustify` record: per round the mined states, the fooled rate and the head's accuracy)."""
+    from latentctl.control.judge import judge, Trajectories
+    from latentctl.control.stabilise import StabiliseConfig, run_am, select_unstable
+
+    run, out = Path(run), Path(out)
+    model, info = load_checkpoint(run)
+    dataset = data if isinstance(data, Dataset) else Dataset(data)
+    check_dataset_layout(info, dataset)
+    if info.get("dataset", {}).get("fingerprint") != dataset.fingerprint:
+        raise ValueError(f"the run was trained on another dataset (fingerprint {info.get('dataset', {}).get('fingerprint')}, "
+                         f"this one {dataset.fingerprint})")
+    kind = config.head if config.head != "auto" else ("pose" if isinstance(model, LatentModel) else "input")
+    if kind != "input" and not isinstance(model, LatentModel):
+        raise ValueError(f"head '{kind}' needs a latent model; '{run}' is an input classifier")
+    if kind == "input" and isinstance(model, LatentModel):
+        raise ValueError("head 'input' needs an input-classifier run")
+    torch.manual_seed(config.seed)
+    gen = torch.Generator().manual_seed(config.seed)
+    robot = dataset.robot()
+    oracle = dataset.oracle(robot)
+    t0 = time.perf_counter()
+    if kind == "pose" and model.pose_head is None:
+        model = with_pose_head(model)
+        fresh = True
+    else:
+        fresh = False
+    view = _HeadView(model, kind, dataset)
+    record: dict[str, Any] = {"config": dataclasses.asdict(config), "head": kind, "source_run": str(run), "rounds": []}
+    if fresh:
+        loss = view.fit(view.inputs, view.y, view.margin, view.s, config.fit_epochs, config.lr, config, gen)
+        record["fit"] = {"epochs": config.fit_epochs, "loss": loss, "train_accuracy": view.accuracy(view.inputs, view.y)}
+    stab_cfg = StabiliseConfig(**dict(dict(split="train", head="pose" if kind == "pose" else "latent"),
+                                      **config.stabilise, episodes=config.episodes))
+    pool: dict[str, list[torch.Tensor]] = {"inputs": [], "y": [], "margin": [], "s": []}
+    cols = dataset.columns("train")
+    from tqdm import tqdm
+
+    bar = tqdm(range(config.rounds + 1), desc=f"robustify {kind}", unit="round", disable=not progress, file=sys.stderr)
+    for r in bar:
+        # Mine with the current head (the last pass only measures: it is the final model's fooled rate).
+        seed = MINING_SEED + r
+        pick = select_unstable(dataset, "train", config.episodes, seed)
+        res = run_am(model, dataset, dataclasses.replace(stab_cfg, seed=seed), robot=robot, oracle=oracle, pick=pick,
+                     collect_every=config.collect_every)
+        traj = Trajectories.from_x(res["x"], res["contacts"], res["meta"]["x_layout"], res["p_stable"])
+        verdict = judge(traj, robot, oracle, "strict", collisions=False)
+        mined = res["mined"]
+        labels = oracle.check_batch(mined["q"], mined["g_b"], mined["contacts"], forces=False)["stable"]
+        margin = latentctl.support_margin(robot, mined["q"], mined["g_b"], mined["contacts"])
+        stance_label = np.tile(cols["stance_label"][pick], (len(labels) // len(pick), 1))
+        row = {"round": r, "episodes": config.episodes, "fooled": float(verdict["fooled"].mean()),
+               "strict": float(verdict["success_and_feasible"].mean()), "mined": int(len(labels)),
+               "mined_stable": float(labels.mean()),
+               "head_accuracy_on_mined": view.accuracy(mined["inputs"], torch.as_tensor(labels, dtype=torch.float32))}
+        if r < config.rounds:
+            pool["inputs"].append(mined["inputs"])
+            pool["y"].append(torch.as_tensor(labels, dtype=torch.float32))
+            pool["margin"].append(torch.as_tensor(np.clip(margin, -MARGIN_CLIP, MARGIN_CLIP) / MARGIN_UNIT).float())
+            pool["s"].append(torch.as_tensor(stance_label, dtype=torch.float32))
+            inputs = torch.cat([view.inputs, *pool["inputs"]])
+            row["tune_loss"] = view.fit(inputs, torch.cat([view.y, *pool["y"]]), torch.cat([view.margin, *pool["margin"]]),
+                                        torch.cat([view.s, *pool["s"]]), config.tune_epochs, config.tune_lr, config, gen)
+        row["train_accuracy"] = view.accuracy(view.inputs, view.y)
+        row["seconds"] = round(time.perf_counter() - t0, 2)
+        record["rounds"].append(row)
+        bar.set_postfix(fooled=f"{row['fooled']:.3f}", strict=f"{row['strict']:.3f}")
+    bar.close()
+    record["seconds"] = round(time.perf_counter() - t0, 2)
+    out.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(out, model, dict(info, robustify=record))
+    if (run / "metrics.jsonl").is_file() and run.resolve() != out.resolve():
+        shutil.copyfile(run / "metrics.jsonl", out / "metrics.jsonl")
+    return record
+
+
+__all__ = ["RobustifyConfig", "robustify", "with_pose_head"]
