@@ -125,14 +125,20 @@ def tiny_runs(tmp_path_factory):
     return data, root
 
 
-@pytest.mark.parametrize("kind,kwargs", [("latent", {"delta_decoding": False}), ("latent", {"delta_decoding": True}),
-                                         ("latent", {"reencode": True, "delta_decoding": False}), ("latent", {"loss": "hinge"}),
-                                         ("latent", {"foot_weight": 1e-3}), ("input", {})])
+Z_HEAD = {"head": "latent", "contact": "free"}  # the paper's head on z, contacts as decoded
+
+
+@pytest.mark.parametrize("kind,kwargs", [("latent", dict(Z_HEAD, delta_decoding=False)), ("latent", dict(Z_HEAD, delta_decoding=True)),
+                                         ("latent", dict(Z_HEAD, reencode=True, delta_decoding=False)),
+                                         ("latent", dict(Z_HEAD, loss="hinge")), ("latent", dict(Z_HEAD, foot_weight=1e-3)),
+                                         ("latent", {"head": "latent"}), ("latent", {}), ("latent", {"loss": "bce"}),
+                                         ("latent", {"contact": "free"}), ("input", {"contact": "free"}), ("input", {})])
 def test_stabilisation_raises_predicted_stability(tiny_runs, kind, kwargs):
     from latentctl.control.stabilise import StabiliseConfig, stabilise
 
     data, root = tiny_runs
-    cfg = StabiliseConfig(episodes=30, steps=40, alpha=0.5, split="train", **kwargs)
+    cfg = StabiliseConfig(episodes=30, steps=40, alpha=0.5 if kwargs.get("head") == "latent" or kind == "input" else 0.05,
+                          split="train", **kwargs)
     res = stabilise(root / kind, data, cfg)
     p = res["p_stable"]
     assert p.shape == (30, 41) and res["x"].shape[:2] == (30, 41)
@@ -152,7 +158,8 @@ def test_stabilise_cli_and_table(tiny_runs, tmp_path, capsys):
             "--steps", "20", "--split", "train", "--alpha", "0.05", "--delta-decoding"]
     assert main(args) == 0
     text = capsys.readouterr().out
-    assert "| latent-AM | strict |" in text and "| latent-AM | loose |" in text
+    assert "| latent-AM (beta 0.3, pose head, delta decoding, contact-consistent, margin alpha 0.05) | strict |" in text
+    assert "| latent-AM (beta 0.3, pose head, delta decoding, contact-consistent, margin alpha 0.05) | loose |" in text
     assert (out / "trajectories.npz").is_file() and (out / "results.json").is_file()
     assert main(["table", str(out)]) == 0
     assert main(["stabilise", str(root / "latent"), "--data", str(data.path), "--out", str(out), "--episodes", "100000"]) == 2

@@ -102,7 +102,7 @@ def _train_config(args: argparse.Namespace, **extra):
     from latentctl.training import TrainConfig
 
     fields = ("beta", "beta_warmup", "mu1", "mu2", "lr", "batch_size", "epochs", "patience", "seed", "device",
-              "max_train_states")
+              "max_train_states", "pose_head", "oracle_rounds")
     values = {k: getattr(args, k) for k in fields if getattr(args, k, None) is not None}
     return TrainConfig(**{**values, **extra})
 
@@ -111,7 +111,7 @@ def _add_train_flags(p: argparse.ArgumentParser) -> None:
     from latentctl.training import TrainConfig
 
     d = TrainConfig()
-    p.add_argument("--beta", type=float, default=None, help=f"KL weight (default {d.beta})")
+    p.add_argument("--beta", type=float, default=None, help="KL weight (default 1e-3; 0.3 with --locomotion)")
     p.add_argument("--beta-warmup", type=int, default=None, help="epochs of linear beta annealing (default 0)")
     p.add_argument("--mu1", type=float, default=None, help=f"stability BCE weight (default {d.mu1})")
     p.add_argument("--mu2", type=float, default=None, help=f"stance BCE weight (default {d.mu2})")
@@ -122,6 +122,10 @@ def _add_train_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="(default 0)")
     p.add_argument("--device", default=None, help="cpu (default) or cuda")
     p.add_argument("--max-train-states", type=int, default=None, help="subsample the training split")
+    p.add_argument("--pose-head", action=argparse.BooleanOptionalAction, default=None,
+                   help="fit the pose head after the VAE (default: latent models without --locomotion)")
+    p.add_argument("--oracle-rounds", type=int, default=None,
+                   help=f"oracle-in-the-loop rounds at most, for the pose head or the input classifier (default {d.oracle_rounds})")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -164,9 +168,26 @@ def _cmd_stabilise(args: argparse.Namespace) -> int:
 
     config = StabiliseConfig(episodes=args.episodes, steps=args.steps, alpha=args.alpha, split=args.split,
                              seed=args.seed, delta_decoding=args.delta_decoding, reencode=args.reencode,
-                             loss=args.loss, target_logit=args.target_logit, foot_weight=args.foot_weight)
+                             loss=args.loss, target_logit=args.target_logit, target_margin=args.target_margin,
+                             foot_weight=args.foot_weight, head=args.head, contact=args.contact, certify=args.certify)
     stabilise(args.run, args.data, config, out=args.out)
     print(format_table([evaluate_result(args.out, collisions=not args.no_collisions)]))
+    return 0
+
+
+def _cmd_robustify(args: argparse.Namespace) -> int:
+    from latentctl.training.evaluate import evaluate_run, format_evaluation
+    from latentctl.training.robustify import RobustifyConfig, robustify
+
+    config = RobustifyConfig(rounds=args.rounds, head=args.head, episodes=args.episodes, seed=args.seed)
+    record = robustify(args.run, args.data, args.out or args.run, config, progress=not args.quiet)
+    print(f"robustified {record['head']} head into {args.out or args.run} in {record['seconds']:.1f} s; kept round "
+          f"{record['kept_round']} (fooled {100 * record['fooled']:.1f} % of training-split episodes)")
+    for r in record["rounds"]:
+        print(f"  round {r['round']}: fooled {100 * r['fooled']:.1f} %, strict {100 * r['strict']:.1f} %, "
+              f"{r['mined']} states mined ({100 * r['mined_stable']:.1f} % stable), head accuracy on them "
+              f"{100 * r['head_accuracy_on_mined']:.2f} %")
+    print(format_evaluation(evaluate_run(args.out or args.run, args.data)))
     return 0
 
 
@@ -325,18 +346,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="result directory (trajectories.npz, results.json)")
     p.add_argument("--episodes", type=int, default=1000)
     p.add_argument("--steps", type=int, default=300)
-    p.add_argument("--alpha", type=float, default=1e-2, help="step size (default 1e-2; the paper's: 1e-3)")
+    p.add_argument("--alpha", type=float, default=None,
+                   help="step size (default per head: pose 3e-3, latent 1e-2, input 1e-3; the paper's: 1e-3)")
     p.add_argument("--split", default="test", choices=["train", "test"],
                    help="choose settings on 'train'; the test split is for the final table")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--delta-decoding", action=argparse.BooleanOptionalAction, default=True,
                    help="x_t = x0 + dec(z_t) - dec(z_0) (default on; --no-delta-decoding: the paper's decoding)")
     p.add_argument("--reencode", action="store_true", help="re-encode the decoded pose after each step")
-    p.add_argument("--loss", default="bce", choices=["bce", "hinge"])
+    p.add_argument("--loss", default="auto", choices=["auto", "bce", "hinge", "margin"],
+                   help="auto: the margin hinge with the pose head, BCE(1, y') otherwise")
     p.add_argument("--target-logit", type=float, default=5.0)
+    p.add_argument("--target-margin", type=float, default=0.03, help="m, for --loss margin (default 0.03)")
+    p.add_argument("--head", default="auto", choices=["auto", "latent", "pose"],
+                   help="the head AM climbs (default: the pose head when the run has one)")
+    p.add_argument("--contact", default="project", choices=["project", "free"],
+                   help="project: contact-consistent decoding (default); free: as decoded")
+    p.add_argument("--certify", type=float, default=None, metavar="M",
+                   help="stop an episode once the oracle certifies it with a support margin of M metres")
     p.add_argument("--foot-weight", type=float, default=0.0, help="step size of the keep-the-contact-feet term")
     p.add_argument("--no-collisions", action="store_true", help="skip the self-collision check (faster)")
     p.set_defaults(func=_cmd_stabilise)
+
+    p = sub.add_parser("robustify", help="oracle-in-the-loop rounds: heads trained on the states AM visits")
+    p.add_argument("run", help="run directory (a latent model, or an input classifier)")
+    p.add_argument("--data", required=True, help="the run's dataset directory")
+    p.add_argument("--out", default=None, help="output run directory (default: the run itself)")
+    p.add_argument("--rounds", type=int, default=3, help="fine-tunings at most (they stop when fooling stops falling)")
+    p.add_argument("--head", default="auto", choices=["auto", "pose", "latent"],
+                   help="auto: the pose head of a latent model (fitted if missing), the classifier of an input run")
+    p.add_argument("--episodes", type=int, default=2000, help="mining episodes per round")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_robustify)
 
     p = sub.add_parser("table", help="print Table I of stabilisation results beside the paper's")
     p.add_argument("results", nargs="+", help="result directories of `latentctl stabilise`")

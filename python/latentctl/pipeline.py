@@ -72,7 +72,11 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
           if (data_dir / "dataset.json").is_file() else False,
           lambda: generate(make_config(n=p.n, seed=p.seed), data_dir, workers=workers, progress=False))
     dataset = Dataset(data_dir)
-    runs = {"latent": TrainConfig(epochs=p.epochs, seed=p.seed), "input": TrainConfig(model="input", epochs=p.epochs, seed=p.seed),
+    # latent: the default (beta 1e-3, pose head, oracle rounds); latent-beta0.3: the previous default's model, for
+    # its Table I rows; input: the baseline after the same oracle rounds; locomotion: the walk's model.
+    runs = {"latent": TrainConfig(epochs=p.epochs, seed=p.seed),
+            "latent-beta0.3": TrainConfig(epochs=p.epochs, seed=p.seed, beta=0.3, pose_head=False),
+            "input": TrainConfig(model="input", epochs=p.epochs, seed=p.seed),
             "locomotion": TrainConfig(epochs=p.epochs, seed=p.seed, locomotion=True)}
     for kind, cfg in runs.items():
         run = out / kind
@@ -80,11 +84,8 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
               lambda run=run, cfg=cfg: (train(dataset, run, cfg, progress=False), evaluate_run(run, dataset)))
     stage("latent figures", (out / "latent" / "figures" / "latent_kpca.png").is_file(),
           lambda: latent_figures(out / "latent", dataset))
-    experiments = {
-        "stab-latent": (out / "latent", StabiliseConfig(episodes=p.episodes, seed=p.seed)),
-        "stab-latent-paper": (out / "latent", StabiliseConfig(episodes=p.episodes, seed=p.seed, alpha=1e-3, delta_decoding=False)),
-        "stab-input": (out / "input", StabiliseConfig(episodes=p.episodes, seed=p.seed, alpha=1e-3)),
-    }
+    experiments = {name: (out / run, StabiliseConfig(episodes=p.episodes, seed=p.seed, **overrides))
+                   for name, (run, overrides) in EXPERIMENTS.items()}
     for name, (run, cfg) in experiments.items():
         res = out / name
         stage(name, (res / "results.json").is_file(),
@@ -99,6 +100,16 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     report = write_report(out, dataset, params, timings)
     log(f"[reproduce] report: {report}")
     return report
+
+
+#: Table I's rows: result directory -> (run, StabiliseConfig overrides). The default; the previous default
+#: (beta 0.3, delta decoding, the head on z, free contacts); the paper's setting on that model; input-AM.
+EXPERIMENTS: dict[str, tuple[str, dict[str, Any]]] = {
+    "stab-latent": ("latent", {}),
+    "stab-latent-previous": ("latent-beta0.3", dict(head="latent", contact="free", alpha=1e-2)),
+    "stab-latent-paper": ("latent-beta0.3", dict(head="latent", contact="free", alpha=1e-3, delta_decoding=False)),
+    "stab-input": ("input", {}),
+}
 
 
 def _bench(out: Path, dataset) -> None:
@@ -127,7 +138,7 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
     def load(path: Path) -> Any:
         return json.loads(path.read_text())
 
-    results = [load(out / n / "results.json") for n in ("stab-latent", "stab-latent-paper", "stab-input")]
+    results = [load(out / n / "results.json") for n in EXPERIMENTS]
     lines = [
         "# latentctl: reproduction of *First Steps: Latent-Space Control with Semantic Constraints for Quadruped "
         "Locomotion* (Mitchell et al., IROS 2020)", "",
@@ -142,9 +153,11 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         "Latent space by stance and by stability (the paper's Fig. 3 and 5), and the posterior variance per dimension:", "",
         "![latent space](latent/figures/latent_kpca.png)", "", "![posterior variance](latent/figures/posterior_variance.png)", "",
         "## Table I: stabilisation", "",
-        "Rows: latent-AM with latentctl's defaults (delta decoding, alpha 1e-2), latent-AM with the paper's setting "
-        "(alpha 1e-3, plain decoding), input-AM (alpha 1e-3). The strict protocol is the headline; the paper's "
-        "looser reading beside it.", "",
+        "Rows: latent-AM with latentctl's defaults (beta 1e-3, the pose head after oracle-in-the-loop rounds, "
+        "contact-consistent decoding, the margin hinge), the previous default (beta 0.3, delta decoding, the head on "
+        "z, free contacts), the paper's setting on that model (alpha 1e-3, plain decoding), and input-AM (its "
+        "classifier after the same oracle rounds, contact-consistent). The strict protocol is the headline; the "
+        "paper's looser reading beside it (docs/stabilisation.md).", "",
         format_table(results), "",
         "![joint velocity and acceleration](figures/joint_velocity_acceleration.png)", "",
         "![latent trajectory](figures/latent_trajectory.png)", "", "![snapshots](figures/trajectory_snapshots.png)", "",

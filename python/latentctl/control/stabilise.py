@@ -36,6 +36,7 @@ from latentctl.control.am import AMTerm, activation_maximisation
 from latentctl.data import Dataset, layout_slices, x_layout
 from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.models import LatentModel
+from latentctl.models.pose_head import MARGIN_UNIT
 from latentctl.training.checkpoint import check_dataset_layout, load_checkpoint
 
 RATE_HZ = 200.0
@@ -50,13 +51,14 @@ class StabiliseConfig:
 
     episodes: int = 1000
     steps: int = 300
-    alpha: float = 1e-2             #: step size of the stability term
+    alpha: float | None = None      #: step size of the stability term (None: DEFAULT_ALPHA of the head)
     split: str = "test"             #: unstable states drawn from this split ('train' to choose settings)
     seed: int = 0
     delta_decoding: bool = True
     reencode: bool = False
-    loss: str = "bce"               #: 'bce' (BCE(1, y')) or 'hinge' (max(0, target - logit))
+    loss: str = "auto"              #: 'bce' (BCE(1, y')), 'hinge' (max(0, target - logit)), 'margin' or 'auto'
     target_logit: float = 5.0       #: for the hinge
+    target_margin: float = 0.03     #: m, for 'margin': a hinge on the pose head's margin output
     foot_weight: float = 0.0        #: step size of the keep-the-feet term (0: off)
     head: str = "auto"              #: 'auto' (the pose head when the model has one), 'latent' or 'pose'
     contact: str = "project"        #: 'project' (contact-consistent decoding) or 'free' (as decoded)
@@ -65,12 +67,12 @@ class StabiliseConfig:
     def __post_init__(self) -> None:
         if self.episodes <= 0 or self.steps <= 0:
             raise ValueError("episodes and steps must be positive")
-        if not self.alpha > 0:
+        if self.alpha is not None and not (np.isfinite(self.alpha) and self.alpha > 0):
             raise ValueError("alpha must be positive")
         if self.split not in ("train", "test"):
             raise ValueError("split must be 'train' or 'test'")
-        if self.loss not in ("bce", "hinge"):
-            raise ValueError("loss must be 'bce' or 'hinge'")
+        if self.loss not in ("auto", "bce", "hinge", "margin"):
+            raise ValueError("loss must be 'auto', 'bce', 'hinge' or 'margin'")
         if self.foot_weight < 0:
             raise ValueError("foot_weight must be nonnegative")
         if self.head not in ("auto", "latent", "pose"):
@@ -79,6 +81,21 @@ class StabiliseConfig:
             raise ValueError(f"contact must be 'project' or 'free', got '{self.contact}'")
         if self.certify is not None and not (np.isfinite(self.certify) and self.certify >= 0):
             raise ValueError("certify must be a nonnegative margin in metres (or None)")
+
+
+#: Step sizes chosen on unstable training-split states (docs/stabilisation.md), per head: the pose head with
+#: the margin hinge, the paper's head on z with delta decoding, the input classifier (the paper's alpha).
+DEFAULT_ALPHA = {"pose": 3e-3, "latent": 1e-2, "input": 1e-3}
+
+
+def resolve(config: StabiliseConfig, kind: str) -> StabiliseConfig:
+    """`config` with the head's defaults filled in: alpha (DEFAULT_ALPHA) and loss ('margin' for the pose
+    head, 'bce' otherwise)."""
+    loss = config.loss if config.loss != "auto" else ("margin" if kind == "pose" else "bce")
+    if loss == "margin" and kind != "pose":
+        raise ValueError("loss 'margin' needs the pose head (its margin output)")
+    return dataclasses.replace(config, head=kind if kind != "input" else config.head, loss=loss,
+                               alpha=config.alpha if config.alpha is not None else DEFAULT_ALPHA[kind])
 
 
 def select_unstable(dataset: Dataset, split: str, episodes: int, seed: int) -> np.ndarray:
@@ -96,6 +113,8 @@ def _stability_loss(cfg: StabiliseConfig):
         logit = out["stability"]
         if cfg.loss == "bce":
             return F.binary_cross_entropy_with_logits(logit, torch.ones_like(logit), reduction="none")
+        if cfg.loss == "margin":  # the pose head's margin output, in cm
+            return torch.clamp(cfg.target_margin / MARGIN_UNIT - out["margin"], min=0.0)
         return torch.clamp(cfg.target_logit - logit, min=0.0)
     return loss
 
@@ -131,6 +150,7 @@ def run_am(model: torch.nn.Module, dataset: Dataset, config: StabiliseConfig, ro
     if pick is None:
         pick = select_unstable(dataset, config.split, config.episodes, config.seed)
     kind = head_kind(model, config)
+    config = resolve(config, kind)
     needs_fk = kind == "pose" or config.contact == "project"
     if (needs_fk or config.certify is not None) and robot is None:
         robot = dataset.robot()

@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-import latentctl
 from latentctl.control.judge import MARGINS, judge_readings
+from latentctl.data import Dataset
 from latentctl.io import write_json_atomic
 
 PAPER = {"latent": {"success": 0.946, "feasible": 1.0, "success_and_feasible": 0.946},
@@ -23,13 +23,29 @@ def evaluate_result(res_dir: str | os.PathLike, collisions: bool = True) -> dict
     res_dir = Path(res_dir)
     meta = json.loads((res_dir / "config.json").read_text())
     data = np.load(res_dir / "trajectories.npz")
-    robot = latentctl.load_robot(json.loads((Path(meta["dataset"]) / "dataset.json").read_text())["config"]["robot"])
-    oracle = latentctl.StabilityOracle(robot)
-    out: dict[str, Any] = {"method": meta["method"], "config": meta["config"], "run": meta["run"]}
+    dataset = Dataset(meta["dataset"])  # judged with the physics that labelled the dataset
+    robot = dataset.robot()
+    oracle = dataset.oracle(robot)
+    run_info = json.loads((Path(meta["run"]) / "run.json").read_text()) if (Path(meta["run"]) / "run.json").is_file() else {}
+    out: dict[str, Any] = {"method": meta["method"], "config": meta["config"], "run": meta["run"],
+                           "beta": run_info.get("train", {}).get("beta") if meta["method"] == "latent" else None,
+                           "steps_moved": float(np.mean(data["steps"])) if "steps" in data else None}
     out.update(judge_readings(data["x"], data["x_first_decoded"], data["contacts"], meta["x_layout"], robot, oracle,
                               data["p_stable"], meta["rate_hz"], collisions))
     write_json_atomic(res_dir / "results.json", out)
     return out
+
+
+def describe(result: dict[str, Any]) -> str:
+    """A row label that tells settings apart: method, head, decoding, contacts, loss and step size."""
+    c = result["config"]
+    if result["method"] == "input":
+        return f"input-AM ({'contact-consistent' if c.get('contact') == 'project' else 'free contacts'}, alpha {c['alpha']:g})"
+    parts = [f"{c.get('head', 'latent')} head", "delta decoding" if c["delta_decoding"] else "paper decoding",
+             "contact-consistent" if c.get("contact") == "project" else "free contacts",
+             f"{c.get('loss', 'bce')} alpha {c['alpha']:g}"]
+    beta = result.get("beta")
+    return "latent-AM (" + (f"beta {beta:g}, " if beta is not None else "") + ", ".join(parts) + ")"
 
 
 def _cell(rates: dict, key: str) -> str:
@@ -56,11 +72,11 @@ def format_table(results: list[dict[str, Any]]) -> str:
             cells.append(_cell(r, "fooled") if "fooled" in r else "-")
             cells.append(f"{100 * paper.get('success', float('nan')):.1f} / {100 * paper.get('feasible', float('nan')):.1f}"
                          f" / {100 * paper.get('success_and_feasible', float('nan')):.1f}" if reading == "loose" else "")
-            lines.append(f"| {res['method']}-AM | {reading} | " + " | ".join(cells) + " |")
+            lines.append(f"| {describe(res)} | {reading} | " + " | ".join(cells) + " |")
     lines.append("")
     for res in results:
         d = res["strict"]["distributions"]
-        lines.append(f"{res['method']}-AM (strict): max joint speed median {d['max_speed']['p50']:.2f}, p99 "
+        lines.append(f"{describe(res)} (strict): max joint speed median {d['max_speed']['p50']:.2f}, p99 "
                      f"{d['max_speed']['p99']:.2f}, max {d['max_speed']['p100']:.2f} rad/s; max acceleration median "
                      f"{d['max_acceleration']['p50']:.1f} rad/s^2"
                      + (f"; max foot slip median {100 * d['max_slip']['p50']:.2f} cm" if "max_slip" in d else ""))

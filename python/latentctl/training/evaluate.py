@@ -96,8 +96,37 @@ def evaluate_run(run: str | os.PathLike, data: str | os.PathLike | Dataset, spli
         metrics["posterior_variance"] = variance.tolist()
         metrics["active_dimensions"] = int((variance < ACTIVE_VARIANCE).sum())
         metrics["active_dimensions_au"] = int((out["mu"].var(axis=0) > 0.01).sum())  # Burda et al.'s AU
+    if getattr(model, "pose_head", None) is not None:
+        metrics["pose_head"] = pose_head_metrics(model, dataset, split, out["x_rec"])
     write_json_atomic(run / "evaluation.json", metrics)
     return metrics
+
+
+@torch.no_grad()
+def pose_head_metrics(model: LatentModel, dataset: Dataset, split: str, x_rec: np.ndarray) -> dict[str, Any]:
+    """Accuracy of the pose head and error of its margin [m] on the split's poses, read two ways: from the
+    true joint angles and gravity, and from the reconstruction (decoded q and g_b of the posterior mean, the
+    poses latent-AM sees)."""
+    import latentctl
+    from latentctl.models import pose_features
+    from latentctl.models.pose_head import MARGIN_UNIT
+
+    cols = dataset.columns(split)
+    robot = dataset.robot()
+    sl = layout_slices(x_layout(model.config.forces, model.config.locomotion))
+    y = cols["stable"].astype(bool)
+    res: dict[str, Any] = {}
+    for reading, q, g in (("true pose", cols["q"], cols["g_b"]),
+                          ("decoded pose", x_rec[:, sl["q"]].astype(np.float64), x_rec[:, sl["g_b"]].astype(np.float64))):
+        feet, com = robot.foot_positions(q), robot.center_of_mass(q)
+        f = pose_features(torch.as_tensor(feet), torch.as_tensor(com), torch.as_tensor(g),
+                          torch.as_tensor(cols["contacts"])).float()
+        logit, margin = model.pose_head(f)
+        true_margin = latentctl.support_margin(robot, q, g, cols["contacts"])
+        near = np.abs(true_margin) < 0.05
+        res[reading] = {"accuracy": float(((logit.numpy() > 0) == y).mean()),
+                        "margin_mae_m": float(np.abs(margin.numpy() * MARGIN_UNIT - true_margin)[near].mean())}
+    return res
 
 
 def format_evaluation(m: dict[str, Any]) -> str:
@@ -115,4 +144,8 @@ def format_evaluation(m: dict[str, Any]) -> str:
         lines.append(f"largest joint-angle error per state: median {j['median']:.4f} rad, 95th percentile {j['p95']:.4f} rad")
         lines.append(f"active latent dimensions: {m['active_dimensions']} of {len(m['posterior_variance'])} "
                      f"(mean posterior variance < {ACTIVE_VARIANCE}); AU (Var mu > 0.01): {m['active_dimensions_au']}")
+    if "pose_head" in m:
+        lines.append("pose head: " + "; ".join(
+            f"{k}: accuracy {100 * v['accuracy']:.2f} %, margin MAE {1e3 * v['margin_mae_m']:.2f} mm (|margin| < 5 cm)"
+            for k, v in m["pose_head"].items()))
     return "\n".join(lines)

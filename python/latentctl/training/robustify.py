@@ -10,7 +10,8 @@ One round:
 4. fine-tune the head on the training split and everything mined so far.
 
 The fooled rate of each round's AM run (head p > 0.5 at the final step, support-polygon test unstable) is
-recorded: it is the quantity the rounds drive down.
+recorded: it is the quantity the rounds drive down. Rounds stop when it reaches zero, stops falling, or after
+`rounds` fine-tunings; the head of the least-fooled round is kept.
 
 Heads: 'pose' (the pose head, fitted on the dataset first when the run has none), 'latent' (the paper's head
 on z: hard-negative mining of the head alone) and 'input' (the input classifier, the fair baseline).
@@ -46,7 +47,7 @@ MINING_SEED = 1000       #: mining episodes are drawn with seed MINING_SEED + ro
 class RobustifyConfig:
     """Oracle-in-the-loop rounds. The stabilisation settings of the mining runs are `stabilise`'s."""
 
-    rounds: int = 3
+    rounds: int = 3                #: at most this many fine-tunings
     head: str = "auto"             #: 'auto' (pose for latent models, input for classifiers), 'pose', 'latent'
     episodes: int = 2000           #: mining AM episodes per round (unstable training-split states)
     collect_every: int = 10        #: steps between mined poses
@@ -54,6 +55,8 @@ class RobustifyConfig:
     tune_epochs: int = 4           #: epochs of fine-tuning per round
     margin_weight: float = 0.1     #: weight of the margin regression (cm^2) against the BCE (pose head)
     lr: float = 2e-3               #: initial step size fitting a new pose head
+    min_steps: int = 2000          #: optimiser steps at least, in any fit (small datasets)
+    accuracy_drop: float = 0.005   #: a round whose training-split accuracy falls more than this is not kept
     tune_lr: float = 3e-4          #: initial step size of each round's fine-tuning
     batch_size: int = 512
     seed: int = 0
@@ -110,6 +113,7 @@ class _HeadView:
         self.module.train()
         opt = torch.optim.Adam(self.module.parameters(), lr=lr)
         batches = -(-len(inputs) // cfg.batch_size)
+        epochs = max(epochs, -(-cfg.min_steps // batches))  # small datasets still get enough steps
         sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs * batches, eta_min=lr / 20)
         n, last = len(inputs), float("nan")
         for _ in range(epochs):
@@ -182,17 +186,22 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
     if fresh:
         loss = view.fit(view.inputs, view.y, view.margin, view.s, config.fit_epochs, config.lr, config, gen)
         record["fit"] = {"epochs": config.fit_epochs, "loss": loss, "train_accuracy": view.accuracy(view.inputs, view.y)}
+    # Mining episodes: as many as asked, or every unstable training-split state of a small dataset.
+    episodes = min(config.episodes, int((~dataset.columns("train")["stable"]).sum()))
+    if episodes == 0:
+        raise ValueError("the training split has no unstable states to mine from")
     stab_cfg = StabiliseConfig(**dict(dict(split="train", head="pose" if kind == "pose" else "latent"),
-                                      **config.stabilise, episodes=config.episodes))
+                                      **config.stabilise, episodes=episodes))
     pool: dict[str, list[torch.Tensor]] = {"inputs": [], "y": [], "margin": [], "s": []}
     cols = dataset.columns("train")
     from tqdm import tqdm
 
     bar = tqdm(range(config.rounds + 1), desc=f"robustify {kind}", unit="round", disable=not progress, file=sys.stderr)
+    best: tuple[float, int, dict[str, torch.Tensor]] | None = None
     for r in bar:
-        # Mine with the current head (the last pass only measures: it is the final model's fooled rate).
+        # Mine with the current head; the fooled rate of this run measures the head of round r.
         seed = MINING_SEED + r
-        pick = select_unstable(dataset, "train", config.episodes, seed)
+        pick = select_unstable(dataset, "train", episodes, seed)
         res = run_am(model, dataset, dataclasses.replace(stab_cfg, seed=seed), robot=robot, oracle=oracle, pick=pick,
                      collect_every=config.collect_every)
         traj = Trajectories.from_x(res["x"], res["contacts"], res["meta"]["x_layout"], res["p_stable"])
@@ -201,23 +210,38 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
         labels = oracle.check_batch(mined["q"], mined["g_b"], mined["contacts"], forces=False)["stable"]
         margin = latentctl.support_margin(robot, mined["q"], mined["g_b"], mined["contacts"])
         stance_label = np.tile(cols["stance_label"][pick], (len(labels) // len(pick), 1))
-        row = {"round": r, "episodes": config.episodes, "fooled": float(verdict["fooled"].mean()),
+        fooled = float(verdict["fooled"].mean())
+        row = {"round": r, "episodes": episodes, "fooled": fooled,
                "strict": float(verdict["success_and_feasible"].mean()), "mined": int(len(labels)),
                "mined_stable": float(labels.mean()),
-               "head_accuracy_on_mined": view.accuracy(mined["inputs"], torch.as_tensor(labels, dtype=torch.float32))}
-        if r < config.rounds:
-            pool["inputs"].append(mined["inputs"])
-            pool["y"].append(torch.as_tensor(labels, dtype=torch.float32))
-            pool["margin"].append(torch.as_tensor(np.clip(margin, -MARGIN_CLIP, MARGIN_CLIP) / MARGIN_UNIT).float())
-            pool["s"].append(torch.as_tensor(stance_label, dtype=torch.float32))
-            inputs = torch.cat([view.inputs, *pool["inputs"]])
-            row["tune_loss"] = view.fit(inputs, torch.cat([view.y, *pool["y"]]), torch.cat([view.margin, *pool["margin"]]),
-                                        torch.cat([view.s, *pool["s"]]), config.tune_epochs, config.tune_lr, config, gen)
-        row["train_accuracy"] = view.accuracy(view.inputs, view.y)
-        row["seconds"] = round(time.perf_counter() - t0, 2)
+               "head_accuracy_on_mined": view.accuracy(mined["inputs"], torch.as_tensor(labels, dtype=torch.float32)),
+               "train_accuracy": view.accuracy(view.inputs, view.y)}
         record["rounds"].append(row)
-        bar.set_postfix(fooled=f"{row['fooled']:.3f}", strict=f"{row['strict']:.3f}")
+        bar.set_postfix(fooled=f"{fooled:.3f}", strict=f"{row['strict']:.3f}")
+        # Rounds go on while the fooled rate falls; the head of the least-fooled round is kept. A head that
+        # got worse at its job on the data (it can stop being fooled by never saying stable) is not.
+        if r == 0:
+            accuracy0 = row["train_accuracy"]
+        if best is not None and (fooled >= best[0] or row["train_accuracy"] < accuracy0 - config.accuracy_drop):
+            row["seconds"] = round(time.perf_counter() - t0, 2)
+            break
+        best = (fooled, r, {k: v.detach().clone() for k, v in view.module.state_dict().items()})
+        if fooled == 0.0 or r == config.rounds:
+            row["seconds"] = round(time.perf_counter() - t0, 2)
+            break
+        pool["inputs"].append(mined["inputs"])
+        pool["y"].append(torch.as_tensor(labels, dtype=torch.float32))
+        pool["margin"].append(torch.as_tensor(np.clip(margin, -MARGIN_CLIP, MARGIN_CLIP) / MARGIN_UNIT).float())
+        pool["s"].append(torch.as_tensor(stance_label, dtype=torch.float32))
+        row["tune_loss"] = view.fit(torch.cat([view.inputs, *pool["inputs"]]), torch.cat([view.y, *pool["y"]]),
+                                    torch.cat([view.margin, *pool["margin"]]), torch.cat([view.s, *pool["s"]]),
+                                    config.tune_epochs, config.tune_lr, config, gen)
+        row["seconds"] = round(time.perf_counter() - t0, 2)
     bar.close()
+    assert best is not None
+    view.module.load_state_dict(best[2])
+    record["kept_round"] = best[1]
+    record["fooled"] = best[0]
     record["seconds"] = round(time.perf_counter() - t0, 2)
     out.mkdir(parents=True, exist_ok=True)
     save_checkpoint(out, model, dict(info, robustify=record))

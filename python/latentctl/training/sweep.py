@@ -1,6 +1,7 @@
 """A small grid of trainings (beta x force source, plus the input-space baseline per force source), each in
 its own run directory; finished runs (evaluation.json present) are not redone. The table sets accuracy,
-reconstruction and active dimensions side by side."""
+reconstruction and active dimensions side by side. Runs are the VAE and the classifier as trained (no pose
+head, no oracle rounds): `latentctl ablate` derives the robustified runs from them."""
 
 from __future__ import annotations
 
@@ -38,7 +39,10 @@ def sweep(data: str | os.PathLike, out: str | os.PathLike, betas: Sequence[float
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [("latent", b, f) for f in forces for b in betas] + ([("input", None, f) for f in forces] if baseline else [])
-    configs = [dataclasses.replace(base, model=k, forces=f, beta=base.beta if b is None else b) for k, b, f in jobs]
+    # The grid measures the VAE and the classifier as trained; the ablations derive the robustified runs
+    # (pose head, oracle rounds) from these.
+    configs = [dataclasses.replace(base, model=k, forces=f, beta=base.beta if b is None else b, pose_head=False,
+                                   oracle_rounds=0) for k, b, f in jobs]
     runs = [out / run_name(k, b, f) for k, b, f in jobs]
     todo = [i for i, run in enumerate(runs) if not (run / "evaluation.json").is_file()]
     if scheduler is not None or workers > 1:

@@ -31,7 +31,7 @@ class TrainConfig:
     model: str = "latent"          #: 'latent' or 'input'
     forces: str = "star"           #: force source in x: 'star', 'bal', 'none'
     locomotion: bool = False       #: append the CoM to x
-    beta: float = 0.3              #: KL weight (measured: the setting under which latent control works)
+    beta: float | None = None      #: KL weight; None: 1e-3 (an accurate decoder), 0.3 for the locomotion variant
     beta_warmup: int = 0           #: epochs of linear beta annealing from 0 (0 = none)
     mu1: float = 1.0               #: stability BCE weight
     mu2: float = 1.0               #: stance BCE weight
@@ -44,8 +44,16 @@ class TrainConfig:
     device: str = "cpu"
     threads: int = 0               #: torch CPU threads (0 = torch's default)
     max_train_states: int | None = None  #: subsample the training split (quick runs)
+    pose_head: bool | None = None  #: fit the pose head after the VAE; None: for latent models without locomotion
+    oracle_rounds: int = 3         #: at most this many oracle-in-the-loop rounds (pose head, or input classifier)
 
     def __post_init__(self) -> None:
+        # Defaults by measurement (docs/learning.md, docs/stabilisation.md, docs/walking.md): stabilisation plans
+        # on an accurate decoder through the pose head; the walk still needs the smooth beta = 0.3 space.
+        if self.beta is None:
+            object.__setattr__(self, "beta", 0.3 if self.locomotion else 1e-3)
+        if self.pose_head is None:
+            object.__setattr__(self, "pose_head", self.model == "latent" and not self.locomotion)
         checks = [
             (self.model in ("latent", "input"), f"model must be 'latent' or 'input', got '{self.model}'"),
             (self.forces in ("star", "bal", "none"), f"forces must be 'star', 'bal' or 'none', got '{self.forces}'"),
@@ -54,6 +62,8 @@ class TrainConfig:
             (self.batch_size > 0 and self.epochs > 0 and self.patience > 0, "batch_size, epochs, patience must be positive"),
             (0 < self.val_fraction < 1, "val_fraction must be in (0, 1)"),
             (self.beta_warmup >= 0, "beta_warmup must be nonnegative"),
+            (self.oracle_rounds >= 0, "oracle_rounds must be nonnegative"),
+            (not (self.pose_head and self.model != "latent"), "a pose head needs the latent model"),
         ]
         for ok, msg in checks:
             if not ok:
@@ -153,6 +163,17 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
     meta = json.loads((out / "run.json").read_text())
     meta["summary"] = summary
     write_json_atomic(out / "run.json", meta, sort_keys=True)
+    if config.pose_head or (config.model == "input" and config.oracle_rounds > 0):
+        from latentctl.training.robustify import RobustifyConfig, robustify
+
+        t1 = time.perf_counter()
+        record = robustify(out, dataset, out, RobustifyConfig(rounds=config.oracle_rounds, seed=config.seed),
+                           progress=progress)
+        summary["robustify_seconds"] = round(time.perf_counter() - t1, 2)
+        summary["fooled"] = record["fooled"]
+        meta = json.loads((out / "run.json").read_text())
+        meta["summary"] = summary
+        write_json_atomic(out / "run.json", meta, sort_keys=True)
     return summary
 
 
