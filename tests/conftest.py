@@ -30,3 +30,17 @@ def anymal_b() -> latentctl.Robot:
 @pytest.fixture(scope="session")
 def pin_ref(robot) -> PinocchioReference:
     return PinocchioReference(robot.urdf_path, tuple(robot.foot_names))
+
+
+@pytest.fixture(scope="session")
+def tiny_runs(tmp_path_factory):
+    """A 960-state dataset, a beta 0.3 latent model with its pose head (one oracle round at most) and an input
+    classifier without oracle rounds (tests robustify it themselves)."""
+    from latentctl.data import generate, make_config
+    from latentctl.training import TrainConfig, train
+
+    root = tmp_path_factory.mktemp("am")
+    data = generate(make_config(n=960, shard_size=480, seed=4), root / "data", workers=1, progress=False)
+    train(data, root / "latent", TrainConfig(epochs=40, patience=40, beta=0.3, oracle_rounds=1), progress=False)
+    train(data, root / "input", TrainConfig(model="input", epochs=40, patience=40, oracle_rounds=0), progress=False)
+    return data, root

@@ -113,18 +113,6 @@ def test_support_polygon_failure(anymal_b):
     assert s["rates"]["success"]["rate"] == 0 and s["episodes"] == 1
 
 
-@pytest.fixture(scope="module")
-def tiny_runs(tmp_path_factory):
-    from latentctl.data import generate, make_config
-    from latentctl.training import TrainConfig, train
-
-    root = tmp_path_factory.mktemp("am")
-    data = generate(make_config(n=960, shard_size=480, seed=4), root / "data", workers=1, progress=False)
-    train(data, root / "latent", TrainConfig(epochs=40, patience=40, beta=0.3), progress=False)
-    train(data, root / "input", TrainConfig(model="input", epochs=40, patience=40), progress=False)
-    return data, root
-
-
 Z_HEAD = {"head": "latent", "contact": "free"}  # the paper's head on z, contacts as decoded
 
 

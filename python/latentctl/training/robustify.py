@@ -106,27 +106,39 @@ class _HeadView:
         logit, stance = self.model.predict_x(inputs)
         return logit, None, stance
 
-    def fit(self, inputs: torch.Tensor, y: torch.Tensor, margin: torch.Tensor, s: torch.Tensor, epochs: int,
-            lr: float, cfg: RobustifyConfig, generator: torch.Generator) -> float:
-        """Adam on BCE (+ margin MSE, + stance BCE) over (inputs, targets), the step size decaying from `lr`
-        to lr / 20 on a cosine; returns the last epoch's mean loss."""
+    def _loss(self, inputs: torch.Tensor, y: torch.Tensor, margin: torch.Tensor, s: torch.Tensor,
+              cfg: RobustifyConfig) -> torch.Tensor:
+        logit, m, stance = self.outputs(inputs)
+        loss = F.binary_cross_entropy_with_logits(logit, y)
+        if m is not None:
+            loss = loss + cfg.margin_weight * F.mse_loss(m, margin)
+        if stance is not None:
+            loss = loss + F.binary_cross_entropy_with_logits(stance, s)
+        return loss
+
+    def fit(self, pool: dict[str, torch.Tensor] | None, epochs: int, lr: float, cfg: RobustifyConfig,
+            generator: torch.Generator) -> float:
+        """Adam on BCE (+ margin MSE, + stance BCE) over the training split, and with `pool` (mined inputs,
+        y, margin, s) as much again on mined states in every step, so that however many states are mined the
+        head keeps its accuracy on the data; the step size decays from `lr` to lr / 20 on a cosine. Returns
+        the last epoch's mean loss."""
         self.module.train()
         opt = torch.optim.Adam(self.module.parameters(), lr=lr)
-        batches = -(-len(inputs) // cfg.batch_size)
+        n = len(self.inputs)
+        batches = -(-n // cfg.batch_size)
         epochs = max(epochs, -(-cfg.min_steps // batches))  # small datasets still get enough steps
         sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs * batches, eta_min=lr / 20)
-        n, last = len(inputs), float("nan")
+        data = (self.inputs, self.y, self.margin, self.s)
+        last = float("nan")
         for _ in range(epochs):
             perm = torch.randperm(n, generator=generator)
             total = 0.0
             for start in range(0, n, cfg.batch_size):
                 b = perm[start:start + cfg.batch_size]
-                logit, m, stance = self.outputs(inputs[b])
-                loss = F.binary_cross_entropy_with_logits(logit, y[b])
-                if m is not None:
-                    loss = loss + cfg.margin_weight * F.mse_loss(m, margin[b])
-                if stance is not None:
-                    loss = loss + F.binary_cross_entropy_with_logits(stance, s[b])
+                loss = self._loss(*(t[b] for t in data), cfg)
+                if pool is not None:
+                    mb = torch.randint(len(pool["inputs"]), (len(b),), generator=generator)
+                    loss = loss + self._loss(*(pool[k][mb] for k in ("inputs", "y", "margin", "s")), cfg)
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
@@ -184,7 +196,7 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
     view = _HeadView(model, kind, dataset)
     record: dict[str, Any] = {"config": dataclasses.asdict(config), "head": kind, "source_run": str(run), "rounds": []}
     if fresh:
-        loss = view.fit(view.inputs, view.y, view.margin, view.s, config.fit_epochs, config.lr, config, gen)
+        loss = view.fit(None, config.fit_epochs, config.lr, config, gen)
         record["fit"] = {"epochs": config.fit_epochs, "loss": loss, "train_accuracy": view.accuracy(view.inputs, view.y)}
     # Mining episodes: as many as asked, or every unstable training-split state of a small dataset.
     episodes = min(config.episodes, int((~dataset.columns("train")["stable"]).sum()))
@@ -233,9 +245,8 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
         pool["y"].append(torch.as_tensor(labels, dtype=torch.float32))
         pool["margin"].append(torch.as_tensor(np.clip(margin, -MARGIN_CLIP, MARGIN_CLIP) / MARGIN_UNIT).float())
         pool["s"].append(torch.as_tensor(stance_label, dtype=torch.float32))
-        row["tune_loss"] = view.fit(torch.cat([view.inputs, *pool["inputs"]]), torch.cat([view.y, *pool["y"]]),
-                                    torch.cat([view.margin, *pool["margin"]]), torch.cat([view.s, *pool["s"]]),
-                                    config.tune_epochs, config.tune_lr, config, gen)
+        row["tune_loss"] = view.fit({k: torch.cat(v) for k, v in pool.items()}, config.tune_epochs, config.tune_lr,
+                                    config, gen)
         row["seconds"] = round(time.perf_counter() - t0, 2)
     bar.close()
     assert best is not None

@@ -1,0 +1,229 @@
+"""The robust latent space: contact-consistent decoding, the pose head, oracle-in-the-loop rounds and certified
+stopping. References are independent of the code under test: NumPy/SciPy geometry (pairwise distances, a
+Kabsch fit, plane normals, rotations) and finite differences."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+import latentctl
+from latentctl.control.contact import ContactProjection
+from helpers import random_gravity
+
+#: What contact-consistent decoding promises (m): the core's IK converges to 1e-9 m per foot.
+HELD_FEET_TOLERANCE = 1e-6
+
+
+def _kabsch_residual(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest point residual of the best rigid motion taking points a (k, 3) to b (k, 3)."""
+    ac, bc = a - a.mean(0), b - b.mean(0)
+    u, _, vt = np.linalg.svd(ac.T @ bc)
+    d = np.sign(np.linalg.det(vt.T @ u.T))
+    rot = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return float(np.linalg.norm(ac @ rot.T - bc, axis=1).max())
+
+
+def _episodes(data, n: int):
+    cols = data.columns("train")
+    pick = np.flatnonzero(~cols["stable"])[:n]
+    return cols["q"][pick], cols["g_b"][pick], cols["contacts"][pick]
+
+
+def test_contact_projection_holds_feet_on_random_latents(tiny_runs, anymal_b):
+    from latentctl.data import layout_slices, x_layout
+    from latentctl.training.checkpoint import load_checkpoint
+
+    data, root = tiny_runs
+    model, _ = load_checkpoint(root / "latent")
+    q0, g0, contacts = _episodes(data, 40)
+    proj = ContactProjection(anymal_b, q0, g0, contacts)
+    sl = layout_slices(x_layout())
+    feet0 = anymal_b.foot_positions(q0)
+    worst_rigid = worst_angle = 0.0
+    for seed in range(3):
+        z = torch.randn(len(q0), model.config.latent_dim, generator=torch.Generator().manual_seed(seed))
+        with torch.no_grad():
+            x = model.decode(z).double()
+            q, g = x[:, sl["q"]], x[:, sl["g_b"]]
+            q_c, g_c = proj.project(q, g)
+        q_c, g_c = q_c.numpy(), g_c.numpy()
+        feet = anymal_b.foot_positions(q_c)
+        for e in range(len(q0)):
+            c = contacts[e]
+            worst_rigid = max(worst_rigid, _kabsch_residual(feet0[e, c], feet[e, c]))
+            centred = feet[e, c] - feet[e, c].mean(0)
+            normal = np.linalg.svd(centred)[2][-1]
+            g_hat = g_c[e] / np.linalg.norm(g_c[e])
+            worst_angle = max(worst_angle, np.degrees(np.arccos(min(1.0, abs(normal @ g_hat)))))
+            # swing legs keep their decoded angles
+            legs = np.repeat(~c, 3)
+            np.testing.assert_array_equal(q_c[e, legs], q.numpy()[e, legs])
+        np.testing.assert_allclose(np.linalg.norm(g_c, axis=1), np.linalg.norm(g0, axis=1), rtol=1e-12)
+    assert worst_rigid <= HELD_FEET_TOLERANCE
+    # the dataset's feet are on the ground plane, normal to gravity: the correction keeps it so
+    assert worst_angle <= 1e-4
+    # at the initial pose the correction is the identity
+    q_id, g_id = proj.project(torch.as_tensor(q0), torch.as_tensor(g0))
+    np.testing.assert_allclose(q_id.numpy(), q0, atol=1e-9)
+    np.testing.assert_allclose(g_id.numpy(), g0, atol=1e-12)
+
+
+def test_contact_projection_gradient_matches_finite_differences(anymal_b):
+    rng = np.random.default_rng(3)
+    n = 6
+    q0 = anymal_b.standing + 0.05 * rng.standard_normal((n, 12))
+    g0 = random_gravity(n, seed=4, max_tilt=0.2)
+    contacts = np.ones((n, 4), dtype=bool)
+    contacts[::2, 1] = False
+    proj = ContactProjection(anymal_b, q0, g0, contacts)
+    q = torch.tensor(q0 + 0.03 * rng.standard_normal((n, 12)), requires_grad=True)
+    g = torch.tensor(g0 + 0.3 * rng.standard_normal((n, 3)), requires_grad=True)
+    wq, wg = torch.randn(n, 12, dtype=torch.float64), torch.randn(n, 3, dtype=torch.float64)
+
+    def objective(qv, gv):
+        qc, gc = proj.project(qv, gv)
+        return (qc * wq).sum() + (gc * wg).sum()
+
+    objective(q, g).backward()
+    eps = 1e-6
+    for e, k in [(0, 0), (1, 4), (2, 7), (3, 11), (4, 2)]:
+        dq = torch.zeros(n, 12, dtype=torch.float64)
+        dq[e, k] = eps
+        fd = (objective(q.detach() + dq, g.detach()) - objective(q.detach() - dq, g.detach())) / (2 * eps)
+        assert float(q.grad[e, k]) == pytest.approx(float(fd), rel=1e-4, abs=1e-6)
+    for k in range(3):
+        dg = torch.zeros(n, 3, dtype=torch.float64)
+        dg[1, k] = eps
+        fd = (objective(q.detach(), g.detach() + dg) - objective(q.detach(), g.detach() - dg)) / (2 * eps)
+        assert float(g.grad[1, k]) == pytest.approx(float(fd), rel=1e-4, abs=1e-6)
+
+
+def test_contact_projection_rejects_bad_input(anymal_b):
+    q0 = np.tile(anymal_b.standing, (2, 1))
+    g0 = np.tile([0.0, 0.0, -9.81], (2, 1))
+    with pytest.raises(ValueError, match="q0"):
+        ContactProjection(anymal_b, q0[:, :6], g0, np.ones((2, 4), bool))
+    with pytest.raises(ValueError, match="contact foot"):
+        ContactProjection(anymal_b, q0, g0, np.zeros((2, 4), bool))
+    with pytest.raises(ValueError, match="finite"):
+        ContactProjection(anymal_b, q0 * np.nan, g0, np.ones((2, 4), bool))
+    proj = ContactProjection(anymal_b, q0, g0, np.ones((2, 4), bool))
+    with pytest.raises(ValueError, match="expected shapes"):
+        proj.project(torch.zeros(3, 12, dtype=torch.float64), torch.zeros(3, 3, dtype=torch.float64))
+
+
+def test_pose_features_against_scipy(anymal_b):
+    from latentctl.models import pose_features
+    from latentctl.models.pose_head import FEATURE_SCALE
+
+    rng = np.random.default_rng(5)
+    q = anymal_b.standing + 0.1 * rng.standard_normal((5, 12))
+    g = random_gravity(5, seed=6, max_tilt=0.4)
+    contacts = rng.random((5, 4)) > 0.3
+    feet, com = anymal_b.foot_positions(q), anymal_b.center_of_mass(q)
+    f = pose_features(torch.as_tensor(feet), torch.as_tensor(com), torch.as_tensor(g), torch.as_tensor(contacts)).numpy()
+    for e in range(5):
+        g_hat = g[e] / np.linalg.norm(g[e])
+        rot, _ = Rotation.align_vectors([[0.0, 0.0, -1.0]], [g_hat])  # the minimal rotation taking g_hat to -z
+        rel = rot.apply(feet[e] - com[e]) / FEATURE_SCALE * contacts[e][:, None]
+        np.testing.assert_allclose(f[e, :12], rel.ravel(), atol=1e-9)
+        np.testing.assert_allclose(f[e, 12:15], g_hat, atol=1e-12)
+        np.testing.assert_array_equal(f[e, 15:], contacts[e].astype(float))
+
+
+def test_pose_head_learns_the_support_polygon(tiny_runs):
+    from latentctl.training.evaluate import evaluate_run
+
+    data, root = tiny_runs
+    ev = evaluate_run(root / "latent", data)["pose_head"]
+    assert ev["true pose"]["accuracy"] >= 0.97          # 960 states; the paper dataset gives 99.8 % (docs)
+    assert ev["true pose"]["margin_mae_m"] <= 0.005
+
+
+def test_oracle_rounds_lower_the_fooled_rate(tiny_runs, tmp_path):
+    """The pose head with contacts as decoded (the decoded g_b can tilt the support polygon away from the
+    feet, so the head is fooled sometimes): oracle rounds on the visited poses lower the rate."""
+    from latentctl.training.robustify import RobustifyConfig, robustify
+
+    data, root = tiny_runs
+    cfg = RobustifyConfig(rounds=2, episodes=150, stabilise=dict(contact="free"))
+    rec = robustify(root / "latent", data, tmp_path / "r", cfg, progress=False)
+    fooled = [r["fooled"] for r in rec["rounds"]]
+    assert rec["head"] == "pose" and len(fooled) >= 2 and fooled[0] > 0
+    assert rec["fooled"] < fooled[0]                     # the kept head is fooled less than the first one
+    assert rec["kept_round"] > 0
+    assert rec["rounds"][0]["mined"] == 150 * 30         # 300 steps: every 10th pose is mined
+    assert all(r["train_accuracy"] >= rec["rounds"][0]["train_accuracy"] - cfg.accuracy_drop
+               for r in rec["rounds"][:rec["kept_round"] + 1])
+    run = json.loads((tmp_path / "r" / "run.json").read_text())
+    assert run["robustify"]["kept_round"] == rec["kept_round"]
+
+
+def test_certified_stopping_freezes_certified_episodes(tiny_runs):
+    from latentctl.control.stabilise import StabiliseConfig, stabilise
+    from latentctl.data import layout_slices
+
+    data, root = tiny_runs
+    res = stabilise(root / "latent", data, StabiliseConfig(episodes=30, steps=40, alpha=0.05, split="train", certify=0.0))
+    steps = res["steps"]
+    assert (steps < 40).any() and (steps >= 1).all()
+    sl = layout_slices(res["meta"]["x_layout"])
+    robot, oracle = data.robot(), data.oracle()
+    for e in np.flatnonzero(steps < 40):
+        q = res["x"][e, steps[e]:, sl["q"]]
+        np.testing.assert_array_equal(q, np.broadcast_to(q[0], q.shape))  # it stops moving when certified
+        g = res["x"][e, steps[e], sl["g_b"]]
+        assert oracle.check(q[0], g, res["contacts"][e])["stable"]
+        assert latentctl.support_margin(robot, q[0], g, res["contacts"][e]) >= 0.0
+
+
+def test_dataset_physics_judge_the_table(tmp_path):
+    """A dataset of the actuation preset (20 N m) is labelled and judged with 20 N m."""
+    from latentctl.control.stabilise import StabiliseConfig, stabilise
+    from latentctl.control.table import evaluate_result
+    from latentctl.data import generate, make_config
+    from latentctl.training import TrainConfig, train
+
+    data = generate(make_config(preset="actuation", n=480, shard_size=480, seed=2), tmp_path / "d", workers=1,
+                    progress=False)
+    oracle = data.oracle()
+    assert np.all(oracle.torque_limits == 20.0) and oracle.friction == data.config["friction"]
+    train(data, tmp_path / "input", TrainConfig(model="input", epochs=2, oracle_rounds=0), progress=False)
+    stabilise(tmp_path / "input", data, StabiliseConfig(episodes=10, steps=5, split="train"), out=tmp_path / "res")
+    res = evaluate_result(tmp_path / "res", collisions=False)
+    traj = np.load(tmp_path / "res" / "trajectories.npz")
+    q, g = traj["x"][:, -1, :12], traj["x"][:, -1, -3:]
+    expected = latentctl.StabilityOracle(data.robot(), torque_limit=20.0).check_batch(q, g, traj["contacts"])["stable"]
+    assert res["strict"]["rates"]["oracle_final"]["count"] == int(expected.sum())
+
+
+def test_train_defaults_by_task():
+    from latentctl.training import TrainConfig
+
+    assert TrainConfig().beta == 1e-3 and TrainConfig().pose_head
+    assert TrainConfig(locomotion=True).beta == 0.3 and not TrainConfig(locomotion=True).pose_head
+    assert not TrainConfig(model="input").pose_head
+    with pytest.raises(ValueError, match="pose head"):
+        TrainConfig(model="input", pose_head=True)
+
+
+def test_robustify_cli(tiny_runs, tmp_path, capsys):
+    from latentctl.cli import main
+
+    data, root = tiny_runs
+    args = ["robustify", str(root / "latent"), "--data", str(data.path), "--out", str(tmp_path / "r"), "--rounds", "1",
+            "--episodes", "20", "--quiet"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "robustified pose head" in out and "round 0: fooled" in out and "pose head:" in out
+    other = tmp_path / "other"
+    from latentctl.data import generate, make_config
+
+    generate(make_config(n=480, shard_size=480, seed=9), other, workers=1, progress=False)
+    assert main(["robustify", str(root / "latent"), "--data", str(other), "--rounds", "0"]) == 2
+    assert "another dataset" in capsys.readouterr().err
