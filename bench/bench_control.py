@@ -1,5 +1,6 @@
 """The whole stabilisation experiment on the CPU: 1000 episodes x 300 AM steps (latent-AM with delta
-decoding, every step decoded), and its physical judgement by the core (strict reading, self-collision at
+decoding, every step decoded; the head on z, and the default pose head through contact-consistent decoding,
+which adds forward kinematics, leg IK and their Jacobians at every step), and its physical judgement by the core (strict reading, self-collision at
 every step). Needs a trained model: it trains a small one on a small dataset first (not timed), so the
 timing is of the experiment's size, not of a good model's results."""
 
@@ -19,15 +20,20 @@ EPISODES, STEPS = 1000, 300
 def setup(tmp_path_factory, anymal_b):
     root = tmp_path_factory.mktemp("control")
     data = generate(make_config(n=8000, shard_size=2000), root / "data", workers=1, progress=False)
-    train(data, root / "latent", TrainConfig(epochs=2), progress=False)
+    train(data, root / "latent", TrainConfig(epochs=2, oracle_rounds=0), progress=False)
     return data, root / "latent"
 
 
+#: the paper's head on z with contacts as decoded; the default: the pose head through contact-consistent decoding
+HEADS = {"z-head": dict(head="latent", contact="free"), "pose-head-contact-consistent": {}}
+
+
 @pytest.mark.benchmark(group="stabilisation experiment")
-def test_latent_am_1000x300(benchmark, setup):
+@pytest.mark.parametrize("head", list(HEADS))
+def test_latent_am_1000x300(benchmark, setup, head):
     data, run = setup
-    cfg = StabiliseConfig(episodes=EPISODES, steps=STEPS, split="train")
-    benchmark.extra_info.update(episodes=EPISODES, steps=STEPS)
+    cfg = StabiliseConfig(episodes=EPISODES, steps=STEPS, split="train", **HEADS[head])
+    benchmark.extra_info.update(episodes=EPISODES, steps=STEPS, head=head)
     benchmark.pedantic(stabilise, args=(run, data, cfg), rounds=1, iterations=1)
 
 

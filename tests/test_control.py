@@ -177,10 +177,10 @@ def test_ablation_table(tiny_runs, tmp_path):
 
     data, _ = tiny_runs
     sweep(data.path, tmp_path / "sweep", betas=[0.3], forces=["star"], base=TrainConfig(epochs=2), progress=False)
-    rows = ablate(tmp_path / "sweep", data.path, tmp_path / "abl", episodes=8, steps=6)
+    rows = ablate(tmp_path / "sweep", data.path, tmp_path / "abl", episodes=8, steps=6, mining_episodes=8)
     settings = [r["setting"] for r in rows]
     assert "beta 0.3, delta decoding, alpha 1e-2" in settings and "input-AM, alpha 0.001" in settings
     assert all(0 <= r["strict_success_and_feasible"] <= r["strict_success"] <= 1 for r in rows)
     assert (tmp_path / "abl" / "ablations.md").read_text().count("\n") == len(rows) + 4
-    again = ablate(tmp_path / "sweep", data.path, tmp_path / "abl", episodes=8, steps=6)  # cached rows
+    again = ablate(tmp_path / "sweep", data.path, tmp_path / "abl", episodes=8, steps=6, mining_episodes=8)  # cached
     assert again == rows

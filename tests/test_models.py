@@ -15,7 +15,7 @@ from latentctl.models.latent import STANCE_PATTERNS
 from latentctl.training import TrainConfig, load_checkpoint, save_checkpoint, train
 from latentctl.training.evaluate import evaluate_run
 
-TINY = TrainConfig(epochs=6, patience=6, batch_size=64, seed=0, beta=1e-2)
+TINY = TrainConfig(epochs=6, patience=6, batch_size=64, seed=0, beta=1e-2, pose_head=False, oracle_rounds=0)
 
 
 @pytest.fixture(scope="module")

@@ -76,7 +76,7 @@ def loco_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("walk")
     data = generate(make_config(n=960, shard_size=480, seed=4), root / "data", workers=1, progress=False)
     train(data, root / "loco", TrainConfig(epochs=30, patience=30, beta=0.3, locomotion=True), progress=False)
-    train(data, root / "plain", TrainConfig(epochs=2, patience=2, beta=0.3), progress=False)
+    train(data, root / "plain", TrainConfig(epochs=2, patience=2, beta=0.3, pose_head=False), progress=False)
     return data, root
 
 

@@ -67,7 +67,7 @@ ABLATIONS: list[Ablation] = [
 ]
 
 
-def _derived_run(models: Path, out: Path, row: Ablation, data: str) -> Path:
+def _derived_run(models: Path, out: Path, row: Ablation, data: str, mining_episodes: int) -> Path:
     """The run a row uses: the sweep's, or a robustified copy of it in out/models (made once)."""
     from latentctl.training.evaluate import evaluate_run
     from latentctl.training.robustify import RobustifyConfig, robustify
@@ -75,13 +75,13 @@ def _derived_run(models: Path, out: Path, row: Ablation, data: str) -> Path:
     run = models / run_name(row.kind, row.beta, row.forces)
     if row.derive is None:
         return run
-    derived = out / "models" / f"{run.name}-{row.derive}"
+    contact = row.overrides.get("contact", "project")  # rounds mine with the row's own decoding
+    derived = out / "models" / (f"{run.name}-pose" if row.derive == "pose" else f"{run.name}-rounds-{contact}")
     if not (derived / "evaluation.json").is_file():
         head = "pose" if row.derive == "pose" else ("latent" if row.kind == "latent" else "auto")
-        contact = row.overrides.get("contact", "project")
         rounds = 0 if row.derive == "pose" else RobustifyConfig().rounds
-        robustify(run, data, derived, RobustifyConfig(rounds=rounds, head=head, stabilise=dict(contact=contact)),
-                  progress=False)
+        robustify(run, data, derived, RobustifyConfig(rounds=rounds, head=head, episodes=mining_episodes,
+                                                      stabilise=dict(contact=contact)), progress=False)
         evaluate_run(derived, data)
     return derived
 
@@ -107,8 +107,10 @@ def _ablation_row(label: str, run: str, data: str, cfg: StabiliseConfig) -> dict
 
 
 def ablate(models: str | os.PathLike, data: str | os.PathLike, out: str | os.PathLike, episodes: int = 300,
-           steps: int = 300, seed: int = 0, scheduler: str | None = None, workers: int = 1) -> list[dict[str, Any]]:
-    """Run every ablation whose model exists in `models`; rows are cached in out/ablations.json. With
+           steps: int = 300, seed: int = 0, scheduler: str | None = None, workers: int = 1,
+           mining_episodes: int = 2000) -> list[dict[str, Any]]:
+    """Run every ablation whose model exists in `models`; rows are cached in out/ablations.json. Robustified
+    runs (pose head, oracle rounds with `mining_episodes` per round) are derived into out/models first. With
     `scheduler` (or workers > 1, a local Dask cluster) every row is a cluster task."""
     models, out = Path(models), Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -118,7 +120,7 @@ def ablate(models: str | os.PathLike, data: str | os.PathLike, out: str | os.Pat
     jobs = []
     for row in ABLATIONS:
         if (models / run_name(row.kind, row.beta, row.forces) / "run.json").is_file():
-            run = _derived_run(models, out, row, str(dataset.path))
+            run = _derived_run(models, out, row, str(dataset.path), mining_episodes)
             cfg = dataclasses.replace(StabiliseConfig(episodes=episodes, steps=steps, split="train", seed=seed), **row.overrides)
             jobs.append((row.label, str(run), str(dataset.path), cfg))
     todo = [j for j in jobs if j[0] not in cache]

@@ -10,8 +10,9 @@ One round:
 4. fine-tune the head on the training split and everything mined so far.
 
 The fooled rate of each round's AM run (head p > 0.5 at the final step, support-polygon test unstable) is
-recorded: it is the quantity the rounds drive down. Rounds stop when it reaches zero, stops falling, or after
-`rounds` fine-tunings; the head of the least-fooled round is kept.
+recorded: it is the quantity the rounds drive down. Rounds stop when it reaches zero, has not fallen for more
+than `patience` rounds, the head's training-split accuracy has dropped, or after `rounds` fine-tunings; the
+head of the least-fooled round is kept.
 
 Heads: 'pose' (the pose head, fitted on the dataset first when the run has none), 'latent' (the paper's head
 on z: hard-negative mining of the head alone) and 'input' (the input classifier, the fair baseline).
@@ -56,7 +57,8 @@ class RobustifyConfig:
     margin_weight: float = 0.1     #: weight of the margin regression (cm^2) against the BCE (pose head)
     lr: float = 2e-3               #: initial step size fitting a new pose head
     min_steps: int = 2000          #: optimiser steps at least, in any fit (small datasets)
-    accuracy_drop: float = 0.005   #: a round whose training-split accuracy falls more than this is not kept
+    accuracy_drop: float = 0.005   #: a round whose training-split accuracy falls more than this ends the rounds
+    patience: int = 1              #: rounds without a lower fooled rate before they stop
     tune_lr: float = 3e-4          #: initial step size of each round's fine-tuning
     batch_size: int = 512
     seed: int = 0
@@ -231,14 +233,17 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
         record["rounds"].append(row)
         bar.set_postfix(fooled=f"{fooled:.3f}", strict=f"{row['strict']:.3f}")
         # Rounds go on while the fooled rate falls; the head of the least-fooled round is kept. A head that
-        # got worse at its job on the data (it can stop being fooled by never saying stable) is not.
+        # got worse at its job on the data (it can stop being fooled by never saying stable) ends them.
         if r == 0:
             accuracy0 = row["train_accuracy"]
-        if best is not None and (fooled >= best[0] or row["train_accuracy"] < accuracy0 - config.accuracy_drop):
+        if row["train_accuracy"] < accuracy0 - config.accuracy_drop:
             row["seconds"] = round(time.perf_counter() - t0, 2)
             break
-        best = (fooled, r, {k: v.detach().clone() for k, v in view.module.state_dict().items()})
-        if fooled == 0.0 or r == config.rounds:
+        if best is None or fooled < best[0]:
+            best, stale = (fooled, r, {k: v.detach().clone() for k, v in view.module.state_dict().items()}), 0
+        else:
+            stale += 1
+        if fooled == 0.0 or r == config.rounds or stale > config.patience:
             row["seconds"] = round(time.perf_counter() - t0, 2)
             break
         pool["inputs"].append(mined["inputs"])
