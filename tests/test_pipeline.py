@@ -23,7 +23,10 @@ def test_report_builds(tiny_pipeline):
     out, report, messages = tiny_pipeline
     text = report.read_text()
     for section in ("## Dataset", "## Models (test split)", "## Table I: stabilisation", "## Oracle timing",
-                    "| latent-AM | strict |", "| input-AM | loose |", "0.72 ms (network) vs 6.56 ms",
+                    "| latent-AM (beta 0.001, pose head, delta decoding, contact-consistent, margin alpha 0.003) | strict |",
+                    "| latent-AM (beta 0.3, latent head, delta decoding, free contacts, bce alpha 0.01) | strict |",
+                    "| latent-AM (beta 0.3, latent head, paper decoding, free contacts, bce alpha 0.001) | loose |",
+                    "| input-AM (contact-consistent, alpha 0.001) | loose |", "0.72 ms (network) vs 6.56 ms",
                     "## Walking", "| contacts as planned (all four feet / per foot) |"):
         assert section in text, section
     for png in ("latent/figures/latent_kpca.png", "figures/joint_velocity_acceleration.png",
@@ -39,7 +42,7 @@ def test_reproduce_resumes_without_redoing(tiny_pipeline):
                                                 out / "walk" / "walk.npz", out / "walk" / "simulation.json")}
     messages: list[str] = []
     reproduce(out, preset="tiny", log=messages.append)
-    assert sum("already complete" in m for m in messages) == 12  # every stage
+    assert sum("already complete" in m for m in messages) == 14  # every stage
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
     with pytest.raises(ValueError, match="holds a 'tiny' run"):
         reproduce(out, preset="quick")
