@@ -12,6 +12,7 @@ from latentctl.control.judge import Trajectories, judge
 from latentctl.control.stabilise import StabiliseConfig, stabilise
 from latentctl.data import generate, make_config
 from latentctl.training import TrainConfig, train
+from latentctl.training.robustify import RobustifyConfig, robustify
 
 EPISODES, STEPS = 1000, 300
 
@@ -20,7 +21,8 @@ EPISODES, STEPS = 1000, 300
 def setup(tmp_path_factory, anymal_b):
     root = tmp_path_factory.mktemp("control")
     data = generate(make_config(n=8000, shard_size=2000), root / "data", workers=1, progress=False)
-    train(data, root / "latent", TrainConfig(epochs=2, oracle_rounds=0), progress=False)
+    train(data, root / "latent", TrainConfig(epochs=2, pose_head=False), progress=False)
+    robustify(root / "latent", data, root / "latent", RobustifyConfig(rounds=0, episodes=50), progress=False)  # pose head
     return data, root / "latent"
 
 

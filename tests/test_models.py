@@ -106,7 +106,7 @@ def test_gradients_reach_the_encoder_from_each_head(tiny_data):
 
 
 def test_input_classifier_trains_and_evaluates(tiny_data, tmp_path):
-    train(tiny_data, tmp_path, TrainConfig(model="input", forces="bal", epochs=3), progress=False)
+    train(tiny_data, tmp_path, TrainConfig(model="input", forces="bal", epochs=3, oracle_rounds=0), progress=False)
     m = evaluate_run(tmp_path, tiny_data)
     assert "reconstruction" not in m and 0 <= m["stability_accuracy"] <= 1
     model, info = load_checkpoint(tmp_path)
@@ -171,7 +171,8 @@ def test_cli_train_and_evaluate(tiny_data, tmp_path, capsys):
 
     run = tmp_path / "cli"
     assert main(["train", "--data", str(tiny_data.path), "--out", str(run), "--epochs", "2", "--quiet"]) == 0
-    assert "stability: accuracy" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "stability: accuracy" in out and "pose head: true pose: accuracy" in out  # fitted by default
     assert main(["evaluate", str(run), "--data", str(tiny_data.path)]) == 0
     assert main(["evaluate", str(tmp_path / "none"), "--data", str(tiny_data.path)]) == 2
     assert "is not a latentctl run" in capsys.readouterr().err
