@@ -102,7 +102,7 @@ def _train_config(args: argparse.Namespace, **extra):
     from latentctl.training import TrainConfig
 
     fields = ("beta", "beta_warmup", "mu1", "mu2", "lr", "batch_size", "epochs", "patience", "seed", "device",
-              "max_train_states", "pose_head", "oracle_rounds")
+              "max_train_states", "pose_head", "oracle_rounds", "mining_episodes")
     values = {k: getattr(args, k) for k in fields if getattr(args, k, None) is not None}
     return TrainConfig(**{**values, **extra})
 
@@ -126,6 +126,8 @@ def _add_train_flags(p: argparse.ArgumentParser) -> None:
                    help="fit the pose head after the VAE (default: latent models without --locomotion)")
     p.add_argument("--oracle-rounds", type=int, default=None,
                    help=f"oracle-in-the-loop rounds at most, for the pose head or the input classifier (default {d.oracle_rounds})")
+    p.add_argument("--mining-episodes", type=int, default=None,
+                   help=f"AM episodes per oracle round (default {d.mining_episodes})")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

@@ -26,11 +26,14 @@ class Preset:
     walk_horizon: int = 400
     walk_iterations: int = 300
     oracle_rounds: int = 3
+    mining_episodes: int = 2000
     seed: int = 0
 
 
-PRESETS = {"quick": Preset(n=8000, epochs=30, episodes=200), "full": Preset(n=88_000, epochs=60, episodes=1000),
-           "tiny": Preset(n=960, epochs=3, episodes=20, walk_cycles=1, walk_horizon=16, walk_iterations=5, oracle_rounds=1)}  # tests
+PRESETS = {"quick": Preset(n=8000, epochs=30, episodes=200, oracle_rounds=1, mining_episodes=500),
+           "full": Preset(n=88_000, epochs=60, episodes=1000),
+           "tiny": Preset(n=960, epochs=3, episodes=20, walk_cycles=1, walk_horizon=16, walk_iterations=5, oracle_rounds=1,
+                          mining_episodes=50)}  # tests
 
 
 def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
@@ -75,9 +78,10 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     dataset = Dataset(data_dir)
     # latent: the default (beta 1e-3, pose head, oracle rounds); latent-beta0.3: the previous default's model, for
     # its Table I rows; input: the baseline after the same oracle rounds; locomotion: the walk's model.
-    runs = {"latent": TrainConfig(epochs=p.epochs, seed=p.seed, oracle_rounds=p.oracle_rounds),
+    rounds = dict(oracle_rounds=p.oracle_rounds, mining_episodes=p.mining_episodes)
+    runs = {"latent": TrainConfig(epochs=p.epochs, seed=p.seed, **rounds),
             "latent-beta0.3": TrainConfig(epochs=p.epochs, seed=p.seed, beta=0.3, pose_head=False),
-            "input": TrainConfig(model="input", epochs=p.epochs, seed=p.seed, oracle_rounds=p.oracle_rounds),
+            "input": TrainConfig(model="input", epochs=p.epochs, seed=p.seed, **rounds),
             "locomotion": TrainConfig(epochs=p.epochs, seed=p.seed, locomotion=True)}
     for kind, cfg in runs.items():
         run = out / kind

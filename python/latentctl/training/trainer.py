@@ -46,6 +46,7 @@ class TrainConfig:
     max_train_states: int | None = None  #: subsample the training split (quick runs)
     pose_head: bool | None = None  #: fit the pose head after the VAE; None: for latent models without locomotion
     oracle_rounds: int = 3         #: at most this many oracle-in-the-loop rounds (pose head, or input classifier)
+    mining_episodes: int = 2000    #: AM episodes per oracle round
 
     def __post_init__(self) -> None:
         # Defaults by measurement (docs/learning.md, docs/stabilisation.md, docs/walking.md): stabilisation plans
@@ -62,7 +63,8 @@ class TrainConfig:
             (self.batch_size > 0 and self.epochs > 0 and self.patience > 0, "batch_size, epochs, patience must be positive"),
             (0 < self.val_fraction < 1, "val_fraction must be in (0, 1)"),
             (self.beta_warmup >= 0, "beta_warmup must be nonnegative"),
-            (self.oracle_rounds >= 0, "oracle_rounds must be nonnegative"),
+            (self.oracle_rounds >= 0 and self.mining_episodes > 0,
+             "oracle_rounds must be nonnegative and mining_episodes positive"),
             (not (self.pose_head and self.model != "latent"), "a pose head needs the latent model"),
         ]
         for ok, msg in checks:
@@ -167,8 +169,8 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
         from latentctl.training.robustify import RobustifyConfig, robustify
 
         t1 = time.perf_counter()
-        record = robustify(out, dataset, out, RobustifyConfig(rounds=config.oracle_rounds, seed=config.seed),
-                           progress=progress)
+        record = robustify(out, dataset, out, RobustifyConfig(rounds=config.oracle_rounds, episodes=config.mining_episodes,
+                                                              seed=config.seed), progress=progress)
         summary["robustify_seconds"] = round(time.perf_counter() - t1, 2)
         summary["fooled"] = record["fooled"]
         meta = json.loads((out / "run.json").read_text())
