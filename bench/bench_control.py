@@ -42,7 +42,7 @@ def test_latent_am_1000x300(benchmark, setup, head):
 @pytest.mark.benchmark(group="stabilisation experiment")
 def test_judge_1000x300_strict_with_collisions(benchmark, setup, anymal_b):
     data, run = setup
-    res = stabilise(run, data, StabiliseConfig(episodes=EPISODES, steps=STEPS, split="train"))
+    res = stabilise(run, data, StabiliseConfig(episodes=EPISODES, steps=STEPS, split="train", **HEADS["z-head"]))
     traj = Trajectories.from_x(res["x"], res["contacts"], res["meta"]["x_layout"], res["p_stable"])
     benchmark.extra_info.update(episodes=EPISODES, steps=STEPS)
     benchmark.pedantic(judge, args=(traj, anymal_b), kwargs={"reading": "strict"}, rounds=1, iterations=1)

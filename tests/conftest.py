@@ -34,13 +34,13 @@ def pin_ref(robot) -> PinocchioReference:
 
 @pytest.fixture(scope="session")
 def tiny_runs(tmp_path_factory):
-    """A 960-state dataset, a beta 0.3 latent model with its pose head (one oracle round at most) and an input
-    classifier without oracle rounds (tests robustify it themselves)."""
+    """A 960-state dataset, a beta 0.3 latent model with its pose head (no oracle rounds) and an input
+    classifier, without oracle rounds (tests run them)."""
     from latentctl.data import generate, make_config
     from latentctl.training import TrainConfig, train
 
     root = tmp_path_factory.mktemp("am")
     data = generate(make_config(n=960, shard_size=480, seed=4), root / "data", workers=1, progress=False)
-    train(data, root / "latent", TrainConfig(epochs=40, patience=40, beta=0.3, oracle_rounds=1), progress=False)
+    train(data, root / "latent", TrainConfig(epochs=40, patience=40, beta=0.3, oracle_rounds=0), progress=False)
     train(data, root / "input", TrainConfig(model="input", epochs=40, patience=40, oracle_rounds=0), progress=False)
     return data, root

@@ -112,8 +112,9 @@ def test_ablations_on_a_local_cluster(reference, tmp_path):
     from latentctl.training.sweep import sweep
 
     sweep(reference.path, tmp_path / "m", betas=[0.3], forces=["star"], base=TrainConfig(epochs=2), progress=False)
-    on_cluster = ablate(tmp_path / "m", reference.path, tmp_path / "c", episodes=6, steps=5, workers=2, mining_episodes=6)
-    here = ablate(tmp_path / "m", reference.path, tmp_path / "s", episodes=6, steps=5, mining_episodes=6)
+    # the rows' distribution is under test here, not the derived runs (tests/test_control.py has those)
+    on_cluster = ablate(tmp_path / "m", reference.path, tmp_path / "c", episodes=6, steps=5, workers=2, derived=False)
+    here = ablate(tmp_path / "m", reference.path, tmp_path / "s", episodes=6, steps=5, derived=False)
     assert [r["setting"] for r in on_cluster] == [r["setting"] for r in here] and len(here) >= 10
     for a, b in zip(on_cluster, here):
         assert a["strict_success"] == b["strict_success"] and a["loose_success"] == b["loose_success"]

@@ -108,9 +108,10 @@ def _ablation_row(label: str, run: str, data: str, cfg: StabiliseConfig) -> dict
 
 def ablate(models: str | os.PathLike, data: str | os.PathLike, out: str | os.PathLike, episodes: int = 300,
            steps: int = 300, seed: int = 0, scheduler: str | None = None, workers: int = 1,
-           mining_episodes: int = 2000) -> list[dict[str, Any]]:
+           mining_episodes: int = 2000, derived: bool = True) -> list[dict[str, Any]]:
     """Run every ablation whose model exists in `models`; rows are cached in out/ablations.json. Robustified
-    runs (pose head, oracle rounds with `mining_episodes` per round) are derived into out/models first. With
+    runs (pose head, oracle rounds with `mining_episodes` per round) are derived into out/models first
+    (`derived=False` leaves their rows out). With
     `scheduler` (or workers > 1, a local Dask cluster) every row is a cluster task."""
     models, out = Path(models), Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -119,7 +120,7 @@ def ablate(models: str | os.PathLike, data: str | os.PathLike, out: str | os.Pat
     cache = {r["setting"]: r for r in json.loads(cache_path.read_text())} if cache_path.is_file() else {}
     jobs = []
     for row in ABLATIONS:
-        if (models / run_name(row.kind, row.beta, row.forces) / "run.json").is_file():
+        if (derived or row.derive is None) and (models / run_name(row.kind, row.beta, row.forces) / "run.json").is_file():
             run = _derived_run(models, out, row, str(dataset.path), mining_episodes)
             cfg = dataclasses.replace(StabiliseConfig(episodes=episodes, steps=steps, split="train", seed=seed), **row.overrides)
             jobs.append((row.label, str(run), str(dataset.path), cfg))
