@@ -400,8 +400,8 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
     dcfg = dataset.config
     if dcfg["robot"] != info["dataset"]["robot"]:
         raise ValueError(f"the run was trained on robot '{info['dataset']['robot']}', the dataset is for '{dcfg['robot']}'")
-    robot = latentctl.load_robot(dcfg["robot"])
-    oracle = latentctl.StabilityOracle(robot, friction=dcfg["friction"], torque_limit=dcfg["torque_limit"])
+    robot = dataset.robot()
+    oracle = dataset.oracle(robot)  # the dataset's friction, torque limit and cone edges
     layout = x_layout(mcfg["forces"], mcfg["locomotion"])
     torch.manual_seed(config.seed)
     model.eval()

@@ -35,7 +35,6 @@ import torch.nn.functional as F
 
 import latentctl
 from latentctl.data import Dataset
-from latentctl.io import write_json_atomic
 from latentctl.models import LatentModel, ModelConfig, build_model, pose_features
 from latentctl.models.pose_head import MARGIN_UNIT
 from latentctl.training.checkpoint import check_dataset_layout, load_checkpoint, save_checkpoint
