@@ -228,7 +228,6 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    import latentctl
     from latentctl.data import Dataset
     from latentctl.timing import format_timings, oracle_timings
     from latentctl.training.checkpoint import load_checkpoint
@@ -238,8 +237,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     cols = dataset.columns("test")
     x = dataset.arrays("test", forces=info["model"]["forces"], locomotion=info["model"]["locomotion"])["x"]
     n = min(args.states, len(x))
-    robot = latentctl.load_robot(dataset.config["robot"])
-    rows = oracle_timings(args.run, x[:n], cols["q"][:n], cols["g_b"][:n], cols["contacts"][:n], robot)
+    rows = oracle_timings(args.run, x[:n], cols["q"][:n], cols["g_b"][:n], cols["contacts"][:n], dataset)
     print(format_timings(rows))
     print("The paper: 0.72 ms (network) vs 6.56 ms (analytical) per state.")
     return 0

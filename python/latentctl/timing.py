@@ -5,12 +5,13 @@ one (lp label single/batched, Ipopt exact cone). The paper: 0.72 ms (network) vs
 from __future__ import annotations
 
 import time
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 import torch
 
-import latentctl
+if TYPE_CHECKING:
+    from latentctl.data import Dataset
 
 PAPER_MS = {"network": 0.72, "analytical": 6.56}
 
@@ -32,10 +33,11 @@ def _time(fn: Callable[[], Any], states: int, min_seconds: float = 0.3, repeats:
 
 
 def oracle_timings(run: str, x: np.ndarray, q: np.ndarray, g: np.ndarray, contacts: np.ndarray,
-                   robot: latentctl.Robot, single: int = 200, ipopt_states: int = 20,
+                   dataset: "Dataset", single: int = 200, ipopt_states: int = 20,
                    analytical: bool = True) -> list[dict[str, Any]]:
-    """Per-state seconds of each oracle on the same states (x: model inputs (N, d) of those states); the
-    analytical rows (and the speed-up column against Ipopt) only with `analytical`."""
+    """Per-state seconds of each oracle on the same states of `dataset` (x: model inputs (N, d) of those
+    states); the analytical oracles carry the dataset's physics. The analytical rows (and the speed-up column
+    against Ipopt) only with `analytical`."""
     from latentctl.export import export_network
     from latentctl.training.checkpoint import load_checkpoint
 
@@ -45,8 +47,8 @@ def oracle_timings(run: str, x: np.ndarray, q: np.ndarray, g: np.ndarray, contac
     x32 = np.ascontiguousarray(x, dtype=np.float32)
     n = len(x)
     single, ipopt_states = min(single, n), min(ipopt_states, n)
-    lp = latentctl.StabilityOracle(robot)
-    ipopt = latentctl.StabilityOracle(robot, backend="ipopt")
+    robot = dataset.robot()
+    lp, ipopt = dataset.oracle(robot), dataset.oracle(robot, backend="ipopt")
     kind = info["model"]["kind"]
 
     def torch_single():

@@ -142,13 +142,15 @@ class Dataset:
 
         return latentctl.load_robot(self.config["robot"])
 
-    def oracle(self, robot: "latentctl.Robot | None" = None) -> "latentctl.StabilityOracle":
+    def oracle(self, robot: "latentctl.Robot | None" = None, backend: str = "lp") -> "latentctl.StabilityOracle":
         """The stability oracle with the physical parameters that labelled the dataset (friction, torque limit,
-        cone edges, lp backend): states labelled by it follow the dataset's physics."""
+        cone edges; the lp backend labelled it, 'ipopt' gives the exact cone): states labelled by it follow the
+        dataset's physics."""
         import latentctl
 
         return latentctl.StabilityOracle(robot if robot is not None else self.robot(), friction=self.config["friction"],
-                                         torque_limit=self.config["torque_limit"], cone_edges=self.config["cone_edges"])
+                                         torque_limit=self.config["torque_limit"], cone_edges=self.config["cone_edges"],
+                                         backend=backend)
 
     @property
     def num_shards(self) -> int:
