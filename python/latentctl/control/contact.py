@@ -26,6 +26,7 @@ import torch
 
 import latentctl
 from latentctl.control.kinematics import feet_and_com
+from latentctl.models.pose_head import rotation_between, skew
 
 IK_TOLERANCE = 1e-9      #: m, foot position residual of the core's IK
 
@@ -59,24 +60,9 @@ class _LegIK(torch.autograd.Function):
         return grad_t, grad_seed, None, None
 
 
-def _rotation_between(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Minimal rotations (N, 3, 3) taking unit vectors a (N, 3) to unit vectors b (N, 3) (Rodrigues; a != -b)."""
-    v = torch.linalg.cross(a, b)
-    c = (a * b).sum(-1)
-    vx = _skew(v)
-    return torch.eye(3, dtype=a.dtype).expand_as(vx) + vx + vx @ vx / (1.0 + c)[:, None, None]
-
-
-def _skew(v: torch.Tensor) -> torch.Tensor:
-    z = torch.zeros_like(v[:, 0])
-    return torch.stack([torch.stack([z, -v[:, 2], v[:, 1]], -1),
-                        torch.stack([v[:, 2], z, -v[:, 0]], -1),
-                        torch.stack([-v[:, 1], v[:, 0], z], -1)], dim=1)
-
-
 def _rotation_about(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
     """Rotations (N, 3, 3) by angle (N,) about unit axes (N, 3)."""
-    k = _skew(axis)
+    k = skew(axis)
     s, c = torch.sin(angle)[:, None, None], torch.cos(angle)[:, None, None]
     return torch.eye(3, dtype=axis.dtype).expand_as(k) + s * k + (1 - c) * (k @ k)
 
@@ -110,7 +96,7 @@ class ContactProjection:
         """Base-frame rotation R (E, 3, 3) and translation t (E, 3) of the contact feet that best explain
         decoded feet (E, 4, 3) under decoded gravity g_b (E, 3)."""
         g_hat = g_b / torch.linalg.norm(g_b, dim=1, keepdim=True)
-        r_tilt = _rotation_between(self.g0_hat.to(g_b), g_hat)
+        r_tilt = rotation_between(self.g0_hat.to(g_b), g_hat)
         a = torch.einsum("eij,efj->efi", r_tilt, self.feet0.to(feet))          # rotated initial feet
         w = self.contacts.to(feet)[..., None]                                   # (E, 4, 1)
         n = w.sum(1)

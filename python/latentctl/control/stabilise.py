@@ -191,9 +191,9 @@ def run_am(model: torch.nn.Module, dataset: Dataset, config: StabiliseConfig, ro
             if projection is not None:
                 q, g = projection.project(q, g)
             feet, com = feet_and_com(robot, q)
-            blocks = {"q": q, "feet": feet.reshape(len(q), 12), "g_b": g, "com": com}
-            x = torch.cat([blocks[name].to(x) if name in blocks and (projection is not None or name == "com")
-                           else x[:, sl[name]] for name, _ in layout], dim=1)
+            # x carries what the robot executes: the corrected pose, and the CoM of its joint angles
+            blocks = {"com": com} if projection is None else {"q": q, "feet": feet.reshape(len(q), 12), "g_b": g, "com": com}
+            x = torch.cat([blocks[name].to(x) if name in blocks else x[:, sl[name]] for name, _ in layout], dim=1)
             if kind == "pose":
                 out["inputs"] = pose_features(feet, com, g, contacts).to(x)
                 out["stability"], out["margin"] = model.pose_head(out["inputs"])

@@ -28,17 +28,19 @@ POSE_FEATURES = 19
 MARGIN_UNIT = 0.01           #: m per unit of the head's margin output (cm)
 
 
-def _align_to_down(g_hat: torch.Tensor) -> torch.Tensor:
-    """Rotations (N, 3, 3) taking unit gravity directions g_hat (N, 3) to -z (minimal rotation)."""
-    down = torch.zeros_like(g_hat)
-    down[:, 2] = -1.0
-    v = torch.linalg.cross(g_hat, down)
-    c = (g_hat * down).sum(-1)
-    zero = torch.zeros_like(c)
-    vx = torch.stack([torch.stack([zero, -v[:, 2], v[:, 1]], -1),
-                      torch.stack([v[:, 2], zero, -v[:, 0]], -1),
-                      torch.stack([-v[:, 1], v[:, 0], zero], -1)], dim=1)
-    return torch.eye(3, dtype=g_hat.dtype).expand_as(vx) + vx + vx @ vx / (1.0 + c).clamp_min(1e-6)[:, None, None]
+def skew(v: torch.Tensor) -> torch.Tensor:
+    """Cross-product matrices (N, 3, 3) of vectors v (N, 3)."""
+    z = torch.zeros_like(v[:, 0])
+    return torch.stack([torch.stack([z, -v[:, 2], v[:, 1]], -1),
+                        torch.stack([v[:, 2], z, -v[:, 0]], -1),
+                        torch.stack([-v[:, 1], v[:, 0], z], -1)], dim=1)
+
+
+def rotation_between(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Minimal rotations (N, 3, 3) taking unit vectors a (N, 3) to unit vectors b (N, 3) (Rodrigues; a != -b)."""
+    vx = skew(torch.linalg.cross(a, b))
+    c = (a * b).sum(-1)
+    return torch.eye(3, dtype=a.dtype).expand_as(vx) + vx + vx @ vx / (1.0 + c).clamp_min(1e-6)[:, None, None]
 
 
 def pose_features(feet: torch.Tensor, com: torch.Tensor, g_b: torch.Tensor, contacts: torch.Tensor) -> torch.Tensor:
@@ -52,7 +54,9 @@ def pose_features(feet: torch.Tensor, com: torch.Tensor, g_b: torch.Tensor, cont
                          f"{tuple(com.shape)}, {tuple(g_b.shape)}, {tuple(contacts.shape)}")
     g_hat = g_b / torch.linalg.norm(g_b, dim=1, keepdim=True).clamp_min(1e-9)
     c = contacts.to(feet.dtype)
-    rel = torch.einsum("nij,nfj->nfi", _align_to_down(g_hat), feet - com[:, None]) / FEATURE_SCALE
+    down = torch.zeros_like(g_hat)
+    down[:, 2] = -1.0
+    rel = torch.einsum("nij,nfj->nfi", rotation_between(g_hat, down), feet - com[:, None]) / FEATURE_SCALE
     return torch.cat([(rel * c[..., None]).reshape(n, 12), g_hat, c], dim=1)
 
 
