@@ -228,10 +228,11 @@ def run_am(model: torch.nn.Module, dataset: Dataset, config: StabiliseConfig, ro
             mined["contacts"].append(contacts_np)
         if config.certify is None:
             return None
-        q, g = x[:, sl["q"]].double().numpy(), x[:, sl["g_b"]].double().numpy()
-        ok = oracle.check_batch(q, g, contacts_np, forces=False)["stable"] & \
-            (latentctl.support_margin(robot, q, g, contacts_np) >= config.certify)
-        new = torch.as_tensor(ok) & ~stopped
+        active = np.flatnonzero(~stopped.numpy())  # stopped episodes are certified already
+        q, g, c = x[active][:, sl["q"]].double().numpy(), x[active][:, sl["g_b"]].double().numpy(), contacts_np[active]
+        ok = oracle.check_batch(q, g, c, forces=False)["stable"] & (latentctl.support_margin(robot, q, g, c) >= config.certify)
+        new = torch.zeros_like(stopped)
+        new[active[ok]] = True
         steps_moved[new] = t
         stopped.logical_or_(new)
         return new
