@@ -171,7 +171,7 @@ def test_stabilisation_figures(tiny_runs, tmp_path):
 
 
 def test_ablation_table(tiny_runs, tmp_path):
-    from latentctl.control.ablations import ablate
+    from latentctl.ablations import ablate
     from latentctl.training import TrainConfig
     from latentctl.training.sweep import sweep
 

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 import latentctl
-from latentctl.data import Dataset, generate, gait, make_config
+from latentctl import gait
+from latentctl.data import Dataset, generate, make_config
 from latentctl.data.dataset import shard_name
 from reference.pinocchio_ref import PinocchioReference
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from latentctl.data import gait, generate, make_config
+from latentctl import gait
+from latentctl.data import generate, make_config
 from latentctl.models import LatentModel, ModelConfig, kl_divergence, loss_terms, stance_from_logits
 from latentctl.models.latent import STANCE_PATTERNS
 from latentctl.training import TrainConfig, load_checkpoint, save_checkpoint, train

@@ -36,7 +36,7 @@ def _episodes(data, n: int):
 
 def test_contact_projection_holds_feet_on_random_latents(tiny_runs, anymal_b):
     from latentctl.data import layout_slices, x_layout
-    from latentctl.training.checkpoint import load_checkpoint
+    from latentctl.models.checkpoint import load_checkpoint
 
     data, root = tiny_runs
     model, _ = load_checkpoint(root / "latent")

@@ -14,7 +14,7 @@ import torch
 import latentctl
 from latentctl.control.kinematics import feet_and_com
 from latentctl.control.walk import WalkConfig, plan_window, polygon_distances, walk
-from latentctl.data import gait
+from latentctl import gait
 
 
 def test_feet_and_com_gradients_match_finite_differences(robot):

@@ -210,7 +210,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
 
 def _cmd_ablate(args: argparse.Namespace) -> int:
-    from latentctl.control.ablations import ablate, format_ablations
+    from latentctl.ablations import ablate, format_ablations
 
     rows = ablate(args.models, args.data, args.out, episodes=args.episodes, steps=args.steps, seed=args.seed,
                   scheduler=args.scheduler, workers=args.workers)
@@ -228,14 +228,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from latentctl.data import Dataset
+    from latentctl.runs import open_run
     from latentctl.timing import format_timings, oracle_timings
-    from latentctl.training.checkpoint import load_checkpoint
 
-    dataset = Dataset(args.data)
-    _, info = load_checkpoint(args.run)
+    opened = open_run(args.run, args.data)
+    dataset = opened.dataset
     cols = dataset.columns("test")
-    x = dataset.arrays("test", forces=info["model"]["forces"], locomotion=info["model"]["locomotion"])["x"]
+    x = opened.arrays("test")["x"]
     n = min(args.states, len(x))
     rows = oracle_timings(args.run, x[:n], cols["q"][:n], cols["g_b"][:n], cols["contacts"][:n], dataset)
     print(format_timings(rows))

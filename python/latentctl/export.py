@@ -34,7 +34,7 @@ def _linear_chain(*modules: nn.Module) -> list[tuple[np.ndarray, np.ndarray, boo
 def export_network(run: str | os.PathLike) -> _core.NetworkOracle:
     """The C++ stability oracle of a run: probabilities equal torch's stability_probability to ~1e-6."""
     from latentctl.models import LatentModel
-    from latentctl.training.checkpoint import load_checkpoint
+    from latentctl.models.checkpoint import load_checkpoint
 
     model, _ = load_checkpoint(run)
     if isinstance(model, LatentModel):

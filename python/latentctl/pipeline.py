@@ -120,11 +120,12 @@ EXPERIMENTS: dict[str, tuple[str, dict[str, Any]]] = {
 def _bench(out: Path, dataset) -> None:
     from latentctl.timing import add_speed_ups, oracle_timings
 
-    info = json.loads((out / "latent" / "run.json").read_text())
+    from latentctl.runs import open_run
+
     cols = dataset.columns("test")
-    arrays = dataset.arrays("test", forces=info["model"]["forces"])
+    x = open_run(out / "latent", dataset).arrays("test")["x"]
     n = min(1000, len(cols["q"]))
-    inputs = (arrays["x"][:n], cols["q"][:n], cols["g_b"][:n], cols["contacts"][:n], dataset)
+    inputs = (x[:n], cols["q"][:n], cols["g_b"][:n], cols["contacts"][:n], dataset)
     rows = oracle_timings(str(out / "latent"), *inputs) + oracle_timings(str(out / "input"), *inputs, analytical=False)
     add_speed_ups(rows)  # the analytical oracle is timed once, for both models
     (out / "bench.json").write_text(json.dumps(rows, indent=2) + "\n")

@@ -39,7 +39,7 @@ def oracle_timings(run: str, x: np.ndarray, q: np.ndarray, g: np.ndarray, contac
     states); the analytical oracles carry the dataset's physics. The analytical rows (and the speed-up column
     against Ipopt) only with `analytical`."""
     from latentctl.export import export_network
-    from latentctl.training.checkpoint import load_checkpoint
+    from latentctl.models.checkpoint import load_checkpoint
 
     model, info = load_checkpoint(run)
     net = export_network(run)

@@ -44,17 +44,16 @@ def latent_figures(run: str | os.PathLike, data, points: int = 2000, seed: int =
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from latentctl.data import Dataset, gait
-    from latentctl.training.checkpoint import check_dataset_layout, load_checkpoint
-    from latentctl.training.evaluate import ACTIVE_VARIANCE, model_outputs
+    from latentctl import gait
+    from latentctl.models import ACTIVE_VARIANCE, model_outputs
+    from latentctl.runs import open_run
 
     run = Path(run)
-    model, info = load_checkpoint(run)
-    if info["model"]["kind"] != "latent":
+    opened = open_run(run, data)
+    model, info = opened.model, opened.info
+    if opened.config["kind"] != "latent":
         raise ValueError("figures of the latent space need a latent model run")
-    dataset = data if isinstance(data, Dataset) else Dataset(data)
-    check_dataset_layout(info, dataset)
-    arrays = dataset.arrays("test", forces=info["model"]["forces"], locomotion=info["model"]["locomotion"])
+    arrays = opened.arrays("test")
     rng = np.random.default_rng(seed)
     pick = rng.choice(len(arrays["x"]), size=min(points, len(arrays["x"])), replace=False)
     out = model_outputs(model, arrays["x"][pick])

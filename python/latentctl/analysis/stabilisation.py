@@ -24,9 +24,8 @@ def stabilisation_figures(results: list[str | os.PathLike], out: str | os.PathLi
     import latentctl
     from latentctl.analysis.figures import kernel_pca, save_figure
     from latentctl.control.judge import SPEED_LIMIT, Trajectories
-    from latentctl.data import Dataset
-    from latentctl.training.checkpoint import load_checkpoint
-    from latentctl.training.evaluate import model_outputs
+    from latentctl.models import model_outputs
+    from latentctl.runs import open_run
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -51,9 +50,8 @@ def stabilisation_figures(results: list[str | os.PathLike], out: str | os.PathLi
     latent = [(r, m, d) for r, m, d in loaded if m["method"] == "latent"]
     if latent:
         res, meta, data = latent[0]
-        model, info = load_checkpoint(meta["run"])
-        ds = Dataset(meta["dataset"])
-        arrays = ds.arrays("test", forces=info["model"]["forces"], locomotion=info["model"]["locomotion"])
+        opened = open_run(meta["run"], meta["dataset"])
+        model, arrays = opened.model, opened.arrays("test")
         rng = np.random.default_rng(0)
         pick = rng.choice(len(arrays["x"]), size=min(1500, len(arrays["x"])), replace=False)
         mu = model_outputs(model, arrays["x"][pick])["mu"]
@@ -71,7 +69,7 @@ def stabilisation_figures(results: list[str | os.PathLike], out: str | os.PathLi
         ax.legend(fontsize=7)
         paths.append(save_figure(fig, out / "latent_trajectory.png"))
 
-        robot = latentctl.load_robot(ds.config["robot"])
+        robot = opened.dataset.robot()
         tr = Trajectories.from_x(data["x"][episode:episode + 1], data["contacts"][episode:episode + 1], meta["x_layout"])
         steps = np.linspace(0, tr.q.shape[1] - 1, 4).astype(int)
         fig, axes = plt.subplots(1, 4, figsize=(14, 3.8), sharex=True, sharey=True)

@@ -37,7 +37,7 @@ from latentctl.data import Dataset, layout_slices, x_layout
 from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.models import LatentModel
 from latentctl.models.pose_head import MARGIN_UNIT
-from latentctl.training.checkpoint import check_dataset_layout, load_checkpoint
+from latentctl.runs import open_run
 
 RATE_HZ = 200.0
 KEEP_VARIABLES = 16  #: episodes whose AM variables (latents or standardised x) are saved
@@ -277,10 +277,8 @@ def stabilise(run: str | os.PathLike, data: str | os.PathLike | Dataset, config:
               out: str | os.PathLike | None = None) -> dict[str, Any]:
     """Run the experiment with the model of `run`; returns (and, with `out`, saves to out/trajectories.npz and
     out/config.json) the trajectories of run_am."""
-    model, info = load_checkpoint(run)
-    dataset = data if isinstance(data, Dataset) else Dataset(data)
-    check_dataset_layout(info, dataset)
-    result = run_am(model, dataset, config)
+    opened = open_run(run, data)
+    result = run_am(opened.model, opened.dataset, config)
     result["meta"]["run"] = str(run)
     if out is not None:
         out = Path(out)

@@ -45,12 +45,13 @@ import latentctl
 from latentctl.control.am import AMTerm, activation_maximisation
 from latentctl.control.judge import SPEED_LIMIT, _plane_residual_and_normal
 from latentctl.control.kinematics import feet_and_com
-from latentctl.data import Dataset, gait, layout_slices, x_layout
+from latentctl import gait
+from latentctl.data import Dataset, layout_slices, x_layout
 from latentctl.data.generate import G_WORLD
 from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.models import LatentModel
 from latentctl.models.latent import stance_from_logits
-from latentctl.training.checkpoint import load_checkpoint
+from latentctl.runs import open_run
 
 RATE_HZ = 200.0
 #: the feet (core order LF, LH, RF, RH) counter-clockwise seen from above: LF, LH, RH, RF
@@ -387,7 +388,8 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
     out/walk.npz and out/walk.json, resuming after an interruption from out/windows.npz).
 
     The oracle uses the friction and torque limits of the run's dataset (`data` overrides its path)."""
-    model, info = load_checkpoint(run)
+    opened = open_run(run, data)
+    model, info = opened.model, opened.info
     if not isinstance(model, LatentModel):
         raise ValueError(f"{run}: walking needs a latent model, the run holds an input classifier")
     mcfg = info["model"]
@@ -396,7 +398,7 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
                          f"`latentctl train --locomotion`)")
     if mcfg["forces"] == "bal":
         raise ValueError(f"{run}: walking supports models with forces 'star' or 'none', this one has 'bal'")
-    dataset = Dataset(data if data is not None else info["dataset"]["path"])
+    dataset = opened.dataset
     dcfg = dataset.config
     if dcfg["robot"] != info["dataset"]["robot"]:
         raise ValueError(f"the run was trained on robot '{info['dataset']['robot']}', the dataset is for '{dcfg['robot']}'")

@@ -28,7 +28,7 @@ from typing import Any, Callable
 import numpy as np
 
 import latentctl
-from latentctl.data import gait
+from latentctl import gait
 from latentctl.data.config import GenerationConfig
 from latentctl.data.dataset import (
     FORMAT,

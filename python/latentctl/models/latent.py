@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from latentctl.data import gait
+from latentctl import gait
 from latentctl.models.modules import Standardizer, mlp
 from latentctl.models.pose_head import PoseHead
 
@@ -149,3 +149,26 @@ def stance_from_logits(logits: torch.Tensor) -> torch.Tensor:
     pattern = STANCE_PATTERNS.to(logits.device)
     score = logp @ pattern.T + log1mp @ (1 - pattern).T
     return score.argmax(dim=1)
+
+
+#: A latent dimension is active when its mean posterior variance is below this (the prior's is 1).
+ACTIVE_VARIANCE = 0.5
+
+
+@torch.no_grad()
+def model_outputs(model: torch.nn.Module, x: np.ndarray, batch: int = 8192) -> dict[str, np.ndarray]:
+    """Stability probability, stance logits and (latent model) posterior mean/logvar and reconstruction."""
+    out: dict[str, list[np.ndarray]] = {}
+    for start in range(0, len(x), batch):
+        xb = torch.as_tensor(x[start:start + batch])
+        if isinstance(model, LatentModel):
+            mu, logvar = model.encode(xb)
+            stab, stance = model.predict(mu)
+            parts = {"mu": mu, "logvar": logvar, "x_rec": model.decode(mu)}
+        else:
+            stab, stance = model.predict_x(xb)
+            parts = {}
+        parts.update(p_stable=torch.sigmoid(stab), stance_logits=stance)
+        for k, v in parts.items():
+            out.setdefault(k, []).append(v.numpy())
+    return {k: np.concatenate(v) for k, v in out.items()}

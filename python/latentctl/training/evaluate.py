@@ -13,33 +13,10 @@ import torch
 
 from latentctl.data import Dataset, layout_slices, x_layout
 from latentctl.io import write_json_atomic
-from latentctl.models import LatentModel, stance_from_logits
-from latentctl.training.checkpoint import check_dataset_layout, load_checkpoint
+from latentctl.models import ACTIVE_VARIANCE, LatentModel, model_outputs, stance_from_logits
+from latentctl.runs import open_run
 
 UNITS = {"q": "rad", "feet": "m", "tau": "N m", "forces": "N", "g_b": "m/s^2", "com": "m"}
-#: A latent dimension is active when its mean posterior variance is below this (the prior's is 1).
-ACTIVE_VARIANCE = 0.5
-
-
-@torch.no_grad()
-def model_outputs(model: torch.nn.Module, x: np.ndarray, batch: int = 8192) -> dict[str, np.ndarray]:
-    """Stability probability, stance logits and (latent model) posterior mean/logvar and reconstruction."""
-    out: dict[str, list[np.ndarray]] = {}
-    for start in range(0, len(x), batch):
-        xb = torch.as_tensor(x[start:start + batch])
-        if isinstance(model, LatentModel):
-            mu, logvar = model.encode(xb)
-            stab, stance = model.predict(mu)
-            parts = {"mu": mu, "logvar": logvar, "x_rec": model.decode(mu)}
-        else:
-            stab, stance = model.predict_x(xb)
-            parts = {}
-        parts.update(p_stable=torch.sigmoid(stab), stance_logits=stance)
-        for k, v in parts.items():
-            out.setdefault(k, []).append(v.numpy())
-    return {k: np.concatenate(v) for k, v in out.items()}
-
-
 def calibration(p: np.ndarray, y: np.ndarray, bins: int = 10) -> dict[str, Any]:
     """Expected calibration error and the reliability table (equal-width bins of predicted probability)."""
     edges = np.linspace(0, 1, bins + 1)
@@ -59,13 +36,9 @@ def calibration(p: np.ndarray, y: np.ndarray, bins: int = 10) -> dict[str, Any]:
 def evaluate_run(run: str | os.PathLike, data: str | os.PathLike | Dataset, split: str = "test") -> dict[str, Any]:
     """Metrics of run `run` on `data`'s split; written to RUN/evaluation.json."""
     run = Path(run)
-    model, info = load_checkpoint(run)
-    dataset = data if isinstance(data, Dataset) else Dataset(data)
-    check_dataset_layout(info, dataset)
-    cfg = info["model"]
-    arrays = dataset.arrays(split, forces=cfg["forces"], locomotion=cfg["locomotion"])
-    if arrays["x"].shape[1] != cfg["input_dim"]:
-        raise ValueError(f"the dataset gives x of width {arrays['x'].shape[1]}, the model expects {cfg['input_dim']}")
+    opened = open_run(run, data)
+    model, info, dataset, cfg = opened.model, opened.info, opened.dataset, opened.config
+    arrays = opened.arrays(split)
     out = model_outputs(model, arrays["x"])
     y = arrays["y"].astype(bool)
     pred = out["p_stable"] > 0.5

@@ -37,7 +37,8 @@ import latentctl
 from latentctl.data import Dataset
 from latentctl.models import LatentModel, ModelConfig, build_model, pose_features
 from latentctl.models.pose_head import MARGIN_UNIT
-from latentctl.training.checkpoint import check_dataset_layout, load_checkpoint, save_checkpoint
+from latentctl.models.checkpoint import save_checkpoint
+from latentctl.runs import open_run
 
 MARGIN_CLIP = 0.10       #: m; the margin target is clipped to +-10 cm (far from the boundary its value is moot)
 MINING_SEED = 1000       #: mining episodes are drawn with seed MINING_SEED + round (the ablations use seed 0)
@@ -173,9 +174,8 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
     from latentctl.control.stabilise import StabiliseConfig, run_am, select_unstable
 
     run, out = Path(run), Path(out)
-    model, info = load_checkpoint(run)
-    dataset = data if isinstance(data, Dataset) else Dataset(data)
-    check_dataset_layout(info, dataset)
+    opened = open_run(run, data)
+    model, info, dataset = opened.model, opened.info, opened.dataset
     if info.get("dataset", {}).get("fingerprint") != dataset.fingerprint:
         raise ValueError(f"the run was trained on another dataset (fingerprint {info.get('dataset', {}).get('fingerprint')}, "
                          f"this one {dataset.fingerprint})")

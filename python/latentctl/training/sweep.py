@@ -12,15 +12,12 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from latentctl.data import Dataset
+from latentctl.runs import run_name
 from latentctl.training.evaluate import evaluate_run
 from latentctl.training.trainer import TrainConfig, train
 
 DEFAULT_BETAS = (1e-3, 1e-2, 1e-1, 0.3)
 DEFAULT_FORCES = ("star", "bal")
-
-
-def run_name(kind: str, beta: float | None, forces: str) -> str:
-    return f"input-forces={forces}" if kind == "input" else f"latent-beta={beta:g}-forces={forces}"
 
 
 def _train_and_evaluate(data: str, run: str, cfg: TrainConfig, progress: bool = False) -> str:

@@ -21,7 +21,7 @@ import torch
 from latentctl.data import Dataset, x_layout
 from latentctl.io import write_json_atomic
 from latentctl.models import ModelConfig, build_model, loss_terms, stance_from_logits
-from latentctl.training.checkpoint import save_checkpoint
+from latentctl.models.checkpoint import save_checkpoint
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,6 @@
-"""Run directories: weights (torch tensors only, loaded with weights_only=True), config, normalisation and
-the dataset fingerprint as JSON. Loading never executes code from the files."""
+"""A trained model on disk, the files of a run directory: the weights (torch tensors only, loaded with
+weights_only=True) and run.json (model config, normalisation, training record, dataset fingerprint).
+Loading never executes code from the files. `latentctl.runs` opens a run together with its dataset."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import torch
 
 import latentctl
 from latentctl.io import write_json_atomic
-from latentctl.models import ModelConfig, build_model
+from latentctl.models.latent import ModelConfig, build_model
 
 WEIGHTS = "weights.pt"
 CONFIG = "run.json"
@@ -51,16 +52,3 @@ def load_checkpoint(run_dir: str | os.PathLike, device: str = "cpu") -> tuple[to
         raise ValueError(f"the weights in '{w_path}' do not fit the model described in {CONFIG} "
                          f"({model_cfg.kind}, input_dim {model_cfg.input_dim}): {str(e).splitlines()[0]}") from None
     return model.to(device).eval(), info
-
-
-def check_dataset_layout(info: dict[str, Any], dataset: "latentctl.data.Dataset") -> None:
-    """Raise ValueError when `dataset` cannot feed the model of run `info` (robot or x layout differ)."""
-    trained = info.get("dataset", {})
-    model = info["model"]
-    if trained.get("robot") != dataset.config["robot"]:
-        raise ValueError(f"the run was trained on robot '{trained.get('robot')}', the dataset is for "
-                         f"'{dataset.config['robot']}'")
-    from latentctl.data import x_layout
-
-    if [list(b) for b in x_layout(model["forces"], model["locomotion"])] != trained.get("x_layout"):
-        raise ValueError("the run's x layout does not match its recorded dataset layout")

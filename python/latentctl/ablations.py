@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from latentctl.control.judge import judge_readings
 from latentctl.control.stabilise import StabiliseConfig, stabilise
 from latentctl.data import Dataset
-from latentctl.training.sweep import run_name
+from latentctl.runs import run_name
 
 PAPER = dict(delta_decoding=False, alpha=1e-3, head="latent", contact="free", loss="bce")
 CHOSEN = dict(delta_decoding=True, alpha=1e-2, head="latent", contact="free", loss="bce")
