@@ -203,3 +203,41 @@ def test_contact_projection_holds_the_feet_and_keeps_the_swing(loco_run):
     projected = walk(root / "loco", WalkConfig(**SMALL, contact_projection=True, clearance=0.04), progress=False)
     np.testing.assert_allclose(projected["q"], q_proj, atol=1e-12)
     assert projected["meta"]["summary"]["planned_slip_per_contact_phase_m"]["max"] < 1e-6
+
+
+def test_contact_consistent_walk_holds_the_feet_by_construction(loco_run, tmp_path):
+    """contact 'project': held feet rigid (level base: fixed in the base frame up to the base's translation),
+    landing feet on the ground, gravity unchanged, every window continuous, and a resumed walk identical."""
+    from latentctl.control.walk import contact_phases, planned_slip
+
+    _, root = loco_run
+    cfg = WalkConfig(**SMALL, contact="project", support_weight=3e4, swing_weight=3e4)
+    res = walk(root / "loco", cfg, out=tmp_path / "a", progress=False)
+    feet, contacts = res["feet"], res["contacts"]
+    robot = latentctl.load_robot("anymal_b")
+    assert planned_slip(robot.foot_positions(res["q_decoded"]), contacts).max() > 1e-4   # the decoded plan slides
+    assert planned_slip(feet, contacts).max() < 1e-7                                     # this one does not
+    assert res["meta"]["summary"]["planned_slip_per_contact_phase_m"]["max"] < 1e-6
+    for t in range(len(feet)):                                             # held feet on one level ground
+        z = feet[t, contacts[t], 2]
+        np.testing.assert_allclose(z, z[0], atol=1e-8)
+    np.testing.assert_allclose(res["g_b"], np.tile([0.0, 0.0, -9.81], (len(feet), 1)), atol=1e-12)
+    for f, a, b in contact_phases(contacts, value=False):                  # a foot lands on the ground
+        if b < len(feet):
+            ground = feet[b - 1, contacts[b - 1], 2].mean()
+            assert abs(feet[b - 1, f, 2] - ground) < 1e-7
+    step = np.abs(np.diff(res["q"], axis=0)).max(1)
+    decoded_step = np.abs(np.diff(res["q_decoded"], axis=0)).max(1)
+    assert step.max() < 3 * decoded_step.max() + 0.05                    # no jump at switches or windows
+    # an interruption after window 3 resumes (the projection of the finished windows replayed) to the same walk
+    saved = dict(np.load(tmp_path / "a" / "windows.npz"))
+    keep = {k: v for k, v in saved.items() if not (k[0] in "zh" and int(k[1:].split("_")[0]) >= 3)}
+    keep["done"] = np.array(3)
+    (tmp_path / "b").mkdir()
+    np.savez(tmp_path / "b" / "windows.npz", **keep)
+    resumed = walk(root / "loco", cfg, out=tmp_path / "b", progress=False)
+    np.testing.assert_array_equal(resumed["q"], res["q"])
+    with pytest.raises(ValueError, match="contact must be"):
+        WalkConfig(contact="glue")
+    with pytest.raises(ValueError, match="drop contact_projection"):
+        WalkConfig(contact="project", contact_projection=True)

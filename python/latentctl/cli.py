@@ -422,10 +422,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=float, default=None, help="step size (default 2e-4)")
     for name in ("lambda_stability", "lambda_stance", "smooth_weight", "speed_weight", "max_speed",
                  "support_weight", "support_margin", "shift_fraction", "contact_weight", "clearance_weight",
-                 "clearance"):
+                 "clearance", "swing_weight"):
         p.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
                        help="see latentctl.control.walk.WalkConfig (0 switches a term off)")
     p.add_argument("--no-delta-decoding", dest="delta_decoding", action="store_false", default=None)
+    p.add_argument("--contact", choices=("free", "project"), default=None,
+                   help="project: contact-consistent decoding inside the optimisation, the held feet fixed by "
+                        "construction (default free: the decoded joint angles)")
+    p.add_argument("--base-motion", choices=("translate", "yaw", "tilt"), default=None,
+                   help="with --contact project, how the base may move against the held feet (default translate)")
     p.add_argument("--contact-projection", action=argparse.BooleanOptionalAction, default=None,
                    help="make the decoded trajectory contact-consistent by IK before saving it (default off; "
                         "docs/walking.md)")

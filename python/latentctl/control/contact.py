@@ -60,6 +60,12 @@ class _LegIK(torch.autograd.Function):
         return grad_t, grad_seed, None, None
 
 
+def leg_ik(targets: torch.Tensor, q_seed: torch.Tensor, legs: torch.Tensor, robot: latentctl.Robot) -> torch.Tensor:
+    """Joint angles (N, 12) [rad] that put the feet selected by legs (N, 4) bool at targets (N, 4, 3) [m, base
+    frame], the other legs at q_seed (N, 12); differentiable in targets and q_seed (the foot Jacobian's inverse)."""
+    return _LegIK.apply(targets, q_seed, legs, robot)
+
+
 def _rotation_about(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
     """Rotations (N, 3, 3) by angle (N,) about unit axes (N, 3)."""
     k = skew(axis)
@@ -84,19 +90,44 @@ class ContactProjection:
                              f"got {g0.shape} and {contacts.shape}")
         if not (np.isfinite(q0).all() and np.isfinite(g0).all()):
             raise ValueError("q0 and g0 must be finite")
+        self._anchor(robot, robot.foot_positions(q0), g0, contacts)
+
+    @classmethod
+    def from_feet(cls, robot: latentctl.Robot, feet0: np.ndarray, g0: np.ndarray,
+                  contacts: np.ndarray) -> "ContactProjection":
+        """The projection that holds given contact feet (E, 4, 3) [m, base frame] under gravity g0 (E, 3)."""
+        feet0, g0, contacts = np.asarray(feet0, float), np.asarray(g0, float), np.asarray(contacts, bool)
+        if feet0.ndim != 3 or feet0.shape[1:] != (4, 3):
+            raise ValueError(f"feet0: expected shape (E, 4, 3), got {feet0.shape}")
+        if g0.shape != (len(feet0), 3) or contacts.shape != (len(feet0), 4):
+            raise ValueError(f"g0 and contacts: expected shapes ({len(feet0)}, 3) and ({len(feet0)}, 4), "
+                             f"got {g0.shape} and {contacts.shape}")
+        if not (np.isfinite(feet0).all() and np.isfinite(g0).all()):
+            raise ValueError("feet0 and g0 must be finite")
+        self = cls.__new__(cls)
+        self._anchor(robot, feet0, g0, contacts)
+        return self
+
+    def _anchor(self, robot: latentctl.Robot, feet0: np.ndarray, g0: np.ndarray, contacts: np.ndarray) -> None:
         if (contacts.sum(1) < 1).any():
             raise ValueError("every episode needs at least one contact foot")
         self.robot = robot
         self.contacts = torch.as_tensor(contacts)
-        self.feet0 = torch.as_tensor(robot.foot_positions(q0))                 # (E, 4, 3)
+        self.feet0 = torch.as_tensor(feet0)                                    # (E, 4, 3)
         self.g_norm = torch.as_tensor(np.linalg.norm(g0, axis=1))              # (E,)
         self.g0_hat = torch.as_tensor(g0) / self.g_norm[:, None]
 
-    def rigid_motion(self, feet: torch.Tensor, g_b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def rigid_motion(self, feet: torch.Tensor, g_b: torch.Tensor | None,
+                     yaw: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
         """Base-frame rotation R (E, 3, 3) and translation t (E, 3) of the contact feet that best explain
-        decoded feet (E, 4, 3) under decoded gravity g_b (E, 3)."""
-        g_hat = g_b / torch.linalg.norm(g_b, dim=1, keepdim=True)
-        r_tilt = rotation_between(self.g0_hat.to(g_b), g_hat)
+        decoded feet (E, 4, 3) under decoded gravity g_b (E, 3). g_b None: no tilt (gravity stays g0);
+        yaw False: no rotation about gravity either (the base only translates)."""
+        if g_b is None:
+            g_hat = self.g0_hat.to(feet)
+            r_tilt = torch.eye(3, dtype=feet.dtype).expand(len(feet), 3, 3)
+        else:
+            g_hat = g_b / torch.linalg.norm(g_b, dim=1, keepdim=True)
+            r_tilt = rotation_between(self.g0_hat.to(g_b), g_hat)
         a = torch.einsum("eij,efj->efi", r_tilt, self.feet0.to(feet))          # rotated initial feet
         w = self.contacts.to(feet)[..., None]                                   # (E, 4, 1)
         n = w.sum(1)
@@ -106,22 +137,24 @@ class ContactProjection:
         sin_sum = (torch.linalg.cross(ac, bc, dim=-1) * g_hat[:, None]).sum((1, 2))
         a_perp = ac - (ac * g_hat[:, None]).sum(-1, keepdim=True) * g_hat[:, None]
         cos_sum = (a_perp * bc).sum((1, 2))
-        yaw = torch.atan2(sin_sum, cos_sum + 1e-12)
-        rot = _rotation_about(g_hat, yaw) @ r_tilt
-        t = b_mean - torch.einsum("eij,ej->ei", _rotation_about(g_hat, yaw), a_mean)
-        return rot, t
+        angle = torch.atan2(sin_sum, cos_sum + 1e-12) if yaw else torch.zeros_like(sin_sum)
+        r_yaw = _rotation_about(g_hat, angle)
+        t = b_mean - torch.einsum("eij,ej->ei", r_yaw, a_mean)
+        return r_yaw @ r_tilt, t
 
-    def project(self, q: torch.Tensor, g_b: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Contact-consistent joint angles (E, 12) [rad] and gravity (E, 3) [m/s^2] of decoded ones."""
-        if q.shape != (len(self.contacts), self.robot.nq) or g_b.shape != (len(self.contacts), 3):
+    def project(self, q: torch.Tensor, g_b: torch.Tensor | None, yaw: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+        """Contact-consistent joint angles (E, 12) [rad] and gravity (E, 3) [m/s^2] of decoded ones; g_b None
+        keeps the base level (gravity g0), yaw False keeps its heading (see rigid_motion)."""
+        if q.shape != (len(self.contacts), self.robot.nq) or (g_b is not None and g_b.shape != (len(self.contacts), 3)):
             raise ValueError(f"q and g_b: expected shapes ({len(self.contacts)}, {self.robot.nq}) and "
-                             f"({len(self.contacts)}, 3), got {tuple(q.shape)} and {tuple(g_b.shape)}")
+                             f"({len(self.contacts)}, 3), got {tuple(q.shape)} and "
+                             f"{None if g_b is None else tuple(g_b.shape)}")
         feet, _ = feet_and_com(self.robot, q)
-        rot, t = self.rigid_motion(feet, g_b)
+        rot, t = self.rigid_motion(feet, g_b, yaw)
         targets = torch.einsum("eij,efj->efi", rot, self.feet0.to(q)) + t[:, None]
-        q_c = _LegIK.apply(targets, q, self.contacts, self.robot)
-        g_c = torch.einsum("eij,ej->ei", rot, self.g0_hat.to(g_b)) * self.g_norm.to(g_b)[:, None]
+        q_c = leg_ik(targets, q, self.contacts, self.robot)
+        g_c = torch.einsum("eij,ej->ei", rot, self.g0_hat.to(q)) * self.g_norm.to(q)[:, None]
         return q_c, g_c
 
 
-__all__ = ["ContactProjection"]
+__all__ = ["ContactProjection", "leg_ik"]

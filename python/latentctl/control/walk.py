@@ -22,6 +22,12 @@ each with its own weight (0 switches it off; docs/walking.md has the ablation):
   one height (the base stays level on flat ground);
 - clearance: the swing foot at least h(t) = clearance * sin(pi u) above the contact feet, u the swing phase.
 
+With `contact='project'` the decoding itself is contact-consistent (control/contact.py, inside the
+optimisation): in each constant-contact segment the held feet move rigidly with the segment's anchor (where
+the previous segment ended), the base only translating by default (`base_motion`); a foot that lifts off
+leaves from where it was held, a foot that lands arrives on the plane of the held feet. The planned drift
+of held feet is then zero by construction.
+
 Every planned pose is then checked by the C++ oracle with the planned contacts and gravity normal to the
 plane of the planned contact feet (the ground the robot would stand on).
 """
@@ -43,6 +49,7 @@ import torch.nn.functional as F
 
 import latentctl
 from latentctl.control.am import AMTerm, activation_maximisation
+from latentctl.control.contact import ContactProjection, leg_ik
 from latentctl.control.judge import SPEED_LIMIT, _plane_residual_and_normal
 from latentctl.control.kinematics import feet_and_com
 from latentctl import gait
@@ -76,6 +83,9 @@ class WalkConfig:
     max_speed: float = 3.0           #: [rad/s] well below the judge's 12 rad/s: no lurch at window starts
     delta_decoding: bool = True      #: x_t = x_standing + dec(z_t) - dec(z_0): the walk starts exactly at standing
     contact_projection: bool = False  #: make the decoded trajectory contact-consistent by IK (project_contacts)
+    contact: str = "free"            #: 'project': contact-consistent decoding inside the optimisation; 'free'
+    base_motion: str = "translate"   #: with 'project': 'translate', 'yaw' (and translate) or 'tilt' (yaw, tilt by g_b)
+    swing_weight: float = 0.0        #: [1/m^2] swing-foot height tracks clearance * sin(pi u), both ways ('project')
     support_weight: float = 0.0      #: [1/m^2] CoM inside the shrunk support polygon (ablation: 3e4)
     support_margin: float = 0.03     #: [m] distance the CoM keeps from the support polygon's edges
     shift_fraction: float = 0.4      #: of a lift-off window, to move the CoM over the coming support triangle
@@ -89,12 +99,18 @@ class WalkConfig:
             raise ValueError("cycles must be positive, horizon at least 4 and iterations nonnegative")
         if not self.alpha > 0:
             raise ValueError("alpha must be positive")
-        for name in ("smooth_weight", "speed_weight", "max_speed", "lambda_stability", "lambda_stance", "support_weight", "support_margin", "contact_weight",
-                     "clearance_weight", "clearance"):
+        for name in ("smooth_weight", "speed_weight", "max_speed", "lambda_stability", "lambda_stance", "support_weight",
+                     "support_margin", "contact_weight", "clearance_weight", "clearance", "swing_weight"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name} must be finite and nonnegative")
         if not 0 < self.shift_fraction <= 0.5:
             raise ValueError("shift_fraction must lie in (0, 0.5]")
+        if self.contact not in ("project", "free"):
+            raise ValueError(f"contact must be 'project' or 'free', got '{self.contact}'")
+        if self.base_motion not in ("translate", "yaw", "tilt"):
+            raise ValueError(f"base_motion must be 'translate', 'yaw' or 'tilt', got '{self.base_motion}'")
+        if self.contact == "project" and self.contact_projection:
+            raise ValueError("contact 'project' already keeps the feet in place; drop contact_projection")
 
     @property
     def windows(self) -> int:
@@ -184,6 +200,7 @@ class _Problem:
                  config: WalkConfig) -> None:
         self.model, self.robot, self.config = model, robot, config
         self.x_stand, self.z0 = x_stand, z0
+        self.slices = layout_slices(x_layout(model.config.forces, model.config.locomotion))
         with torch.no_grad():
             self.dec0 = model.decode(z0[None])[0]
 
@@ -192,9 +209,58 @@ class _Problem:
         x = self.model.decode(z)
         return self.x_stand + x - self.dec0 if self.config.delta_decoding else x
 
-    def window_terms(self, plan: WindowPlan, context: torch.Tensor) -> tuple[list[AMTerm], Any]:
-        """AM terms over the window's new latents v (H, 64), `context` (2, 64) the fixed latents before it."""
+    def project_window(self, q: torch.Tensor, g_b: torch.Tensor, plan: WindowPlan,
+                       anchor: "Anchor") -> tuple[torch.Tensor, torch.Tensor]:
+        """Contact-consistent q (H, nq) and g_b (H, 3) of a window's decoded ones: the feet held in each
+        constant-contact segment move rigidly with the anchor of that segment. The first segment's anchor is
+        where the previous window ended; the second's is the window's pose just before the switch, with a
+        landing foot put onto the plane of the held feet (detached: the anchor is data, not a variable)."""
+        s = plan.segments[1]
+        tilt, yaw = self.config.base_motion == "tilt", self.config.base_motion != "translate"
+        first = ContactProjection.from_feet(self.robot, np.repeat(anchor.feet[None], s, 0),
+                                            np.repeat(anchor.g_b[None], s, 0), plan.contacts[:s])
+        q0, g0 = first.project(q[:s], g_b[:s] if tilt else None, yaw)
+        landing = np.flatnonzero(plan.contacts[s] & ~plan.contacts[s - 1])
+        if len(landing):
+            # a foot that lands arrives on the ground: its leg's angles move (smoothstep, from the window's start)
+            # to those that put its decoded foothold at the switch onto the plane of the held feet
+            feet, _ = feet_and_com(self.robot, q0[-1:])
+            up = -g0[-1] / torch.linalg.norm(g0[-1])
+            ground = feet[0, torch.as_tensor(plan.contacts[s - 1])].mean(0)
+            target = feet.clone()
+            for f in landing:
+                target[0, f] = feet[0, f] - up * ((feet[0, f] - ground) @ up)
+            legs = torch.zeros(1, 4, dtype=torch.bool)
+            legs[0, torch.as_tensor(landing)] = True
+            q_land = leg_ik(target, q0[-1:], legs, self.robot)[0]
+            u = torch.arange(s, dtype=q.dtype) / max(s - 1, 1)
+            q0 = q0 + (q_land - q0[-1])[None] * (u * u * (3 - 2 * u))[:, None]
+        with torch.no_grad():
+            feet_s = feet_and_com(self.robot, q0[-1:])[0][0].double().numpy()
+        switch = anchor_after(feet_s, g0[-1].detach().double().numpy(), plan.contacts[s - 1], plan.contacts[s])
+        second = ContactProjection.from_feet(self.robot, np.repeat(switch.feet[None], len(q) - s, 0),
+                                             np.repeat(switch.g_b[None], len(q) - s, 0), plan.contacts[s:])
+        q1, g1 = second.project(q[s:], g_b[s:] if tilt else None, yaw)
+        lifted = np.flatnonzero(plan.contacts[s - 1] & ~plan.contacts[s])
+        if len(lifted):
+            # a foot that lifts off leaves from where it was held, not from its decoded place: its leg carries
+            # the held-minus-decoded angles at lift-off, fading out (smoothstep) by the window's end
+            legs = np.concatenate([np.arange(3 * f, 3 * f + 3) for f in lifted])
+            u = torch.arange(len(q) - s, dtype=q.dtype) / max(len(q) - s - 1, 1)
+            fade = (1 - u * u * (3 - 2 * u))[:, None]
+            offset = torch.zeros_like(q1)
+            offset[:, legs] = (q0[-1, legs] - q[s - 1, legs]) * fade
+            q1 = q1 + offset
+        return torch.cat([q0, q1]), torch.cat([g0, g1])
+
+    def window_terms(self, plan: WindowPlan, context: torch.Tensor, anchor: "Anchor | None" = None
+                     ) -> tuple[list[AMTerm], Any]:
+        """AM terms over the window's new latents v (H, 64), `context` (2, 64) the fixed latents before it;
+        with contact 'project', `anchor` is where the previous window ended (its held feet, gravity and last
+        two joint-angle vectors)."""
         cfg = self.config
+        project = cfg.contact == "project"
+        g_cols = self.slices["g_b"]
         target = torch.as_tensor(plan.target, dtype=torch.float32)
         contacts = torch.as_tensor(plan.contacts)
         support = torch.as_tensor(plan.support_feet)
@@ -213,7 +279,11 @@ class _Problem:
             q = x[:, : self.robot.nq]
             stab, stance = self.model.predict(v)
             out = {"q": q, "stability": stab, "stance": stance}
-            if cfg.support_weight > 0 or cfg.contact_weight > 0 or cfg.clearance_weight > 0:
+            if project:
+                q_new, g_new = self.project_window(q[2:], x[2:, g_cols], plan, anchor)
+                out["q"] = q = torch.cat([torch.as_tensor(anchor.q, dtype=q.dtype), q_new])
+                out["g_b"] = g_new
+            if project or cfg.support_weight > 0 or cfg.contact_weight > 0 or cfg.clearance_weight > 0:
                 # from the last fixed sample on: row 0 is where the window starts
                 feet, com = feet_and_com(self.robot, q[1:])
                 out["feet_all"], out["feet"], out["com"] = feet, feet[1:], com[1:]
@@ -254,13 +324,21 @@ class _Problem:
             level = ((z - (z * c).sum(1, keepdim=True) / n) ** 2 * c).sum((1, 2))
             return slip + level
 
+        def lift(out):
+            """(H,) height [m] of the swing foot above the held feet: along -g_b with the projection, else z."""
+            feet, c = out["feet"], contacts.float()
+            ground = (feet * c[..., None]).sum(1) / c.sum(1, keepdim=True)          # (H, 3)
+            up = -out["g_b"] / torch.linalg.norm(out["g_b"], dim=1, keepdim=True) if project else \
+                torch.tensor([0.0, 0.0, 1.0], dtype=feet.dtype).expand_as(ground)
+            return ((feet[:, plan.swing_foot] - ground) * up).sum(1)
+
+        swinging = (~contacts[:, plan.swing_foot]).float()
+
         def clearance_term(_v, out):
-            feet = out["feet"]
-            c = contacts.float()
-            ground = (feet[:, :, 2] * c).sum(1) / c.sum(1)
-            lift = feet[:, plan.swing_foot, 2] - ground
-            swinging = (~contacts[:, plan.swing_foot]).float()
-            return swinging * torch.relu(clearance - lift) ** 2
+            return swinging * torch.relu(clearance - lift(out)) ** 2
+
+        def swing_term(_v, out):
+            return swinging * (lift(out) - clearance) ** 2
 
         a = cfg.alpha
         terms = [AMTerm("smooth", smooth, a * cfg.smooth_weight), AMTerm("stability", stability, a * cfg.lambda_stability),
@@ -273,7 +351,30 @@ class _Problem:
             terms.append(AMTerm("contact", contact_term, a * cfg.contact_weight))
         if cfg.clearance_weight > 0:
             terms.append(AMTerm("clearance", clearance_term, a * cfg.clearance_weight))
+        if cfg.swing_weight > 0:
+            terms.append(AMTerm("swing", swing_term, a * cfg.swing_weight))
         return terms, forward
+
+
+@dataclass
+class Anchor:
+    """Where a window starts with contact 'project': the held feet (4, 3) [m] and gravity (3,) [m/s^2] in the
+    base frame, and the last two joint-angle vectors q (2, nq) [rad] before the window."""
+
+    feet: np.ndarray
+    g_b: np.ndarray
+    q: np.ndarray
+
+
+def anchor_after(feet: np.ndarray, g_b: np.ndarray, before: np.ndarray, after: np.ndarray) -> Anchor:
+    """The anchor of a new constant-contact segment: the pose's feet (4, 3), a foot that lands (in `after`,
+    not in `before`) moved along gravity onto the plane through the feet held in `before`."""
+    feet = feet.copy()
+    up = -g_b / np.linalg.norm(g_b)
+    ground = feet[before].mean(0)
+    for f in np.flatnonzero(after & ~before):
+        feet[f] -= up * float(up @ (feet[f] - ground))
+    return Anchor(feet, g_b, np.zeros((0, 12)))
 
 
 def planned_gravity(feet: np.ndarray, contacts: np.ndarray) -> np.ndarray:
@@ -435,11 +536,30 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
 
     bar = tqdm(total=config.windows * config.iterations, desc="walk", unit="it", disable=not progress, file=sys.stderr,
                initial=len(done) * config.iterations)
-    Z = [z0[None].numpy()] + done
+    Z = [z0[None].numpy()]
+    project = config.contact == "project"
+    anchor = Anchor(robot.foot_positions(robot.standing), G_WORLD.copy(), np.repeat(robot.standing[None], 2, 0))
+    projected: list[tuple[np.ndarray, np.ndarray]] = []     # per window: contact-consistent q (H, nq), g_b (H, 3)
+
+    def context() -> torch.Tensor:
+        # the last two latents of the previous window (the first window: z_0 twice)
+        return torch.as_tensor(Z[-1][-2:] if len(Z) > 1 else np.repeat(Z[0], 2, 0))
+
+    def finish(w: int, forward: Any, v: torch.Tensor) -> None:
+        nonlocal anchor
+        Z.append(v.numpy())
+        if project:
+            with torch.no_grad():
+                out = forward(v)
+            q_w, g_w = out["q"][2:].double().numpy(), out["g_b"].double().numpy()
+            projected.append((q_w, g_w))
+            anchor = Anchor(robot.foot_positions(q_w[-1]), g_w[-1], q_w[-2:])
+
+    for w, z_w in enumerate(done):  # resumed windows: replay their projection (one forward pass each)
+        finish(w, problem.window_terms(plans[w], context(), anchor)[1], torch.as_tensor(z_w))
     for w in range(len(done), config.windows):
-        # context: the last two latents of the previous window (the first window: z_0 twice)
-        prev = torch.as_tensor(Z[-1][-2:] if len(Z) > 1 else np.repeat(Z[0], 2, 0))
-        terms, forward = problem.window_terms(plans[w], prev)
+        prev = context()
+        terms, forward = problem.window_terms(plans[w], prev, anchor if project else None)
         v0 = prev[-1:].repeat(H, 1)
 
         bar.set_postfix(window=f"{w + 1}/{config.windows}", stance=f"{plans[w].start}->{plans[w].end}")
@@ -450,7 +570,7 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
                                                               if k.startswith("loss_")):
             raise ValueError(f"window {w} ({plans[w].start} -> {plans[w].end}): the descent diverged (non-finite "
                              f"latents or losses); lower alpha or the term weights")
-        Z.append(res["variables"][0].numpy())
+        finish(w, forward, res["variables"][0])
         histories.append({k[5:]: v.numpy() for k, v in res.items() if k.startswith("loss_")})
         if out_dir is not None:
             arrays = {"key": np.array(key), "done": np.array(w + 1)}
@@ -472,6 +592,8 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
     projection: dict[str, Any] = {}
     if config.contact_projection:
         q, projection = project_contacts(robot, q_decoded, contacts, config.clearance)
+    elif project:
+        q = np.vstack([robot.standing[None]] + [q_w for q_w, _ in projected])
     else:
         q = q_decoded
     block = {name: x[:, cols] for name, cols in layout_slices(layout).items()}
@@ -479,7 +601,8 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
     target = np.vstack([gait.stance_label(0)[None]] + [p.target for p in plans])
     feet = robot.foot_positions(q)
     com = robot.center_of_mass(q)
-    g_b = planned_gravity(feet, contacts)
+    # gravity normal to the planned ground: the projection's (exactly so by construction), else that plane's
+    g_b = np.vstack([G_WORLD[None]] + [g_w for _, g_w in projected]) if project else planned_gravity(feet, contacts)
     verdict = oracle.check_batch(q, g_b, contacts, margin=True)
     torques = verdict["torques"]
     result = {
