@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Set up, then run every test: the C++ core alone (ctest), the package (pytest), and each benchmark once
-# with timing disabled (so every benchmark stays runnable; timings are taken with `pytest bench/`).
+# Set up, then run every test: the C++ core alone (ctest), the lint (ruff), the package (pytest), and each
+# benchmark once with timing disabled (so every benchmark stays runnable; timings are taken with
+# `pytest bench/`).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -11,4 +12,5 @@ cmake -S . -B build/ctest -G Ninja -DLATENTCTL_BUILD_PYTHON=OFF -DLATENTCTL_BUIL
 cmake --build build/ctest
 ctest --test-dir build/ctest --output-on-failure
 
+.venv/bin/ruff check python tests bench
 .venv/bin/python -m pytest tests bench --benchmark-disable -q "$@"

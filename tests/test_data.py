@@ -137,19 +137,19 @@ def test_loader_arrays(small):
 
 
 def test_summary(small):
-    from latentctl.data import summarize
+    from latentctl.data import summarise
 
-    s = summarize(small)
+    s = summarise(small)
     assert s["states"] == SMALL["n"] and len(s["per_stance"]) == 8
     assert s["torque_decided_fraction"] < 0.01  # DESIGN.md: at 40 N m the torque limits never bind
     assert set(s["rejections"]) == {"ik", "joint_limits", "self_collision"}
 
 
 def test_actuation_preset_lets_torques_decide(tmp_path):
-    from latentctl.data import summarize
+    from latentctl.data import summarise
 
     ds = generate(make_config("actuation", n=800, shard_size=400), tmp_path, workers=1, progress=False)
-    s = summarize(ds)
+    s = summarise(ds)
     assert ds.config["torque_limit"] == 20.0 and ds.config["base_height_range"][0] == -0.12
     assert s["torque_decided_fraction"] >= 0.05
 

@@ -43,12 +43,12 @@ def test_stance_encoding_matches_design():
 def test_architecture_sizes():
     model = LatentModel(ModelConfig())
     linear = [m for m in model.encoder if isinstance(m, torch.nn.Linear)]
-    assert [(l.in_features, l.out_features) for l in linear] == [(51, 256), (256, 256)]
+    assert [(m.in_features, m.out_features) for m in linear] == [(51, 256), (256, 256)]
     assert model.mu.out_features == 64 and model.logvar.out_features == 64
     dec = [m for m in model.decoder if isinstance(m, torch.nn.Linear)]
-    assert [(l.in_features, l.out_features) for l in dec] == [(64, 256), (256, 256), (256, 51)]
+    assert [(m.in_features, m.out_features) for m in dec] == [(64, 256), (256, 256), (256, 51)]
     head = [m for m in model.stability_head if isinstance(m, torch.nn.Linear)]
-    assert [(l.in_features, l.out_features) for l in head] == [(64, 64), (64, 64), (64, 64), (64, 1)]
+    assert [(m.in_features, m.out_features) for m in head] == [(64, 64), (64, 64), (64, 64), (64, 1)]
     assert [m for m in model.stance_head if isinstance(m, torch.nn.Linear)][-1].out_features == 4
     assert all(isinstance(m, torch.nn.ELU) for m in model.encoder if not isinstance(m, torch.nn.Linear))
 
@@ -62,7 +62,7 @@ def test_kl_reduction():
 
 
 def test_loss_falls(latent_run):
-    lines = [json.loads(l) for l in (latent_run / "metrics.jsonl").read_text().splitlines()]
+    lines = [json.loads(line) for line in (latent_run / "metrics.jsonl").read_text().splitlines()]
     assert len(lines) == TINY.epochs
     assert lines[-1]["train_loss"] < 0.7 * lines[0]["train_loss"]
     assert lines[-1]["val_loss"] < lines[0]["val_loss"]
@@ -89,7 +89,7 @@ def test_checkpoint_round_trip_is_exact(latent_run, tmp_path):
     for k in ("mu", "logvar", "x_rec_n", "stability", "stance"):
         assert torch.equal(ref[k], out[k]), k
     assert torch.equal(model.standardizer.mean, again.standardizer.mean)  # normalisation travels with it
-    assert info["dataset"]["fingerprint"] and info["normalization"]["mean"]
+    assert info["dataset"]["fingerprint"] and info["normalisation"]["mean"]
 
 
 def test_gradients_reach_the_encoder_from_each_head(tiny_data):

@@ -303,7 +303,9 @@ def test_support_polygon_and_shrink(anymal_b):
     poly = latentctl.support_polygon(anymal_b, anymal_b.standing, G0, ALL)
     feet = anymal_b.foot_positions(anymal_b.standing)
     assert poly.shape == (4, 2)
-    area = lambda P: 0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])
+    def area(P):
+        return 0.5 * np.sum(P[:, 0] * np.roll(P[:, 1], -1) - np.roll(P[:, 0], -1) * P[:, 1])
+
     assert area(poly) == pytest.approx(2 * 0.36991509 * 2 * 0.19857256, rel=1e-6)
     for k in (0.07, 0.13, 0.19, 0.25, 0.31):
         shrunk = latentctl.support_polygon(anymal_b, anymal_b.standing, G0, ALL, shrink=k)

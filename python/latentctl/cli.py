@@ -59,7 +59,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
 def _cmd_generate(args: argparse.Namespace) -> int:
     """Generate (or finish) a labelled dataset."""
-    from latentctl.data import format_summary, generate, make_config, summarize
+    from latentctl.data import format_summary, generate, make_config, summarise
 
     overrides = {k: getattr(args, k) for k in ("robot", "n", "seed", "shard_size", "friction", "torque_limit")}
     for item in args.set or []:
@@ -74,13 +74,13 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     dataset = generate(config, args.out, workers=args.workers, progress=not args.quiet, scheduler=args.scheduler,
                        cluster=args.scheduler is not None or args.workers > 1)
     print(f"dataset in {args.out} (preset {config.preset}, robot {config.robot}, seed {config.seed})")
-    print(format_summary(summarize(dataset)))
+    print(format_summary(summarise(dataset)))
     return 0
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
     """Summarise a dataset and validate every shard."""
-    from latentctl.data import Dataset, format_summary, summarize
+    from latentctl.data import Dataset, format_summary, summarise
 
     dataset = Dataset(args.dir)
     c = dataset.config
@@ -94,7 +94,7 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
               "`latentctl generate` with the same parameters to finish the dataset", file=sys.stderr)
         return 2
     print(f"all {dataset.num_shards} shards intact and consistent with dataset.json")
-    print(format_summary(summarize(dataset)))
+    print(format_summary(summarise(dataset)))
     return 0
 
 

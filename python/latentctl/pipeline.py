@@ -134,7 +134,7 @@ def _bench(out: Path, dataset) -> None:
 def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, float]) -> Path:
     import latentctl
     from latentctl.control.table import format_table
-    from latentctl.data import format_summary, summarize
+    from latentctl.data import format_summary, summarise
     from latentctl.sim.walk_sim import format_walk
     from latentctl.timing import format_timings
     from latentctl.training.evaluate import format_evaluation
@@ -150,7 +150,7 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         f"stabilisation episodes, seed {params['seed']}); latentctl {latentctl.__version__}, Python "
         f"{platform.python_version()}, torch {__import__('torch').__version__}, robot {dataset.config['robot']}, "
         f"{os.cpu_count()} CPU cores.", "",
-        "## Dataset", "", "```", format_summary(summarize(dataset)), "```", "",
+        "## Dataset", "", "```", format_summary(summarise(dataset)), "```", "",
         "## Models (test split)", "",
         "Latent model (VAE + stability and stance heads):", "", "```", format_evaluation(load(out / "latent" / "evaluation.json")), "```", "",
         "Input-space baseline:", "", "```", format_evaluation(load(out / "input" / "evaluation.json")), "```", "",

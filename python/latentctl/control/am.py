@@ -70,4 +70,4 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
         if history == "full":
             path.append(v.clone())
     variables = torch.stack(path) if history == "full" else v.detach()[None]
-    return {"variables": variables, **{f"loss_{k}": torch.stack(l) for k, l in losses.items()}}
+    return {"variables": variables, **{f"loss_{k}": torch.stack(values) for k, values in losses.items()}}

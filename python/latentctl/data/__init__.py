@@ -2,7 +2,7 @@
 
 from latentctl.data.config import PRESETS, GenerationConfig, make_config
 from latentctl.data.dataset import Dataset, layout_slices, x_layout
-from latentctl.data.generate import format_summary, generate, summarize
+from latentctl.data.generate import format_summary, generate, summarise
 
-__all__ = ["PRESETS", "Dataset", "GenerationConfig", "format_summary", "generate", "make_config", "summarize",
+__all__ = ["PRESETS", "Dataset", "GenerationConfig", "format_summary", "generate", "make_config", "summarise",
            "x_layout", "layout_slices"]

@@ -304,7 +304,7 @@ def generate(config: GenerationConfig, out: str | Path, workers: int = 1, progre
     problems = dataset.validate()
     if problems:
         raise ValueError("dataset incomplete after generation: " + "; ".join(f"{p.name}: {p.reason}" for p in problems))
-    summary = summarize(dataset)
+    summary = summarise(dataset)
     summary["generation_seconds_last_run"] = round(elapsed, 3)
     summary["cluster_address_last_run"] = cluster_address
     write_json_atomic(out / "summary.json", summary, sort_keys=True)
@@ -318,7 +318,7 @@ def _progress_bar(total: int, initial: int, enabled: bool):
                 disable=not enabled, file=sys.stderr, smoothing=0.1)
 
 
-def summarize(dataset: Dataset) -> dict[str, Any]:
+def summarise(dataset: Dataset) -> dict[str, Any]:
     """Counts per stance, stable fraction per stance, rejections by reason, torque-decided fraction."""
     import pyarrow.parquet as pq
 

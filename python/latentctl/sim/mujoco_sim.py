@@ -25,9 +25,9 @@ def _sanitised_urdf(path) -> str:
     for inertia in tree.getroot().iter("inertia"):
         keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
         v = {k: float(inertia.get(k, 0.0)) for k in keys}
-        I = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]])
-        d = np.diag(I)
-        ev = np.linalg.eigvalsh(I)  # MuJoCo checks positivity and the triangle inequality of these
+        inertia_matrix = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]])
+        d = np.diag(inertia_matrix)
+        ev = np.linalg.eigvalsh(inertia_matrix)  # MuJoCo checks positivity and the triangle inequality of these
         if not (np.all(ev > 0) and ev[0] + ev[1] >= ev[2]):
             for k in ("ixy", "ixz", "iyz"):
                 inertia.set(k, "0")

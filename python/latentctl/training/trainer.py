@@ -116,7 +116,7 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
         "dataset": {"path": str(dataset.path), "fingerprint": dataset.fingerprint, "robot": dataset.config["robot"],
                     "x_layout": [list(b) for b in x_layout(config.forces, config.locomotion)],
                     "train_states": int(len(train_idx)), "val_states": int(len(val_idx))},
-        "normalization": {"mean": mean.cpu().tolist(), "std": model.standardizer.std.cpu().tolist()},
+        "normalisation": {"mean": mean.cpu().tolist(), "std": model.standardizer.std.cpu().tolist()},
     }
     metrics_path = out / "metrics.jsonl"
     metrics_path.write_text("")
