@@ -5,6 +5,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
+# Chromium (headless) renders the HTML report in the tests
+if ! command -v chromium >/dev/null 2>&1; then
+  SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+  echo "[test] installing Debian's chromium (headless browser for the report test)"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium >/dev/null
+fi
 
 ROBOTS=$(.venv/bin/python -c "import latentctl; print(latentctl.robot_data_dir())")
 cmake -S . -B build/ctest -G Ninja -DLATENTCTL_BUILD_PYTHON=OFF -DLATENTCTL_BUILD_TESTS=ON \

@@ -3,6 +3,12 @@ bench and export commands work on its run."""
 
 from __future__ import annotations
 
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -27,8 +33,12 @@ def test_report_builds(tiny_pipeline):
                     "| latent-AM (beta 0.3, latent head, delta decoding, free contacts, bce alpha 0.01) | strict |",
                     "| latent-AM (beta 0.3, latent head, paper decoding, free contacts, bce alpha 0.001) | loose |",
                     "| input-AM (contact-consistent, alpha 0.001) | loose |", "0.72 ms (network) vs 6.56 ms",
-                    "## Walking", "| contacts as planned (all four feet / per foot) |"):
+                    "## Walking", "| contacts as planned (all four feet / per foot) |", "- **Ran**: the **tiny** preset",
+                    "- **Table I, strict protocol**", "| setting | strict: success & feasible (95 % CI) |",
+                    "## Appendix: Table I, every column"):
         assert section in text, section
+    compact = text[text.index("## Table I"):text.index("## Models")]
+    assert compact.count("| latent-AM (") == 3 and compact.count("| input-AM (") == 1  # one row per setting
     for png in ("latent/figures/latent_kpca.png", "figures/joint_velocity_acceleration.png",
                 "figures/trajectory_snapshots.png", "walk/stances.png", "walk/joints.png"):
         assert (out / png).is_file() and png in text
@@ -56,3 +66,44 @@ def test_export_and_bench_cli(tiny_pipeline, tmp_path, capsys):
     assert net.input_dim == 51 and 0.0 <= net.probabilities(np.zeros(51)) <= 1.0
     assert main(["bench", str(out / "input"), "--data", str(out / "data"), "--states", "50"]) == 0
     assert "analytical ipopt (exact cone)" in capsys.readouterr().out
+
+
+#: where the browser's screenshot of the report is kept (a test artefact, not committed)
+ARTEFACTS = Path(os.environ.get("LATENTCTL_TEST_ARTEFACTS", Path(__file__).resolve().parents[1] / "build" / "test-artefacts"))
+
+
+def test_html_report_is_self_contained_and_renders_in_chromium(tiny_pipeline):
+    out, report, _ = tiny_pipeline
+    page = (out / "report.html").read_text()
+    sources = re.findall(r'<img [^>]*src="([^"]+)"', page)
+    figures = [m for m in re.findall(r"^!\[[^\]]*\]\(([^)]+)\)$", report.read_text(), flags=re.M) if (out / m).is_file()]
+    assert len(sources) == len(figures) >= 8 and all(s.startswith("data:image/") for s in sources)
+    assert "<table>" in page and "<pre>" in page and "http" not in "".join(re.findall(r'(?:src|href)="([^"]*)"', page))
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser is None:
+        pytest.skip("no Chromium on this machine (scripts/test.sh installs Debian's)")
+    flags = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars", "--virtual-time-budget=10000"]
+    url = (out / "report.html").resolve().as_uri()
+    dom = subprocess.run(flags + ["--dump-dom", url], capture_output=True, text=True, timeout=120).stdout
+    body = re.search(r"<body([^>]*)>", dom).group(1)
+    total, loaded = (int(re.search(rf'{k}="(\d+)"', body).group(1)) for k in ("data-images-total", "data-images-loaded"))
+    assert total == loaded == len(sources)
+    ARTEFACTS.mkdir(parents=True, exist_ok=True)
+    shot = ARTEFACTS / "report.png"
+    subprocess.run(flags + ["--window-size=1280,2400", f"--screenshot={shot}", url], capture_output=True, timeout=120)
+    assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_markdown_to_html_handles_the_report_subset(tmp_path):
+    from latentctl.analysis.html import markdown_to_html
+
+    (tmp_path / "a.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"0" * 16)
+    md = "\n".join(["# Title *x*", "", "- **bold** `c<d>`", "- second", "  continued", "", "| h1 | h2 |", "|---|---|",
+                    "| a & b | 1 |", "", "```", "<raw>", "```", "", "![fig](a.png)", "", "![gone](missing.png)", "",
+                    "para one", "para two"])
+    page = markdown_to_html(md, tmp_path)
+    assert "<h1>Title <em>x</em></h1>" in page
+    assert "<li><strong>bold</strong> <code>c&lt;d&gt;</code></li><li>second continued</li>" in page
+    assert "<th>h1</th><th>h2</th>" in page and "<td>a &amp; b</td>" in page and "---" not in page
+    assert "<pre>&lt;raw&gt;</pre>" in page and 'src="data:image/png;base64,' in page
+    assert "[figure not available: missing.png]" in page and "<p>para one para two</p>" in page

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from latentctl.io import write_text_atomic
+from latentctl.io import write_json_atomic, write_text_atomic
 
 
 
@@ -59,8 +59,10 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     params = {"preset": preset, **asdict(p), "latentctl_version": latentctl.__version__}
     if params_path.is_file() and json.loads(params_path.read_text())["preset"] != preset:
         raise ValueError(f"'{out}' holds a '{json.loads(params_path.read_text())['preset']}' run; use another directory")
-    params_path.write_text(json.dumps(params, indent=2) + "\n")
-    timings: dict[str, float] = {}
+    write_json_atomic(params_path, params)
+    # seconds of each stage when it ran, kept across resumed invocations so the report times every result
+    timings_path = out / "timings.json"
+    timings: dict[str, float] = json.loads(timings_path.read_text()) if timings_path.is_file() else {}
 
     def stage(name: str, done: bool, fn: Callable[[], Any]) -> None:
         if done:
@@ -70,6 +72,7 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
         t0 = time.perf_counter()
         fn()
         timings[name] = round(time.perf_counter() - t0, 1)
+        write_json_atomic(timings_path, timings)
 
     data_dir = out / "data"
     stage("generate", (data_dir / "summary.json").is_file() and not Dataset(data_dir).missing_shards()
@@ -128,12 +131,54 @@ def _bench(out: Path, dataset) -> None:
     inputs = (x[:n], cols["q"][:n], cols["g_b"][:n], cols["contacts"][:n], dataset)
     rows = oracle_timings(str(out / "latent"), *inputs) + oracle_timings(str(out / "input"), *inputs, analytical=False)
     add_speed_ups(rows)  # the analytical oracle is timed once, for both models
-    (out / "bench.json").write_text(json.dumps(rows, indent=2) + "\n")
+    write_json_atomic(out / "bench.json", rows)
+
+
+def _summary(out: Path, params: dict[str, Any], results: list[dict[str, Any]], timings: dict[str, float],
+             robot: str) -> list[str]:
+    """The five lines at the top of the report: what ran, and the headline numbers beside the paper's."""
+    import latentctl
+    from latentctl.control.table import PAPER
+
+    def load(path: Path) -> Any:
+        return json.loads(path.read_text())
+
+    latent, inp = results[0], results[-1]
+    ev = load(out / "latent" / "evaluation.json")
+    walk_m = load(out / "walk" / "simulation.json")["metrics"]
+    bench = {r["oracle"]: r["seconds_per_state"] for r in load(out / "bench.json")}
+    net = next(v for k, v in bench.items() if k.startswith("network (latent), C++") and "single" in k)
+    lp = next(v for k, v in bench.items() if k.startswith("analytical lp (label), single"))
+
+    def strict(res: dict[str, Any]) -> str:
+        r = res["strict"]["rates"]["success_and_feasible"]
+        return f"{100 * r['rate']:.1f} % ({100 * r['ci95'][0]:.1f}-{100 * r['ci95'][1]:.1f})"
+
+    ran = f"{sum(timings.values()):.0f} s of stages on {os.cpu_count()} CPU cores" if timings else "no stage timed"
+    return [
+        f"- **Ran**: the **{params['preset']}** preset ({params['n']:,} states of {robot}, "
+        f"seed {params['seed']}; latentctl {latentctl.__version__}): {ran}.",
+        f"- **Table I, strict protocol** (success & feasible, 95 % CI): latent-AM {strict(latent)}, input-AM "
+        f"{strict(inp)}; the paper, judged more loosely: {100 * PAPER['latent']['success_and_feasible']:.1f} % and "
+        f"{100 * PAPER['input']['success_and_feasible']:.1f} %.",
+        f"- **Model** (test split): stability accuracy {100 * ev['stability_accuracy']:.2f} %, stance "
+        f"{100 * ev['stance_accuracy']:.2f} %, joint angles reconstructed to "
+        f"{ev['joint_error_max_per_state']['median']:.3f} rad (median of the largest error per state).",
+        f"- **Walk** (MuJoCo, {params['walk_cycles']} cycles): {100 * walk_m['forward_distance_m']:.1f} cm forward, "
+        f"contacts as planned {100 * walk_m['contact_agreement_all_feet']:.1f} %, slip "
+        f"{1e3 * walk_m['slip_per_contact_phase_m']['median']:.1f} mm per contact phase, "
+        f"{'no fall' if not walk_m['fell'] else 'fell'}.",
+        f"- **Oracles** (one state): network {1e3 * net:.3f} ms, analytical {1e3 * lp:.3f} ms (the paper: 0.72 and "
+        f"6.56 ms). Figures: latent/figures/, figures/, walk/; every column of Table I in the appendix; "
+        f"this report as one file: report.html.",
+    ]
 
 
 def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, float]) -> Path:
+    """Write OUT/report.md and its self-contained copy OUT/report.html (figures embedded)."""
     import latentctl
-    from latentctl.control.table import format_table
+    from latentctl.analysis.html import markdown_to_html
+    from latentctl.control.table import format_compact, format_table
     from latentctl.data import format_summary, summarise
     from latentctl.sim.walk_sim import format_walk
     from latentctl.timing import format_timings
@@ -146,25 +191,26 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
     lines = [
         "# latentctl: reproduction of *First Steps: Latent-Space Control with Semantic Constraints for Quadruped "
         "Locomotion* (Mitchell et al., IROS 2020)", "",
+        *_summary(out, params, results, timings, dataset.config['robot']), "",
         f"Preset **{params['preset']}** ({params['n']} states, {params['epochs']} epochs at most, {params['episodes']} "
         f"stabilisation episodes, seed {params['seed']}); latentctl {latentctl.__version__}, Python "
         f"{platform.python_version()}, torch {__import__('torch').__version__}, robot {dataset.config['robot']}, "
         f"{os.cpu_count()} CPU cores.", "",
-        "## Dataset", "", "```", format_summary(summarise(dataset)), "```", "",
-        "## Models (test split)", "",
-        "Latent model (VAE + stability and stance heads):", "", "```", format_evaluation(load(out / "latent" / "evaluation.json")), "```", "",
-        "Input-space baseline:", "", "```", format_evaluation(load(out / "input" / "evaluation.json")), "```", "",
-        "Latent space by stance and by stability (the paper's Fig. 3 and 5), and the posterior variance per dimension:", "",
-        "![latent space](latent/figures/latent_kpca.png)", "", "![posterior variance](latent/figures/posterior_variance.png)", "",
         "## Table I: stabilisation", "",
-        "Rows: latent-AM with latentctl's defaults (beta 1e-3, the pose head after oracle-in-the-loop rounds, "
-        "contact-consistent decoding, the margin hinge), the previous default (beta 0.3, delta decoding, the head on "
-        "z, free contacts), the paper's setting on that model (alpha 1e-3, plain decoding), and input-AM (its "
-        "classifier after the same oracle rounds, contact-consistent). The strict protocol is the headline; the "
-        "paper's looser reading beside it (docs/stabilisation.md).", "",
-        format_table(results), "",
+        "Rows: latent-AM with latentctl's defaults, the previous default, the paper's setting on that model, and "
+        "input-AM (its classifier after the same oracle rounds). The strict protocol is the headline, the paper's "
+        "looser reading beside it (docs/stabilisation.md); every column is in the appendix.", "",
+        format_compact(results), "",
         "![joint velocity and acceleration](figures/joint_velocity_acceleration.png)", "",
         "![latent trajectory](figures/latent_trajectory.png)", "", "![snapshots](figures/trajectory_snapshots.png)", "",
+        "## Models (test split)", "",
+        "Latent model (VAE + stability and stance heads):", "", "```",
+        format_evaluation(load(out / "latent" / "evaluation.json")), "```", "",
+        "Input-space baseline:", "", "```", format_evaluation(load(out / "input" / "evaluation.json")), "```", "",
+        "Latent space by stance and by stability (the paper's Fig. 3 and 5), and the posterior variance per "
+        "dimension:", "",
+        "![latent space](latent/figures/latent_kpca.png)", "", "![posterior variance](latent/figures/posterior_variance.png)",
+        "",
         "## Walking (latent trajectory optimisation, tracked in MuJoCo)", "",
         "The locomotion variant of the latent model (CoM appended to x):", "", "```",
         format_evaluation(load(out / "locomotion" / "evaluation.json")), "```", "",
@@ -175,7 +221,11 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         "![base](walk/base.png)", "",
         "## Oracle timing (same states, this machine)", "", format_timings(load(out / "bench.json")), "",
         "The paper: 0.72 ms (network) vs 6.56 ms (analytical) per state.", "",
-        "## Stage times of this run (s)", "", json.dumps(timings) if timings else "(all stages were already complete)", "",
+        "## Dataset", "", "```", format_summary(summarise(dataset)), "```", "",
+        "## Stage times (s, each when it ran)", "", " | ".join(f"{k} {v:g}" for k, v in timings.items()) or "(none)", "",
+        "## Appendix: Table I, every column", "", format_table(results), "",
     ]
-    return write_text_atomic(out / "report.md", "\n".join(lines))
+    text = "\n".join(lines)
+    write_text_atomic(out / "report.html", markdown_to_html(text, out, title=f"latentctl report ({params['preset']})"))
+    return write_text_atomic(out / "report.md", text)
 

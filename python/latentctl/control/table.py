@@ -54,6 +54,29 @@ def _cell(rates: dict, key: str) -> str:
     return f"{100 * r['rate']:.1f} ({100 * lo:.1f}-{100 * hi:.1f})"
 
 
+def _pct(rates: dict, key: str) -> str:
+    return f"{100 * rates[key]['rate']:.1f}" if key in rates else "-"
+
+
+def format_compact(results: list[dict[str, Any]]) -> str:
+    """Table I as the paper prints it (success, feasible, both), one row per setting, the strict and the
+    paper's readings side by side with the paper's numbers; the headline (strict success & feasible) with
+    its 95 % Wilson interval. `format_table` has every column."""
+    head = ("| setting | strict: success & feasible (95 % CI) | strict: success / feasible | fooled | "
+            "paper's reading: success / feasible / both | the paper: success / feasible / both |")
+    lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
+    for res in results:
+        strict, loose = res["strict"]["rates"], res["loose"]["rates"]
+        paper = PAPER.get(res["method"], {})
+        theirs = " / ".join(f"{100 * paper[k]:.1f}" for k in ("success", "feasible", "success_and_feasible")) \
+            if paper else "-"
+        lines.append(f"| {describe(res)} | **{_cell(strict, 'success_and_feasible')}** | "
+                     f"{_pct(strict, 'success')} / {_pct(strict, 'feasible')} | {_pct(strict, 'fooled')} | "
+                     f"{_pct(loose, 'success')} / {_pct(loose, 'feasible')} / {_pct(loose, 'success_and_feasible')} | "
+                     f"{theirs} |")
+    return "\n".join(lines)
+
+
 def format_table(results: list[dict[str, Any]]) -> str:
     margins = [int(round(100 * k)) for k in MARGINS]
     lines = ["Table I (success = CoM in the support polygon shrunk by k % of its area at the final step; "
