@@ -17,6 +17,13 @@ def test_wilson_interval_known_values():
     np.testing.assert_allclose(wilson_interval(5, 10), (0.2366, 0.7634), atol=1e-4)
     np.testing.assert_allclose(wilson_interval(0, 10), (0.0, 0.2775), atol=1e-4)
     np.testing.assert_allclose(wilson_interval(946, 1000), (0.9302, 0.9584), atol=1e-4)  # the paper's 94.6 %
+    # the closed form latentctl used before SciPy's, to the last bit
+    z = 1.959963984540054
+    for k, n in ((0, 7), (3, 7), (7, 7), (778, 1000), (995, 1000)):
+        p = k / n
+        centre, half = (p + z * z / (2 * n)), z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+        np.testing.assert_allclose(wilson_interval(k, n), np.array([centre - half, centre + half]) / (1 + z * z / n),
+                                   rtol=0, atol=1e-15)
 
 
 def test_am_descends_each_episode_separately():

@@ -186,7 +186,7 @@ def test_symmetric_standing_splits_weight_evenly():
 def test_huge_limits_reduce_to_support_polygon(robot):
     # Flat ground: with unbounded friction and torque, stable <=> CoM inside the support polygon. (On a tilted
     # base the feet sit at different heights along the normal and friction can prop the CoM beyond the
-    # polygon by up to mu * height spread: see tests/reference/selftest_statics.py.)
+    # polygon by up to mu * height spread: see tests/reference/test_statics_reference.py.)
     oracle = latentctl.StabilityOracle(robot, friction=1e3, torque_limit=1e9)
     rng = np.random.default_rng(10)
     n = 2000

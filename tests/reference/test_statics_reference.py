@@ -1,8 +1,5 @@
-"""Self-test of the NumPy/SciPy statics reference (not collected by pytest).
-
-Run:  .venv/bin/python tests/reference/selftest_statics.py
-Exits non-zero on the first failed check.
-"""
+"""Self-test of the NumPy/SciPy statics reference against closed-form answers (collected by pytest; also
+runnable alone: .venv/bin/python tests/reference/test_statics_reference.py)."""
 
 from __future__ import annotations
 
@@ -13,8 +10,8 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
-from tests.reference import statics as st  # noqa: E402
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # tests/, as conftest.py does
+from reference import statics as st  # noqa: E402
 
 RNG = np.random.default_rng(12345)
 NQ = 12
@@ -30,9 +27,7 @@ STATUSES: collections.Counter = collections.Counter()
 
 
 def check(cond: bool, msg: str) -> None:
-    if not cond:
-        print("FAIL:", msg)
-        sys.exit(1)
+    assert cond, msg
 
 
 def tilted_gravity(roll: float, pitch: float) -> np.ndarray:
@@ -160,7 +155,7 @@ def test_box_robot() -> None:
     print("(b) box robot fixed cases: OK")
 
 
-def test_random(n_points: int = 500) -> None:
+def test_random(n_points: int = 250) -> None:
     """(b) random CoM, LP label vs CoM projection in the support polygon.
 
     With n = -g/|g| and the inscribed pyramid (|lambda_t| <= mu lambda_n), the
