@@ -30,7 +30,7 @@ class Preset:
     seed: int = 0
 
 
-PRESETS = {"quick": Preset(n=8000, epochs=30, episodes=200, oracle_rounds=1, mining_episodes=500),
+PRESETS = {"quick": Preset(n=24_000, epochs=30, episodes=200, oracle_rounds=1, mining_episodes=500),
            "full": Preset(n=88_000, epochs=60, episodes=1000),
            "tiny": Preset(n=960, epochs=3, episodes=20, walk_cycles=1, walk_horizon=16, walk_iterations=5, oracle_rounds=1,
                           mining_episodes=50)}  # tests
