@@ -13,7 +13,8 @@ import torch
 
 import latentctl
 from latentctl.control.kinematics import feet_and_com
-from latentctl.control.walk import WalkConfig, plan_window, polygon_distances, walk
+from latentctl.control.walk import WalkConfig, plan_window, walk
+from latentctl.control.walk_terms import polygon_distances
 from latentctl import gait
 
 
@@ -166,7 +167,7 @@ def test_rendered_gif(anymal_b, tmp_path):
 
 
 def test_planned_slip_is_zero_for_rigid_motion_only(anymal_b):
-    from latentctl.control.walk import planned_slip
+    from latentctl.control.walk_contacts import planned_slip
 
     T = 50
     feet = np.repeat(anymal_b.foot_positions(anymal_b.standing)[None], T, 0)
@@ -182,7 +183,7 @@ def test_planned_slip_is_zero_for_rigid_motion_only(anymal_b):
 
 
 def test_contact_projection_holds_the_feet_and_keeps_the_swing(loco_run):
-    from latentctl.control.walk import contact_phases, planned_slip, project_contacts
+    from latentctl.control.walk_contacts import contact_phases, planned_slip, project_contacts
 
     _, root = loco_run
     res = walk(root / "loco", WalkConfig(**SMALL), progress=False)
@@ -208,7 +209,7 @@ def test_contact_projection_holds_the_feet_and_keeps_the_swing(loco_run):
 def test_contact_consistent_walk_holds_the_feet_by_construction(loco_run, tmp_path):
     """contact 'project': held feet rigid (level base: fixed in the base frame up to the base's translation),
     landing feet on the ground, gravity unchanged, every window continuous, and a resumed walk identical."""
-    from latentctl.control.walk import contact_phases, planned_slip
+    from latentctl.control.walk_contacts import contact_phases, planned_slip
 
     _, root = loco_run
     cfg = WalkConfig(**SMALL, contact="project", support_weight=3e4, swing_weight=3e4)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from latentctl.control.judge import judge_readings
 from latentctl.control.stabilise import StabiliseConfig, stabilise
 from latentctl.data import Dataset
+from latentctl.io import write_json_atomic, write_text_atomic
 from latentctl.runs import run_name
 
 PAPER = dict(delta_decoding=False, alpha=1e-3, head="latent", contact="free", loss="bce")
@@ -128,7 +129,7 @@ def ablate(models: str | os.PathLike, data: str | os.PathLike, out: str | os.Pat
 
     def keep(row: dict[str, Any]) -> None:
         cache[row["setting"]] = row
-        cache_path.write_text(json.dumps(list(cache.values()), indent=1) + "\n")
+        write_json_atomic(cache_path, list(cache.values()), indent=1)
 
     if scheduler is not None or workers > 1:
         from latentctl.cluster import cluster_client, run_tasks
@@ -142,7 +143,7 @@ def ablate(models: str | os.PathLike, data: str | os.PathLike, out: str | os.Pat
         for job in todo:
             keep(_ablation_row(*job))
     rows = [cache[job[0]] for job in jobs]
-    (out / "ablations.md").write_text(format_ablations(rows, episodes) + "\n")
+    write_text_atomic(out / "ablations.md", format_ablations(rows, episodes) + "\n")
     return rows
 
 

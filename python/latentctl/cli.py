@@ -249,6 +249,25 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_config_flags(parser: argparse.ArgumentParser, config: type, help: dict[str, str] | None = None,
+                     choices: dict[str, tuple[str, ...]] | None = None, skip: Sequence[str] = ()) -> None:
+    """One `--field-name` flag per field of the dataclass `config`, typed by its default (bool fields get
+    --x/--no-x); every flag defaults to None, so that only the flags given override the config's defaults."""
+    import dataclasses
+
+    help, choices = help or {}, choices or {}
+    for f in dataclasses.fields(config):
+        if f.name in skip:
+            continue
+        flag, default = "--" + f.name.replace("_", "-"), f.default
+        text = f"{help.get(f.name, f'see {config.__name__}.{f.name}')} (default {default})"
+        if isinstance(default, bool):
+            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=None, help=text)
+        else:
+            parser.add_argument(flag, dest=f.name, type=type(default), default=None, choices=choices.get(f.name),
+                                help=text)
+
+
 def _cmd_walk(args: argparse.Namespace) -> int:
     import dataclasses
 
@@ -416,24 +435,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run", help="run directory of a latent model trained with --locomotion")
     p.add_argument("--out", required=True, help="walk directory (walk.npz, walk.json; resumes finished windows)")
     p.add_argument("--data", default=None, help="dataset directory (default: the run's; gives the oracle's mu, tau)")
-    p.add_argument("--cycles", type=int, default=None, help="gait cycles of eight stances (default 2)")
-    p.add_argument("--horizon", type=int, default=None, help="samples per stance transition at 200 Hz (default 400)")
-    p.add_argument("--iterations", type=int, default=None, help="gradient steps per window (default 300)")
-    p.add_argument("--alpha", type=float, default=None, help="step size (default 2e-4)")
-    for name in ("lambda_stability", "lambda_stance", "smooth_weight", "speed_weight", "max_speed",
-                 "support_weight", "support_margin", "shift_fraction", "contact_weight", "clearance_weight",
-                 "clearance", "swing_weight"):
-        p.add_argument("--" + name.replace("_", "-"), dest=name, type=float, default=None,
-                       help="see latentctl.control.walk.WalkConfig (0 switches a term off)")
-    p.add_argument("--no-delta-decoding", dest="delta_decoding", action="store_false", default=None)
-    p.add_argument("--contact", choices=("free", "project"), default=None,
-                   help="project: contact-consistent decoding inside the optimisation, the held feet fixed by "
-                        "construction (default free: the decoded joint angles)")
-    p.add_argument("--base-motion", choices=("translate", "yaw", "tilt"), default=None,
-                   help="with --contact project, how the base may move against the held feet (default translate)")
-    p.add_argument("--contact-projection", action=argparse.BooleanOptionalAction, default=None,
-                   help="make the decoded trajectory contact-consistent by IK before saving it (default off; "
-                        "docs/walking.md)")
+    from latentctl.control.walk import WalkConfig
+    from latentctl.control.walk_terms import TERMS
+
+    weights = {t.weight: t.name for t in TERMS.values()}
+    add_config_flags(p, WalkConfig, help={
+        "cycles": "gait cycles of eight stances", "horizon": "samples per stance transition at 200 Hz",
+        "iterations": "gradient steps per window", "alpha": "step size",
+        "delta_decoding": "x_t = x_stand + dec(z_t) - dec(z_0) (--no-delta-decoding: the paper's decoding)",
+        "contact": "project: contact-consistent decoding inside the optimisation, the held feet fixed by "
+                   "construction; free: the decoded joint angles",
+        "base_motion": "with --contact project, how the base may move against the held feet",
+        "contact_projection": "make the decoded trajectory contact-consistent by IK after the optimisation",
+        **{w: f"weight of the '{name}' loss term (latentctl.control.walk_terms; 0 switches it off)"
+           for w, name in weights.items()}},
+        choices={"contact": ("free", "project"), "base_motion": ("translate", "yaw", "tilt")}, skip=("seed",))
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_walk)

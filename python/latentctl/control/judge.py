@@ -58,7 +58,7 @@ def wilson_interval(successes: int, n: int) -> tuple[float, float]:
     return (float(ci.low), float(ci.high))
 
 
-def _plane_residual_and_normal(points: np.ndarray) -> tuple[float, np.ndarray]:
+def plane_residual_and_normal(points: np.ndarray) -> tuple[float, np.ndarray]:
     """Largest distance of points (k, 3) to their least-squares plane, and its unit normal."""
     centred = points - points.mean(axis=0)
     _, _, vt = np.linalg.svd(centred)
@@ -115,7 +115,7 @@ def judge(traj: Trajectories, robot: latentctl.Robot, oracle: latentctl.Stabilit
             if c.sum() >= 3:
                 angles = []
                 for t in range(T1):
-                    res, normal = _plane_residual_and_normal(f[t])
+                    res, normal = plane_residual_and_normal(f[t])
                     planar = max(planar, res)
                     gn = g[e, t] / max(np.linalg.norm(g[e, t]), 1e-12)
                     angles.append(np.degrees(np.arccos(min(1.0, abs(float(gn @ normal))))))

@@ -32,6 +32,7 @@ import torch.nn.functional as F
 
 import latentctl
 
+from latentctl.constants import RATE_HZ
 from latentctl.control.am import AMTerm, activation_maximisation
 from latentctl.data import Dataset, layout_slices, x_layout
 from latentctl.io import write_json_atomic, write_npz_atomic
@@ -39,7 +40,6 @@ from latentctl.models import LatentModel
 from latentctl.models.pose_head import MARGIN_UNIT
 from latentctl.runs import open_run
 
-RATE_HZ = 200.0
 KEEP_VARIABLES = 16  #: episodes whose AM variables (latents or standardised x) are saved
 
 

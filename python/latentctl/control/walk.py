@@ -45,24 +45,24 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 import latentctl
 from latentctl.control.am import AMTerm, activation_maximisation
 from latentctl.control.contact import ContactProjection, leg_ik
-from latentctl.control.judge import SPEED_LIMIT, _plane_residual_and_normal
+from latentctl.control.judge import SPEED_LIMIT
+from latentctl.constants import RATE_HZ
+from latentctl.control.walk_terms import TERMS, Window
+from latentctl.control.walk_contacts import (Anchor, anchor_after, phase_slip, planned_gravity,
+                                                project_contacts)
 from latentctl.control.kinematics import feet_and_com
 from latentctl import gait
 from latentctl.data import Dataset, layout_slices, x_layout
-from latentctl.data.generate import G_WORLD
+from latentctl.constants import G_WORLD
 from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.models import LatentModel
 from latentctl.models.latent import stance_from_logits
 from latentctl.runs import open_run
 
-RATE_HZ = 200.0
-#: the feet (core order LF, LH, RF, RH) counter-clockwise seen from above: LF, LH, RH, RF
-CCW = (0, 1, 3, 2)
 FORMAT = "latentctl-walk"
 
 
@@ -172,27 +172,6 @@ def standing_state(robot: latentctl.Robot, oracle: latentctl.StabilityOracle, la
     return np.concatenate([blocks[name] for name in names])
 
 
-def polygon_distances(points: torch.Tensor, feet: torch.Tensor, members: torch.Tensor) -> torch.Tensor:
-    """Signed distances [m] (N, 4) of points (N, 2) to the edges of the convex polygons whose vertices are the
-    feet (N, 4, 2, core order) selected by members (N, 4) bool (3 or 4 of them), positive inside. Column i is
-    the edge that starts at the i-th foot counter-clockwise (LF, LH, RH, RF) and ends at the next selected
-    one; the column of an unselected foot is +inf."""
-    ccw = list(CCW)
-    out = torch.full(points.shape[:1] + (4,), float("inf"), dtype=points.dtype)
-    m = members[:, ccw]
-    p = feet[:, ccw]                                          # (N, 4, 2) in counter-clockwise order
-    for i in range(4):
-        # the edge from vertex i to the next selected vertex (i+1, or i+2 when i+1 is not selected)
-        nxt1, nxt2 = (i + 1) % 4, (i + 2) % 4
-        q = torch.where(m[:, nxt1, None], p[:, nxt1], p[:, nxt2])
-        e = q - p[:, i]
-        rel = points - p[:, i]
-        cross = e[:, 0] * rel[:, 1] - e[:, 1] * rel[:, 0]
-        d = cross / torch.linalg.norm(e, dim=1).clamp_min(1e-9)
-        out[:, i] = torch.where(m[:, i], d, out[:, i])
-    return out
-
-
 class _Problem:
     """The decoder, heads, kinematics and loss terms of one walk (shared by every window)."""
 
@@ -253,25 +232,23 @@ class _Problem:
             q1 = q1 + offset
         return torch.cat([q0, q1]), torch.cat([g0, g1])
 
-    def window_terms(self, plan: WindowPlan, context: torch.Tensor, anchor: "Anchor | None" = None
+    def window_terms(self, plan: WindowPlan, context: torch.Tensor, anchor: Anchor | None = None
                      ) -> tuple[list[AMTerm], Any]:
         """AM terms over the window's new latents v (H, 64), `context` (2, 64) the fixed latents before it;
         with contact 'project', `anchor` is where the previous window ended (its held feet, gravity and last
-        two joint-angle vectors)."""
+        two joint-angle vectors). The terms are walk_terms.TERMS with a positive weight."""
         cfg = self.config
         project = cfg.contact == "project"
         g_cols = self.slices["g_b"]
-        target = torch.as_tensor(plan.target, dtype=torch.float32)
-        contacts = torch.as_tensor(plan.contacts)
-        support = torch.as_tensor(plan.support_feet)
-        s_weight = torch.as_tensor(plan.support_weight, dtype=torch.float32)
-        clearance = torch.as_tensor(plan.clearance, dtype=torch.float32)
         H = len(plan.target)
         seg_id = torch.zeros(H, dtype=torch.long)
         seg_id[plan.segments[1]:] = 1
-        # (H,) row of out['feet_all'] where each sample's constant-contact segment begins: the window's fixed
-        # start for the first segment, the last sample before the switch for the second
-        seg_start = torch.as_tensor(plan.segments)[seg_id]
+        window = Window(cfg, torch.as_tensor(plan.target, dtype=torch.float32), torch.as_tensor(plan.contacts),
+                        torch.as_tensor(plan.support_feet), torch.as_tensor(plan.support_weight, dtype=torch.float32),
+                        torch.as_tensor(plan.clearance, dtype=torch.float32), plan.swing_foot,
+                        torch.as_tensor(plan.segments)[seg_id], project)
+        active = [t for t in TERMS.values() if getattr(cfg, t.weight) > 0]
+        kinematics = project or any(t.kinematics for t in active)
 
         def forward(v: torch.Tensor) -> dict[str, torch.Tensor]:
             z = torch.cat([context, v])
@@ -283,189 +260,15 @@ class _Problem:
                 q_new, g_new = self.project_window(q[2:], x[2:, g_cols], plan, anchor)
                 out["q"] = q = torch.cat([torch.as_tensor(anchor.q, dtype=q.dtype), q_new])
                 out["g_b"] = g_new
-            if project or cfg.support_weight > 0 or cfg.contact_weight > 0 or cfg.clearance_weight > 0:
+            if kinematics:
                 # from the last fixed sample on: row 0 is where the window starts
                 feet, com = feet_and_com(self.robot, q[1:])
                 out["feet_all"], out["feet"], out["com"] = feet, feet[1:], com[1:]
             return out
 
-        def smooth(_v, out):
-            q = out["q"]
-            dq = q[1:] - q[:-1]                                   # (H + 1, nq): dq[k] = q[k+1] - q[k]
-            ddq = dq[1:] - dq[:-1]                                # (H, nq)
-            return (dq[1:] ** 2).sum(1) + (ddq ** 2).sum(1)       # per new sample
-
-        speed_cap = cfg.max_speed / RATE_HZ                        # [rad/sample]
-
-        def speed(_v, out):
-            dq = out["q"][2:] - out["q"][1:-1]
-            return (torch.relu(dq.abs() - speed_cap) ** 2).sum(1)
-
-        def stability(_v, out):
-            return F.binary_cross_entropy_with_logits(out["stability"], torch.ones(H), reduction="none")
-
-        def stance(_v, out):
-            return F.binary_cross_entropy_with_logits(out["stance"], target, reduction="none").mean(1)
-
-        def support_term(_v, out):
-            d = polygon_distances(out["com"][:, :2], out["feet"][:, :, :2], support)
-            return s_weight * (torch.relu(cfg.support_margin - d) ** 2).sum(1)
-
-        def contact_term(_v, out):
-            feet = out["feet"]                                      # (H, 4, 3)
-            # displacement since the segment began; the reference is held fixed (no gradient), otherwise the
-            # one sample every other one refers to gets a gradient ~H times larger and the descent diverges
-            disp = feet - out["feet_all"][seg_start].detach()
-            c = contacts.float()[:, :, None]
-            n = c.sum(1, keepdim=True)
-            mean_disp = (disp * c).sum(1, keepdim=True) / n
-            slip = ((disp - mean_disp) ** 2 * c).sum((1, 2))
-            z = feet[:, :, 2:]
-            level = ((z - (z * c).sum(1, keepdim=True) / n) ** 2 * c).sum((1, 2))
-            return slip + level
-
-        def lift(out):
-            """(H,) height [m] of the swing foot above the held feet: along -g_b with the projection, else z."""
-            feet, c = out["feet"], contacts.float()
-            ground = (feet * c[..., None]).sum(1) / c.sum(1, keepdim=True)          # (H, 3)
-            up = -out["g_b"] / torch.linalg.norm(out["g_b"], dim=1, keepdim=True) if project else \
-                torch.tensor([0.0, 0.0, 1.0], dtype=feet.dtype).expand_as(ground)
-            return ((feet[:, plan.swing_foot] - ground) * up).sum(1)
-
-        swinging = (~contacts[:, plan.swing_foot]).float()
-
-        def clearance_term(_v, out):
-            return swinging * torch.relu(clearance - lift(out)) ** 2
-
-        def swing_term(_v, out):
-            return swinging * (lift(out) - clearance) ** 2
-
-        a = cfg.alpha
-        terms = [AMTerm("smooth", smooth, a * cfg.smooth_weight), AMTerm("stability", stability, a * cfg.lambda_stability),
-                 AMTerm("stance", stance, a * cfg.lambda_stance)]
-        if cfg.speed_weight > 0:
-            terms.append(AMTerm("speed", speed, a * cfg.speed_weight))
-        if cfg.support_weight > 0:
-            terms.append(AMTerm("support", support_term, a * cfg.support_weight))
-        if cfg.contact_weight > 0:
-            terms.append(AMTerm("contact", contact_term, a * cfg.contact_weight))
-        if cfg.clearance_weight > 0:
-            terms.append(AMTerm("clearance", clearance_term, a * cfg.clearance_weight))
-        if cfg.swing_weight > 0:
-            terms.append(AMTerm("swing", swing_term, a * cfg.swing_weight))
+        terms = [AMTerm(t.name, lambda _v, out, fn=t.fn: fn(window, out), cfg.alpha * getattr(cfg, t.weight))
+                 for t in active]
         return terms, forward
-
-
-@dataclass
-class Anchor:
-    """Where a window starts with contact 'project': the held feet (4, 3) [m] and gravity (3,) [m/s^2] in the
-    base frame, and the last two joint-angle vectors q (2, nq) [rad] before the window."""
-
-    feet: np.ndarray
-    g_b: np.ndarray
-    q: np.ndarray
-
-
-def anchor_after(feet: np.ndarray, g_b: np.ndarray, before: np.ndarray, after: np.ndarray) -> Anchor:
-    """The anchor of a new constant-contact segment: the pose's feet (4, 3), a foot that lands (in `after`,
-    not in `before`) moved along gravity onto the plane through the feet held in `before`."""
-    feet = feet.copy()
-    up = -g_b / np.linalg.norm(g_b)
-    ground = feet[before].mean(0)
-    for f in np.flatnonzero(after & ~before):
-        feet[f] -= up * float(up @ (feet[f] - ground))
-    return Anchor(feet, g_b, np.zeros((0, 12)))
-
-
-def planned_gravity(feet: np.ndarray, contacts: np.ndarray) -> np.ndarray:
-    """g_b (T, 3) [m/s^2] normal to the least-squares plane of the planned contact feet (T, 4, 3), pointing
-    from the base towards them: the flat ground the robot would stand on."""
-    g = np.empty((len(feet), 3))
-    for t in range(len(feet)):
-        _, normal = _plane_residual_and_normal(feet[t, contacts[t]])
-        g[t] = -9.81 * normal * np.sign(normal[2] if normal[2] != 0 else 1.0)
-    return g
-
-
-def contact_phases(contacts: np.ndarray, value: bool = True) -> list[tuple[int, int, int]]:
-    """(foot, first sample, end sample) of every run of `value` in contact flags (T, 4)."""
-    phases = []
-    for f in range(contacts.shape[1]):
-        c = np.concatenate([[False], contacts[:, f] == value, [False]])
-        edges = np.flatnonzero(np.diff(c.astype(int)))
-        phases += [(f, int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
-    return phases
-
-
-def _relative_steps(feet: np.ndarray, contacts: np.ndarray) -> np.ndarray:
-    """(T-1, 4, 3) [m] each held foot's step between consecutive samples minus the mean step of the other
-    feet held through both samples (the base's motion, as they see it); zero for feet not held or held alone."""
-    held = contacts[1:] & contacts[:-1]
-    step = np.diff(feet, axis=0) * held[..., None]                              # (T-1, 4, 3)
-    others = held.sum(1, keepdims=True) - 1                                     # (T-1, 1)
-    common = (step.sum(1, keepdims=True) - step) / np.maximum(others, 1)[..., None]
-    return np.where((held & (others > 0))[..., None], step - common, 0.0)
-
-
-def planned_slip(feet: np.ndarray, contacts: np.ndarray) -> np.ndarray:
-    """(T-1, 4) [m] how far each planned contact foot moves, between consecutive samples, against the mean
-    (rigid) motion of the other feet held through both samples: zero for a plan an ideal robot executes
-    without sliding; 0 for feet not held."""
-    return np.linalg.norm(_relative_steps(feet, contacts), axis=2)
-
-
-def project_contacts(robot: latentctl.Robot, q: np.ndarray, contacts: np.ndarray,
-                     clearance: float = 0.0) -> tuple[np.ndarray, dict[str, Any]]:
-    """Make a decoded joint trajectory q (T, nq) contact-consistent (what a whole-body controller does on the
-    real robot): the base moves by the mean motion of the held feet, every foot in contact stays where it
-    touched down in the world, on the ground plane of the first sample; a swing foot moves from where it
-    lifted off to the decoder's foothold along a smooth step (at rest at both ends, so that it does not land
-    sliding), as high as the decoder lifts it and at least clearance * sin(pi u) [m] (u: swing phase). Joint angles by the core's IK,
-    seeded with the decoded ones. Assumes a level base (the base frame only translates).
-
-    Returns (q_projected (T, nq), info with the IK residuals and the largest joint change [rad])."""
-    feet = robot.foot_positions(q)                                             # (T, 4, 3) base frame
-    T = len(q)
-    held = contacts[1:] & contacts[:-1]
-    n = np.maximum(held.sum(1, keepdims=True), 1)
-    common = (np.diff(feet, axis=0) * held[..., None]).sum(1) / n             # (T-1, 3) held feet's motion
-    base = np.zeros((T, 3))
-    base[0, 2] = -feet[0, contacts[0], 2].mean()                               # ground at world z = 0
-    base[1:] = base[0] - np.cumsum(common, axis=0)
-    targets = feet.copy()
-    world = base[0] + feet[0]                                                  # (4, 3) world feet
-    world[:, 2] = 0.0
-    swing = {(f, a): b for f, a, b in contact_phases(contacts, value=False)}
-    for t in range(T):
-        for f in range(4):
-            if contacts[t, f]:
-                if t > 0 and not contacts[t - 1, f]:                            # touch-down: stays here
-                    world[f] = base[t] + feet[t, f]
-                    world[f, 2] = 0.0
-                targets[t, f] = world[f] - base[t]
-    for (f, a), b in swing.items():
-        last = min(b, T - 1)
-        u = (np.arange(a, b) - a + 1) / (b - a + 1)                            # swing phase, 0 < u < 1
-        ease = u * u * (3 - 2 * u)                                              # zero velocity at both ends
-        # x, y: from where the foot was held to the decoder's foothold (both seen from the base), leaving and
-        # landing at rest so that the touch-down does not slide
-        held_xy = targets[a - 1, f, :2] + base[a - 1, :2] if a > 0 else base[a, :2] + feet[a, f, :2]
-        land_xy = base[last, :2] + feet[last, f, :2]
-        targets[a:b, f, :2] = held_xy + ease[:, None] * (land_xy - held_xy) - base[a:b, :2]
-        # height: the decoded clearance above the other feet, shifted to leave and reach the ground exactly,
-        # and at least clearance * sin(pi u)
-        others = np.arange(4) != f
-        ground = np.array([feet[t, contacts[t] & others, 2].mean() for t in range(max(a - 1, 0), last + 1)])
-        rel = feet[max(a - 1, 0):last + 1, f, 2] - ground
-        lift = rel[1:b - a + 1] - ((1 - u) * rel[0] + u * rel[-1])
-        targets[a:b, f, 2] = np.maximum(lift, clearance * np.sin(np.pi * u)) - base[a:b, 2]
-    q_proj, converged, residual = robot.inverse_kinematics(targets, q)
-    if not converged.all():
-        bad = np.argwhere(~converged)
-        raise ValueError(f"contact projection: IK failed at {len(bad)} foot-samples (first: sample {bad[0, 0]}, "
-                         f"foot {robot.foot_names[bad[0, 1]]}, residual {residual[tuple(bad[0])]:.2e} m); rerun without "
-                         f"the projection to keep the decoded trajectory")
-    return q_proj, {"max_ik_residual_m": float(residual.max()), "max_joint_change_rad": float(np.abs(q_proj - q).max())}
 
 
 def _config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentctl.StabilityOracle) -> str:
@@ -615,7 +418,7 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
         "support_margin": latentctl.support_margin(robot, q, g_b, contacts),
     }
     summary = summarise_plan(result, robot)
-    summary["decoded_slip_per_contact_phase_m"] = _phase_slip(robot.foot_positions(q_decoded), contacts)
+    summary["decoded_slip_per_contact_phase_m"] = phase_slip(robot.foot_positions(q_decoded), contacts)
     summary["contact_projection"] = projection or None
     meta = {"format": FORMAT, "latentctl_version": latentctl.__version__, "config": dataclasses.asdict(config),
             "run": str(run), "robot": dcfg["robot"], "dataset": str(dataset.path),
@@ -654,14 +457,5 @@ def summarise_plan(result: dict[str, np.ndarray], robot: latentctl.Robot) -> dic
         "predicted_stance_agreement": float((result["predicted_stance"] == result["planned_stance"]).mean()),
         "com_forward_of_feet_range_m": [float(com_x.min()), float(com_x.max())],
         "max_abs_torque_nm": float(np.abs(result["torques"]).max()),
-        "planned_slip_per_contact_phase_m": _phase_slip(result["feet"], result["contacts"]),
+        "planned_slip_per_contact_phase_m": phase_slip(result["feet"], result["contacts"]),
     }
-
-
-def _phase_slip(feet: np.ndarray, contacts: np.ndarray) -> dict[str, float]:
-    """Median and largest planned drift over the contact phases [m]: the farthest a held foot drifts, within
-    its phase, from the mean motion of the other held feet."""
-    steps = _relative_steps(feet, contacts)
-    drift = [np.linalg.norm(np.cumsum(steps[a:b - 1, f], axis=0), axis=1).max() if b - a > 1 else 0.0
-             for f, a, b in contact_phases(contacts)]
-    return {"median": float(np.median(drift)), "max": float(np.max(drift))}

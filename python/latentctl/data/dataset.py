@@ -18,6 +18,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from latentctl.io import atomic_path
+
 if TYPE_CHECKING:
     import latentctl
 
@@ -79,12 +81,8 @@ def write_shard(path: Path, columns: dict[str, np.ndarray], meta: dict[str, Any]
         else:
             arrays.append(pa.array(values, type=t))
     table = pa.Table.from_arrays(arrays, schema=schema().with_metadata({META_KEY: json.dumps(meta, sort_keys=True)}))
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        pq.write_table(table, f, compression="zstd")
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, compression="zstd")
 
 
 @dataclass

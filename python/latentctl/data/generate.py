@@ -29,6 +29,7 @@ import numpy as np
 
 import latentctl
 from latentctl import gait
+from latentctl.constants import G_WORLD
 from latentctl.data.config import GenerationConfig
 from latentctl.data.dataset import (
     FORMAT,
@@ -42,7 +43,6 @@ from latentctl.data.dataset import (
 from latentctl.io import write_json_atomic
 
 REJECTION_REASONS = ("ik", "joint_limits", "self_collision")
-G_WORLD = np.array([0.0, 0.0, -9.81])
 MAX_DRAWS_PER_STATE = 1000  # guards against settings under which almost nothing is accepted
 
 

@@ -12,7 +12,7 @@ from typing import Any
 import torch
 
 import latentctl
-from latentctl.io import write_json_atomic
+from latentctl.io import atomic_path, write_json_atomic
 from latentctl.models.latent import ModelConfig, build_model
 
 WEIGHTS = "weights.pt"
@@ -22,9 +22,8 @@ CONFIG = "run.json"
 def save_checkpoint(run_dir: Path, model: torch.nn.Module, info: dict[str, Any]) -> None:
     """Write weights and run.json atomically (temporary names, then rename)."""
     run_dir.mkdir(parents=True, exist_ok=True)
-    tmp = run_dir / (WEIGHTS + ".tmp")
-    torch.save({k: v.detach().cpu() for k, v in model.state_dict().items()}, tmp)
-    os.replace(tmp, run_dir / WEIGHTS)
+    with atomic_path(run_dir / WEIGHTS) as tmp:
+        torch.save({k: v.detach().cpu() for k, v in model.state_dict().items()}, tmp)
     meta = dict(info, model=model.config.to_dict(), latentctl_version=latentctl.__version__)
     write_json_atomic(run_dir / CONFIG, meta, sort_keys=True)
 

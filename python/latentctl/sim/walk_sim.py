@@ -20,8 +20,8 @@ import numpy as np
 
 import latentctl
 from latentctl.control.judge import SLIP_TOLERANCE  # [m] sliding over a contact phase still counted as held
-from latentctl.control.walk import contact_phases
-from latentctl.io import write_json_atomic, write_npz_atomic
+from latentctl.control.walk_contacts import contact_phases
+from latentctl.io import atomic_path, write_json_atomic, write_npz_atomic
 from latentctl.sim.mujoco_sim import Simulation, SimulationResult
 
 #: "walks without falling": bounds on the base over the whole walk (documented in docs/walking.md)
@@ -127,9 +127,8 @@ def render_gif(sim: Simulation, result: SimulationResult, path: Path, fps: float
         renderer.update_scene(d, camera)
         frames.append(Image.fromarray(renderer.render()).quantize(colors, method=Image.Quantize.MEDIANCUT))
     renderer.close()
-    tmp = path.with_name(path.stem + ".tmp.gif")
-    frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0, optimize=True)
-    os.replace(tmp, path)
+    with atomic_path(path, keep_suffix=True) as tmp:
+        frames[0].save(tmp, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0, optimize=True)
     return path
 
 

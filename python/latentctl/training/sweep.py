@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from latentctl.data import Dataset
+from latentctl.io import write_json_atomic, write_text_atomic
 from latentctl.runs import run_name
 from latentctl.training.evaluate import evaluate_run
 from latentctl.training.trainer import TrainConfig, train
@@ -57,8 +58,8 @@ def sweep(data: str | os.PathLike, out: str | os.PathLike, betas: Sequence[float
             _train_and_evaluate(str(dataset.path), str(runs[i]), configs[i], progress)
     rows = [_row(run, k, b, f) for run, (k, b, f) in zip(runs, jobs)]
     table = format_table(rows)
-    (out / "sweep.md").write_text(table + "\n")
-    (out / "sweep.json").write_text(json.dumps(rows, indent=2) + "\n")
+    write_text_atomic(out / "sweep.md", table + "\n")
+    write_json_atomic(out / "sweep.json", rows)
     return rows
 
 
