@@ -100,16 +100,20 @@ def test_locomotion_loss_falls_and_stances_follow_the_cycle(loco_run):
     assert res["oracle_stable"].shape == (T,) and res["meta"]["summary"]["samples"] == T
 
 
+def interrupt_after(windows: int, done_dir, partial_dir) -> None:
+    """The partial file of a walk interrupted after `windows` windows, from the one of a finished walk."""
+    saved = dict(np.load(done_dir / "windows.npz"))
+    keep = {k: v for k, v in saved.items() if not (k[0] in "zh" and int(k[1:].split("_")[0]) >= windows)}
+    keep["done"] = np.array(windows)
+    partial_dir.mkdir()
+    np.savez(partial_dir / "windows.npz", **keep)
+
+
 def test_walk_resumes_to_the_same_trajectory(loco_run, tmp_path):
     _, root = loco_run
     cfg = WalkConfig(**SMALL)
     full = walk(root / "loco", cfg, out=tmp_path / "a", progress=False)
-    # an interruption after window 3: keep only the first three windows of the partial file
-    saved = dict(np.load(tmp_path / "a" / "windows.npz"))
-    keep = {k: v for k, v in saved.items() if not (k[0] in "zh" and int(k[1:].split("_")[0]) >= 3)}
-    keep["done"] = np.array(3)
-    (tmp_path / "b").mkdir()
-    np.savez(tmp_path / "b" / "windows.npz", **keep)
+    interrupt_after(3, tmp_path / "a", tmp_path / "b")
     resumed = walk(root / "loco", cfg, out=tmp_path / "b", progress=False)
     np.testing.assert_array_equal(resumed["z"], full["z"])
     meta = json.loads((tmp_path / "b" / "walk.json").read_text())
@@ -231,11 +235,7 @@ def test_contact_consistent_walk_holds_the_feet_by_construction(loco_run, tmp_pa
     decoded_step = np.abs(np.diff(res["q_decoded"], axis=0)).max(1)
     assert step.max() < 3 * decoded_step.max() + 0.05                    # no jump at switches or windows
     # an interruption after window 3 resumes (the projection of the finished windows replayed) to the same walk
-    saved = dict(np.load(tmp_path / "a" / "windows.npz"))
-    keep = {k: v for k, v in saved.items() if not (k[0] in "zh" and int(k[1:].split("_")[0]) >= 3)}
-    keep["done"] = np.array(3)
-    (tmp_path / "b").mkdir()
-    np.savez(tmp_path / "b" / "windows.npz", **keep)
+    interrupt_after(3, tmp_path / "a", tmp_path / "b")
     resumed = walk(root / "loco", cfg, out=tmp_path / "b", progress=False)
     np.testing.assert_array_equal(resumed["q"], res["q"])
     with pytest.raises(ValueError, match="contact must be"):

@@ -82,33 +82,31 @@ class ContactProjection:
     """
 
     def __init__(self, robot: latentctl.Robot, q0: np.ndarray, g0: np.ndarray, contacts: np.ndarray) -> None:
-        q0, g0, contacts = np.asarray(q0, float), np.asarray(g0, float), np.asarray(contacts, bool)
+        q0 = np.asarray(q0, float)
         if q0.ndim != 2 or q0.shape[1] != robot.nq:
             raise ValueError(f"q0: expected shape (E, {robot.nq}), got {q0.shape}")
-        if g0.shape != (len(q0), 3) or contacts.shape != (len(q0), 4):
-            raise ValueError(f"g0 and contacts: expected shapes ({len(q0)}, 3) and ({len(q0)}, 4), "
-                             f"got {g0.shape} and {contacts.shape}")
-        if not (np.isfinite(q0).all() and np.isfinite(g0).all()):
-            raise ValueError("q0 and g0 must be finite")
+        if not np.isfinite(q0).all():
+            raise ValueError("q0 must be finite")
         self._anchor(robot, robot.foot_positions(q0), g0, contacts)
 
     @classmethod
     def from_feet(cls, robot: latentctl.Robot, feet0: np.ndarray, g0: np.ndarray,
                   contacts: np.ndarray) -> "ContactProjection":
         """The projection that holds given contact feet (E, 4, 3) [m, base frame] under gravity g0 (E, 3)."""
-        feet0, g0, contacts = np.asarray(feet0, float), np.asarray(g0, float), np.asarray(contacts, bool)
+        feet0 = np.asarray(feet0, float)
         if feet0.ndim != 3 or feet0.shape[1:] != (4, 3):
             raise ValueError(f"feet0: expected shape (E, 4, 3), got {feet0.shape}")
-        if g0.shape != (len(feet0), 3) or contacts.shape != (len(feet0), 4):
-            raise ValueError(f"g0 and contacts: expected shapes ({len(feet0)}, 3) and ({len(feet0)}, 4), "
-                             f"got {g0.shape} and {contacts.shape}")
-        if not (np.isfinite(feet0).all() and np.isfinite(g0).all()):
-            raise ValueError("feet0 and g0 must be finite")
         self = cls.__new__(cls)
         self._anchor(robot, feet0, g0, contacts)
         return self
 
     def _anchor(self, robot: latentctl.Robot, feet0: np.ndarray, g0: np.ndarray, contacts: np.ndarray) -> None:
+        g0, contacts = np.asarray(g0, float), np.asarray(contacts, bool)
+        if g0.shape != (len(feet0), 3) or contacts.shape != (len(feet0), 4):
+            raise ValueError(f"g0 and contacts: expected shapes ({len(feet0)}, 3) and ({len(feet0)}, 4), "
+                             f"got {g0.shape} and {contacts.shape}")
+        if not (np.isfinite(feet0).all() and np.isfinite(g0).all()):
+            raise ValueError("the contact feet and g0 must be finite")
         if (contacts.sum(1) < 1).any():
             raise ValueError("every episode needs at least one contact foot")
         self.robot = robot
