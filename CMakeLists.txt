@@ -28,6 +28,11 @@ find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(IPOPT REQUIRED IMPORTED_TARGET ipopt)
 
+# Hidden symbols: the module exports no Eigen (or other) template instances, so a library loaded globally
+# before it (eigenpy, hpp-centroidal-dynamics) cannot have its instances bound to ours, or ours to its.
+set(CMAKE_CXX_VISIBILITY_PRESET hidden)
+set(CMAKE_VISIBILITY_INLINES_HIDDEN ON)
+
 add_library(latentctl_core STATIC
   cpp/src/urdf_parser.cpp
   cpp/src/srdf_parser.cpp

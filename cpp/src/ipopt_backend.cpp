@@ -13,6 +13,7 @@
 #include <IpTNLP.hpp>
 
 #include <cmath>
+#include <mutex>
 
 #include "latentctl/stability.hpp"
 
@@ -192,6 +193,10 @@ class StaticsNlp : public Ipopt::TNLP {
   Eigen::VectorXd x_;
 };
 
+/// Debian's Ipopt solves with sequential MUMPS, whose Fortran state is global: two solves at once, from
+/// any two threads, corrupt each other (crashes, allocation errors). Every solve holds this lock.
+std::mutex g_mumps_mutex;
+
 /// One Ipopt application per thread, configured once (creating one costs more than a solve).
 Ipopt::SmartPtr<Ipopt::IpoptApplication> threadApplication() {
   thread_local Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
@@ -219,6 +224,7 @@ StabilityResult solveIpopt(const StaticsProblem& p) {
     r.torques = p.G;
     return r;
   }
+  const std::lock_guard<std::mutex> lock(g_mumps_mutex);
   const Ipopt::SmartPtr<Ipopt::IpoptApplication> app = threadApplication();
   auto solve = [&](bool with_slacks, Ipopt::SmartPtr<StaticsNlp>& nlp) {
     nlp = new StaticsNlp(p, with_slacks);

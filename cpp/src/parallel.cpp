@@ -4,6 +4,7 @@
 
 #include <atomic>
 #include <mutex>
+#include <system_error>
 
 namespace latentctl {
 namespace {
@@ -30,17 +31,29 @@ void parallelFor(long n, const std::function<void(long, long)>& body, long min_c
   std::exception_ptr error;
   std::mutex error_mutex;
   const long chunk = (n + threads - 1) / threads;
-  for (long t = 0; t < threads; ++t) {
+  auto run = [&](long begin, long end) {
+    try {
+      body(begin, end);
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(error_mutex);
+      if (!error) error = std::current_exception();
+    }
+  };
+  long t = 0;
+  for (; t < threads; ++t) {
     const long begin = t * chunk, end = std::min(n, begin + chunk);
     if (begin >= end) break;
-    pool.emplace_back([&, begin, end] {
-      try {
-        body(begin, end);
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(error_mutex);
-        if (!error) error = std::current_exception();
-      }
-    });
+    try {
+      pool.emplace_back(run, begin, end);
+    } catch (const std::system_error&) {
+      break;  // no more threads (memory or pid limits): this thread does the rest below
+    }
+  }
+  // the chunks no thread could be started for run here, one after another
+  for (; t < threads; ++t) {
+    const long begin = t * chunk, end = std::min(n, begin + chunk);
+    if (begin >= end) break;
+    run(begin, end);
   }
   for (auto& th : pool) th.join();
   if (error) std::rethrow_exception(error);

@@ -45,42 +45,59 @@ struct TreeBuilder {
     }
   }
 
-  void visit(const urdf::Link& link, int body, const Eigen::Isometry3d& body_M_link) {
-    link_frames[link.name] = Frame{link.name, body, body_M_link};
-    addInertia(body, body_M_link, link);
-    for (const auto& ujoint : link.child_joints) {
-      const auto child = std::find_if(link.child_links.begin(), link.child_links.end(),
-                                      [&](const auto& l) { return l->name == ujoint->child_link_name; });
-      if (child == link.child_links.end()) throw std::invalid_argument("URDF: joint '" + ujoint->name + "' has no child link");
-      const Eigen::Isometry3d body_M_origin = body_M_link * toIsometry(ujoint->parent_to_joint_origin_transform);
-      switch (ujoint->type) {
-        case urdf::Joint::FIXED:
-          visit(**child, body, body_M_origin);
-          break;
-        case urdf::Joint::REVOLUTE:
-        case urdf::Joint::CONTINUOUS: {
-          Joint j;
-          j.name = ujoint->name;
-          j.parent = body;
-          j.placement = body_M_origin;
-          j.axis = Eigen::Vector3d(ujoint->axis.x, ujoint->axis.y, ujoint->axis.z);
-          if (j.axis.norm() < 1e-12) throw std::invalid_argument("URDF: joint '" + j.name + "' has a zero axis");
-          j.axis.normalize();
-          j.com.setZero();
-          const double inf = std::numeric_limits<double>::infinity();
-          const bool limited = ujoint->type == urdf::Joint::REVOLUTE && ujoint->limits;
-          j.lower = limited ? ujoint->limits->lower : -inf;
-          j.upper = limited ? ujoint->limits->upper : inf;
-          j.effort = ujoint->limits ? ujoint->limits->effort : inf;
-          j.velocity = ujoint->limits ? ujoint->limits->velocity : inf;
-          joints.push_back(j);
-          joint_mc.emplace_back(Eigen::Vector3d::Zero());
-          visit(**child, static_cast<int>(joints.size()) - 1, Eigen::Isometry3d::Identity());
-          break;
-        }
-        default:
-          throw std::invalid_argument("URDF: joint '" + ujoint->name +
+  /// Depth-first, children in order, with an explicit stack: a chain of thousands of fixed links cannot
+  /// overflow the call stack. Each entry is a link reached through `via` (null for the root) from `body`,
+  /// with body_M_origin the placement of that joint's origin in the body.
+  struct Pending {
+    const urdf::Link* link;
+    const urdf::Joint* via;
+    int body;
+    Eigen::Isometry3d body_M_origin;
+  };
+
+  void build(const urdf::Link& root) {
+    std::vector<Pending> stack{{&root, nullptr, -1, Eigen::Isometry3d::Identity()}};
+    while (!stack.empty()) {
+      const Pending item = stack.back();
+      stack.pop_back();
+      int body = item.body;
+      Eigen::Isometry3d body_M_link = item.body_M_origin;
+      if (item.via && item.via->type != urdf::Joint::FIXED) {
+        const urdf::Joint& ujoint = *item.via;
+        Joint j;
+        j.name = ujoint.name;
+        j.parent = body;
+        j.placement = item.body_M_origin;
+        j.axis = Eigen::Vector3d(ujoint.axis.x, ujoint.axis.y, ujoint.axis.z);
+        if (j.axis.norm() < 1e-12) throw std::invalid_argument("URDF: joint '" + j.name + "' has a zero axis");
+        j.axis.normalize();
+        j.com.setZero();
+        const double inf = std::numeric_limits<double>::infinity();
+        const bool limited = ujoint.type == urdf::Joint::REVOLUTE && ujoint.limits;
+        j.lower = limited ? ujoint.limits->lower : -inf;
+        j.upper = limited ? ujoint.limits->upper : inf;
+        j.effort = ujoint.limits ? ujoint.limits->effort : inf;
+        j.velocity = ujoint.limits ? ujoint.limits->velocity : inf;
+        joints.push_back(j);
+        joint_mc.emplace_back(Eigen::Vector3d::Zero());
+        body = static_cast<int>(joints.size()) - 1;
+        body_M_link = Eigen::Isometry3d::Identity();
+      }
+      const urdf::Link& link = *item.link;
+      link_frames[link.name] = Frame{link.name, body, body_M_link};
+      addInertia(body, body_M_link, link);
+      // pushed in reverse, so that the first child joint is visited first (the recursive order)
+      for (auto it = link.child_joints.rbegin(); it != link.child_joints.rend(); ++it) {
+        const urdf::Joint& ujoint = **it;
+        const auto child = std::find_if(link.child_links.begin(), link.child_links.end(),
+                                        [&](const auto& l) { return l->name == ujoint.child_link_name; });
+        if (child == link.child_links.end()) throw std::invalid_argument("URDF: joint '" + ujoint.name + "' has no child link");
+        if (ujoint.type != urdf::Joint::FIXED && ujoint.type != urdf::Joint::REVOLUTE &&
+            ujoint.type != urdf::Joint::CONTINUOUS)
+          throw std::invalid_argument("URDF: joint '" + ujoint.name +
                                       "' has an unsupported type (only revolute, continuous and fixed joints)");
+        stack.push_back({child->get(), &ujoint, body,
+                         body_M_link * toIsometry(ujoint.parent_to_joint_origin_transform)});
       }
     }
   }
@@ -102,7 +119,7 @@ RobotModel parseUrdf(const std::string& source, bool is_path, const std::vector<
     throw std::invalid_argument("could not parse URDF" + (is_path ? " '" + source + "'" : std::string()));
 
   TreeBuilder tree;
-  tree.visit(*urdf->getRoot(), -1, Eigen::Isometry3d::Identity());
+  tree.build(*urdf->getRoot());
   if (tree.joints.empty()) throw std::invalid_argument("URDF '" + urdf->getName() + "' has no revolute joint");
 
   RobotModel model;
