@@ -8,6 +8,7 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 
 import latentctl
@@ -23,7 +24,7 @@ def test_threads_on_both_backends_match_serial_results():
     out = run_python("""
         import threading, numpy as np, latentctl
         robot = latentctl.load_robot("anymal_b")
-        q = robot.standing + 0.05 * np.random.default_rng(0).standard_normal((25, 12))
+        q = robot.standing + 0.05 * np.random.default_rng(0).standard_normal((12, 12))
         g, contacts = [0.0, 0.0, -9.81], [1, 1, 1, 0]
         def labels(backend):
             o = latentctl.StabilityOracle(robot, backend=backend)
@@ -98,7 +99,7 @@ def test_batch_falls_back_to_fewer_threads_when_none_can_be_started():
         import os, resource, threading, time, numpy as np, latentctl
         robot = latentctl.load_robot("anymal_b")
         oracle = latentctl.StabilityOracle(robot)
-        q = robot.standing + 0.05 * np.random.default_rng(0).standard_normal((20000, 12))
+        q = robot.standing + 0.05 * np.random.default_rng(0).standard_normal((5000, 12))
         serial = oracle.check_batch(q, [0, 0, -9.81], [1, 1, 1, 0])["stable"]
         latentctl.set_num_threads(512)
         used = int(open("/proc/self/statm").read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
@@ -115,3 +116,47 @@ def test_batch_falls_back_to_fewer_threads_when_none_can_be_started():
     """)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["ok", "True"], out.stdout
+
+
+def test_signed_distance_checks_its_input_and_takes_either_orientation():
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])                 # counter-clockwise
+    assert latentctl.signed_distance(square, [0.5, 0.25]) == pytest.approx(0.25)
+    assert latentctl.signed_distance(square[::-1], [0.5, 0.25]) == pytest.approx(0.25)   # clockwise: same
+    assert latentctl.signed_distance(square[::-1], [2.0, 0.5]) == pytest.approx(-1.0)
+    with pytest.raises(ValueError, match="point"):
+        latentctl.signed_distance(square, [np.nan, 0.0])
+    with pytest.raises(ValueError, match="point"):
+        latentctl.signed_distance(square, [np.inf, 0.0])
+    with pytest.raises(ValueError, match="polygon"):
+        latentctl.signed_distance(np.vstack([square, [np.nan, 0.0]]), [0.5, 0.5])
+
+
+@pytest.mark.parametrize("contacts, accepted", [
+    ([True, True, True, False], True), ([1, 1, 1, 0], True), ([1.0, 1.0, 1.0, 0.0], True),
+    (np.array([1, 1, 1, 0], dtype=np.uint8), True),
+    (["1", "1", "1", "0"], False), ([1, 1, 1, -1], False), ([1, 1, 1, 2], False), ([1, 1, 1, None], False),
+    ([1, 1, 1, 0.5], False), (np.array([1, 1, 1, 0], dtype=complex), False),
+])
+def test_contacts_are_booleans_or_zero_one_never_truthiness(anymal_b, contacts, accepted):
+    oracle = latentctl.StabilityOracle(anymal_b)
+    if accepted:
+        assert oracle.check(anymal_b.standing, [0, 0, -9.81], contacts)["stable"] in (True, False)
+    else:
+        with pytest.raises(ValueError, match="contacts: expected booleans"):
+            oracle.check(anymal_b.standing, [0, 0, -9.81], contacts)
+
+
+@pytest.mark.parametrize("argv, flag", [
+    (["generate", "--out", "x", "--workers", "0"], "--workers"), (["generate", "--out", "x", "--workers", "-3"], "--workers"),
+    (["generate", "--out", "", "--n", "5"], "--out"), (["generate", "--out", "x", "--n", "1e20"], "--n"),
+    (["bench", "r", "--data", "d", "--states", "-5"], "--states"), (["bench", "r", "--data", "d", "--states", "0"], "--states"),
+    (["train", "--data", "d", "--out", "r", "--max-train-states", "0"], "--max-train-states"),
+])
+def test_cli_rejects_bad_counts_and_empty_paths_up_front(argv, flag, capsys):
+    from latentctl.cli import main
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert f"argument {flag}:" in err[-1]

@@ -31,10 +31,16 @@ ContactBatch asContacts(const py::handle& obj) {
   ContactBatch c;
   py::array raw = py::array::ensure(obj);
   if (!raw) throw py::value_error("contacts: expected booleans of shape (4,) or (N, 4)");
-  if (raw.dtype().kind() == 'f') {
-    const Batch b = asBatch(obj, "contacts", {kNumLegs});
-    for (py::ssize_t i = 0; i < b.array.size(); ++i)
-      if (b.data()[i] != 0.0 && b.data()[i] != 1.0) throw py::value_error("contacts: expected booleans (or 0/1)");
+  // booleans, or integers and floats that are exactly 0 or 1; never truthiness ('0', -1 and None are errors)
+  const char kind = raw.dtype().kind();
+  if (kind == 'f' || kind == 'i' || kind == 'u') {
+    const auto values = py::cast<py::array_t<double, py::array::c_style | py::array::forcecast>>(raw);
+    for (py::ssize_t i = 0; i < values.size(); ++i)
+      if (values.data()[i] != 0.0 && values.data()[i] != 1.0)
+        throw py::value_error("contacts: expected booleans (or 0/1), got the value " + std::to_string(values.data()[i]));
+  } else if (kind != 'b') {
+    throw py::value_error("contacts: expected booleans (or 0/1), got an array of dtype '" +
+                          std::string(py::str(raw.dtype())) + "'");
   }
   c.array = py::cast<py::array_t<bool, py::array::c_style | py::array::forcecast>>(raw);
   if (c.array.ndim() == 1 && c.array.shape(0) == kNumLegs) {
@@ -335,8 +341,10 @@ Args:
         "(N, 3) [m] overrides the CoM computed from q.");
   m.def("signed_distance", [](const Eigen::MatrixXd& poly, const Eigen::Vector2d& pt) {
           if (poly.cols() != 2) throw py::value_error("polygon: expected shape (V, 2)");
-          return signedDistance(poly, pt);
-        }, py::arg("polygon"), py::arg("point"), "Signed distance [m] of a point to a convex CCW polygon, > 0 inside.");
+          return signedDistanceChecked(poly, pt);
+        }, py::arg("polygon"), py::arg("point"),
+        "Signed distance [m] of a point to a convex polygon (either orientation), > 0 inside. NaN or infinite "
+        "coordinates raise ValueError.");
   m.def("_solve_lp", [](const VectorXd& c, const Eigen::MatrixXd& A, const VectorXd& b) {
           const LpResult r = solveLp(c, A, b);
           return py::make_tuple(std::string(toString(r.status)), r.y, r.objective);

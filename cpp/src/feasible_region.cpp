@@ -119,6 +119,18 @@ double signedDistance(const Polygon& poly, const Eigen::Vector2d& pt) {
   return inside ? inner : -edge_distance;
 }
 
+double signedDistanceChecked(const Polygon& poly, const Eigen::Vector2d& pt) {
+  if (!pt.allFinite()) throw std::invalid_argument("point: expected finite coordinates");
+  if (!poly.allFinite()) throw std::invalid_argument("polygon: expected finite vertices");
+  double twice_area = 0.0;
+  for (Eigen::Index i = 0; i < poly.rows(); ++i) {
+    const Eigen::Index j = (i + 1) % poly.rows();
+    twice_area += poly(i, 0) * poly(j, 1) - poly(j, 0) * poly(i, 1);
+  }
+  if (twice_area >= 0.0) return signedDistance(poly, pt);
+  return signedDistance(poly.colwise().reverse(), pt);  // clockwise: the same polygon, counter-clockwise
+}
+
 Polygon supportPolygon(const Matrix43& feet, const std::array<bool, kNumLegs>& contacts, const GroundFrame& frame) {
   std::vector<Eigen::Vector2d> pts;
   for (int i = 0; i < kNumLegs; ++i)

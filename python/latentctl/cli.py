@@ -121,7 +121,7 @@ def _add_train_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--patience", type=int, default=None, help=f"early-stopping patience (default {d.patience})")
     p.add_argument("--seed", type=int, default=None, help="(default 0)")
     p.add_argument("--device", default=None, help="cpu (default) or cuda")
-    p.add_argument("--max-train-states", type=int, default=None, help="subsample the training split")
+    p.add_argument("--max-train-states", type=positive_int, default=None, help="subsample the training split")
     p.add_argument("--pose-head", action=argparse.BooleanOptionalAction, default=None,
                    help="fit the pose head after the VAE (default: latent models without --locomotion)")
     p.add_argument("--oracle-rounds", type=int, default=None,
@@ -249,6 +249,24 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (a bad value is a one-line usage error, exit code 2)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def nonempty_path(text: str) -> str:
+    """argparse type: a path that is not empty (an empty --out would write into the current directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a path, got an empty string")
+    return text
+
+
 def add_config_flags(parser: argparse.ArgumentParser, config: type, help: dict[str, str] | None = None,
                      choices: dict[str, tuple[str, ...]] | None = None, skip: Sequence[str] = ()) -> None:
     """One `--field-name` flag per field of the dataclass `config`, typed by its default (bool fields get
@@ -314,7 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     from latentctl.data import PRESETS
 
     p = sub.add_parser("generate", help="generate a labelled dataset of static states (resumable)")
-    p.add_argument("--out", required=True, help="output directory (a rerun finishes an interrupted dataset)")
+    p.add_argument("--out", required=True, type=nonempty_path, help="output directory (a rerun finishes an interrupted dataset)")
     p.add_argument("--robot", default=None, help="robot name (default anymal_b)")
     p.add_argument("--n", type=int, default=None, help="number of states (default 88000)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
@@ -323,7 +341,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shard-size", type=int, default=None, help="states per shard (default 2000)")
     p.add_argument("--friction", type=float, default=None, help="oracle friction coefficient (default 0.5)")
     p.add_argument("--torque-limit", type=float, default=None, help="oracle torque limit [N m] (default 40)")
-    p.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1),
+    p.add_argument("--workers", type=positive_int, default=max(1, os.cpu_count() or 1),
                    help="local worker processes: a local Dask cluster on 127.0.0.1 when > 1 (default: cores)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="any generation parameter, e.g. --set step_length=0.1 --set 'swing_heights=[0, 0.05]' "
@@ -337,7 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default="latent", choices=["latent", "input"])
     p.add_argument("--forces", default="star", choices=["star", "bal", "none"], help="force source in x")
     p.add_argument("--locomotion", action="store_true", help="append the CoM to x (locomotion variant)")
-    p.add_argument("--out", required=True, help="run directory")
+    p.add_argument("--out", required=True, type=nonempty_path, help="run directory")
     _add_train_flags(p)
     p.set_defaults(func=_cmd_train)
 
@@ -350,19 +368,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="train a grid (beta x force source) and tabulate it")
     p.add_argument("--data", required=True, help="dataset directory")
-    p.add_argument("--out", required=True, help="sweep directory (finished runs are kept)")
+    p.add_argument("--out", required=True, type=nonempty_path, help="sweep directory (finished runs are kept)")
     p.add_argument("--betas", type=float, nargs="+", default=[1e-3, 1e-2, 1e-1, 0.3])
     p.add_argument("--forces", nargs="+", default=["star", "bal"], choices=["star", "bal", "none"])
     p.add_argument("--scheduler", default=None, help="run every training as a task on this Dask scheduler")
-    p.add_argument("--workers", type=int, default=1, help="> 1: a local Dask cluster of this many processes")
+    p.add_argument("--workers", type=positive_int, default=1, help="> 1: a local Dask cluster of this many processes")
     _add_train_flags(p)
     p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("stabilise", help="latent-AM / input-AM stabilisation of unstable states, judged by physics")
     p.add_argument("run", help="run directory of a latent model (latent-AM) or an input classifier (input-AM)")
     p.add_argument("--data", required=True, help="dataset directory")
-    p.add_argument("--out", required=True, help="result directory (trajectories.npz, results.json)")
-    p.add_argument("--episodes", type=int, default=1000)
+    p.add_argument("--out", required=True, type=nonempty_path, help="result directory (trajectories.npz, results.json)")
+    p.add_argument("--episodes", type=positive_int, default=1000)
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--alpha", type=float, default=None,
                    help="step size (default per head: pose 3e-3, latent 1e-2, input 1e-3; the paper's: 1e-3)")
@@ -393,7 +411,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rounds", type=int, default=3, help="fine-tunings at most (they stop when fooling stops falling)")
     p.add_argument("--head", default="auto", choices=["auto", "pose", "latent"],
                    help="auto: the pose head of a latent model (fitted if missing), the classifier of an input run")
-    p.add_argument("--episodes", type=int, default=2000, help="mining episodes per round")
+    p.add_argument("--episodes", type=positive_int, default=2000, help="mining episodes per round")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_robustify)
@@ -406,34 +424,34 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("ablate", help="the stabilisation ablation table on training-split states")
     p.add_argument("--models", required=True, help="a `latentctl sweep` directory (beta x forces runs, input runs)")
     p.add_argument("--data", required=True, help="dataset directory")
-    p.add_argument("--out", required=True, help="output directory (rows are cached and not redone)")
-    p.add_argument("--episodes", type=int, default=300)
+    p.add_argument("--out", required=True, type=nonempty_path, help="output directory (rows are cached and not redone)")
+    p.add_argument("--episodes", type=positive_int, default=300)
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--scheduler", default=None, help="run every ablation as a task on this Dask scheduler")
-    p.add_argument("--workers", type=int, default=1, help="> 1: a local Dask cluster of this many processes")
+    p.add_argument("--workers", type=positive_int, default=1, help="> 1: a local Dask cluster of this many processes")
     p.set_defaults(func=_cmd_ablate)
 
     p = sub.add_parser("reproduce", help="the whole pipeline with a report (resumes finished stages)")
-    p.add_argument("--out", required=True, help="run directory")
+    p.add_argument("--out", required=True, type=nonempty_path, help="run directory")
     p.add_argument("--quick", action="store_true", help="small preset: a few minutes on 2 cores")
-    p.add_argument("--workers", type=int, default=max(1, os.cpu_count() or 1))
+    p.add_argument("--workers", type=positive_int, default=max(1, os.cpu_count() or 1))
     p.set_defaults(func=_cmd_reproduce)
 
     p = sub.add_parser("bench", help="time the learned oracle against the analytical one on the same states")
     p.add_argument("run", help="run directory of a trained model")
     p.add_argument("--data", required=True, help="dataset directory (its test states are timed)")
-    p.add_argument("--states", type=int, default=1000)
+    p.add_argument("--states", type=positive_int, default=1000)
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("export", help="export a run's stability path to the C++ network oracle file")
     p.add_argument("run", help="run directory")
-    p.add_argument("--out", required=True, help="output file (.lcnet)")
+    p.add_argument("--out", required=True, type=nonempty_path, help="output file (.lcnet)")
     p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("walk", help="optimise a walking trajectory in the latent space of a locomotion model")
     p.add_argument("run", help="run directory of a latent model trained with --locomotion")
-    p.add_argument("--out", required=True, help="walk directory (walk.npz, walk.json; resumes finished windows)")
+    p.add_argument("--out", required=True, type=nonempty_path, help="walk directory (walk.npz, walk.json; resumes finished windows)")
     p.add_argument("--data", default=None, help="dataset directory (default: the run's; gives the oracle's mu, tau)")
     from latentctl.control.walk import WalkConfig
     from latentctl.control.walk_terms import TERMS

@@ -27,6 +27,9 @@ FeasibleRegion feasibleRegion(const StaticsProblem& problem, const Eigen::Vector
 
 /// Signed distance from `point` to a convex CCW polygon (or segment, or point): > 0 inside [m].
 double signedDistance(const Polygon& polygon, const Eigen::Vector2d& point);
+/// signedDistance for any polygon a user gives: finite coordinates checked (std::invalid_argument), a
+/// clockwise polygon taken counter-clockwise.
+double signedDistanceChecked(const Polygon& polygon, const Eigen::Vector2d& point);
 
 /// Convex hull (CCW) of the contact feet projected along g_b.
 Polygon supportPolygon(const Matrix43& feet, const std::array<bool, kNumLegs>& contacts, const GroundFrame& frame);
