@@ -160,3 +160,20 @@ def test_cli_rejects_bad_counts_and_empty_paths_up_front(argv, flag, capsys):
     assert exit_info.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert f"argument {flag}:" in err[-1]
+
+
+def test_two_generate_runs_into_one_directory_refuse_instead_of_colliding(tmp_path):
+    """The second run would delete the first one's temporary shards: it is refused, naming the directory."""
+    import fcntl
+
+    from latentctl.data import generate, make_config
+    from latentctl.data.generate import LOCK_NAME
+
+    out = tmp_path / "data"
+    out.mkdir()
+    with open(out / LOCK_NAME, "w") as held:                 # another generate holds the directory
+        fcntl.flock(held, fcntl.LOCK_EX)
+        with pytest.raises(ValueError, match="being written by another `latentctl generate`"):
+            generate(make_config(n=48, shard_size=48, seed=1), out, progress=False)
+    ds = generate(make_config(n=48, shard_size=48, seed=1), out, progress=False)   # free again: it runs
+    assert len(ds.columns("train")["q"]) + len(ds.columns("test")["q"]) == 48

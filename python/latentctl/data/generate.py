@@ -18,12 +18,13 @@ force distributions.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import json
 import multiprocessing as mp
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 
@@ -222,17 +223,46 @@ def _produce(sampler: ShardSampler, shard: int, out: Path, fp: str) -> tuple[int
 
 # --- the driver ------------------------------------------------------------------------------------------
 
+LOCK_NAME = ".generate.lock"
+
+
+@contextlib.contextmanager
+def _exclusive(out: Path) -> Iterator[None]:
+    """Hold the dataset directory for one `generate` at a time (an advisory lock, released when the process
+    ends however it ends): a second run into the same directory would delete the first one's temporary files."""
+    import fcntl
+
+    handle = open(out / LOCK_NAME, "w")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.close()
+        raise ValueError(f"'{out}' is being written by another `latentctl generate` (it holds "
+                         f"{out / LOCK_NAME}); wait for it to finish, or use another directory") from None
+    try:
+        yield
+    finally:
+        fcntl.flock(handle, fcntl.LOCK_UN)
+        handle.close()
+
+
 def generate(config: GenerationConfig, out: str | Path, workers: int = 1, progress: bool = True,
              log: Callable[[str], None] = print, scheduler: str | None = None, cluster: bool = False) -> Dataset:
     """Generate (or finish) the dataset of `config` in directory `out`; returns it, validated.
 
     workers = 1 runs in this process; workers > 1 uses that many local processes (a local Dask cluster on
     127.0.0.1 when `cluster`, else a process pool); `scheduler` sends the shards to a running Dask cluster.
-    Raises ValueError when `out` holds a dataset made with other parameters or another robot, or when shards
-    fail on a cluster after their retries (named in the message).
+    Raises ValueError when `out` holds a dataset made with other parameters or another robot, when another
+    `generate` is writing `out`, or when shards fail on a cluster after their retries (named in the message).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    with _exclusive(out):
+        return _generate(config, out, workers, progress, log, scheduler, cluster)
+
+
+def _generate(config: GenerationConfig, out: Path, workers: int, progress: bool, log: Callable[[str], None],
+              scheduler: str | None, cluster: bool) -> Dataset:
     robot = latentctl.load_robot(config.robot)
     robot_meta = robot_description(robot)
     fp = fingerprint(config.to_dict(), robot_meta)
