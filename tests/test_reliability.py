@@ -177,3 +177,27 @@ def test_two_generate_runs_into_one_directory_refuse_instead_of_colliding(tmp_pa
             generate(make_config(n=48, shard_size=48, seed=1), out, progress=False)
     ds = generate(make_config(n=48, shard_size=48, seed=1), out, progress=False)   # free again: it runs
     assert len(ds.columns("train")["q"]) + len(ds.columns("test")["q"]) == 48
+
+
+def _four_leg_urdf(base_mass: str, leg_mass: str | None = None) -> str:
+    leg_inertial = (f'<inertial><mass value="{leg_mass}"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/>'
+                    "</inertial>") if leg_mass is not None else ""
+    legs = "".join(
+        f'<link name="{leg}_FOOT">{leg_inertial}</link><joint name="{leg}_HAA" type="revolute"><parent link="base"/>'
+        f'<child link="{leg}_FOOT"/><origin xyz="0.3 0.2 -0.4"/><axis xyz="1 0 0"/>'
+        '<limit lower="-1" upper="1" effort="40" velocity="5"/></joint>' for leg in ("LF", "LH", "RF", "RH"))
+    return (f'<robot name="m"><link name="base"><inertial><mass value="{base_mass}"/>'
+            '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>' + legs + "</robot>")
+
+
+def test_degenerate_masses_are_refused_naming_the_link(tmp_path):
+    """A URDF without mass would give a NaN CoM and NaN forces; a negative mass is refused with its link."""
+    path = tmp_path / "m.urdf"
+    path.write_text(_four_leg_urdf("10", "0.5"))
+    assert latentctl.load_robot(str(path)).total_mass == pytest.approx(12.0)
+    path.write_text(_four_leg_urdf("0"))
+    with pytest.raises(ValueError, match="'m' has no mass"):
+        latentctl.load_robot(str(path))
+    path.write_text(_four_leg_urdf("10", "-1"))
+    with pytest.raises(ValueError, match="link 'LF_FOOT' has mass -1"):
+        latentctl.load_robot(str(path))

@@ -4,6 +4,7 @@
 #include <urdf_parser/urdf_parser.h>
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <limits>
 #include <set>
@@ -33,8 +34,12 @@ struct TreeBuilder {
   std::map<std::string, Frame> link_frames;              // every link: body and placement in it
 
   void addInertia(int body, const Eigen::Isometry3d& body_M_link, const urdf::Link& link) {
-    if (!link.inertial || link.inertial->mass <= 0.0) return;
+    if (!link.inertial) return;
     const double m = link.inertial->mass;
+    if (!std::isfinite(m) || m < 0.0)
+      throw std::invalid_argument("URDF: link '" + link.name + "' has mass " + std::to_string(m) +
+                                  " (expected a finite, nonnegative number of kg)");
+    if (m == 0.0) return;
     const Eigen::Vector3d c = body_M_link * toIsometry(link.inertial->origin).translation();
     if (body < 0) {
       base_mass += m;
@@ -121,6 +126,11 @@ RobotModel parseUrdf(const std::string& source, bool is_path, const std::vector<
   TreeBuilder tree;
   tree.build(*urdf->getRoot());
   if (tree.joints.empty()) throw std::invalid_argument("URDF '" + urdf->getName() + "' has no revolute joint");
+  double mass = tree.base_mass;
+  for (const auto& j : tree.joints) mass += j.mass;
+  if (!(mass > 0.0))
+    throw std::invalid_argument("URDF '" + urdf->getName() + "' has no mass: every link's <inertial> mass is zero "
+                                "or missing (a centre of mass and gravity torques need one)");
 
   RobotModel model;
   model.name_ = urdf->getName();

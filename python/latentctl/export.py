@@ -47,6 +47,11 @@ def export_network(run: str | os.PathLike) -> _core.NetworkOracle:
 
 
 def export_to_file(run: str | os.PathLike, path: str | os.PathLike) -> Path:
+    """Write the run's network oracle to `path` atomically: a failed export leaves the previous file whole."""
+    from latentctl.io import atomic_path
+
     path = Path(path)
-    export_network(run).save(str(path))
+    network = export_network(run)
+    with atomic_path(path) as tmp:
+        network.save(str(tmp))
     return path
