@@ -52,7 +52,7 @@ def test_loaded_after_eigenpy_exports_no_eigen_and_still_checks():
         assert "Eigen" not in exported, [line for line in exported.splitlines() if "Eigen" in line][:5]
     out = run_python("""
         import ctypes, glob, os, sys
-        import eigenpy  # pinocchio's dependency
+        import eigenpy  # installed with pin, a dependency of latentctl
         libs = glob.glob(os.path.join(os.path.dirname(eigenpy.__file__), "..", "..", "..", "libeigenpy*.so*"))
         libs += glob.glob(os.path.join(sys.prefix, "lib", "**", "libeigenpy*.so*"), recursive=True)
         for lib in libs:
@@ -63,8 +63,6 @@ def test_loaded_after_eigenpy_exports_no_eigen_and_still_checks():
         assert r["stable"] and r["margin"] > 0.1
         print("ok", len(libs))
     """)
-    if out.returncode != 0 and "No module named 'eigenpy'" in out.stderr:
-        pytest.skip("eigenpy is not installed")
     assert out.returncode == 0 and out.stdout.startswith("ok"), out.stderr[-2000:]
 
 

@@ -134,19 +134,16 @@ def _bench(out: Path, dataset) -> None:
     write_json_atomic(out / "bench.json", rows)
 
 
-def _summary(out: Path, params: dict[str, Any], results: list[dict[str, Any]], timings: dict[str, float],
-             robot: str) -> list[str]:
-    """The five lines at the top of the report: what ran, and the headline numbers beside the paper's."""
+def _summary(params: dict[str, Any], files: dict[str, Any], timings: dict[str, float], robot: str) -> list[str]:
+    """The five lines at the top of the report: what ran, and the headline numbers beside the paper's.
+    `files`: the report's loaded result files (write_report)."""
     import latentctl
     from latentctl.control.table import PAPER
 
-    def load(path: Path) -> Any:
-        return json.loads(path.read_text())
-
-    latent, inp = results[0], results[-1]
-    ev = load(out / "latent" / "evaluation.json")
-    walk_m = load(out / "walk" / "simulation.json")["metrics"]
-    bench = {r["oracle"]: r["seconds_per_state"] for r in load(out / "bench.json")}
+    latent, inp = files["stab-latent"], files["stab-input"]
+    ev = files["latent"]
+    walk_m = files["walk"]["metrics"]
+    bench = {r["oracle"]: r["seconds_per_state"] for r in files["bench"]}
     net = next(v for k, v in bench.items() if k.startswith("network (latent), C++") and "single" in k)
     lp = next(v for k, v in bench.items() if k.startswith("analytical lp (label), single"))
 
@@ -187,11 +184,15 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
     def load(path: Path) -> Any:
         return json.loads(path.read_text())
 
-    results = [load(out / n / "results.json") for n in EXPERIMENTS]
+    # every result file the report reads, read once
+    files: dict[str, Any] = {n: load(out / n / "results.json") for n in EXPERIMENTS}
+    files.update({kind: load(out / kind / "evaluation.json") for kind in ("latent", "input", "locomotion")},
+                 walk=load(out / "walk" / "simulation.json"), bench=load(out / "bench.json"))
+    results = [files[n] for n in EXPERIMENTS]
     lines = [
         "# latentctl: reproduction of *First Steps: Latent-Space Control with Semantic Constraints for Quadruped "
         "Locomotion* (Mitchell et al., IROS 2020)", "",
-        *_summary(out, params, results, timings, dataset.config['robot']), "",
+        *_summary(params, files, timings, dataset.config['robot']), "",
         f"Preset **{params['preset']}** ({params['n']} states, {params['epochs']} epochs at most, {params['episodes']} "
         f"stabilisation episodes, seed {params['seed']}); latentctl {latentctl.__version__}, Python "
         f"{platform.python_version()}, torch {__import__('torch').__version__}, robot {dataset.config['robot']}, "
@@ -205,21 +206,21 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         "![latent trajectory](figures/latent_trajectory.png)", "", "![snapshots](figures/trajectory_snapshots.png)", "",
         "## Models (test split)", "",
         "Latent model (VAE + stability and stance heads):", "", "```",
-        format_evaluation(load(out / "latent" / "evaluation.json")), "```", "",
-        "Input-space baseline:", "", "```", format_evaluation(load(out / "input" / "evaluation.json")), "```", "",
+        format_evaluation(files["latent"]), "```", "",
+        "Input-space baseline:", "", "```", format_evaluation(files["input"]), "```", "",
         "Latent space by stance and by stability (the paper's Fig. 3 and 5), and the posterior variance per "
         "dimension:", "",
         "![latent space](latent/figures/latent_kpca.png)", "", "![posterior variance](latent/figures/posterior_variance.png)",
         "",
         "## Walking (latent trajectory optimisation, tracked in MuJoCo)", "",
         "The locomotion variant of the latent model (CoM appended to x):", "", "```",
-        format_evaluation(load(out / "locomotion" / "evaluation.json")), "```", "",
+        format_evaluation(files["locomotion"]), "```", "",
         f"`latentctl walk` ({params['walk_cycles']} cycles of the eight stances, {params['walk_iterations']} "
         f"descent steps per window), then `latentctl simulate` (docs/walking.md):", "",
-        format_walk(load(out / "walk" / "simulation.json")), "",
+        format_walk(files["walk"]), "",
         "![walk](walk/walk.gif)", "", "![stances and contacts](walk/stances.png)", "", "![joints](walk/joints.png)", "",
         "![base](walk/base.png)", "",
-        "## Oracle timing (same states, this machine)", "", format_timings(load(out / "bench.json")), "",
+        "## Oracle timing (same states, this machine)", "", format_timings(files["bench"]), "",
         "The paper: 0.72 ms (network) vs 6.56 ms (analytical) per state.", "",
         "## Dataset", "", "```", format_summary(summarise(dataset)), "```", "",
         "## Stage times (s, each when it ran)", "", " | ".join(f"{k} {v:g}" for k, v in timings.items()) or "(none)", "",

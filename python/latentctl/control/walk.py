@@ -304,8 +304,6 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
         raise ValueError(f"{run}: walking supports models with forces 'star' or 'none', this one has 'bal'")
     dataset = opened.dataset
     dcfg = dataset.config
-    if dcfg["robot"] != info["dataset"]["robot"]:
-        raise ValueError(f"the run was trained on robot '{info['dataset']['robot']}', the dataset is for '{dcfg['robot']}'")
     robot = dataset.robot()
     oracle = dataset.oracle(robot)  # the dataset's friction, torque limit and cone edges
     layout = x_layout(mcfg["forces"], mcfg["locomotion"])

@@ -17,12 +17,15 @@ from the last fixed sample), com (H, 3) and, with contact 'project', g_b (H, 3).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import torch
 import torch.nn.functional as F
 
 from latentctl.constants import RATE_HZ
+
+if TYPE_CHECKING:
+    from latentctl.control.walk import WalkConfig
 
 #: the feet (core order LF, LH, RF, RH) counter-clockwise seen from above: LF, LH, RH, RF
 CCW = (0, 1, 3, 2)
@@ -35,7 +38,7 @@ class Window:
     """One window's plan as tensors, and the settings the terms read. H new samples; `seg_start` (H,) is the
     row of outputs['feet_all'] where each sample's constant-contact segment begins."""
 
-    config: "object"                 #: the WalkConfig
+    config: "WalkConfig"
     target: torch.Tensor             #: (H, 4) stance target
     contacts: torch.Tensor           #: (H, 4) bool, planned contacts
     support: torch.Tensor            #: (H, 4) bool, the support polygon's feet
