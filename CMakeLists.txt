@@ -43,6 +43,7 @@ add_library(latentctl_core STATIC
   cpp/src/dense_solvers.cpp
   cpp/src/statics.cpp
   cpp/src/stability.cpp
+  cpp/src/stability_gradient.cpp
   cpp/src/feasible_region.cpp
   cpp/src/ipopt_backend.cpp
   cpp/src/network.cpp

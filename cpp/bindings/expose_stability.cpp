@@ -115,6 +115,44 @@ StaticsParams makeParams(const RobotModel& model, double friction, const py::han
   return p;
 }
 
+/// The gradient keys of one state: depth_grad_q, depth_grad_g, depth_grad_com, depth_degenerate (and the
+/// margin_* ones).
+void addGradient(py::dict& d, const char* prefix, const StateGradient& g) {
+  const std::string p(prefix);
+  d[(p + "_grad_q").c_str()] = g.q;
+  d[(p + "_grad_g").c_str()] = g.g_b;
+  d[(p + "_grad_com").c_str()] = g.com;
+  d[(p + "_degenerate").c_str()] = g.degenerate;
+}
+
+/// Batch arrays of the gradient keys, filled per state.
+struct GradientArrays {
+  Array q, g, com;
+  py::array_t<bool> degenerate;
+  GradientArrays(py::ssize_t n, int nq)
+      : q(std::vector<py::ssize_t>{n, nq}), g(std::vector<py::ssize_t>{n, 3}), com(std::vector<py::ssize_t>{n, 3}),
+        degenerate(n) {}
+  struct View {
+    double *q, *g, *com;
+    bool* degenerate;
+    int nq;
+    void set(py::ssize_t i, const StateGradient& s) const {
+      Map<VectorXd>(q + nq * i, nq) = s.q;
+      Map<Eigen::Vector3d>(g + 3 * i) = s.g_b;
+      Map<Eigen::Vector3d>(com + 3 * i) = s.com;
+      degenerate[i] = s.degenerate;
+    }
+  };
+  View view(int nq) { return {q.mutable_data(), g.mutable_data(), com.mutable_data(), degenerate.mutable_data(), nq}; }
+  void into(py::dict& d, const char* prefix) const {
+    const std::string p(prefix);
+    d[(p + "_grad_q").c_str()] = q;
+    d[(p + "_grad_g").c_str()] = g;
+    d[(p + "_grad_com").c_str()] = com;
+    d[(p + "_degenerate").c_str()] = degenerate;
+  }
+};
+
 py::dict resultDict(const StabilityResult& r) {
   py::dict d;
   d["stable"] = r.stable;
@@ -128,12 +166,28 @@ py::dict resultDict(const StabilityResult& r) {
   return d;
 }
 
+/// CheckOptions from the keyword arguments, checked against the backend.
+CheckOptions checkOptions(const StabilityOracle& oracle, bool margin, bool forces, bool gradient) {
+  if (gradient && oracle.backend() != Backend::kLp)
+    throw py::value_error("gradient=True: the gradients are those of the lp backend's depth and margin; this oracle "
+                          "uses backend='ipopt'");
+  CheckOptions o;
+  o.margin = margin;
+  o.forces = forces;
+  o.gradient = gradient;
+  return o;
+}
+
 py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, const py::handle& g_obj,
-                    const py::handle& c_obj, bool margin, bool with_forces) {
+                    const py::handle& c_obj, bool margin, bool with_forces, bool gradient) {
   const RobotModel& model = oracle.model();
   const int nq = model.nq();
   const StateBatch s = asStates(model, q_obj, g_obj, c_obj);
   const py::ssize_t n = s.n;
+  const CheckOptions options = checkOptions(oracle, margin, with_forces, gradient);
+  const py::ssize_t ng = gradient ? n : 0;
+  GradientArrays depth_grad(ng, nq), margin_grad(margin ? ng : 0, nq);
+  const GradientArrays::View dg = depth_grad.view(nq), mg = margin_grad.view(nq);
   py::array_t<bool> stable(n);
   py::array_t<int> status(n);
   Array margin_out(std::vector<py::ssize_t>{n}), depth(std::vector<py::ssize_t>{n}), violation(std::vector<py::ssize_t>{n});
@@ -148,7 +202,11 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
       KinematicsData data(model);
       for (long i = begin; i < end; ++i) {
         const VectorXd q = Map<const VectorXd>(s.q.data() + (s.q.batched ? i : 0) * nq, nq);
-        const StabilityResult r = oracle.check(data, q, gravityAt(s.g, i), s.contacts.at(i), margin, nullptr, with_forces);
+        const StabilityResult r = oracle.check(data, q, gravityAt(s.g, i), s.contacts.at(i), options);
+        if (gradient) {
+          dg.set(i, r.depth_gradient);
+          if (margin) mg.set(i, r.margin_gradient);
+        }
         st[i] = r.stable;
         ss[i] = static_cast<int>(r.status);
         mo[i] = r.margin;
@@ -169,6 +227,10 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
   d["depth"] = depth;
   d["violation"] = violation;
   d["status"] = status;
+  if (gradient) {
+    depth_grad.into(d, "depth");
+    if (margin) margin_grad.into(d, "margin");
+  }
   return d;
 }
 
@@ -262,8 +324,9 @@ Args:
       .def_property_readonly("backend", [](const StabilityOracle& o) { return o.backend() == Backend::kLp ? "lp" : "ipopt"; })
       .def_property_readonly("cone", [](const StabilityOracle& o) { return o.params().cone == ConeModel::kExact ? "exact" : "pyramid"; })
       .def("check", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c, bool margin,
-                       const py::handle& com) {
+                       const py::handle& com, bool gradient) {
              const StateBatch s = asStates(o.model(), q, g, c);
+             CheckOptions options = checkOptions(o, margin, true, gradient);
              if (s.batched) throw py::value_error("check takes one state: q (nq,), g_b (3,), contacts (4,); use check_batch for N");
              Eigen::Vector3d com_value;
              if (!com.is_none()) {
@@ -272,18 +335,31 @@ Args:
                com_value = Map<const Eigen::Vector3d>(cb.data());
              }
              KinematicsData data(o.model());
+             if (!com.is_none()) options.com = &com_value;
              const StabilityResult r = o.check(data, Map<const VectorXd>(s.q.data(), o.model().nq()), gravityAt(s.g, 0),
-                                               s.contacts.at(0), margin, com.is_none() ? nullptr : &com_value);
-             return resultDict(r);
+                                               s.contacts.at(0), options);
+             py::dict d = resultDict(r);
+             if (gradient) {
+               addGradient(d, "depth", r.depth_gradient);
+               if (margin) addGradient(d, "margin", r.margin_gradient);
+             }
+             return d;
            }, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("margin") = false, py::arg("com") = py::none(),
+           py::arg("gradient") = false,
            "One state: q (nq,) [rad], g_b (3,) [m/s^2], contacts (4,) bool. Returns a dict: stable (bool), margin "
-           "[m] (NaN unless margin=True), forces (4, 3) [N], torques (nq,) [N m], depth [N], violation, status, iterations. `com` (3,) [m] overrides the CoM computed from q.")
+           "[m] (NaN unless margin=True), forces (4, 3) [N], torques (nq,) [N m], depth [N], violation, status, iterations. "
+           "`com` (3,) [m] overrides the CoM computed from q. gradient=True (lp backend) adds the exact gradients of the "
+           "depth: depth_grad_q (nq,) [N/rad], depth_grad_g (3,) [N per m/s^2], depth_grad_com (3,) [N/m] (the CoM of the "
+           "balance moved alone) and depth_degenerate (bool: not differentiable here, see docs/oracle.md); with "
+           "margin=True also margin_grad_q, margin_grad_g, margin_grad_com [m per unit] and margin_degenerate.")
       .def("check_batch", &checkBatch, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("margin") = false,
-           py::arg("forces") = true,
+           py::arg("forces") = true, py::arg("gradient") = false,
            "N states (GIL released, threads): q (N, nq), g_b (3,) or (N, 3), contacts (4,) or (N, 4). Returns a dict "
            "of arrays: stable (N,), margin (N,), forces (N, 4, 3), torques (N, nq), depth (N,), violation (N,), "
            "status (N,) int (0 optimal, 1 infeasible, 2 unbounded, 3 iteration limit). forces=False (lp backend): label "
-           "and depth only, one LP per state; forces zero, torques G, violation NaN where unstable.")
+           "and depth only, one LP per state; forces zero, torques G, violation NaN where unstable. gradient=True adds "
+           "the keys of check's gradient with a leading batch axis: depth_grad_q (N, nq), depth_grad_g (N, 3), "
+           "depth_grad_com (N, 3), depth_degenerate (N,) (and margin_* with margin=True).")
       .def("balance_forces", &balanceForcesBatch, py::arg("q"), py::arg("g_b"), py::arg("contacts"),
            "Balance-only minimum-norm forces (pseudo-inverse of the balance equations, no cones or limits) and their "
            "torques: ((4, 3) [N], (nq,) [N m]) for one state, ((N, 4, 3), (N, nq)) for a batch.")

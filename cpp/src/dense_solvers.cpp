@@ -88,8 +88,10 @@ LpResult solveLp(const Eigen::VectorXd& c, const Eigen::MatrixXd& A_in, const Ei
   // Scale rows to unit norm so that tolerances mean the same on every row.
   Eigen::MatrixXd A = A_in;
   Eigen::VectorXd b = b_in;
+  Eigen::VectorXd scale = Eigen::VectorXd::Zero(m);
   for (int i = 0; i < m; ++i) {
     const double s = A.row(i).norm();
+    scale[i] = s;
     if (s > 0.0) {
       A.row(i) /= s;
       b[i] /= s;
@@ -147,6 +149,12 @@ LpResult solveLp(const Eigen::VectorXd& c, const Eigen::MatrixXd& A_in, const Ei
   result.y.resize(d);
   for (int i = 0; i < d; ++i) result.y[i] = -sign[i] * tab.T(d, m + i);
   result.objective = c.dot(result.y);
+  // The dual's basic values are the multipliers of the scaled rows; undo the scaling for the caller's rows.
+  result.dual = Eigen::VectorXd::Zero(m);
+  for (int i = 0; i < d; ++i) {
+    const int j = tab.basis[i];
+    if (j < m && scale[j] > 0.0) result.dual[j] = std::max(0.0, tab.T(i, m + d)) / scale[j];
+  }
   result.status = SolverStatus::kOptimal;
   return result;
 }

@@ -39,17 +39,19 @@ FeasibleRegion feasibleRegion(const StaticsProblem& p, const Eigen::Vector3d& co
   const Eigen::MatrixXd At = p.A_in * e.N;
   const Eigen::VectorXd bt = p.b_in - p.A_in * e.x0;
   const Eigen::MatrixXd PN = e.N.bottomRows(2);
-  const Eigen::Vector2d Px0 = e.x0.tail(2);
 
+  Eigen::VectorXd x;  // the lifted solution of the last support query
   auto support = [&](const Eigen::Vector2d& dir, Eigen::Vector2d& point) -> bool {
     ++region.lp_calls;
     const LpResult lp = solveLp(-PN.transpose() * dir, At, bt);
     if (lp.status != SolverStatus::kOptimal) return false;
-    point = region.com + Px0 + PN * lp.y;
+    x = e.x0 + e.N * lp.y;
+    point = region.com + x.tail<2>();
     return true;
   };
 
   std::vector<Eigen::Vector2d> verts;
+  std::vector<Eigen::VectorXd>& lifted = region.lifted;
   if (balance_possible && p.constant_violation == 0.0 && d > 0) {
     for (int k = 0; k < 3; ++k) {
       const double a = 2.0 * M_PI * k / 3.0;
@@ -57,11 +59,18 @@ FeasibleRegion feasibleRegion(const StaticsProblem& p, const Eigen::Vector3d& co
       if (!support(Eigen::Vector2d(std::cos(a), std::sin(a)), v)) {
         region.complete = k > 0;  // infeasible at the first query: an empty region, not a failure
         verts.clear();
+        lifted.clear();
         break;
       }
-      if (verts.empty() || (v - verts.back()).norm() > 1e-9) verts.push_back(v);
+      if (verts.empty() || (v - verts.back()).norm() > 1e-9) {
+        verts.push_back(v);
+        lifted.push_back(x);
+      }
     }
-    if (verts.size() == 3 && (verts[2] - verts[0]).norm() <= 1e-9) verts.pop_back();
+    if (verts.size() == 3 && (verts[2] - verts[0]).norm() <= 1e-9) {
+      verts.pop_back();
+      lifted.pop_back();
+    }
     // Refine each edge (i, i+1) by its outward normal; with two vertices (a thin region) the two edges
     // are the segment's two sides, so refinement starts from the segment instead of giving up.
     if (verts.size() >= 2) {
@@ -88,6 +97,7 @@ FeasibleRegion feasibleRegion(const StaticsProblem& p, const Eigen::Vector3d& co
           final_edge[i] = 1;
         } else {
           verts.insert(verts.begin() + i + 1, v);
+          lifted.insert(lifted.begin() + i + 1, x);
           final_edge.insert(final_edge.begin() + i + 1, 0);
         }
       }

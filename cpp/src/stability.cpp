@@ -46,7 +46,7 @@ QpResult solveSlackQp(const Eigen::MatrixXd& At, const Eigen::VectorXd& bt) {
 
 }  // namespace
 
-StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces) {
+StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces, DepthSolution* depth_solution) {
   StabilityResult r;
   const BalanceNullspace e = eliminateBalance(p);
   const Eigen::Index d = e.N.cols(), m = p.A_in.rows();
@@ -75,6 +75,13 @@ StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces) {
     if (lp.status == SolverStatus::kOptimal) {
       r.depth = -lp.objective;
       depth_y = lp.y.head(d);
+      if (depth_solution != nullptr) {
+        depth_solution->optimal = true;
+        depth_solution->x = e.x0 + e.N * depth_y;
+        depth_solution->t = lp.y[d];
+        depth_solution->nu = lp.dual.head(m);
+        depth_solution->cap_active = lp.dual[m] > 0.0 || lp.y[d] <= -kDepthCap * (1.0 - 1e-12);
+      }
     } else {
       troubled = true;  // decided below by the minimum total violation
       r.depth = std::numeric_limits<double>::quiet_NaN();
@@ -134,18 +141,29 @@ StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces) {
 }
 
 StabilityResult StabilityOracle::check(KinematicsData& data, const Eigen::VectorXd& q, const Eigen::Vector3d& g_b,
-                                       const std::array<bool, kNumLegs>& contacts, bool with_margin,
-                                       const Eigen::Vector3d* com, bool with_forces) const {
+                                       const std::array<bool, kNumLegs>& contacts, const CheckOptions& options) const {
+  if (options.gradient && backend_ != Backend::kLp)
+    throw std::invalid_argument("gradients are those of the lp backend's depth and margin: use backend='lp'");
   forwardKinematics(model_, data, q);
   centerOfMass(model_, data);
-  if (com != nullptr) data.com = *com;  // G(q) keeps the legs' own masses: only the balance moves
+  if (options.com != nullptr) data.com = *options.com;  // G(q) keeps the legs' own masses: only the balance moves
+  const bool com_from_q = options.com == nullptr;
   const StaticsProblem problem = buildStaticsProblem(model_, data, g_b, contacts, params_);
-  StabilityResult r = backend_ == Backend::kLp ? solveLinearised(problem, with_forces) : solveIpopt(problem);
-  if (with_margin) {
+  StabilityResult r;
+  if (backend_ == Backend::kLp) {
+    DepthSolution depth;
+    r = solveLinearised(problem, options.forces, options.gradient ? &depth : nullptr);
+    if (options.gradient) r.depth_gradient = depthGradient(model_, data, problem, g_b, depth, com_from_q);
+  } else {
+    r = solveIpopt(problem);
+  }
+  if (options.margin) {
     StaticsParams pyramid = params_;
     pyramid.cone = ConeModel::kPyramid;  // the region is a polygon of the linearised problem
     const StaticsProblem free_com = buildStaticsProblem(model_, data, g_b, contacts, pyramid, /*com_free=*/true);
-    r.margin = feasibleRegion(free_com, data.com).margin;
+    const FeasibleRegion region = feasibleRegion(free_com, data.com);
+    r.margin = region.margin;
+    if (options.gradient) r.margin_gradient = marginGradient(model_, data, free_com, g_b, region, com_from_q);
   }
   return r;
 }

@@ -81,6 +81,7 @@ void addFrictionPyramid(StaticsProblem& p, double mu, int edges) {
   for (int b = 0; b < p.num_contacts; ++b) rows.block(edges * b, 3 * b, edges, 3) = -faces;  // -F lambda <= 0
   appendRows(p.A_in, p.b_in, rows, Eigen::VectorXd::Zero(rows.rows()));
   p.kinds.insert(p.kinds.end(), rows.rows(), RowKind::kFriction);
+  p.cone_edges = edges;
 }
 
 void addTorqueLimits(StaticsProblem& p, const Eigen::VectorXd& tau_max) {
@@ -106,6 +107,7 @@ void addTorqueLimits(StaticsProblem& p, const Eigen::VectorXd& tau_max) {
   }
   appendRows(p.A_in, p.b_in, rows, rhs);
   p.kinds.insert(p.kinds.end(), rows.rows(), RowKind::kTorque);
+  p.torque_joints.assign(free_rows.begin(), free_rows.end());
 }
 
 StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData& data, const Eigen::Vector3d& g_b,

@@ -75,13 +75,14 @@ class StabilityOracle:
     @property
     def cone(self) -> str: ...
     def check(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, margin: bool = False,
-              com: ArrayLike | None = None) -> dict:
+              com: ArrayLike | None = None, gradient: bool = False) -> dict:
         """One state -> dict(stable, margin [m], forces (4, 3) [N], torques (nq,) [N m], depth [N], violation,
-        status, iterations)."""
+        status, iterations); gradient=True adds depth_grad_q (nq,), depth_grad_g (3,), depth_grad_com (3,),
+        depth_degenerate (and margin_* with margin=True)."""
     def check_batch(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, margin: bool = False,
-                    forces: bool = True) -> dict:
+                    forces: bool = True, gradient: bool = False) -> dict:
         """N states -> dict of arrays (stable (N,), margin (N,), forces (N, 4, 3), torques (N, nq), depth,
-        violation, status)."""
+        violation, status); gradient=True adds check's gradient keys with a leading batch axis."""
     def balance_forces(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike) -> tuple[NDArray, NDArray]:
         """Balance-only minimum-norm forces ((4, 3) or (N, 4, 3) [N]) and their torques ((nq,) or (N, nq))."""
     def feasible_region(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, tolerance: float = 1e-4) -> dict:

@@ -26,6 +26,9 @@ struct LpResult {
   SolverStatus status = SolverStatus::kIterationLimit;
   Eigen::VectorXd y;       ///< minimiser (when optimal)
   double objective = 0.0;  ///< c^T y (when optimal)
+  /// Optimal multipliers w >= 0 of the rows A y <= b as given (when optimal): c + A^T w = 0 and
+  /// w_i (A_i y - b_i) = 0. They are the sensitivities of the optimal value to the right-hand side.
+  Eigen::VectorXd dual;
   int iterations = 0;
 };
 

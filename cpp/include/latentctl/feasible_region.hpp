@@ -7,6 +7,8 @@
 /// Also the support polygon and its area-shrink (Table I). 2-D points are in ground-plane coordinates
 /// (p . t1, p . t2) [m] of the GroundFrame of g_b.
 
+#include <vector>
+
 #include "latentctl/statics.hpp"
 
 namespace latentctl {
@@ -15,6 +17,8 @@ using Polygon = Eigen::Matrix<double, Eigen::Dynamic, 2>;  ///< vertices, counte
 
 struct FeasibleRegion {
   Polygon vertices;          ///< empty when no CoM position is feasible
+  /// The LP solution behind each vertex: forces and CoM offset (a, b), the problem's variables x.
+  std::vector<Eigen::VectorXd> lifted;
   Eigen::Vector2d com;       ///< the state's CoM projection [m]
   double margin = 0.0;       ///< signed distance of `com` to the region's boundary, > 0 inside [m]
   int lp_calls = 0;

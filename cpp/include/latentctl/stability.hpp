@@ -11,6 +11,7 @@
 #include <string>
 
 #include "latentctl/dense_solvers.hpp"
+#include "latentctl/stability_gradient.hpp"
 #include "latentctl/statics.hpp"
 
 namespace latentctl {
@@ -41,6 +42,18 @@ struct StabilityResult {
   Eigen::VectorXd torques;                                    ///< tau = G - sum J^T lambda* [N m]
   SolverStatus status = SolverStatus::kOptimal;               ///< of the force distribution solve
   int iterations = 0;
+  StateGradient depth_gradient;   ///< of `depth` (with CheckOptions::gradient; lp backend)
+  StateGradient margin_gradient;  ///< of `margin` (with CheckOptions::gradient and ::margin)
+};
+
+/// What StabilityOracle::check computes besides the label and depth.
+struct CheckOptions {
+  bool margin = false;    ///< the feasible region and its margin
+  bool forces = true;     ///< lambda*, torques and violation (lp: without them, one LP decides)
+  bool gradient = false;  ///< exact gradients of the depth (and of the margin, with `margin`); lp backend
+  /// The CoM of the balance (base frame) [m], in place of the one computed from q (a payload, a what-if
+  /// query); gradients are then with respect to this CoM, and d/dq leaves it fixed.
+  const Eigen::Vector3d* com = nullptr;
 };
 
 inline constexpr double kDepthCap = 1e4;
@@ -56,13 +69,11 @@ class StabilityOracle {
   Backend backend() const { return backend_; }
 
   /// Decide one state: joint angles q (nq) [rad], gravity in the base frame g_b [m/s^2], contact flags.
-  /// `data` is scratch space (one per thread). With `with_margin` the feasible region is computed too.
-  /// `com` (base frame) [m], when given, replaces the CoM computed from q (a payload, a what-if query).
-  /// Without `with_forces` the lp backend decides the label and depth only (one LP): forces stay zero,
-  /// torques are G and `violation` is NaN for unstable states.
+  /// `data` is scratch space (one per thread). Without `options.forces` the lp backend decides the label
+  /// and depth only (one LP): forces stay zero, torques are G and `violation` is NaN for unstable states.
+  /// \throws std::invalid_argument for gradients from the ipopt backend.
   StabilityResult check(KinematicsData& data, const Eigen::VectorXd& q, const Eigen::Vector3d& g_b,
-                        const std::array<bool, kNumLegs>& contacts, bool with_margin = false,
-                        const Eigen::Vector3d* com = nullptr, bool with_forces = true) const;
+                        const std::array<bool, kNumLegs>& contacts, const CheckOptions& options = {}) const;
 
   /// Balance-only minimum-norm forces lambda_bal (the pseudo-inverse solution of the two balance equations,
   /// ignoring cones and limits) [N] and their torques tau_bal = G - sum J^T lambda_bal [N m].
@@ -76,8 +87,10 @@ class StabilityOracle {
   Backend backend_;
 };
 
-/// Solve the problem with the LP backend (label, depth and, with `with_forces`, lambda*).
-StabilityResult solveLinearised(const StaticsProblem& problem, bool with_forces = true);
+/// Solve the problem with the LP backend (label, depth and, with `with_forces`, lambda*); the depth LP's
+/// optimum is copied to `depth_solution` when given (for its gradient).
+StabilityResult solveLinearised(const StaticsProblem& problem, bool with_forces = true,
+                                DepthSolution* depth_solution = nullptr);
 
 /// Solve the problem with Ipopt (exact cone if problem.exact_cone). Defined in ipopt_backend.cpp.
 StabilityResult solveIpopt(const StaticsProblem& problem);

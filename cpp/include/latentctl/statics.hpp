@@ -52,6 +52,8 @@ struct StaticsProblem {
   Eigen::MatrixXd A_in;
   Eigen::VectorXd b_in;
   std::vector<RowKind> kinds;         ///< one per row of A_in
+  int cone_edges = 0;                 ///< friction rows per contact (block b, face j at row b * cone_edges + j)
+  std::vector<int> torque_joints;     ///< joint of each pair of torque rows (-tau_max <= tau, tau <= tau_max)
   double constant_violation = 0.0;    ///< torque excess of joints that carry no contact force [N m]
   GroundFrame frame;
   double friction = 0.0;
