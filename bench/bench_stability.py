@@ -91,3 +91,29 @@ def test_margin_batch(benchmark, lp, static_states):
     q, g, c = static_states
     benchmark.extra_info.update(states=len(q))
     benchmark(lp.check_batch, q, g, c, True)
+
+
+# --- gradients (issue 16: the gradient should cost at most twice the label) ---------------------------------
+
+@pytest.mark.benchmark(group="oracle gradient: depth, batch")
+@pytest.mark.parametrize("gradient", [False, True], ids=["label", "label+gradient"])
+def test_depth_batch(benchmark, lp, static_states, gradient):
+    q, g, c = static_states
+    benchmark.extra_info.update(states=len(q), ratio_to="test_depth_batch[label]")
+    benchmark(lp.check_batch, q, g, c, margin=False, forces=False, gradient=gradient)
+
+
+@pytest.mark.benchmark(group="oracle gradient: depth, single call (with forces)")
+@pytest.mark.parametrize("gradient", [False, True], ids=["label", "label+gradient"])
+def test_depth_single(benchmark, lp, static_states, gradient):
+    q, g, c = static_states
+    benchmark.extra_info.update(states=len(q), ratio_to="test_depth_single[label]")
+    benchmark(lambda: [lp.check(q[i], g[i], c[i], gradient=gradient) for i in range(len(q))])
+
+
+@pytest.mark.benchmark(group="oracle gradient: margin, batch")
+@pytest.mark.parametrize("gradient", [False, True], ids=["margin", "margin+gradient"])
+def test_margin_batch(benchmark, lp, static_states, gradient):
+    q, g, c = static_states
+    benchmark.extra_info.update(states=len(q), ratio_to="test_margin_batch[margin]")
+    benchmark(lp.check_batch, q, g, c, margin=True, forces=False, gradient=gradient)

@@ -80,6 +80,7 @@ StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces, Depth
         depth_solution->x = e.x0 + e.N * depth_y;
         depth_solution->t = lp.y[d];
         depth_solution->nu = lp.dual.head(m);
+        depth_solution->N = e.N;
         depth_solution->cap_active = lp.dual[m] > 0.0 || lp.y[d] <= -kDepthCap * (1.0 - 1e-12);
       }
     } else {

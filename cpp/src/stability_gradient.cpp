@@ -86,99 +86,139 @@ StateGradient StateGradient::nan(int nq) {
   return g;
 }
 
-StateGradient contractRowDerivatives(const RobotModel& model, const KinematicsData& data, const StaticsProblem& p,
-                                     const Eigen::Vector3d& g_b, const Eigen::VectorXd& x, const Eigen::VectorXd& mu,
-                                     const Eigen::VectorXd& nu, bool normalised) {
-  const int nq = model.nq();
-  const double mass = model.totalMass();
-  StateGradient out;
-  out.q = Eigen::VectorXd::Zero(nq);
-  out.g_b.setZero();
-  out.com.setZero();
-  out.degenerate = false;
-  const FrameDerivative D = frameDerivative(p.frame, g_b);
+namespace {
 
-  std::array<Eigen::Matrix<double, 3, Eigen::Dynamic>, kNumLegs> J;
-  std::array<Eigen::Vector3d, kNumLegs> lambda;
-  for (int i = 0; i < kNumLegs; ++i) {
-    if (p.block[i] < 0) continue;
-    J[i] = footJacobian(model, data, i);
-    lambda[i] = x.segment<3>(3 * p.block[i]);
-  }
-
-  // Force balance sum lambda + m g_b, and moment balance sum p_i x lambda_i + (c + a t1 + b t2) x m g_b.
-  const Eigen::Vector3d mu_f = mu.head<3>(), mu_m = mu.segment<3>(3);
-  Eigen::Vector3d c = data.com;
-  if (p.com_free) c += x[p.nx - 2] * p.frame.t1 + x[p.nx - 1] * p.frame.t2;
-  const Eigen::Vector3d mg_x_mu = mass * g_b.cross(mu_m);
-  out.g_b += mass * mu_f + mass * mu_m.cross(c);
-  out.com += mg_x_mu;
-  if (p.com_free) out.g_b += (x[p.nx - 2] * D.t1 + x[p.nx - 1] * D.t2).transpose() * mg_x_mu;
-  for (int i = 0; i < kNumLegs; ++i)
-    if (p.block[i] >= 0) out.q += J[i].transpose() * lambda[i].cross(mu_m);
-
-  // Friction rows -f_j . lambda_i <= 0 (unit faces, fixed in the ground frame: f_j = R(g_b) f_j0).
-  Eigen::Index row = 0;
-  if (p.cone_edges > 0) {
-    const auto faces = pyramidFaces(p.frame, p.friction, p.cone_edges);
-    for (int i = 0; i < kNumLegs; ++i) {
-      if (p.block[i] < 0) continue;
-      for (int j = 0; j < p.cone_edges; ++j, ++row) {
-        const double w = nu[row];
-        if (w == 0.0) continue;
-        const Eigen::Vector3d f = faces.row(j).transpose();
-        const Eigen::Matrix3d Df = f.dot(p.frame.t1) * D.t1 + f.dot(p.frame.t2) * D.t2 + f.dot(p.frame.n) * D.n;
-        out.g_b -= w * Df.transpose() * lambda[i];
-      }
-    }
-  }
-
-  // Torque rows: sigma (u_k - G_k) - tau_max_k <= 0 with u_k = sum_i J_i[:, k] . lambda_i, sigma = -1, +1.
-  for (const int k : p.torque_joints) {
-    double u = 0.0, s2 = 0.0;
+/// The derivatives of every row of one problem along theta, computed once and contracted with as many
+/// (x, multiplier) pairs as needed: the gradient, and the checks that it is unique.
+class RowDerivatives {
+ public:
+  RowDerivatives(const RobotModel& model, const KinematicsData& data, const StaticsProblem& p, const Eigen::Vector3d& g_b)
+      : model_(model), data_(data), p_(p), g_b_(g_b), D_(frameDerivative(p.frame, g_b)) {
+    const int nq = model.nq();
     for (int i = 0; i < kNumLegs; ++i)
-      if (p.block[i] >= 0) {
-        u += J[i].col(k).dot(lambda[i]);
-        s2 += J[i].col(k).squaredNorm();
+      if (p.block[i] >= 0) J_[i] = footJacobian(model, data, i);
+    if (p.cone_edges > 0) {
+      const auto faces = pyramidFaces(p.frame, p.friction, p.cone_edges);
+      for (int j = 0; j < p.cone_edges; ++j) {  // faces are fixed in the ground frame: f_j = R(g_b) f_j0
+        const Eigen::Vector3d f = faces.row(j).transpose();
+        face_derivative_.push_back(f.dot(p.frame.t1) * D_.t1 + f.dot(p.frame.t2) * D_.t2 + f.dot(p.frame.n) * D_.n);
       }
-    const double s = normalised ? std::sqrt(s2) : 1.0;
-    double along = 0.0, across = 0.0;  // coefficients of d(u_k - G_k) and of d s_k
-    for (const double sigma : {-1.0, 1.0}) {
-      const double w = nu[row];
-      const double value = p.A_in.row(row).dot(x) - p.b_in[row];  // sigma (u_k - G_k) - tau_max_k
-      ++row;
-      if (w == 0.0) continue;
-      along += w * sigma / s;
-      if (normalised) across -= w * value / (s * s);
     }
-    if (along == 0.0 && across == 0.0) continue;
-    out.g_b += along * gravityLever(data, k);  // -d G_k / d g_b
-    for (int j = 0; j < nq; ++j) {
-      double du = 0.0, ds = 0.0;
-      for (int i = 0; i < kNumLegs; ++i) {
-        if (p.block[i] < 0) continue;
-        const Eigen::Vector3d dJ = jacobianColumnDerivative(model, data, J[i], k, j);
-        du += dJ.dot(lambda[i]);
-        ds += J[i].col(k).dot(dJ);
+    // Per torque row pair: the joints j its row depends on, with d J_i[:, k] / d q_j and d G_k / d q_j.
+    for (const int k : p.torque_joints) {
+      TorqueJoint t;
+      t.k = k;
+      t.lever = gravityLever(data, k);
+      for (int j = 0; j < nq; ++j) {
+        if (!ancestorOrSelf(model, j, k) && !ancestorOrSelf(model, k, j)) continue;
+        t.related.push_back(j);
+        t.dG.push_back(-g_b.dot(gravityLeverDerivative(model, data, k, j)));
+        std::array<Eigen::Vector3d, kNumLegs> dJ;
+        for (int i = 0; i < kNumLegs; ++i)
+          dJ[i] = p.block[i] >= 0 ? jacobianColumnDerivative(model, data, J_[i], k, j) : Eigen::Vector3d::Zero();
+        t.dJ.push_back(dJ);
       }
-      const double dG = -g_b.dot(gravityLeverDerivative(model, data, k, j));
-      out.q[j] += along * (du - dG) + (normalised ? across * ds / s : 0.0);
+      torque_.push_back(std::move(t));
     }
   }
-  return out;
-}
+
+  /// d/dtheta of  mu . (A_eq x - b_eq) + sum_r nu_r (A_r x - b_r) / s_r  at fixed x, with s_r = |A_r| when
+  /// `normalised` and 1 otherwise. `q` holds the explicit dependence only (not through the CoM).
+  StateGradient contract(const Eigen::VectorXd& x, const Eigen::VectorXd& mu, const Eigen::VectorXd& nu,
+                         bool normalised) const {
+    const StaticsProblem& p = p_;
+    const double mass = model_.totalMass();
+    StateGradient out;
+    out.q = Eigen::VectorXd::Zero(model_.nq());
+    out.g_b.setZero();
+    out.com.setZero();
+    out.degenerate = false;
+    std::array<Eigen::Vector3d, kNumLegs> lambda;
+    for (int i = 0; i < kNumLegs; ++i)
+      if (p.block[i] >= 0) lambda[i] = x.segment<3>(3 * p.block[i]);
+
+    // Force balance sum lambda + m g_b, and moment balance sum p_i x lambda_i + (c + a t1 + b t2) x m g_b.
+    const Eigen::Vector3d mu_f = mu.head<3>(), mu_m = mu.segment<3>(3);
+    Eigen::Vector3d c = data_.com;
+    if (p.com_free) c += x[p.nx - 2] * p.frame.t1 + x[p.nx - 1] * p.frame.t2;
+    const Eigen::Vector3d mg_x_mu = mass * g_b_.cross(mu_m);
+    out.g_b += mass * mu_f + mass * mu_m.cross(c);
+    out.com += mg_x_mu;
+    if (p.com_free) out.g_b += (x[p.nx - 2] * D_.t1 + x[p.nx - 1] * D_.t2).transpose() * mg_x_mu;
+    for (int i = 0; i < kNumLegs; ++i)
+      if (p.block[i] >= 0) out.q += J_[i].transpose() * lambda[i].cross(mu_m);
+
+    // Friction rows -f_j . lambda_i <= 0 (unit faces: s_r = 1).
+    Eigen::Index row = 0;
+    for (int i = 0; i < kNumLegs && p.cone_edges > 0; ++i) {
+      if (p.block[i] < 0) continue;
+      for (int j = 0; j < p.cone_edges; ++j, ++row)
+        if (nu[row] != 0.0) out.g_b -= nu[row] * face_derivative_[j].transpose() * lambda[i];
+    }
+
+    // Torque rows: sigma (u_k - G_k) - tau_max_k <= 0 with u_k = sum_i J_i[:, k] . lambda_i, sigma = -1, +1.
+    for (const TorqueJoint& t : torque_) {
+      double s2 = 0.0;
+      for (int i = 0; i < kNumLegs; ++i)
+        if (p.block[i] >= 0) s2 += J_[i].col(t.k).squaredNorm();
+      const double s = normalised ? std::sqrt(s2) : 1.0;
+      double along = 0.0, across = 0.0;  // coefficients of d(u_k - G_k) and of d s_k
+      for (const double sigma : {-1.0, 1.0}) {
+        const double w = nu[row];
+        if (w != 0.0) {
+          along += w * sigma / s;
+          if (normalised) across -= w * (p.A_in.row(row).dot(x) - p.b_in[row]) / (s * s);
+        }
+        ++row;
+      }
+      if (along == 0.0 && across == 0.0) continue;
+      out.g_b += along * t.lever;  // -d G_k / d g_b
+      for (size_t r = 0; r < t.related.size(); ++r) {
+        double du = 0.0, ds = 0.0;
+        for (int i = 0; i < kNumLegs; ++i) {
+          if (p.block[i] < 0) continue;
+          du += t.dJ[r][i].dot(lambda[i]);
+          ds += J_[i].col(t.k).dot(t.dJ[r][i]);
+        }
+        out.q[t.related[r]] += along * (du - t.dG[r]) + (normalised ? across * ds / s : 0.0);
+      }
+    }
+    return out;
+  }
+
+ private:
+  struct TorqueJoint {
+    int k = 0;
+    Eigen::Vector3d lever;                                ///< a_k x L_k = -d G_k / d g_b
+    std::vector<int> related;                             ///< joints j with d(row)/d q_j != 0
+    std::vector<double> dG;                               ///< d G_k / d q_j
+    std::vector<std::array<Eigen::Vector3d, kNumLegs>> dJ;  ///< d J_i[:, k] / d q_j per foot
+  };
+  const RobotModel& model_;
+  const KinematicsData& data_;
+  const StaticsProblem& p_;
+  Eigen::Vector3d g_b_;
+  FrameDerivative D_;
+  std::array<Eigen::Matrix<double, 3, Eigen::Dynamic>, kNumLegs> J_;
+  std::vector<Eigen::Matrix3d> face_derivative_;
+  std::vector<TorqueJoint> torque_;
+};
+
+}  // namespace
 
 namespace {
 
-/// Columns spanning the nullspace of A (rows x n): singular values below tol * the largest count as zero.
+/// Columns spanning the nullspace of A (rows x n), by a rank-revealing LU (pivots below tol * the largest
+/// count as zero): empty when A has full column rank.
 Eigen::MatrixXd nullspace(const Eigen::MatrixXd& A, double tol = 1e-9) {
   const Eigen::Index n = A.cols();
   if (A.rows() == 0) return Eigen::MatrixXd::Identity(n, n);
-  const Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeFullV);
-  const Eigen::VectorXd& sv = svd.singularValues();
-  Eigen::Index rank = 0;
-  while (rank < sv.size() && sv[rank] > tol * std::max(1.0, sv[0])) ++rank;
-  return svd.matrixV().rightCols(n - rank);
+  Eigen::FullPivLU<Eigen::MatrixXd> lu(A);
+  lu.setThreshold(tol);
+  if (lu.rank() == n) return Eigen::MatrixXd(n, 0);
+  Eigen::MatrixXd K = lu.kernel();
+  K.colwise().normalize();
+  return K;
 }
 
 double norm(const StateGradient& g) {
@@ -210,8 +250,9 @@ StateGradient depthGradient(const RobotModel& model, const KinematicsData& data,
     return qr.solve(-(p.A_in.transpose() * nu.cwiseQuotient(scale)));
   };
   const Eigen::VectorXd mu = equalityMultipliers(sol.nu);
+  const RowDerivatives rows_theta(model, data, p, g_b);
   auto lagrangianGradient = [&](const Eigen::VectorXd& x, const Eigen::VectorXd& eq, const Eigen::VectorXd& in) {
-    return contractRowDerivatives(model, data, p, g_b, x, eq, in, /*normalised=*/true);
+    return rows_theta.contract(x, eq, in, /*normalised=*/true);
   };
   const StateGradient L = lagrangianGradient(sol.x, mu, sol.nu);
   StateGradient g = L;
@@ -236,22 +277,22 @@ StateGradient depthGradient(const RobotModel& model, const KinematicsData& data,
     if (slack[i] > -kActiveTolerance * (1.0 + std::abs(sol.t))) active.push_back(i);
     if (sol.nu[i] > kMultiplierTolerance) positive.push_back(i);
   }
-  const BalanceNullspace e = eliminateBalance(p);
+  const Eigen::MatrixXd& N = sol.N;
   const double tol = kUniqueTolerance * (norm(L) + 1e-12);
   bool unique = (p.A_eq.transpose() * mu + p.A_in.transpose() * sol.nu.cwiseQuotient(scale)).norm() <=
                 1e-8 * (1.0 + mu.norm());
   // Primal: moves dx = N dy that keep every row with a positive multiplier tight at the same t.
-  Eigen::MatrixXd tight(positive.size(), e.N.cols());
-  for (size_t k = 0; k < positive.size(); ++k) tight.row(k) = p.A_in.row(positive[k]) * e.N / scale[positive[k]];
-  const Eigen::MatrixXd moves = e.N * nullspace(tight);
+  Eigen::MatrixXd tight(positive.size(), N.cols());
+  for (size_t k = 0; k < positive.size(); ++k) tight.row(k) = p.A_in.row(positive[k]) * N / scale[positive[k]];
+  const Eigen::MatrixXd moves = N * nullspace(tight);
   const double x_scale = std::max(1.0, sol.x.norm());
   for (Eigen::Index k = 0; unique && k < moves.cols(); ++k)
     unique = distance(lagrangianGradient(sol.x + x_scale * moves.col(k), mu, sol.nu), L) <= tol;
   // Dual: multipliers on the active rows whose combination of rows vanishes (sum k_i (N^T A_i / s_i, -1) = 0).
-  Eigen::MatrixXd rows(e.N.cols() + 1, active.size());
+  Eigen::MatrixXd rows(N.cols() + 1, active.size());
   for (size_t k = 0; k < active.size(); ++k) {
-    rows.col(k).head(e.N.cols()) = e.N.transpose() * p.A_in.row(active[k]).transpose() / scale[active[k]];
-    rows(e.N.cols(), k) = -1.0;
+    rows.col(k).head(N.cols()) = N.transpose() * p.A_in.row(active[k]).transpose() / scale[active[k]];
+    rows(N.cols(), k) = -1.0;
   }
   const Eigen::MatrixXd alternatives = nullspace(rows);
   for (Eigen::Index k = 0; unique && k < alternatives.cols(); ++k) {  // the contraction is linear in them
@@ -359,6 +400,7 @@ StateGradient marginGradient(const RobotModel& model, const KinematicsData& data
   g.g_b.setZero();
   g.com.setZero();
   const Eigen::Index m = p.A_in.rows(), neq = p.A_eq.rows();
+  const RowDerivatives rows_theta(model, data, p, g_b);
   for (const VertexWeight& vw : weights) {
     if (vw.weight.isZero(0.0)) continue;
     // The vertex x solves M x = r (balance rows and the active inequality rows); the adjoint rho solves
@@ -381,7 +423,7 @@ StateGradient marginGradient(const RobotModel& model, const KinematicsData& data
     auto contract = [&](const Eigen::VectorXd& xx, const Eigen::VectorXd& weights) {
       Eigen::VectorXd nu = Eigen::VectorXd::Zero(m);
       for (Eigen::Index k = 0; k < na; ++k) nu[active[k]] = weights[neq + k];
-      return contractRowDerivatives(model, data, p, g_b, xx, weights.head(neq), nu, /*normalised=*/false);
+      return rows_theta.contract(xx, weights.head(neq), nu, /*normalised=*/false);
     };
     const StateGradient c = contract(x, rho);
     g.q -= c.q;

@@ -39,6 +39,7 @@ struct DepthSolution {
   Eigen::VectorXd x;        ///< forces (3 nc) at the optimum [N]
   double t = 0.0;           ///< -depth [N]
   Eigen::VectorXd nu;       ///< multipliers of the inequality rows (normalised rows minus t) [-]
+  Eigen::MatrixXd N;        ///< the balance nullspace the LP was solved in (x = x0 + N y)
   bool cap_active = false;  ///< depth reached kDepthCap
 };
 
@@ -51,12 +52,5 @@ StateGradient depthGradient(const RobotModel& model, const KinematicsData& data,
 /// computed from (its vertices' lifted solutions are region.lifted).
 StateGradient marginGradient(const RobotModel& model, const KinematicsData& data, const StaticsProblem& problem,
                              const Eigen::Vector3d& g_b, const FeasibleRegion& region, bool com_from_q);
-
-/// d/dtheta of  mu . (A_eq x - b_eq) + sum_r nu_r (A_r x - b_r) / s_r  at fixed x, with s_r = |A_r| when
-/// `normalised` and 1 otherwise: the derivative of the problem's rows contracted with weights. `q` holds
-/// the explicit dependence only (not through the CoM). Exposed for tests.
-StateGradient contractRowDerivatives(const RobotModel& model, const KinematicsData& data, const StaticsProblem& problem,
-                                     const Eigen::Vector3d& g_b, const Eigen::VectorXd& x, const Eigen::VectorXd& mu,
-                                     const Eigen::VectorXd& nu, bool normalised);
 
 }  // namespace latentctl
