@@ -144,6 +144,28 @@ def test_stabilisation_raises_predicted_stability(tiny_runs, kind, kwargs):
         np.testing.assert_allclose(res["x_first_decoded"], res["x0"], atol=1e-5)
 
 
+def test_oracle_head_climbs_the_physics(tiny_runs):
+    """Latent-AM on the oracle's own margin, with its exact gradient through the decoder: the feasible-region
+    margin of the executed pose rises and the final poses are stable by the core, with nothing to fool."""
+    from latentctl.control.stabilise import StabiliseConfig, run_am
+    from latentctl.data import layout_slices
+    from latentctl.runs import open_run
+
+    dataset, root = tiny_runs
+    opened = open_run(root / "latent", dataset)
+    res = run_am(opened.model, dataset, StabiliseConfig(episodes=20, steps=60, head="oracle", alpha=0.05,
+                                                         split="train"))
+    assert res["meta"]["head"] == "oracle" and res["meta"]["config"]["loss"] == "margin"
+    sl = layout_slices([tuple(b) for b in res["meta"]["x_layout"]])
+    final = res["x"][:, -1]
+    oracle = dataset.oracle()
+    stable = oracle.check_batch(final[:, sl["q"]], final[:, sl["g_b"]], res["contacts"], forces=False)["stable"]
+    assert stable.mean() >= 0.9
+    assert (res["p_stable"][:, -1] > 0.5).mean() >= 0.9 and res["p_stable"][:, 0].mean() < 0.5
+    with pytest.raises(ValueError, match="latent model"):
+        run_am(open_run(root / "input", dataset).model, dataset, StabiliseConfig(episodes=2, steps=2, head="oracle"))
+
+
 def test_stabilise_cli_and_table(tiny_runs, tmp_path, capsys):
     from latentctl.cli import main
 

@@ -175,3 +175,26 @@ def test_gradient_needs_the_lp_backend(anymal_b):
         oracle.check(anymal_b.standing, [0.0, 0.0, -9.81], [1, 1, 1, 1], gradient=True)
     with pytest.raises(ValueError, match="lp backend"):
         oracle.check_batch(anymal_b.standing[None], [0.0, 0.0, -9.81], [1, 1, 1, 1], gradient=True)
+
+
+@pytest.mark.parametrize("quantity", ["depth", "margin"])
+def test_torch_function_backward_is_the_core_gradient(anymal_b, quantity):
+    import torch
+
+    from latentctl.control.oracle_grad import oracle_quantity
+
+    oracle = latentctl.StabilityOracle(anymal_b)
+    q, g, contacts = random_static_states(anymal_b, 6, seed=8)
+    qt = torch.tensor(q, requires_grad=True)
+    gt = torch.tensor(g, requires_grad=True)
+    # torch's own finite differences of the forward pass against the backward pass
+    assert torch.autograd.gradcheck(lambda a, b: oracle_quantity(oracle, a, b, contacts, quantity), (qt, gt),
+                                    eps=1e-6, atol=1e-5 * (100.0 if quantity == "depth" else 1.0), rtol=1e-5)
+    com = torch.tensor(anymal_b.center_of_mass(q), requires_grad=True)
+    value = oracle_quantity(oracle, qt, gt, contacts, quantity, com=com)
+    value.sum().backward()
+    want = oracle.check_batch(q, g, contacts, margin=quantity == "margin", gradient=True)
+    np.testing.assert_allclose(value.detach().numpy(), want[quantity], rtol=1e-12)
+    np.testing.assert_allclose(com.grad.numpy(), want[f"{quantity}_grad_com"], rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="quantity"):
+        oracle_quantity(oracle, qt, gt, contacts, "label")

@@ -15,10 +15,11 @@ namespace latentctl {
 namespace {
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-/// A row is active when its residual is within this of zero [N, or N m], relative to its scale.
-constexpr double kActiveTolerance = 1e-8;
-/// A multiplier of an active row is taken as zero (a change of active set) below this [-].
-constexpr double kMultiplierTolerance = 1e-10;
+/// A row is active when its residual is within this of zero, relative to the size of the forces (the dense
+/// simplex recovers the optimum to about 1e-8 of it on ill-conditioned states).
+constexpr double kActiveTolerance = 1e-7;
+/// A multiplier of a depth row (they sum to 1) is taken as zero below this [-].
+constexpr double kMultiplierTolerance = 1e-9;
 /// Two polygon features are equally near (a kink of the margin) within this [m].
 constexpr double kTieTolerance = 1e-9;
 
@@ -212,6 +213,7 @@ namespace {
 /// count as zero): empty when A has full column rank.
 Eigen::MatrixXd nullspace(const Eigen::MatrixXd& A, double tol = 1e-9) {
   const Eigen::Index n = A.cols();
+  if (n == 0) return Eigen::MatrixXd(0, 0);
   if (A.rows() == 0) return Eigen::MatrixXd::Identity(n, n);
   Eigen::FullPivLU<Eigen::MatrixXd> lu(A);
   lu.setThreshold(tol);
@@ -273,13 +275,16 @@ StateGradient depthGradient(const RobotModel& model, const KinematicsData& data,
   // active rows) is common and harmless when it is structural (the faces of a pyramid meet in one point),
   // a kink when the alternative optima differ. Check both optimal sets along their spans.
   std::vector<Eigen::Index> active, positive;
+  bool complementary = true;  // every positive multiplier on an active row (else the solve is inaccurate)
   for (Eigen::Index i = 0; i < m; ++i) {
-    if (slack[i] > -kActiveTolerance * (1.0 + std::abs(sol.t))) active.push_back(i);
+    const bool is_active = slack[i] > -kActiveTolerance * (1.0 + std::abs(sol.t) + sol.x.norm());
+    if (is_active) active.push_back(i);
     if (sol.nu[i] > kMultiplierTolerance) positive.push_back(i);
+    if (sol.nu[i] > kMultiplierTolerance && !is_active) complementary = false;
   }
   const Eigen::MatrixXd& N = sol.N;
   const double tol = kUniqueTolerance * (norm(L) + 1e-12);
-  bool unique = (p.A_eq.transpose() * mu + p.A_in.transpose() * sol.nu.cwiseQuotient(scale)).norm() <=
+  bool unique = complementary && (p.A_eq.transpose() * mu + p.A_in.transpose() * sol.nu.cwiseQuotient(scale)).norm() <=
                 1e-8 * (1.0 + mu.norm());
   // Primal: moves dx = N dy that keep every row with a positive multiplier tight at the same t.
   Eigen::MatrixXd tight(positive.size(), N.cols());

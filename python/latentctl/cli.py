@@ -394,8 +394,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="auto: the margin hinge with the pose head, BCE(1, y') otherwise")
     p.add_argument("--target-logit", type=float, default=5.0)
     p.add_argument("--target-margin", type=float, default=0.03, help="m, for --loss margin (default 0.03)")
-    p.add_argument("--head", default="auto", choices=["auto", "latent", "pose"],
-                   help="the head AM climbs (default: the pose head when the run has one)")
+    p.add_argument("--head", default="auto", choices=["auto", "latent", "pose", "oracle"],
+                   help="the head AM climbs (default: the pose head when the run has one); oracle: the C++ "
+                        "oracle's feasible-region margin with its exact gradient (no learned head)")
     p.add_argument("--contact", default="project", choices=["project", "free"],
                    help="project: contact-consistent decoding (default); free: as decoded")
     p.add_argument("--certify", type=float, default=None, metavar="M",

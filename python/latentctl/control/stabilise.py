@@ -11,7 +11,9 @@ Remedies of DESIGN.md's prototype, each an option (and an ablation row):
 
 Levers of the robust latent space (docs/stabilisation.md):
 - the head AM climbs: 'latent' (the paper's head on z), 'pose' (the pose head on the decoded pose's
-  kinematics, latentctl.models.pose_head) or, for an input classifier, its own;
+  kinematics, latentctl.models.pose_head), 'oracle' (no learned head: the C++ oracle's feasible-region
+  margin of the decoded pose, with its exact gradient, latentctl.control.oracle_grad; it cannot be fooled)
+  or, for an input classifier, its own;
 - contact-consistent decoding (contact='project', latentctl.control.contact): every decoded pose is corrected
   so that the initial contact feet stay where they are and gravity stays normal to their plane;
 - certified stopping: an episode stops moving once the C++ oracle (the dataset's physics), not the head,
@@ -60,7 +62,7 @@ class StabiliseConfig:
     target_logit: float = 5.0       #: for the hinge
     target_margin: float = 0.03     #: m, for 'margin': a hinge on the pose head's margin output
     foot_weight: float = 0.0        #: step size of the keep-the-feet term (0: off)
-    head: str = "auto"              #: 'auto' (the pose head when the model has one), 'latent' or 'pose'
+    head: str = "auto"              #: 'auto' (the pose head when the model has one), 'latent', 'pose' or 'oracle'
     contact: str = "project"        #: 'project' (contact-consistent decoding) or 'free' (as decoded)
     certify: float | None = None    #: m; stop an episode once the oracle certifies it with this support margin
 
@@ -75,8 +77,8 @@ class StabiliseConfig:
             raise ValueError("loss must be 'auto', 'bce', 'hinge' or 'margin'")
         if self.foot_weight < 0:
             raise ValueError("foot_weight must be nonnegative")
-        if self.head not in ("auto", "latent", "pose"):
-            raise ValueError(f"head must be 'auto', 'latent' or 'pose', got '{self.head}'")
+        if self.head not in HEADS:
+            raise ValueError(f"head must be one of {HEADS}, got '{self.head}'")
         if self.contact not in ("project", "free"):
             raise ValueError(f"contact must be 'project' or 'free', got '{self.contact}'")
         if self.certify is not None and not (np.isfinite(self.certify) and self.certify >= 0):
@@ -84,16 +86,22 @@ class StabiliseConfig:
 
 
 #: Step sizes chosen on unstable training-split states (docs/stabilisation.md), per head: the pose head with
-#: the margin hinge, the paper's head on z with delta decoding, the input classifier (the paper's alpha).
-DEFAULT_ALPHA = {"pose": 3e-3, "latent": 1e-2, "input": 1e-3}
+#: the margin hinge, the paper's head on z with delta decoding, the input classifier (the paper's alpha), the
+#: oracle's margin hinge.
+DEFAULT_ALPHA = {"pose": 3e-3, "latent": 1e-2, "input": 1e-3, "oracle": 3e-3}
+HEADS = ("auto", "latent", "pose", "oracle")
+#: Heads whose objective is a margin [cm] (the hinge 'margin' loss), not a logit.
+MARGIN_HEADS = ("pose", "oracle")
 
 
 def resolve(config: StabiliseConfig, kind: str) -> StabiliseConfig:
     """`config` with the head's defaults filled in: alpha (DEFAULT_ALPHA) and loss ('margin' for the pose
     head, 'bce' otherwise)."""
-    loss = config.loss if config.loss != "auto" else ("margin" if kind == "pose" else "bce")
-    if loss == "margin" and kind != "pose":
-        raise ValueError("loss 'margin' needs the pose head (its margin output)")
+    loss = config.loss if config.loss != "auto" else ("margin" if kind in MARGIN_HEADS else "bce")
+    if loss == "margin" and kind not in MARGIN_HEADS:
+        raise ValueError("loss 'margin' needs a head with a margin: the pose head or the oracle")
+    if kind == "oracle" and loss != "margin":
+        raise ValueError("the oracle head climbs its margin: use loss 'margin' (or 'auto')")
     return dataclasses.replace(config, head=kind if kind != "input" else config.head, loss=loss,
                                alpha=config.alpha if config.alpha is not None else DEFAULT_ALPHA[kind])
 
@@ -113,15 +121,17 @@ def _stability_loss(cfg: StabiliseConfig):
         logit = out["stability"]
         if cfg.loss == "bce":
             return F.binary_cross_entropy_with_logits(logit, torch.ones_like(logit), reduction="none")
-        if cfg.loss == "margin":  # the pose head's margin output, in cm
+        if cfg.loss == "margin":  # the pose head's or the oracle's margin, in cm
             return torch.clamp(cfg.target_margin / MARGIN_UNIT - out["margin"], min=0.0)
         return torch.clamp(cfg.target_logit - logit, min=0.0)
     return loss
 
 
 def head_kind(model: torch.nn.Module, config: StabiliseConfig) -> str:
-    """The head AM climbs: 'input' (an input classifier), 'latent' (the head on z) or 'pose'."""
+    """The head AM climbs: 'input' (an input classifier), 'latent' (the head on z), 'pose' or 'oracle'."""
     if not isinstance(model, LatentModel):
+        if config.head == "oracle":
+            raise ValueError("head 'oracle' steps in a latent space: it needs a latent model")
         return "input"
     has_pose = getattr(model, "pose_head", None) is not None
     if config.head == "pose" and not has_pose:
@@ -142,6 +152,7 @@ def run_am(model: torch.nn.Module, dataset: Dataset, config: StabiliseConfig, ro
     g_b (n, 3), contacts (n, 4), for oracle-in-the-loop training."""
     from latentctl.control.contact import ContactProjection
     from latentctl.control.kinematics import feet_and_com
+    from latentctl.control.oracle_grad import oracle_quantity
     from latentctl.models.pose_head import pose_features
 
     mcfg = model.config.to_dict()
@@ -151,11 +162,11 @@ def run_am(model: torch.nn.Module, dataset: Dataset, config: StabiliseConfig, ro
         pick = select_unstable(dataset, config.split, config.episodes, config.seed)
     kind = head_kind(model, config)
     config = resolve(config, kind)
-    needs_fk = kind == "pose" or config.contact == "project"
+    needs_fk = kind in MARGIN_HEADS or config.contact == "project"
     if (needs_fk or config.certify is not None) and robot is None:
         robot = dataset.robot()
-    if config.certify is not None and oracle is None:
-        oracle = dataset.oracle(robot)
+    if (config.certify is not None or kind == "oracle") and oracle is None:
+        oracle = dataset.oracle(robot)  # the physics that labelled the dataset
     x0 = torch.as_tensor(arrays["x"][pick])
     layout = x_layout(mcfg["forces"], mcfg["locomotion"])
     sl = layout_slices(layout)
@@ -197,6 +208,13 @@ def run_am(model: torch.nn.Module, dataset: Dataset, config: StabiliseConfig, ro
             if kind == "pose":
                 out["inputs"] = pose_features(feet, com, g, contacts).to(x)
                 out["stability"], out["margin"] = model.pose_head(out["inputs"])
+            elif kind == "oracle":
+                margin = oracle_quantity(oracle, q, g, contacts_np, "margin") / MARGIN_UNIT
+                # No feasible CoM at all (a swing leg over its torque limit): no gradient; the hinge is idle there.
+                target = torch.full_like(margin, config.target_margin / MARGIN_UNIT)
+                out["margin"] = torch.where(torch.isfinite(margin), margin, target).to(x)
+                out["stability"] = torch.where(torch.isfinite(margin), margin, -target).to(x)  # > 0: stable
+                out["inputs"] = v
         if kind == "latent":
             out["inputs"] = v
             out["stability"], out["stance"] = model.predict(v)
