@@ -113,7 +113,7 @@ def test_depth_single(benchmark, lp, static_states, gradient):
 
 @pytest.mark.benchmark(group="oracle gradient: margin, batch")
 @pytest.mark.parametrize("gradient", [False, True], ids=["margin", "margin+gradient"])
-def test_margin_batch(benchmark, lp, static_states, gradient):
+def test_margin_gradient_batch(benchmark, lp, static_states, gradient):
     q, g, c = static_states
-    benchmark.extra_info.update(states=len(q), ratio_to="test_margin_batch[margin]")
+    benchmark.extra_info.update(states=len(q), ratio_to="test_margin_gradient_batch[margin]")
     benchmark(lp.check_batch, q, g, c, margin=True, forces=False, gradient=gradient)
