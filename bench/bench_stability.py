@@ -95,12 +95,18 @@ def test_margin_batch(benchmark, lp, static_states):
 
 # --- gradients (issue 16: the gradient should cost at most twice the label) ---------------------------------
 
-@pytest.mark.benchmark(group="oracle gradient: depth, batch")
-@pytest.mark.parametrize("gradient", [False, True], ids=["label", "label+gradient"])
-def test_depth_batch(benchmark, lp, static_states, gradient):
+def _batch_case(quantity: str, gradient: bool):
+    """One row of the batch gradient groups: the label (or margin) alone, or with its gradient."""
+    name = quantity + ("+gradient" if gradient else "")
+    return pytest.param(quantity, gradient, id=name,
+                        marks=pytest.mark.benchmark(group=f"oracle gradient: {quantity}, batch"))
+
+
+@pytest.mark.parametrize("quantity,gradient", [_batch_case(k, g) for k in ("depth", "margin") for g in (False, True)])
+def test_gradient_batch(benchmark, lp, static_states, quantity, gradient):
     q, g, c = static_states
-    benchmark.extra_info.update(states=len(q), ratio_to="test_depth_batch[label]")
-    benchmark(lp.check_batch, q, g, c, margin=False, forces=False, gradient=gradient)
+    benchmark.extra_info.update(states=len(q), ratio_to=f"test_gradient_batch[{quantity}]")
+    benchmark(lp.check_batch, q, g, c, margin=quantity == "margin", forces=False, gradient=gradient)
 
 
 @pytest.mark.benchmark(group="oracle gradient: depth, single call (with forces)")
@@ -109,11 +115,3 @@ def test_depth_single(benchmark, lp, static_states, gradient):
     q, g, c = static_states
     benchmark.extra_info.update(states=len(q), ratio_to="test_depth_single[label]")
     benchmark(lambda: [lp.check(q[i], g[i], c[i], gradient=gradient) for i in range(len(q))])
-
-
-@pytest.mark.benchmark(group="oracle gradient: margin, batch")
-@pytest.mark.parametrize("gradient", [False, True], ids=["margin", "margin+gradient"])
-def test_margin_gradient_batch(benchmark, lp, static_states, gradient):
-    q, g, c = static_states
-    benchmark.extra_info.update(states=len(q), ratio_to="test_margin_gradient_batch[margin]")
-    benchmark(lp.check_batch, q, g, c, margin=True, forces=False, gradient=gradient)
