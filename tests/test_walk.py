@@ -100,6 +100,24 @@ def test_locomotion_loss_falls_and_stances_follow_the_cycle(loco_run):
     assert res["oracle_stable"].shape == (T,) and res["meta"]["summary"]["samples"] == T
 
 
+@pytest.mark.parametrize("contact", ["free", "project"])
+def test_oracle_term_raises_the_oracle_margin(loco_run, contact):
+    """The optional term on the core's feasible-region margin of every planned pose (exact gradient): its loss
+    falls in every window, and the planned poses end with a larger worst-case margin than without it."""
+    _, root = loco_run
+    base = dict(SMALL, contact=contact, lambda_stability=0.0)
+    plain = walk(root / "loco", WalkConfig(**base), progress=False)
+    held = walk(root / "loco", WalkConfig(**base, oracle_weight=3e4, oracle_margin=0.05), progress=False)
+    for h in held["histories"]:
+        assert h["oracle"][-1] <= h["oracle"][0]
+    assert np.mean([h["oracle"][-1] < h["oracle"][0] for h in held["histories"] if h["oracle"][0] > 0]) >= 0.5
+    def shortfall(res):  # total distance [m] of the planned poses below the threshold
+        m = res["oracle_margin"][np.isfinite(res["oracle_margin"])]
+        return np.maximum(0.05 - m, 0.0).sum()
+
+    assert shortfall(plain) > 0 and shortfall(held) < 0.5 * shortfall(plain)
+
+
 def interrupt_after(windows: int, done_dir, partial_dir) -> None:
     """The partial file of a walk interrupted after `windows` windows, from the one of a finished walk."""
     saved = dict(np.load(done_dir / "windows.npz"))

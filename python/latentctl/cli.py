@@ -466,6 +466,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "construction; free: the decoded joint angles",
         "base_motion": "with --contact project, how the base may move against the held feet",
         "contact_projection": "make the decoded trajectory contact-consistent by IK after the optimisation",
+        "oracle_margin": "m: the feasible-region margin the 'oracle' term keeps every planned pose above",
         **{w: f"weight of the '{name}' loss term (latentctl.control.walk_terms; 0 switches it off)"
            for w, name in weights.items()}},
         choices={"contact": ("free", "project"), "base_motion": ("translate", "yaw", "tilt")}, skip=("seed",))

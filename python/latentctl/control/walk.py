@@ -92,6 +92,8 @@ class WalkConfig:
     contact_weight: float = 0.0      #: [1/m^2] contact feet rigid and level (ablation: 3e5)
     clearance_weight: float = 0.0    #: [1/m^2] swing-foot clearance (ablation: 3e4)
     clearance: float = 0.06          #: [m] peak swing-foot height (clearance term; the least in the projection)
+    oracle_weight: float = 0.0       #: [1/m^2] the oracle's feasible-region margin of every planned pose kept above
+    oracle_margin: float = 0.02      #: [m] ... this, with the core's exact gradient (control/oracle_grad.py)
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -100,7 +102,8 @@ class WalkConfig:
         if not self.alpha > 0:
             raise ValueError("alpha must be positive")
         for name in ("smooth_weight", "speed_weight", "max_speed", "lambda_stability", "lambda_stance", "support_weight",
-                     "support_margin", "contact_weight", "clearance_weight", "clearance", "swing_weight"):
+                     "support_margin", "contact_weight", "clearance_weight", "clearance", "swing_weight",
+                     "oracle_weight", "oracle_margin"):
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name} must be finite and nonnegative")
         if not 0 < self.shift_fraction <= 0.5:
@@ -176,8 +179,8 @@ class _Problem:
     """The decoder, heads, kinematics and loss terms of one walk (shared by every window)."""
 
     def __init__(self, model: LatentModel, robot: latentctl.Robot, x_stand: torch.Tensor, z0: torch.Tensor,
-                 config: WalkConfig) -> None:
-        self.model, self.robot, self.config = model, robot, config
+                 config: WalkConfig, oracle: latentctl.StabilityOracle | None = None) -> None:
+        self.model, self.robot, self.config, self.oracle = model, robot, config, oracle
         self.x_stand, self.z0 = x_stand, z0
         self.slices = layout_slices(x_layout(model.config.forces, model.config.locomotion))
         with torch.no_grad():
@@ -246,7 +249,7 @@ class _Problem:
         window = Window(cfg, torch.as_tensor(plan.target, dtype=torch.float32), torch.as_tensor(plan.contacts),
                         torch.as_tensor(plan.support_feet), torch.as_tensor(plan.support_weight, dtype=torch.float32),
                         torch.as_tensor(plan.clearance, dtype=torch.float32), plan.swing_foot,
-                        torch.as_tensor(plan.segments)[seg_id], project)
+                        torch.as_tensor(plan.segments)[seg_id], project, self.oracle)
         active = [t for t in TERMS.values() if getattr(cfg, t.weight) > 0]
         kinematics = project or any(t.kinematics for t in active)
 
@@ -315,7 +318,7 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
     x_stand = torch.as_tensor(standing_state(robot, oracle, layout), dtype=torch.float32)
     with torch.no_grad():
         z0 = model.encode(x_stand[None])[0][0]
-    problem = _Problem(model, robot, x_stand, z0, config)
+    problem = _Problem(model, robot, x_stand, z0, config, oracle)
     H = config.horizon
     plans = [plan_window(w % gait.NUM_STANCES, H, config) for w in range(config.windows)]
 

@@ -25,6 +25,7 @@ import torch.nn.functional as F
 from latentctl.constants import RATE_HZ
 
 if TYPE_CHECKING:
+    import latentctl
     from latentctl.control.walk import WalkConfig
 
 #: the feet (core order LF, LH, RF, RH) counter-clockwise seen from above: LF, LH, RH, RF
@@ -47,6 +48,7 @@ class Window:
     swing_foot: int                  #: index of the window's swing foot
     seg_start: torch.Tensor          #: (H,) long
     project: bool                    #: contact-consistent decoding on
+    oracle: "latentctl.StabilityOracle | None" = None  #: the dataset's physics, for the oracle term
 
     @property
     def swinging(self) -> torch.Tensor:
@@ -168,3 +170,24 @@ def clearance(w: Window, out: Outputs) -> torch.Tensor:
 def swing(w: Window, out: Outputs) -> torch.Tensor:
     """The swing foot's height tracks clearance * sin(pi u), both ways."""
     return w.swinging * (lift(w, out) - w.clearance) ** 2
+
+
+@term("oracle", weight="oracle_weight", kinematics=True)
+def oracle(w: Window, out: Outputs) -> torch.Tensor:
+    """The C++ oracle's feasible-region margin of each planned pose (planned contacts; gravity the
+    projection's, else normal to the planned contact feet's plane, held fixed within a step) at least
+    oracle_margin [m], through the core's exact gradient. Poses with no feasible CoM at all give no gradient."""
+    from latentctl.control.oracle_grad import oracle_quantity
+    from latentctl.control.walk_contacts import planned_gravity
+
+    if w.oracle is None:
+        raise ValueError("the oracle walk term needs the dataset's oracle")
+    q = out["q"][2:].double()
+    contacts = w.contacts.numpy()
+    if w.project:
+        g = out["g_b"].double()
+    else:
+        g = torch.as_tensor(planned_gravity(out["feet"].detach().double().numpy(), contacts))
+    margin = oracle_quantity(w.oracle, q, g, contacts, "margin")
+    margin = torch.where(torch.isfinite(margin), margin, torch.full_like(margin, w.config.oracle_margin))
+    return (torch.relu(w.config.oracle_margin - margin) ** 2).to(out["q"].dtype)
