@@ -30,6 +30,7 @@ def test_report_builds(tiny_pipeline):
     text = report.read_text()
     for section in ("## Dataset", "## Models (test split)", "## Table I: stabilisation", "## Oracle timing",
                     "| latent-AM (beta 0.001, pose head, delta decoding, contact-consistent, margin alpha 0.003) | strict |",
+                    "| latent-AM (beta 0.001, oracle head, delta decoding, contact-consistent, margin alpha 0.003) | strict |",
                     "| latent-AM (beta 0.3, latent head, delta decoding, free contacts, bce alpha 0.01) | strict |",
                     "| latent-AM (beta 0.3, latent head, paper decoding, free contacts, bce alpha 0.001) | loose |",
                     "| input-AM (contact-consistent, alpha 0.001) | loose |", "0.72 ms (network) vs 6.56 ms",
@@ -38,7 +39,7 @@ def test_report_builds(tiny_pipeline):
                     "## Appendix: Table I, every column"):
         assert section in text, section
     compact = text[text.index("## Table I"):text.index("## Models")]
-    assert compact.count("| latent-AM (") == 3 and compact.count("| input-AM (") == 1  # one row per setting
+    assert compact.count("| latent-AM (") == 4 and compact.count("| input-AM (") == 1  # one row per setting
     for png in ("latent/figures/latent_kpca.png", "figures/joint_velocity_acceleration.png",
                 "figures/trajectory_snapshots.png", "walk/stances.png", "walk/joints.png"):
         assert (out / png).is_file() and png in text
@@ -52,7 +53,7 @@ def test_reproduce_resumes_without_redoing(tiny_pipeline):
                                                 out / "walk" / "walk.npz", out / "walk" / "simulation.json")}
     messages: list[str] = []
     reproduce(out, preset="tiny", log=messages.append)
-    assert sum("already complete" in m for m in messages) == 14  # every stage
+    assert sum("already complete" in m for m in messages) == 15  # every stage
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
     with pytest.raises(ValueError, match="holds a 'tiny' run"):
         reproduce(out, preset="quick")

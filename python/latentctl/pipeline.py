@@ -110,10 +110,13 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     return report
 
 
-#: Table I's rows: result directory -> (run, StabiliseConfig overrides). The default; the previous default
-#: (beta 0.3, delta decoding, the head on z, free contacts); the paper's setting on that model; input-AM.
+#: Table I's rows: result directory -> (run, StabiliseConfig overrides). The default; the same model climbing
+#: the oracle's own margin with its exact gradient (no learned head: the bound a head is measured against); the
+#: previous default (beta 0.3, delta decoding, the head on z, free contacts); the paper's setting on that
+#: model; input-AM.
 EXPERIMENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "stab-latent": ("latent", {}),
+    "stab-oracle": ("latent", dict(head="oracle")),
     "stab-latent-previous": ("latent-beta0.3", dict(head="latent", contact="free", alpha=1e-2)),
     "stab-latent-paper": ("latent-beta0.3", dict(head="latent", contact="free", alpha=1e-3, delta_decoding=False)),
     "stab-input": ("input", {}),
@@ -198,8 +201,9 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         f"{platform.python_version()}, torch {__import__('torch').__version__}, robot {dataset.config['robot']}, "
         f"{os.cpu_count()} CPU cores.", "",
         "## Table I: stabilisation", "",
-        "Rows: latent-AM with latentctl's defaults, the previous default, the paper's setting on that model, and "
-        "input-AM (its classifier after the same oracle rounds). The strict protocol is the headline, the paper's "
+        "Rows: latent-AM with latentctl's defaults; the same model climbing the oracle's own margin by its exact "
+        "gradient (no learned head, so nothing to fool: the bound); the previous default, the paper's setting on "
+        "that model, and input-AM (its classifier after the same oracle rounds). The strict protocol is the headline, the paper's "
         "looser reading beside it (docs/stabilisation.md); every column is in the appendix.", "",
         format_compact(results), "",
         "![joint velocity and acceleration](figures/joint_velocity_acceleration.png)", "",
