@@ -164,6 +164,36 @@ def test_oracle_rounds_lower_the_fooled_rate(tiny_runs, tmp_path):
     assert run["robustify"]["kept_round"] == rec["kept_round"]
 
 
+def test_gradient_matching_aligns_the_head_with_physics(tiny_runs, tmp_path):
+    """Sobolev rounds on the head on z: its gradient along its own AM trajectories turns towards the oracle's
+    exact gradient (through the decoder), the fooled rate falls, and the head classifies the data (the
+    oracle's labels of the decoded poses) no worse than before."""
+    import torch
+
+    from latentctl.runs import open_run
+    from latentctl.training.robustify import RobustifyConfig, physical_targets, robustify
+
+    data, root = tiny_runs
+    cfg = RobustifyConfig(head="gradient-matched", rounds=2, episodes=60, collect_every=20, patience=2,
+                          stabilise=dict(steps=100))
+    rec = robustify(root / "latent", data, tmp_path / "gm", cfg, progress=False)
+    cosines = [r["gradient_cosine"] for r in rec["rounds"]]
+    assert rec["head"] == "gradient-matched" and len(cosines) == 3
+    assert cosines[-1] > cosines[0] + 0.2
+    assert rec["fooled"] < rec["rounds"][0]["fooled"]
+
+    def agreement(run) -> float:
+        model = open_run(run, data).model
+        arrays = data.arrays("train", forces=model.config.forces, locomotion=model.config.locomotion)
+        with torch.no_grad():
+            z = model.encode(torch.as_tensor(arrays["x"]))[0]
+        margin, _ = physical_targets(model, data.oracle(), z, data.columns("train")["contacts"])
+        with torch.no_grad():
+            return float(((model.stability_head(z).squeeze(-1) > 0) == (margin > 0)).float().mean())
+
+    assert agreement(tmp_path / "gm") >= agreement(root / "latent")
+
+
 def test_certified_stopping_freezes_certified_episodes(tiny_runs):
     from latentctl.control.stabilise import StabiliseConfig, stabilise
     from latentctl.data import layout_slices

@@ -188,7 +188,8 @@ def _cmd_robustify(args: argparse.Namespace) -> int:
     for r in record["rounds"]:
         print(f"  round {r['round']}: fooled {100 * r['fooled']:.1f} %, strict {100 * r['strict']:.1f} %, "
               f"{r['mined']} states mined ({100 * r['mined_stable']:.1f} % stable), head accuracy on them "
-              f"{100 * r['head_accuracy_on_mined']:.2f} %")
+              f"{100 * r['head_accuracy_on_mined']:.2f} %"
+              + (f", gradient cosine with physics {r['gradient_cosine']:.3f}" if "gradient_cosine" in r else ""))
     print(format_evaluation(evaluate_run(args.out or args.run, args.data)))
     return 0
 
@@ -410,8 +411,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, help="the run's dataset directory")
     p.add_argument("--out", default=None, help="output run directory (default: the run itself)")
     p.add_argument("--rounds", type=int, default=3, help="fine-tunings at most (they stop when fooling stops falling)")
-    p.add_argument("--head", default="auto", choices=["auto", "pose", "latent"],
-                   help="auto: the pose head of a latent model (fitted if missing), the classifier of an input run")
+    p.add_argument("--head", default="auto", choices=["auto", "pose", "latent", "gradient-matched"],
+                   help="auto: the pose head of a latent model (fitted if missing), the classifier of an input run; "
+                        "gradient-matched: the head on z fitted to the oracle's margin of the decoded pose and to "
+                        "its exact gradient in z (Sobolev training)")
     p.add_argument("--episodes", type=positive_int, default=2000, help="mining episodes per round")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quiet", action="store_true", help="no progress bar")

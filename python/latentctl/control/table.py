@@ -29,6 +29,7 @@ def evaluate_result(res_dir: str | os.PathLike, collisions: bool = True) -> dict
     run_info = json.loads((Path(meta["run"]) / "run.json").read_text()) if (Path(meta["run"]) / "run.json").is_file() else {}
     out: dict[str, Any] = {"method": meta["method"], "config": meta["config"], "run": meta["run"],
                            "beta": run_info.get("train", {}).get("beta") if meta["method"] == "latent" else None,
+                           "head_training": run_info.get("robustify", {}).get("head"),
                            "steps_moved": float(np.mean(data["steps"])) if "steps" in data else None}
     out.update(judge_readings(data["x"], data["x_first_decoded"], data["contacts"], meta["x_layout"], robot, oracle,
                               data["p_stable"], meta["rate_hz"], collisions))
@@ -41,7 +42,10 @@ def describe(result: dict[str, Any]) -> str:
     c = result["config"]
     if result["method"] == "input":
         return f"input-AM ({'contact-consistent' if c.get('contact') == 'project' else 'free contacts'}, alpha {c['alpha']:g})"
-    parts = [f"{c.get('head', 'latent')} head", "delta decoding" if c["delta_decoding"] else "paper decoding",
+    head = c.get("head", "latent")
+    if head == "latent" and result.get("head_training") == "gradient-matched":
+        head = "gradient-matched latent"  # the head on z after Sobolev training (training/robustify.py)
+    parts = [f"{head} head", "delta decoding" if c["delta_decoding"] else "paper decoding",
              "contact-consistent" if c.get("contact") == "project" else "free contacts",
              f"{c.get('loss', 'bce')} alpha {c['alpha']:g}"]
     beta = result.get("beta")

@@ -15,7 +15,15 @@ than `patience` rounds, the head's training-split accuracy has dropped, or after
 head of the least-fooled round is kept.
 
 Heads: 'pose' (the pose head, fitted on the dataset first when the run has none), 'latent' (the paper's head
-on z: hard-negative mining of the head alone) and 'input' (the input classifier, the fair baseline).
+on z: hard-negative mining of the head alone), 'gradient-matched' (the paper's head on z trained to agree
+with physics: Sobolev training) and 'input' (the input classifier, the fair baseline).
+
+Gradient matching: the head on z is fitted, on the data and on everything mined, to the oracle's
+feasible-region margin m(z) of the decoded pose (its logit read as the margin in cm) and to that margin's
+gradient in z, d m(decode(z)) / dz = J_dec^T grad_x m, from the core's exact gradient
+(latentctl.control.oracle_grad) through the decoder: loss = BCE(logit, y) + value_weight (logit - m)^2 +
+gradient_weight (1 - cos(d logit / dz, d m / dz)). Each round records the median cosine between the head's
+gradient and the physical one at the states its own AM run visited.
 """
 
 from __future__ import annotations
@@ -42,6 +50,7 @@ from latentctl.runs import open_run
 
 MARGIN_CLIP = 0.10       #: m; the margin target is clipped to +-10 cm (far from the boundary its value is moot)
 MINING_SEED = 1000       #: mining episodes are drawn with seed MINING_SEED + round (the ablations use seed 0)
+HEADS = ("auto", "pose", "latent", "gradient-matched")
 
 
 @dataclass(frozen=True)
@@ -49,7 +58,8 @@ class RobustifyConfig:
     """Oracle-in-the-loop rounds. The stabilisation settings of the mining runs are `stabilise`'s."""
 
     rounds: int = 3                #: at most this many fine-tunings
-    head: str = "auto"             #: 'auto' (pose for latent models, input for classifiers), 'pose', 'latent'
+    head: str = "auto"             #: 'auto' (pose for latent models, input for classifiers), 'pose', 'latent',
+                                   #: 'gradient-matched'
     episodes: int = 2000           #: mining AM episodes per round (unstable training-split states)
     collect_every: int = 10        #: steps between mined poses
     fit_epochs: int = 60           #: epochs fitting a new pose head on the dataset
@@ -61,14 +71,20 @@ class RobustifyConfig:
     patience: int = 1              #: rounds without a lower fooled rate before they stop
     tune_lr: float = 3e-4          #: initial step size of each round's fine-tuning
     batch_size: int = 512
+    value_weight: float = 0.1      #: 'gradient-matched': weight of (logit - margin in cm)^2
+    gradient_weight: float = 1.0   #: 'gradient-matched': weight of 1 - cos(head gradient, physical gradient)
+    sobolev_epochs: int = 10       #: 'gradient-matched': epochs per round (it learns a new function, not a patch)
+    sobolev_lr: float = 1e-3       #: 'gradient-matched': initial step size per round
     seed: int = 0
     stabilise: dict[str, Any] = dataclasses.field(default_factory=dict)  #: StabiliseConfig overrides
 
     def __post_init__(self) -> None:
         if self.rounds < 0 or self.episodes <= 0 or self.collect_every <= 0:
             raise ValueError("rounds must be nonnegative; episodes and collect_every positive")
-        if self.head not in ("auto", "pose", "latent"):
-            raise ValueError(f"head must be 'auto', 'pose' or 'latent', got '{self.head}'")
+        if self.head not in HEADS:
+            raise ValueError(f"head must be one of {HEADS}, got '{self.head}'")
+        if min(self.value_weight, self.gradient_weight) < 0:
+            raise ValueError("value_weight and gradient_weight must be nonnegative")
         if min(self.fit_epochs, self.tune_epochs, self.batch_size) <= 0 or min(self.lr, self.tune_lr) <= 0:
             raise ValueError("fit_epochs, tune_epochs, batch_size, lr and tune_lr must be positive")
 
@@ -77,8 +93,10 @@ class _HeadView:
     """What fine-tuning touches: the head's parameters, its logits (and margin) of inputs, and the training
     split's inputs and targets."""
 
-    def __init__(self, model: torch.nn.Module, kind: str, dataset: Dataset) -> None:
-        self.model, self.kind = model, kind
+    def __init__(self, model: torch.nn.Module, kind: str, dataset: Dataset,
+                 oracle: "latentctl.StabilityOracle | None" = None) -> None:
+        self.model, self.kind, self.oracle = model, kind, oracle
+        self.grad: torch.Tensor | None = None
         cols = dataset.columns("train")
         mcfg = model.config
         arrays = dataset.arrays("train", forces=mcfg.forces, locomotion=mcfg.locomotion)
@@ -91,7 +109,7 @@ class _HeadView:
                 self.module = model.pose_head
                 self.inputs = pose_features(torch.as_tensor(cols["feet"]).reshape(n, 4, 3), torch.as_tensor(cols["com"]),
                                             torch.as_tensor(cols["g_b"]), torch.as_tensor(cols["contacts"])).float()
-            elif kind == "latent":
+            elif kind in ("latent", "gradient-matched"):
                 self.module = model.stability_head
                 self.inputs = model.encode(torch.as_tensor(arrays["x"]))[0]
             else:
@@ -103,13 +121,21 @@ class _HeadView:
         if self.kind == "pose":
             logit, margin = self.model.pose_head(inputs)
             return logit, margin, None
-        if self.kind == "latent":
+        if self.kind in ("latent", "gradient-matched"):
             return self.model.stability_head(inputs).squeeze(-1), None, None
         logit, stance = self.model.predict_x(inputs)
         return logit, None, stance
 
     def _loss(self, inputs: torch.Tensor, y: torch.Tensor, margin: torch.Tensor, s: torch.Tensor,
-              cfg: RobustifyConfig) -> torch.Tensor:
+              cfg: RobustifyConfig, grad: torch.Tensor | None = None) -> torch.Tensor:
+        if grad is not None:  # Sobolev: the logit is the margin in cm, its gradient in z the physical one
+            inputs = inputs.detach().requires_grad_(True)
+            logit = self.model.stability_head(inputs).squeeze(-1)
+            (g,) = torch.autograd.grad(logit.sum(), inputs, create_graph=True)
+            has = grad.abs().sum(1) > 0  # states with no physical gradient (no feasible CoM) match values only
+            cos = F.cosine_similarity(g, grad, dim=1)
+            return (F.binary_cross_entropy_with_logits(logit, y) + cfg.value_weight * F.mse_loss(logit, margin)
+                    + cfg.gradient_weight * ((1 - cos) * has).sum() / has.sum().clamp_min(1))
         logit, m, stance = self.outputs(inputs)
         loss = F.binary_cross_entropy_with_logits(logit, y)
         if m is not None:
@@ -130,17 +156,19 @@ class _HeadView:
         batches = -(-n // cfg.batch_size)
         epochs = max(epochs, -(-cfg.min_steps // batches))  # small datasets still get enough steps
         sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs * batches, eta_min=lr / 20)
-        data = (self.inputs, self.y, self.margin, self.s)
+        keys = ("inputs", "y", "margin", "s") + (("g",) if self.grad is not None else ())
+        data = (self.inputs, self.y, self.margin, self.s) + ((self.grad,) if self.grad is not None else ())
         last = float("nan")
         for _ in range(epochs):
             perm = torch.randperm(n, generator=generator)
             total = 0.0
             for start in range(0, n, cfg.batch_size):
                 b = perm[start:start + cfg.batch_size]
-                loss = self._loss(*(t[b] for t in data), cfg)
+                loss = self._loss(*(t[b] for t in data[:4]), cfg, *((data[4][b],) if len(data) > 4 else ()))
                 if pool is not None:
                     mb = torch.randint(len(pool["inputs"]), (len(b),), generator=generator)
-                    loss = loss + self._loss(*(pool[k][mb] for k in ("inputs", "y", "margin", "s")), cfg)
+                    loss = loss + self._loss(*(pool[k][mb] for k in keys[:4]), cfg,
+                                             *((pool["g"][mb],) if "g" in keys else ()))
                 opt.zero_grad(set_to_none=True)
                 loss.backward()
                 opt.step()
@@ -154,6 +182,36 @@ class _HeadView:
     def accuracy(self, inputs: torch.Tensor, y: torch.Tensor) -> float:
         logit = torch.cat([self.outputs(inputs[i:i + 16384])[0] for i in range(0, len(inputs), 16384)])
         return float(((logit > 0).float() == y).float().mean())
+
+
+def physical_targets(model: LatentModel, oracle: "latentctl.StabilityOracle", z: torch.Tensor, contacts: np.ndarray,
+                     batch: int = 4096) -> tuple[torch.Tensor, torch.Tensor]:
+    """The oracle's feasible-region margin [cm] (N,) of decode(z), clipped to +-MARGIN_CLIP, and its gradient in z
+    (N, k) through the decoder, for latents z (N, k) with contact flags (N, 4). Where no CoM is feasible the
+    margin is -MARGIN_CLIP and the gradient zero."""
+    from latentctl.control.oracle_grad import oracle_quantity
+    from latentctl.data import layout_slices, x_layout
+
+    sl = layout_slices(x_layout(model.config.forces, model.config.locomotion))
+    margins, grads = [], []
+    for i in range(0, len(z), batch):
+        zb = z[i:i + batch].detach().clone().requires_grad_(True)
+        x = model.decode(zb)
+        m = oracle_quantity(oracle, x[:, sl["q"]].double(), x[:, sl["g_b"]].double(), contacts[i:i + batch], "margin")
+        finite = torch.isfinite(m)
+        (g,) = torch.autograd.grad(torch.where(finite, m, torch.zeros_like(m)).sum(), zb)
+        margins.append(torch.where(finite, m, torch.full_like(m, -MARGIN_CLIP)).clamp(-MARGIN_CLIP, MARGIN_CLIP).detach())
+        grads.append(g.detach())
+    return (torch.cat(margins) / MARGIN_UNIT).float(), torch.cat(grads).float()
+
+
+def gradient_cosine(model: LatentModel, z: torch.Tensor, physical: torch.Tensor) -> float:
+    """Median cosine between the head on z's gradient and the physical gradient (N, k) at latents z (N, k), over
+    the states that have a physical gradient."""
+    zz = z.detach().clone().requires_grad_(True)
+    (g,) = torch.autograd.grad(model.stability_head(zz).sum(), zz)
+    has = physical.abs().sum(1) > 0
+    return float(F.cosine_similarity(g[has], physical[has], dim=1).median()) if has.any() else float("nan")
 
 
 def with_pose_head(model: LatentModel) -> LatentModel:
@@ -186,6 +244,7 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
         raise ValueError("head 'input' needs an input-classifier run")
     torch.manual_seed(config.seed)
     gen = torch.Generator().manual_seed(config.seed)
+    cols_train = dataset.columns("train")
     robot = dataset.robot()
     oracle = dataset.oracle(robot)
     t0 = time.perf_counter()
@@ -194,7 +253,10 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
         fresh = True
     else:
         fresh = False
-    view = _HeadView(model, kind, dataset)
+    view = _HeadView(model, kind, dataset, oracle)
+    if kind == "gradient-matched":  # the data's targets: the label, margin and gradient of the decoded poses
+        view.margin, view.grad = physical_targets(model, oracle, view.inputs, cols_train["contacts"])
+        view.y = (view.margin > 0).float()
     record: dict[str, Any] = {"config": dataclasses.asdict(config), "head": kind, "source_run": str(run), "rounds": []}
     if fresh:
         loss = view.fit(None, config.fit_epochs, config.lr, config, gen)
@@ -224,11 +286,15 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
         margin = latentctl.support_margin(robot, mined["q"], mined["g_b"], mined["contacts"])
         stance_label = np.tile(cols["stance_label"][pick], (len(labels) // len(pick), 1))
         fooled = float(verdict["fooled"].mean())
+        physical = physical_targets(model, oracle, mined["inputs"], mined["contacts"]) if kind != "pose" and \
+            isinstance(model, LatentModel) else None
         row = {"round": r, "episodes": episodes, "fooled": fooled,
                "strict": float(verdict["success_and_feasible"].mean()), "mined": int(len(labels)),
                "mined_stable": float(labels.mean()),
                "head_accuracy_on_mined": view.accuracy(mined["inputs"], torch.as_tensor(labels, dtype=torch.float32)),
                "train_accuracy": view.accuracy(view.inputs, view.y)}
+        if physical is not None:  # how well the head's gradient along its own trajectories agrees with physics
+            row["gradient_cosine"] = gradient_cosine(model, mined["inputs"], physical[1])
         record["rounds"].append(row)
         bar.set_postfix(fooled=f"{fooled:.3f}", strict=f"{row['strict']:.3f}")
         # Rounds go on while the fooled rate falls; the head of the least-fooled round is kept. A head that
@@ -247,10 +313,17 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
             break
         pool["inputs"].append(mined["inputs"])
         pool["y"].append(torch.as_tensor(labels, dtype=torch.float32))
-        pool["margin"].append(torch.as_tensor(np.clip(margin, -MARGIN_CLIP, MARGIN_CLIP) / MARGIN_UNIT).float())
+        if kind == "gradient-matched":  # labels, margins and gradients of the same function: decode(z)'s
+            pool["y"][-1] = (physical[0] > 0).float()
+            pool["margin"].append(physical[0])
+            pool.setdefault("g", []).append(physical[1])
+        else:
+            pool["margin"].append(torch.as_tensor(np.clip(margin, -MARGIN_CLIP, MARGIN_CLIP) / MARGIN_UNIT).float())
         pool["s"].append(torch.as_tensor(stance_label, dtype=torch.float32))
-        row["tune_loss"] = view.fit({k: torch.cat(v) for k, v in pool.items()}, config.tune_epochs, config.tune_lr,
-                                    config, gen)
+        sobolev = kind == "gradient-matched"
+        row["tune_loss"] = view.fit({k: torch.cat(v) for k, v in pool.items()},
+                                    config.sobolev_epochs if sobolev else config.tune_epochs,
+                                    config.sobolev_lr if sobolev else config.tune_lr, config, gen)
         row["seconds"] = round(time.perf_counter() - t0, 2)
     bar.close()
     assert best is not None
@@ -265,4 +338,4 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
     return record
 
 
-__all__ = ["RobustifyConfig", "robustify", "with_pose_head"]
+__all__ = ["HEADS", "RobustifyConfig", "gradient_cosine", "physical_targets", "robustify", "with_pose_head"]
