@@ -158,7 +158,7 @@ def test_oracle_rounds_lower_the_fooled_rate(tiny_runs, tmp_path):
     assert rec["fooled"] < fooled[0]                     # the kept head is fooled less than the first one
     assert rec["kept_round"] > 0
     assert rec["rounds"][0]["mined"] == 150 * 30         # 300 steps: every 10th pose is mined
-    assert all(r["train_accuracy"] >= rec["rounds"][0]["train_accuracy"] - cfg.accuracy_drop
+    assert all(r["train_accuracy"] >= rec["rounds"][0]["train_accuracy"] - 0.005  # the label heads' drop
                for r in rec["rounds"][:rec["kept_round"] + 1])
     run = json.loads((tmp_path / "r" / "run.json").read_text())
     assert run["robustify"]["kept_round"] == rec["kept_round"]

@@ -67,7 +67,9 @@ class RobustifyConfig:
     margin_weight: float = 0.1     #: weight of the margin regression (cm^2) against the BCE (pose head)
     lr: float = 2e-3               #: initial step size fitting a new pose head
     min_steps: int = 2000          #: optimiser steps at least, in any fit (small datasets)
-    accuracy_drop: float = 0.005   #: a round whose training-split accuracy falls more than this ends the rounds
+    #: a round whose training-split accuracy falls more than this ends the rounds (None: 0.005, and 0.02 for
+    #: 'gradient-matched', whose first rounds learn a new function and dip before they recover)
+    accuracy_drop: float | None = None
     patience: int = 1              #: rounds without a lower fooled rate before they stop
     tune_lr: float = 3e-4          #: initial step size of each round's fine-tuning
     batch_size: int = 512
@@ -83,6 +85,8 @@ class RobustifyConfig:
             raise ValueError("rounds must be nonnegative; episodes and collect_every positive")
         if self.head not in HEADS:
             raise ValueError(f"head must be one of {HEADS}, got '{self.head}'")
+        if self.accuracy_drop is not None and not self.accuracy_drop >= 0:
+            raise ValueError("accuracy_drop must be nonnegative (or None for the head's default)")
         if min(self.value_weight, self.gradient_weight) < 0:
             raise ValueError("value_weight and gradient_weight must be nonnegative")
         if min(self.fit_epochs, self.tune_epochs, self.batch_size) <= 0 or min(self.lr, self.tune_lr) <= 0:
@@ -301,7 +305,8 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
         # got worse at its job on the data (it can stop being fooled by never saying stable) ends them.
         if r == 0:
             accuracy0 = row["train_accuracy"]
-        if row["train_accuracy"] < accuracy0 - config.accuracy_drop:
+        drop = config.accuracy_drop if config.accuracy_drop is not None else (0.02 if kind == "gradient-matched" else 0.005)
+        if row["train_accuracy"] < accuracy0 - drop:
             row["seconds"] = round(time.perf_counter() - t0, 2)
             break
         if best is None or fooled < best[0]:
