@@ -384,7 +384,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=positive_int, default=1000)
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--alpha", type=float, default=None,
-                   help="step size (default per head: pose 3e-3, latent 1e-2, input 1e-3; the paper's: 1e-3)")
+                   help="step size (default per head: pose 3e-3, latent 1e-2, input 1e-3, oracle 3e-3; the paper's: 1e-3)")
     p.add_argument("--split", default="test", choices=["train", "test"],
                    help="choose settings on 'train'; the test split is for the final table")
     p.add_argument("--seed", type=int, default=0)

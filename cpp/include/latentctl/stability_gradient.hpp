@@ -24,10 +24,12 @@ struct StateGradient {
   Eigen::VectorXd q;        ///< d/dq (nq): through the kinematics, and through the CoM when it comes from q
   Eigen::Vector3d g_b;      ///< d/dg_b [per m/s^2]
   Eigen::Vector3d com;      ///< d/dc: the CoM of the balance (base frame) moved alone, G(q) unchanged [per m]
-  /// The quantity is not differentiable here, or may not be: a degenerate LP (an active row with a zero
-  /// multiplier, more or fewer active rows than variables: a change of active set), two polygon edges
-  /// equally near, an incomplete region. The values are then those of the solver's active set, one of the
-  /// smooth pieces that meet; NaN where there is no gradient at all (depth or margin -inf, a failed solve).
+  /// The quantity is not differentiable here, or may not be: the derivative differs between optimal
+  /// solutions of the LP (primal or dual: a change of active set; a merely degenerate LP, such as the four
+  /// pyramid faces meeting at a foot on its cone's axis, is not flagged when every optimum gives the same
+  /// derivative), an inaccurate solve, the depth at its cap, two polygon edges equally near, an incomplete
+  /// region. The values are then those of the solver's active set, one of the smooth pieces that meet;
+  /// NaN where there is no gradient at all (depth or margin -inf, a failed solve).
   bool degenerate = true;
 
   static StateGradient nan(int nq);

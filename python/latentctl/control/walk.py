@@ -39,7 +39,6 @@ import hashlib
 import json
 import os
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -58,108 +57,13 @@ from latentctl.control.kinematics import feet_and_com
 from latentctl import gait
 from latentctl.data import Dataset, layout_slices, x_layout
 from latentctl.constants import G_WORLD
+from latentctl.control.walk_plan import WalkConfig, WindowPlan, plan_window
 from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.models import LatentModel
 from latentctl.models.latent import stance_from_logits
 from latentctl.runs import open_run
 
 FORMAT = "latentctl-walk"
-
-
-@dataclass(frozen=True)
-class WalkConfig:
-    """Parameters of one walking optimisation. The paper's: horizon 400, alpha 2e-4, lambda0 = lambda1 =
-    100; the executability weights (0: off) and the rest were chosen on the trajectory itself
-    (docs/walking.md)."""
-
-    cycles: int = 2
-    horizon: int = 400               #: new samples per window (one stance transition) at 200 Hz
-    iterations: int = 300            #: gradient steps per window (2000: further, but the feet slide; docs/walking.md)
-    alpha: float = 2e-4              #: step size
-    lambda_stability: float = 100.0  #: lambda0
-    lambda_stance: float = 100.0     #: lambda1
-    smooth_weight: float = 100.0     #: multiplies |dq|^2 + |ddq|^2 (the paper: 1)
-    speed_weight: float = 1e4        #: [sample^2/rad^2] hinge on joint speeds above `max_speed` (0: off)
-    max_speed: float = 3.0           #: [rad/s] well below the judge's 12 rad/s: no lurch at window starts
-    delta_decoding: bool = True      #: x_t = x_standing + dec(z_t) - dec(z_0): the walk starts exactly at standing
-    contact_projection: bool = False  #: make the decoded trajectory contact-consistent by IK (project_contacts)
-    contact: str = "free"            #: 'project': contact-consistent decoding inside the optimisation; 'free'
-    base_motion: str = "translate"   #: with 'project': 'translate', 'yaw' (and translate) or 'tilt' (yaw, tilt by g_b)
-    swing_weight: float = 0.0        #: [1/m^2] swing-foot height tracks clearance * sin(pi u), both ways ('project')
-    support_weight: float = 0.0      #: [1/m^2] CoM inside the shrunk support polygon (ablation: 3e4)
-    support_margin: float = 0.03     #: [m] distance the CoM keeps from the support polygon's edges
-    shift_fraction: float = 0.4      #: of a lift-off window, to move the CoM over the coming support triangle
-    contact_weight: float = 0.0      #: [1/m^2] contact feet rigid and level (ablation: 3e5)
-    clearance_weight: float = 0.0    #: [1/m^2] swing-foot clearance (ablation: 3e4)
-    clearance: float = 0.06          #: [m] peak swing-foot height (clearance term; the least in the projection)
-    oracle_weight: float = 0.0       #: [1/m^2] the oracle's feasible-region margin of every planned pose kept above
-    oracle_margin: float = 0.02      #: [m] ... this, with the core's exact gradient (control/oracle_grad.py)
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        if self.cycles <= 0 or self.horizon < 4 or self.iterations < 0:
-            raise ValueError("cycles must be positive, horizon at least 4 and iterations nonnegative")
-        if not self.alpha > 0:
-            raise ValueError("alpha must be positive")
-        for name in ("smooth_weight", "speed_weight", "max_speed", "lambda_stability", "lambda_stance", "support_weight",
-                     "support_margin", "contact_weight", "clearance_weight", "clearance", "swing_weight",
-                     "oracle_weight", "oracle_margin"):
-            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
-                raise ValueError(f"{name} must be finite and nonnegative")
-        if not 0 < self.shift_fraction <= 0.5:
-            raise ValueError("shift_fraction must lie in (0, 0.5]")
-        if self.contact not in ("project", "free"):
-            raise ValueError(f"contact must be 'project' or 'free', got '{self.contact}'")
-        if self.base_motion not in ("translate", "yaw", "tilt"):
-            raise ValueError(f"base_motion must be 'translate', 'yaw' or 'tilt', got '{self.base_motion}'")
-        if self.contact == "project" and self.contact_projection:
-            raise ValueError("contact 'project' already keeps the feet in place; drop contact_projection")
-
-    @property
-    def windows(self) -> int:
-        return gait.NUM_STANCES * self.cycles
-
-
-@dataclass
-class WindowPlan:
-    """What one window asks for, per new sample (horizon,): stance target (H, 4), planned stance index and
-    contacts (H, 4), the support polygon's feet (H, 4) and weight, the swing foot (-1: none) and its
-    clearance [m], and the constant-contact segments' first samples (window-relative)."""
-
-    start: int
-    end: int
-    target: np.ndarray
-    stance: np.ndarray
-    contacts: np.ndarray
-    support_feet: np.ndarray
-    support_weight: np.ndarray
-    swing_foot: int
-    clearance: np.ndarray
-    segments: list[int]
-
-
-def plan_window(start: int, horizon: int, config: WalkConfig) -> WindowPlan:
-    """The plan of the window from stance `start` to the next one (mod 8)."""
-    end = (start + 1) % gait.NUM_STANCES
-    r = np.arange(1, horizon + 1) / horizon                  # ramp over the new samples, 1/H .. 1
-    target = (1 - r)[:, None] * gait.stance_label(start) + r[:, None] * gait.stance_label(end)
-    second = r >= 0.5                                        # the planned stance switches halfway
-    stance = np.where(second, end, start)
-    contacts = np.stack([gait.contacts(int(s)) for s in stance])
-    foot = gait.swing_foot(end if gait.is_swing_stance(end) else start)
-    triangle = np.ones(4, dtype=bool)
-    triangle[foot] = False
-    support_feet = np.tile(triangle, (horizon, 1))
-    weight = np.ones(horizon)
-    clearance = np.zeros(horizon)
-    if gait.is_swing_stance(end):   # lift-off window: shift the CoM over the triangle first, then lift
-        weight = np.where(second, 1.0, np.minimum(1.0, r / config.shift_fraction))
-        clearance = np.where(second, config.clearance * np.sin(np.pi * (r - 0.5)), 0.0)
-    else:                           # touch-down window: on three feet, then on four
-        support_feet[second] = True
-        clearance = np.where(second, 0.0, config.clearance * np.sin(np.pi * (r + 0.5)))
-    segments = [0, int(np.argmax(second))]
-    return WindowPlan(start, end, target, stance, contacts, support_feet, weight, foot, clearance, segments)
 
 
 def standing_state(robot: latentctl.Robot, oracle: latentctl.StabilityOracle, layout: list) -> np.ndarray:

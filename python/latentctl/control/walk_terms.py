@@ -26,7 +26,7 @@ from latentctl.constants import RATE_HZ
 
 if TYPE_CHECKING:
     import latentctl
-    from latentctl.control.walk import WalkConfig
+    from latentctl.control.walk_plan import WalkConfig
 
 #: the feet (core order LF, LH, RF, RH) counter-clockwise seen from above: LF, LH, RH, RF
 CCW = (0, 1, 3, 2)
