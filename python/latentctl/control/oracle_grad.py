@@ -29,8 +29,7 @@ class _OracleQuantity(torch.autograd.Function):
             cn = com.detach().cpu().double().numpy()
             rows = [oracle.check(qn[i], gn[i], contacts[i], margin=quantity == "margin", com=cn[i], gradient=True)
                     for i in range(len(qn))]
-            r = {quantity: np.array([row[quantity] for row in rows]),
-                 f"{quantity}_degenerate": np.array([row[f"{quantity}_degenerate"] for row in rows])}
+            r = {quantity: np.array([row[quantity] for row in rows])}
             grads = [np.stack([row[f"{quantity}_grad_{k}"] for row in rows]) for k in ("q", "g", "com")]
         # No gradient (depth or margin -inf, a failed solve): zero, so one such state does not poison a batch.
         saved = [torch.from_numpy(np.nan_to_num(a, nan=0.0, posinf=0.0, neginf=0.0)).to(q)
@@ -58,7 +57,7 @@ def oracle_quantity(oracle: latentctl.StabilityOracle, q: torch.Tensor, g_b: tor
         raise ValueError(f"q: expected (N, nq) and g_b (N, 3), got {tuple(q.shape)} and {tuple(g_b.shape)}")
     if com is not None and com.shape != (len(q), 3):
         raise ValueError(f"com: expected shape ({len(q)}, 3), got {tuple(com.shape)}")
-    contacts = np.asarray(contacts, dtype=bool)
+    contacts = np.asarray(contacts)  # booleans or exact 0/1: the core checks the values
     if contacts.shape != (len(q), 4):
         raise ValueError(f"contacts: expected shape ({len(q)}, 4), got {contacts.shape}")
     return _OracleQuantity.apply(q, g_b, com, oracle, contacts, quantity)

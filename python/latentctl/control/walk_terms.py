@@ -23,6 +23,8 @@ import torch
 import torch.nn.functional as F
 
 from latentctl.constants import RATE_HZ
+from latentctl.control.oracle_grad import oracle_quantity
+from latentctl.control.walk_contacts import planned_gravity
 
 if TYPE_CHECKING:
     import latentctl
@@ -177,9 +179,6 @@ def oracle(w: Window, out: Outputs) -> torch.Tensor:
     """The C++ oracle's feasible-region margin of each planned pose (planned contacts; gravity the
     projection's, else normal to the planned contact feet's plane, held fixed within a step) at least
     oracle_margin [m], through the core's exact gradient. Poses with no feasible CoM at all give no gradient."""
-    from latentctl.control.oracle_grad import oracle_quantity
-    from latentctl.control.walk_contacts import planned_gravity
-
     if w.oracle is None:
         raise ValueError("the oracle walk term needs the dataset's oracle")
     q = out["q"][2:].double()

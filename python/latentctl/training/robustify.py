@@ -248,7 +248,7 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
         raise ValueError("head 'input' needs an input-classifier run")
     torch.manual_seed(config.seed)
     gen = torch.Generator().manual_seed(config.seed)
-    cols_train = dataset.columns("train")
+    cols = dataset.columns("train")
     robot = dataset.robot()
     oracle = dataset.oracle(robot)
     t0 = time.perf_counter()
@@ -259,7 +259,7 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
         fresh = False
     view = _HeadView(model, kind, dataset, oracle)
     if kind == "gradient-matched":  # the data's targets: the label, margin and gradient of the decoded poses
-        view.margin, view.grad = physical_targets(model, oracle, view.inputs, cols_train["contacts"])
+        view.margin, view.grad = physical_targets(model, oracle, view.inputs, cols["contacts"])
         view.y = (view.margin > 0).float()
     record: dict[str, Any] = {"config": dataclasses.asdict(config), "head": kind, "source_run": str(run), "rounds": []}
     if fresh:
@@ -272,7 +272,6 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
     stab_cfg = StabiliseConfig(**dict(dict(split="train", head="pose" if kind == "pose" else "latent"),
                                       **config.stabilise, episodes=episodes))
     pool: dict[str, list[torch.Tensor]] = {"inputs": [], "y": [], "margin": [], "s": []}
-    cols = dataset.columns("train")
     from tqdm import tqdm
 
     bar = tqdm(range(config.rounds + 1), desc=f"robustify {kind}", unit="round", disable=not progress, file=sys.stderr)
@@ -290,8 +289,8 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
         margin = latentctl.support_margin(robot, mined["q"], mined["g_b"], mined["contacts"])
         stance_label = np.tile(cols["stance_label"][pick], (len(labels) // len(pick), 1))
         fooled = float(verdict["fooled"].mean())
-        physical = physical_targets(model, oracle, mined["inputs"], mined["contacts"]) if kind != "pose" and \
-            isinstance(model, LatentModel) else None
+        physical = (physical_targets(model, oracle, mined["inputs"], mined["contacts"])
+                    if kind in ("latent", "gradient-matched") else None)
         row = {"round": r, "episodes": episodes, "fooled": fooled,
                "strict": float(verdict["success_and_feasible"].mean()), "mined": int(len(labels)),
                "mined_stable": float(labels.mean()),
