@@ -167,6 +167,14 @@ def test_walk_and_simulate_from_the_command_line(loco_run, tmp_path, capsys):
     assert 0.0 <= m["contact_agreement_all_feet"] <= 1.0 and report["friction"] == 0.5
     for name in ("joints.png", "stances.png", "base.png"):
         assert (out / name).stat().st_size > 1000
+    assert report["tracking"]["controller"] == "pd" and report["tracking"]["kp"] == 300.0
+    assert main(["simulate", str(out), "--no-render", "--controller", "balance", "--com-kp", "40"]) == 0
+    assert "balance controller (CoM 40/10" in capsys.readouterr().out
+    report = json.loads((out / "simulation.json").read_text())
+    assert report["tracking"]["controller"] == "balance" and report["tracking"]["com_kp"] == 40.0
+    with pytest.raises(SystemExit) as bad:
+        main(["simulate", str(out), "--controller", "mpc"])
+    assert bad.value.code == 2 and "invalid choice" in capsys.readouterr().err
     assert main(["simulate", str(tmp_path)]) == 2
     assert "not a walk directory" in capsys.readouterr().err
 

@@ -11,7 +11,7 @@ import os
 import sys
 from pathlib import Path
 import time
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -181,7 +181,7 @@ def _cmd_robustify(args: argparse.Namespace) -> int:
     from latentctl.training.evaluate import evaluate_run, format_evaluation
     from latentctl.training.robustify import RobustifyConfig, robustify
 
-    config = RobustifyConfig(rounds=args.rounds, head=args.head, episodes=args.episodes, seed=args.seed)
+    config = config_from_args(RobustifyConfig, args)
     record = robustify(args.run, args.data, args.out or args.run, config, progress=not args.quiet)
     print(f"robustified {record['head']} head into {args.out or args.run} in {record['seconds']:.1f} s; kept round "
           f"{record['kept_round']} (fooled {100 * record['fooled']:.1f} % of training-split episodes)")
@@ -268,33 +268,70 @@ def nonempty_path(text: str) -> str:
     return text
 
 
+def _field_comments(config: type) -> dict[str, str]:
+    """The `#:` comment of each field in the dataclass's source (continued on the following `#:` lines): the
+    flags' help, kept beside the field it documents."""
+    import inspect
+    import re
+
+    try:
+        lines = inspect.getsource(config).splitlines()
+    except (OSError, TypeError):
+        return {}
+    docs: dict[str, str] = {}
+    name, column, before = None, -1, []  # `#:` lines aligned with a field's inline comment continue it;
+    for line in lines:                    # others document the field that follows them
+        field = re.match(r"\s+(\w+)\s*:[^=]*=.*?#:\s*(.*)$", line)
+        alone = re.match(r"(\s+)#:\s*(.*)$", line)
+        if field:
+            name, column = field.group(1), line.index("#:")
+            docs[name] = " ".join(before + [field.group(2)])
+            before = []
+        elif alone and len(alone.group(1)) == column and name:
+            docs[name] += " " + alone.group(2)
+        elif alone:
+            before.append(alone.group(2))
+        else:
+            declared = re.match(r"\s+(\w+)\s*:", line)
+            if declared and before:
+                docs[declared.group(1)] = " ".join(before)
+            name, column, before = None, -1, []
+    return docs
+
+
 def add_config_flags(parser: argparse.ArgumentParser, config: type, help: dict[str, str] | None = None,
                      choices: dict[str, tuple[str, ...]] | None = None, skip: Sequence[str] = ()) -> None:
-    """One `--field-name` flag per field of the dataclass `config`, typed by its default (bool fields get
-    --x/--no-x); every flag defaults to None, so that only the flags given override the config's defaults."""
+    """One `--field-name` flag per scalar field of the dataclass `config`, typed by its default (bool fields get
+    --x/--no-x; a None default takes its annotation's type); every flag defaults to None, so that only the flags
+    given override the config's defaults (`config_from_args`). Fields without a plain default are skipped."""
     import dataclasses
 
-    help, choices = help or {}, choices or {}
+    help, choices = {**_field_comments(config), **(help or {})}, choices or {}
     for f in dataclasses.fields(config):
-        if f.name in skip:
+        if f.name in skip or f.default is dataclasses.MISSING:
             continue
         flag, default = "--" + f.name.replace("_", "-"), f.default
         text = f"{help.get(f.name, f'see {config.__name__}.{f.name}')} (default {default})"
         if isinstance(default, bool):
             parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=None, help=text)
         else:
-            parser.add_argument(flag, dest=f.name, type=type(default), default=None, choices=choices.get(f.name),
-                                help=text)
+            kind = type(default) if default is not None else {"int": int, "str": str}.get(
+                str(f.type).split("|")[0].strip(), float)
+            parser.add_argument(flag, dest=f.name, type=kind, default=None, choices=choices.get(f.name), help=text)
+
+
+def config_from_args(config: type, args: argparse.Namespace, **fixed: Any) -> Any:
+    """The dataclass `config` with the fields whose flags (`add_config_flags`) were given, and `fixed`."""
+    import dataclasses
+
+    fields = {f.name for f in dataclasses.fields(config)}
+    return config(**{k: v for k, v in vars(args).items() if k in fields and v is not None}, **fixed)
 
 
 def _cmd_walk(args: argparse.Namespace) -> int:
-    import dataclasses
-
     from latentctl.control.walk import WalkConfig, walk
 
-    fields = {f.name for f in dataclasses.fields(WalkConfig)}
-    overrides = {k: v for k, v in vars(args).items() if k in fields and v is not None}
-    config = WalkConfig(**overrides)
+    config = config_from_args(WalkConfig, args)
     res = walk(args.run, config, out=args.out, data=args.data, progress=not args.quiet)
     s = res["meta"]["summary"]
     print(f"planned {s['seconds']:.1f} s ({config.cycles} cycles, {s['samples']} samples at 200 Hz) into {args.out}")
@@ -310,7 +347,9 @@ def _cmd_walk(args: argparse.Namespace) -> int:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from latentctl.sim.walk_sim import format_walk, simulate_walk
 
-    report = simulate_walk(args.walk, friction=args.friction, kp=args.kp, kd=args.kd, feedforward=args.feedforward,
+    from latentctl.sim.tracking import TrackingConfig
+
+    report = simulate_walk(args.walk, friction=args.friction, tracking=config_from_args(TrackingConfig, args),
                            render=not args.no_render)
     print(format_walk(report))
     for f in report["files"]:
@@ -410,13 +449,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run", help="run directory (a latent model, or an input classifier)")
     p.add_argument("--data", required=True, help="the run's dataset directory")
     p.add_argument("--out", default=None, help="output run directory (default: the run itself)")
-    p.add_argument("--rounds", type=int, default=3, help="fine-tunings at most (they stop when fooling stops falling)")
-    p.add_argument("--head", default="auto", choices=["auto", "pose", "latent", "gradient-matched"],
-                   help="auto: the pose head of a latent model (fitted if missing), the classifier of an input run; "
-                        "gradient-matched: the head on z fitted to the oracle's margin of the decoded pose and to "
-                        "its exact gradient in z (Sobolev training)")
-    p.add_argument("--episodes", type=positive_int, default=2000, help="mining episodes per round")
-    p.add_argument("--seed", type=int, default=0)
+    from latentctl.training.robustify import HEADS, RobustifyConfig
+
+    add_config_flags(p, RobustifyConfig, help={
+        "rounds": "fine-tunings at most (they stop when fooling stops falling)",
+        "head": "auto: the pose head of a latent model (fitted if missing), the classifier of an input run; "
+                "gradient-matched: the head on z fitted to the oracle's margin of the decoded pose and to its "
+                "exact gradient in z (Sobolev training)",
+        "episodes": "mining episodes per round",
+        "accuracy_drop": "a round whose training-split accuracy falls more than this ends the rounds "
+                         "(None: 0.005, 0.02 for gradient-matched)",
+    }, choices={"head": HEADS})
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_robustify)
 
@@ -480,10 +523,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="track a planned walk in MuJoCo and report how it walks")
     p.add_argument("walk", help="walk directory of `latentctl walk`")
     p.add_argument("--friction", type=float, default=None, help="ground friction (default: the oracle's)")
-    p.add_argument("--kp", type=float, default=300.0, help="PD stiffness [N m/rad]")
-    p.add_argument("--kd", type=float, default=6.0, help="PD damping [N m s/rad]")
-    p.add_argument("--feedforward", action=argparse.BooleanOptionalAction, default=True,
-                   help="add the planned static joint torques to the PD law (default on)")
+    from latentctl.sim.tracking import CONTROLLERS, TrackingConfig
+
+    add_config_flags(p, TrackingConfig, choices={"controller": CONTROLLERS})
     p.add_argument("--no-render", action="store_true", help="skip the GIF")
     p.set_defaults(func=_cmd_simulate)
 

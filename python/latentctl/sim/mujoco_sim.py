@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -141,7 +142,7 @@ class Simulation:
                  min_height: float = 0.25, max_tilt: float = 0.6, timestep: float = 1e-3) -> None:
         import mujoco
 
-        self.robot, self.kp, self.kd = robot, kp, kd
+        self.robot, self.kp, self.kd, self.friction = robot, kp, kd, float(friction)
         self.min_height, self.max_tilt = min_height, max_tilt
         self.model, self.qadr, self.dadr = load_model(robot, friction, timestep)
         self.data = mujoco.MjData(self.model)
@@ -181,11 +182,16 @@ class Simulation:
         return flags, points
 
     def run(self, q_traj: np.ndarray, rate: float = 200.0, settle: float = 0.5,
-            feedforward: np.ndarray | None = None) -> SimulationResult:
+            feedforward: np.ndarray | None = None, controller: Any = None) -> SimulationResult:
         """Track q_traj (T, nq) at `rate` [Hz] (linear interpolation at the physics rate) after holding its
         first pose for `settle` seconds; signals are sampled at `rate`. `feedforward` (T, nq) [N m]: joint
-        torques added to the PD law (for instance the planned static torques), interpolated the same way."""
+        torques given to the controller (for instance the planned static torques), interpolated the same way.
+        `controller`: an object with reset(sim) and torque(sim, sample, q_ref, tau_ff) -> (nq,) [N m]
+        (`latentctl.sim.tracking`; default: joint PD with this simulation's gains); torques are clipped to
+        the URDF efforts."""
         import mujoco
+
+        from latentctl.sim.tracking import PDController
 
         q_traj = np.asarray(q_traj, dtype=float)
         if q_traj.ndim != 2 or q_traj.shape[1] != self.robot.nq or len(q_traj) < 1:
@@ -197,22 +203,22 @@ class Simulation:
         feedforward = np.asarray(feedforward, dtype=float)
         if feedforward.shape != q_traj.shape or not np.isfinite(feedforward).all():
             raise ValueError(f"feedforward: expected finite torques of shape {q_traj.shape}, got {feedforward.shape}")
+        controller = PDController(self.kp, self.kd) if controller is None else controller
         self.reset(q_traj[0])
+        controller.reset(self)
         m, d = self.model, self.data
         touch_height = float(d.qpos[2])  # base height of the first pose with its feet just on the floor
         dt = m.opt.timestep
         substeps = max(1, int(round(1.0 / (rate * dt))))
 
-        def step_to(q_ref: np.ndarray, tau_ff: np.ndarray) -> None:
-            q = d.qpos[self.qadr]
-            qd = d.qvel[self.dadr]
-            tau = np.clip(self.kp * (q_ref - q) - self.kd * qd + tau_ff, -self.effort, self.effort)
+        def step_to(k: int, q_ref: np.ndarray, tau_ff: np.ndarray) -> None:
+            tau = np.clip(controller.torque(self, k, q_ref, tau_ff), -self.effort, self.effort)
             d.qfrc_applied[:] = 0.0
             d.qfrc_applied[self.dadr] = tau
             mujoco.mj_step(m, d)
 
         for _ in range(int(settle / dt)):
-            step_to(q_traj[0], feedforward[0])
+            step_to(0, q_traj[0], feedforward[0])
         rows = {k: [] for k in ("time", "base", "rpy", "q", "contacts", "feet", "quat", "points", "rot")}
         fell, fall_time = False, None
         t0 = d.time
@@ -221,7 +227,7 @@ class Simulation:
             if i > 0:
                 for s in range(1, substeps + 1):
                     u = s / substeps
-                    step_to(q_traj[i - 1] + (q_traj[i] - q_traj[i - 1]) * u,
+                    step_to(i, q_traj[i - 1] + (q_traj[i] - q_traj[i - 1]) * u,
                             feedforward[i - 1] + (feedforward[i] - feedforward[i - 1]) * u)
             rpy = _rpy(d.qpos[3:7])
             rows["time"].append(d.time - t0)
@@ -242,5 +248,5 @@ class Simulation:
                                 quaternion=np.array(rows["quat"]), contact_points=np.array(rows["points"]),
                                 feet_rotation=np.array(rows["rot"]),
                                 fell=fell, fall_time=fall_time,
-                                info={"kp": self.kp, "kd": self.kd, "rate": rate, "settle": settle,
+                                info={"controller": type(controller).__name__, "rate": rate, "settle": settle,
                                       "touch_height": touch_height})

@@ -10,6 +10,7 @@ rendered GIF show the result.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -23,6 +24,7 @@ from latentctl.control.judge import SLIP_TOLERANCE  # [m] sliding over a contact
 from latentctl.control.walk_contacts import contact_phases
 from latentctl.io import atomic_path, write_json_atomic, write_npz_atomic
 from latentctl.sim.mujoco_sim import Simulation, SimulationResult
+from latentctl.sim.tracking import TrackingConfig, describe_tracking, make_controller
 
 #: "walks without falling": bounds on the base over the whole walk (documented in docs/walking.md)
 HEIGHT_TOLERANCE = 0.06   #: [m] |base height - standing height|
@@ -196,22 +198,25 @@ def walk_figures(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
     return paths
 
 
-def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, kp: float = 300.0, kd: float = 6.0,
-                  feedforward: bool = True, render: bool = True, figures: bool = True) -> dict[str, Any]:
+def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, tracking: TrackingConfig | None = None,
+                  render: bool = True, figures: bool = True) -> dict[str, Any]:
     """Simulate WALK/walk.npz; writes WALK/simulation.json, WALK/simulation.npz, the figures and walk.gif.
-    friction: the ground's (default: the oracle's, from walk.json)."""
+    friction: the ground's (default: the oracle's, from walk.json); tracking: the controller and its gains
+    (default: joint PD with the planned static torques)."""
     walk_dir = Path(walk_dir)
+    tracking = TrackingConfig() if tracking is None else tracking
     plan, meta = load_walk(walk_dir)
     robot = latentctl.load_robot(meta["robot"])
     mu = float(meta["oracle"]["friction"] if friction is None else friction)
-    sim = Simulation(robot, kp=kp, kd=kd, friction=mu)
+    sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu)
     rate = float(meta["rate_hz"])
-    tau_ff = plan["torques"] if feedforward else None
-    result = sim.run(plan["q"], rate=rate, feedforward=tau_ff)
+    # the planned static torques: the PD law's feed-forward (the balance controller makes its own)
+    tau_ff = plan["torques"] if tracking.controller == "pd" and tracking.feedforward else None
+    result = sim.run(plan["q"], rate=rate, feedforward=tau_ff, controller=make_controller(tracking, plan, rate))
     cycle = 8 * int(meta["config"]["horizon"])
     metrics = walk_metrics(result, plan, rate, cycle)
-    report = {"walk": str(walk_dir), "robot": meta["robot"], "friction": mu, "kp": kp, "kd": kd,
-              "feedforward": feedforward, "latentctl_version": latentctl.__version__, "metrics": metrics,
+    report = {"walk": str(walk_dir), "robot": meta["robot"], "friction": mu, "tracking": dataclasses.asdict(tracking),
+              "latentctl_version": latentctl.__version__, "metrics": metrics,
               "plan": meta["summary"]}
     files = []
     if figures:
@@ -231,6 +236,8 @@ def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, kp
 def format_walk(report: dict[str, Any]) -> str:
     """A Markdown table of `simulate_walk`'s report (printed by `latentctl simulate`, used in report.md)."""
     m, plan = report["metrics"], report["plan"]
+    # reports written before the tracking controllers name PD's gains at the top level
+    tracking = report.get("tracking") or {"controller": "pd", **{k: report[k] for k in ("kp", "kd", "feedforward")}}
     h, sl, tr = m["base_height_deviation_m"], m["slip_per_contact_phase_m"], m["tracking_error_rad"]
     rows = [
         ("walked (no fall, base within bounds, forward every cycle)", str(m["walked"])),
@@ -249,6 +256,6 @@ def format_walk(report: dict[str, Any]) -> str:
         ("planned poses stable by the oracle", f"{100 * m['planned_poses_stable_by_oracle']:.1f} %"),
         ("max planned joint speed", f"{m['max_planned_joint_speed_rad_s']:.2f} rad/s (limit {plan['speed_limit_rad_s']:.0f})"),
     ]
-    lines = [f"MuJoCo, friction {report['friction']}, PD Kp {report['kp']} Kd {report['kd']}, static-torque "
-             f"feed-forward {report['feedforward']}.", "", "| quantity | value |", "|---|---|"]
+    lines = [f"MuJoCo, friction {report['friction']}, {describe_tracking(tracking)}.", "",
+             "| quantity | value |", "|---|---|"]
     return "\n".join(lines + [f"| {a} | {b} |" for a, b in rows])

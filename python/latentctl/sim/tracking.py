@@ -1,0 +1,232 @@
+"""Tracking controllers for a planned walk in MuJoCo: joint PD with the planned static torques, and a
+contact-force balance controller (`latentctl simulate WALK --controller balance`).
+
+Joint PD tracks the planned joint angles; the floating base goes wherever the legs' compliance takes it, and
+whatever internal forces the tracking errors make between the stance feet reach the ground. On μ = 0.5 they
+exceed friction and the feet slide (docs/walking.md).
+
+The balance controller is the quasi-static one of the legged-robot literature (virtual model / force
+distribution). Each millisecond, from the measured state:
+1. the desired total wrench on the robot: the weight, a PD pull of the measured CoM towards the planned one
+   (in the world) and of the base's attitude towards the planned one;
+2. distributed over the stance feet (planned in contact and touching the floor) as forces inside friction
+   pyramids that use only `friction_fraction` of μ: non-negative least squares on the pyramid edges, with a
+   small regularisation that picks the least-force solution;
+3. mapped to joint torques τ = b(q, q̇) − Σ J_iᵀ f_i (b: MuJoCo's gravity and Coriolis terms at the joints,
+   J_i: the foot's contact-point Jacobian), plus joint PD towards the plan: softer on stance legs, so that
+   the forces, not the joint stiffness, carry the body.
+
+The planned world motion of the base comes from the plan itself (`planned_base_motion`): the rigid motion
+that keeps each held foot where it touched down.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from latentctl.sim.mujoco_sim import Simulation
+
+CONTROLLERS = ("pd", "balance")
+GRAVITY = 9.81  #: [m/s^2], as the core's
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """How MuJoCo tracks a plan. Gains are per joint; the balance gains are accelerations per metre (CoM) and
+    torques per radian (attitude)."""
+
+    controller: str = "pd"          #: 'pd': joint PD (+ planned static torques); 'balance': contact-force balance
+    kp: float = 300.0               #: [N m/rad] joint PD stiffness (every leg with 'pd', swing legs with 'balance')
+    kd: float = 6.0                 #: [N m s/rad] joint PD damping
+    feedforward: bool = True        #: 'pd': add the planned static joint torques (the oracle's force distribution)
+    stance_kp: float = 100.0        #: [N m/rad] 'balance': joint PD stiffness of the stance legs
+    stance_kd: float = 6.0          #: [N m s/rad] 'balance': joint PD damping of the stance legs
+    com_kp: float = 50.0            #: [1/s^2] 'balance': CoM position gain
+    com_kd: float = 10.0            #: [1/s] 'balance': CoM velocity gain
+    attitude_kp: float = 100.0      #: [N m/rad] 'balance': base attitude gain
+    attitude_kd: float = 10.0       #: [N m s/rad] 'balance': base angular velocity gain
+    friction_fraction: float = 0.2  #: 'balance': the share of μ the force distribution may use
+    regularisation: float = 1e-4    #: 'balance': weight of the edge forces' squared norm [1/N^2 relative]
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"controller must be one of {CONTROLLERS}, got '{self.controller}'")
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{f.name} must be finite and nonnegative, got {v}")
+        if not 0 < self.friction_fraction <= 1:
+            raise ValueError(f"friction_fraction must be in (0, 1], got {self.friction_fraction}")
+
+
+def kabsch(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The rotation R (3, 3) and translation t (3,) minimising Σ |R a_i + t − b_i|² for points a, b (n, 3),
+    n ≥ 3 not collinear (Kabsch, with the reflection excluded)."""
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    u, _, vt = np.linalg.svd((a - ca).T @ (b - cb))
+    d = np.diag([1.0, 1.0, np.sign(np.linalg.det(vt.T @ u.T))])
+    rot = vt.T @ d @ u.T
+    return rot, cb - rot @ ca
+
+
+def planned_base_motion(feet: np.ndarray, contacts: np.ndarray, rotation0: np.ndarray | None = None,
+                        translation0: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The world pose of the base implied by a plan whose held feet stay where they touched down.
+
+    feet (T, 4, 3) [m]: planned feet in the base frame; contacts (T, 4) bool: planned contacts. The first pose
+    is (rotation0, translation0) (default: identity, origin). At each sample the pose is the rigid fit
+    (`kabsch`) of the held feet to their anchors (three or more feet held; with one or two, a translation);
+    a foot touching down is anchored where the current pose puts it, at the height of the other held feet.
+    Returns rotations (T, 3, 3) and translations (T, 3): world = R · base + t."""
+    feet, contacts = np.asarray(feet, dtype=float), np.asarray(contacts, dtype=bool)
+    if feet.ndim != 3 or feet.shape[1:] != (4, 3) or contacts.shape != feet.shape[:2]:
+        raise ValueError(f"feet (T, 4, 3) and contacts (T, 4) expected, got {feet.shape} and {contacts.shape}")
+    rot = np.eye(3) if rotation0 is None else np.asarray(rotation0, dtype=float)
+    trans = np.zeros(3) if translation0 is None else np.asarray(translation0, dtype=float)
+    rots, transs = np.empty((len(feet), 3, 3)), np.empty((len(feet), 3))
+    anchors: dict[int, np.ndarray] = {}
+    for i in range(len(feet)):
+        held = np.flatnonzero(contacts[i])
+        anchors = {f: a for f, a in anchors.items() if f in held}
+        kept = [f for f in held if f in anchors]
+        if len(kept) >= 3:
+            rot, trans = kabsch(feet[i, kept], np.array([anchors[f] for f in kept]))
+        elif kept:
+            trans = np.mean([anchors[f] - rot @ feet[i, f] for f in kept], axis=0)
+        for f in held:
+            if f not in anchors:
+                w = rot @ feet[i, f] + trans
+                if kept:
+                    w[2] = np.mean([anchors[g][2] for g in kept])
+                anchors[f] = w
+        rots[i], transs[i] = rot, trans
+    return rots, transs
+
+
+def _rotation_log(rot: np.ndarray) -> np.ndarray:
+    """The rotation vector (3,) [rad] of a rotation matrix (angles below π)."""
+    angle = np.arccos(np.clip((np.trace(rot) - 1) / 2, -1.0, 1.0))
+    axis = np.array([rot[2, 1] - rot[1, 2], rot[0, 2] - rot[2, 0], rot[1, 0] - rot[0, 1]])
+    return axis * (0.5 if angle < 1e-9 else angle / (2 * np.sin(angle)))
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def distribute_wrench(points: np.ndarray, com: np.ndarray, wrench: np.ndarray, mu: float,
+                      regularisation: float = 1e-4) -> np.ndarray:
+    """Contact forces (n, 3) [N] at `points` (n, 3) [m, world] whose total force and moment about `com` (3,)
+    best match `wrench` (6,) (force [N], moment [N m]), each inside the 4-edge friction pyramid of coefficient
+    `mu` about the world's z axis (flat ground). Non-negative least squares on the edge forces."""
+    from scipy.optimize import nnls
+
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    n = len(points)
+    if n == 0:
+        return np.zeros((0, 3))
+    edges = np.array([[mu, 0, 1], [0, mu, 1], [-mu, 0, 1], [0, -mu, 1]]) / np.sqrt(1 + mu * mu)   # (4, 3)
+    a = np.zeros((6, 4 * n))
+    for j, p in enumerate(points):
+        a[:3, 4 * j:4 * j + 4] = edges.T
+        a[3:, 4 * j:4 * j + 4] = _skew(p - com) @ edges.T
+    scale = np.sqrt(regularisation)
+    beta, _ = nnls(np.vstack([a, scale * np.eye(4 * n)]), np.concatenate([wrench, np.zeros(4 * n)]))
+    return (beta.reshape(n, 4) @ edges).reshape(n, 3)
+
+
+class BalanceController:
+    """The contact-force balance controller of the module docstring, for one plan.
+
+    plan_feet (T, 4, 3), plan_com (T, 3) [m]: the plan's feet and CoM in the base frame; contacts (T, 4);
+    rate [Hz]: the plan's sample rate."""
+
+    def __init__(self, config: TrackingConfig, plan_feet: np.ndarray, plan_com: np.ndarray, contacts: np.ndarray,
+                 rate: float) -> None:
+        self.config, self.rate = config, float(rate)
+        self.plan_feet, self.plan_com = np.asarray(plan_feet, float), np.asarray(plan_com, float)
+        self.contacts = np.asarray(contacts, dtype=bool)
+        if self.plan_feet.shape != (len(self.contacts), 4, 3) or self.plan_com.shape != (len(self.contacts), 3):
+            raise ValueError(f"plan: feet (T, 4, 3), com (T, 3) and contacts (T, 4) expected, got "
+                             f"{self.plan_feet.shape}, {self.plan_com.shape} and {self.contacts.shape}")
+
+    def reset(self, sim: Simulation) -> None:
+        """Anchor the plan's world motion at the simulated robot's first pose (after `Simulation.reset`)."""
+        import mujoco
+
+        d, m = sim.data, sim.model
+        base = m.body("base").id
+        rot0 = d.xmat[base].reshape(3, 3).copy()
+        self.rotations, trans = planned_base_motion(self.plan_feet, self.contacts, rot0, d.xpos[base].copy())
+        self.com = np.einsum("tij,tj->ti", self.rotations, self.plan_com) + trans
+        self.com_velocity = np.gradient(self.com, 1 / self.rate, axis=0) if len(self.com) > 1 else 0 * self.com
+        self.base, self.mass = base, float(m.body_subtreemass[base])
+        # the contact point of a foot on flat ground: below its sphere's centre by the radius
+        self.radius = np.zeros(4)
+        for g in sim.foot_geoms:
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE and m.geom_bodyid[g] in sim.foot_bodies:
+                self.radius[sim.foot_bodies.index(m.geom_bodyid[g])] = m.geom_size[g][0]
+        self.jacobian = np.zeros((3, m.nv))
+        self.mu = sim.friction * self.config.friction_fraction
+        self.leg_of_joint = np.zeros(sim.robot.nq, dtype=int)  # the leg (foot index) that moves each joint
+        for leg in range(4):
+            self.leg_of_joint[sim.robot.leg_joints(leg)] = leg
+
+    def torque(self, sim: Simulation, k: int, q_ref: np.ndarray, tau_ff: np.ndarray) -> np.ndarray:
+        """Joint torques (nq,) [N m] towards sample k of the plan (q_ref: its interpolated joint angles)."""
+        import mujoco
+
+        c, d, m = self.config, sim.data, sim.model
+        q, qd = d.qpos[sim.qadr], d.qvel[sim.dadr]
+        stance_joint = self.contacts[k][self.leg_of_joint]
+        kp = np.where(stance_joint, c.stance_kp, c.kp)
+        kd = np.where(stance_joint, c.stance_kd, c.kd)
+        tau = kp * (q_ref - q) - kd * qd + d.qfrc_bias[sim.dadr]
+        touching, _ = sim._foot_contacts()
+        stance = np.flatnonzero(self.contacts[k] & touching)
+        com = d.subtree_com[self.base].copy()
+        rot = d.xmat[self.base].reshape(3, 3)
+        force = self.mass * (np.array([0, 0, GRAVITY]) + c.com_kp * (self.com[k] - com)
+                             + c.com_kd * (self.com_velocity[k] - d.qvel[:3]))
+        moment = c.attitude_kp * _rotation_log(self.rotations[k] @ rot.T) - c.attitude_kd * (rot @ d.qvel[3:6])
+        points = np.array([d.xpos[sim.foot_bodies[f]] - [0, 0, self.radius[f]] for f in stance]).reshape(-1, 3)
+        forces = distribute_wrench(points, com, np.concatenate([force, moment]), self.mu, c.regularisation)
+        for f, p, fc in zip(stance, points, forces):
+            mujoco.mj_jac(m, d, self.jacobian, None, p, sim.foot_bodies[f])
+            tau -= self.jacobian[:, sim.dadr].T @ fc
+        return tau
+
+
+class PDController:
+    """Joint PD towards the plan plus the given feed-forward torques (the planned static ones, or zeros)."""
+
+    def __init__(self, kp: float = 300.0, kd: float = 6.0) -> None:
+        self.kp, self.kd = float(kp), float(kd)
+
+    def reset(self, sim: Simulation) -> None:
+        pass
+
+    def torque(self, sim: Simulation, k: int, q_ref: np.ndarray, tau_ff: np.ndarray) -> np.ndarray:
+        return self.kp * (q_ref - sim.data.qpos[sim.qadr]) - self.kd * sim.data.qvel[sim.dadr] + tau_ff
+
+
+def describe_tracking(tracking: dict) -> str:
+    """One line naming a TrackingConfig (as a dict, from a report) and its gains."""
+    t = tracking
+    if t["controller"] == "pd":
+        return f"joint PD Kp {t['kp']:g} Kd {t['kd']:g}, static-torque feed-forward {t['feedforward']}"
+    return (f"balance controller (CoM {t['com_kp']:g}/{t['com_kd']:g}, attitude {t['attitude_kp']:g}/"
+            f"{t['attitude_kd']:g}, {t['friction_fraction']:g} of mu), joint PD swing {t['kp']:g}/{t['kd']:g}, "
+            f"stance {t['stance_kp']:g}/{t['stance_kd']:g}")
+
+
+def make_controller(config: TrackingConfig, plan: dict[str, np.ndarray], rate: float
+                    ) -> PDController | BalanceController:
+    """The controller of `config` for a plan (walk.npz arrays: feet, com, contacts)."""
+    if config.controller == "pd":
+        return PDController(config.kp, config.kd)
+    return BalanceController(config, plan["feet"], plan["com"], plan["contacts"], rate)
