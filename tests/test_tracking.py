@@ -83,6 +83,7 @@ def test_balance_controller_returns_after_a_push_without_sliding(anymal_b):
     same way, slides its feet by more than 5 mm and stays displaced."""
     pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
     from latentctl.sim import Simulation
+    from latentctl.sim import Push
     from latentctl.sim.tracking import BalanceController, PDController
 
     robot = anymal_b
@@ -94,19 +95,9 @@ def test_balance_controller_returns_after_a_push_without_sliding(anymal_b):
     oracle = latentctl.StabilityOracle(robot, friction=0.5, torque_limit=80.0)
     static = np.tile(oracle.check(robot.standing, [0.0, 0.0, -9.81], contacts[0])["torques"], (T, 1))
 
-    class Pushed:  # a controller, with a lateral push on the base from 0.5 s to 0.7 s
-        def __init__(self, inner):
-            self.inner = inner
-
-        def reset(self, s):
-            self.inner.reset(s)
-
-        def torque(self, s, k, q_ref, tau_ff):
-            s.data.xfrc_applied[s.model.body("base").id, :3] = [0, 60.0, 0] if 100 <= k < 140 else 0.0
-            return self.inner.torque(s, k, q_ref, tau_ff)
-
     def pushed(controller, feedforward=None):
-        res = Simulation(robot, friction=0.5).run(q, controller=Pushed(controller), feedforward=feedforward)
+        res = Simulation(robot, friction=0.5).run(q, controller=controller, feedforward=feedforward,
+                                                  pushes=[Push(0.5, 60.0, "y", 0.2)])
         assert not res.fell and res.contacts.all()
         moved = res.base_position - res.base_position[0]
         return np.abs(moved[:, 1]).max(), np.abs(moved[-1]).max(), \
@@ -117,3 +108,57 @@ def test_balance_controller_returns_after_a_push_without_sliding(anymal_b):
     assert peak > 0.005 and final < 0.002 and slip < 0.002
     _, pd_final, pd_slip = pushed(PDController(), static)
     assert pd_slip > 0.005 and pd_final > 0.003
+
+
+def test_pushes_and_payloads_are_what_they_say(anymal_b):
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
+    import mujoco
+
+    from latentctl.sim import Push, Simulation
+
+    p = Push.parse("6:-80:x:0.25")
+    assert (p.time, p.force, p.axis, p.duration) == (6.0, -80.0, "x", 0.25)
+    np.testing.assert_array_equal(p.wrench(6.1), [-80.0, 0, 0])
+    assert not p.wrench(6.25).any() and not p.wrench(5.99).any()
+    assert Push.parse("1:50:z").duration == 0.1
+    for bad, match in (("1:50", "T:NEWTONS:AXIS"), ("a:50:y", "must be numbers"), ("1:50:w", "axis must be"),
+                       ("1:50:y:0", "positive duration")):
+        with pytest.raises(ValueError, match=match):
+            Push.parse(bad)
+    # a payload of 5 kg at the base origin: the mass grows by 5 kg and the CoM moves towards the base origin
+    plain, loaded = Simulation(anymal_b), Simulation(anymal_b, payload=5.0)
+    assert loaded.model.body_mass.sum() == pytest.approx(anymal_b.total_mass + 5.0, abs=1e-9)
+    for s in (plain, loaded):
+        s.reset(anymal_b.standing)
+    base = plain.model.body("base").id
+    origin = plain.data.xpos[base]
+    expected = (anymal_b.total_mass * plain.data.subtree_com[base] + 5.0 * origin) / (anymal_b.total_mass + 5.0)
+    np.testing.assert_allclose(loaded.data.subtree_com[base], expected, atol=1e-9)
+    assert mujoco.mj_getTotalmass(loaded.model) == pytest.approx(anymal_b.total_mass + 5.0)
+    with pytest.raises(ValueError, match="payload"):
+        Simulation(anymal_b, payload=-1.0)
+
+
+def test_retimed_plan_keeps_its_path_and_its_flags():
+    from latentctl.sim.walk_sim import retime_plan
+
+    T, horizon = 81, 20                                     # four windows of 20 samples
+    t = np.arange(T, dtype=float)
+    contacts = np.ones((T, 4), dtype=bool)
+    contacts[30:50, 2] = False
+    plan = {"q": np.stack([t, t ** 2], axis=1), "contacts": contacts, "stance": (t // 20).astype(int),
+            "scalar": np.array(3.0)}
+    fast = retime_plan(plan, horizon, 10)                   # twice the pace
+    assert len(fast["q"]) == 41
+    np.testing.assert_allclose(fast["q"][:, 0], t[::2])    # on the old samples exactly
+    np.testing.assert_array_equal(fast["contacts"], contacts[::2])
+    np.testing.assert_array_equal(fast["stance"], plan["stance"][::2])
+    slow = retime_plan(plan, horizon, 40)                   # half the pace: midpoints interpolated
+    assert len(slow["q"]) == 161
+    np.testing.assert_allclose(slow["q"][1], [0.5, 0.5])   # linear in time between samples 0 and 1
+    assert slow["contacts"][59, 2] and not slow["contacts"][60, 2]   # the nearest earlier flag (29.5 -> 29)
+    assert fast["scalar"] == 3.0
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        retime_plan(plan, horizon, 1.2)
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        retime_plan(plan, horizon, float("nan"))

@@ -349,8 +349,11 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     from latentctl.sim.tracking import TrackingConfig
 
+    from latentctl.sim.mujoco_sim import Push
+
     report = simulate_walk(args.walk, friction=args.friction, tracking=config_from_args(TrackingConfig, args),
-                           render=not args.no_render)
+                           pushes=[Push.parse(p) for p in args.push], payload=args.payload,
+                           transition_seconds=args.transition_seconds, render=not args.no_render)
     print(format_walk(report))
     for f in report["files"]:
         print(f"wrote {f}")
@@ -526,6 +529,11 @@ def build_parser() -> argparse.ArgumentParser:
     from latentctl.sim.tracking import CONTROLLERS, TrackingConfig
 
     add_config_flags(p, TrackingConfig, choices={"controller": CONTROLLERS})
+    p.add_argument("--push", action="append", default=[], metavar="T:NEWTONS:AXIS[:SECONDS]",
+                   help="an external force on the base at T s (axis x, y or z; default 0.1 s); repeatable")
+    p.add_argument("--payload", type=float, default=0.0, metavar="KG", help="extra mass on the base [kg]")
+    p.add_argument("--transition-seconds", type=float, default=None, metavar="S",
+                   help="time per stance transition: the plan played at this pace (default: as planned, 2 s)")
     p.add_argument("--no-render", action="store_true", help="skip the GIF")
     p.set_defaults(func=_cmd_simulate)
 

@@ -7,6 +7,6 @@ import os
 # without a GPU or display) unless the user chose another.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from latentctl.sim.mujoco_sim import Simulation, SimulationResult, load_model
+from latentctl.sim.mujoco_sim import Push, Simulation, SimulationResult, load_model
 
-__all__ = ["Simulation", "SimulationResult", "load_model"]
+__all__ = ["Push", "Simulation", "SimulationResult", "load_model"]

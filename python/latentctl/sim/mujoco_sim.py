@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -90,6 +90,42 @@ def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 
     return model, np.array(qadr), np.array(dadr)
 
 
+@dataclass(frozen=True)
+class Push:
+    """An external force on the base: `force` [N] along world axis `axis` ('x', 'y' or 'z'; negative force
+    pushes the other way), from `time` [s after the trajectory's start] for `duration` [s]."""
+
+    time: float
+    force: float
+    axis: str = "y"
+    duration: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.axis not in ("x", "y", "z"):
+            raise ValueError(f"push axis must be x, y or z, got '{self.axis}'")
+        if not (np.isfinite([self.time, self.force, self.duration]).all() and self.time >= 0 and self.duration > 0):
+            raise ValueError(f"push: time >= 0, a finite force and a positive duration expected, got {self}")
+
+    @classmethod
+    def parse(cls, text: str) -> "Push":
+        """From 'T:NEWTONS:AXIS[:SECONDS]' (the `--push` flag), e.g. '6:80:y:0.2'."""
+        parts = text.split(":")
+        if len(parts) not in (3, 4):
+            raise ValueError(f"--push: expected T:NEWTONS:AXIS[:SECONDS], got '{text}'")
+        try:
+            numbers = [float(parts[0]), float(parts[1])] + ([float(parts[3])] if len(parts) == 4 else [])
+        except ValueError:
+            raise ValueError(f"--push: T, NEWTONS and SECONDS must be numbers, got '{text}'") from None
+        return cls(numbers[0], numbers[1], parts[2], *numbers[2:])
+
+    def wrench(self, t: float) -> np.ndarray:
+        """The force (3,) [N, world] at time t [s]."""
+        out = np.zeros(3)
+        if self.time <= t < self.time + self.duration:
+            out["xyz".index(self.axis)] = self.force
+        return out
+
+
 @dataclass
 class SimulationResult:
     """Signals sampled at the trajectory's rate: time (T,), base position (T, 3) [m], roll/pitch/yaw (T, 3)
@@ -136,15 +172,27 @@ def _rpy(quat: np.ndarray) -> np.ndarray:
 class Simulation:
     """PD tracking (torques clipped to the URDF effort limits) of joint trajectories on flat ground.
 
-    A fall: the base lower than `min_height` [m] or |roll|, |pitch| above `max_tilt` [rad]."""
+    A fall: the base lower than `min_height` [m] or |roll|, |pitch| above `max_tilt` [rad]. `payload` [kg]: a
+    point mass added to the base at its origin (a carried load the plan does not know of)."""
 
     def __init__(self, robot: latentctl.Robot, kp: float = 300.0, kd: float = 6.0, friction: float = 1.0,
-                 min_height: float = 0.25, max_tilt: float = 0.6, timestep: float = 1e-3) -> None:
+                 min_height: float = 0.25, max_tilt: float = 0.6, timestep: float = 1e-3, payload: float = 0.0) -> None:
         import mujoco
 
+        if not (np.isfinite(payload) and payload >= 0):
+            raise ValueError(f"payload must be a nonnegative mass [kg], got {payload}")
         self.robot, self.kp, self.kd, self.friction = robot, kp, kd, float(friction)
-        self.min_height, self.max_tilt = min_height, max_tilt
+        self.min_height, self.max_tilt, self.payload = min_height, max_tilt, float(payload)
         self.model, self.qadr, self.dadr = load_model(robot, friction, timestep)
+        if payload > 0:  # a point mass at the base origin: the base's mass grows, its CoM moves towards the origin
+            base = self.model.body("base").id
+            m0, c0 = self.model.body_mass[base], self.model.body_ipos[base].copy()
+            self.model.body_mass[base] = m0 + payload
+            self.model.body_ipos[base] = c0 * m0 / (m0 + payload)
+            # the inertia about the new CoM gains the parallel-axis terms of both masses (diagonal part)
+            shift = m0 * payload / (m0 + payload) * (np.dot(c0, c0) - c0 ** 2)
+            self.model.body_inertia[base] += shift
+            mujoco.mj_setConst(self.model, mujoco.MjData(self.model))
         self.data = mujoco.MjData(self.model)
         self.effort = np.minimum(robot.effort_limits, 1e6)
         self.foot_bodies = [self.model.body(f).id for f in robot.foot_names]
@@ -182,13 +230,14 @@ class Simulation:
         return flags, points
 
     def run(self, q_traj: np.ndarray, rate: float = 200.0, settle: float = 0.5,
-            feedforward: np.ndarray | None = None, controller: Any = None) -> SimulationResult:
+            feedforward: np.ndarray | None = None, controller: Any = None,
+            pushes: Sequence[Push] = ()) -> SimulationResult:
         """Track q_traj (T, nq) at `rate` [Hz] (linear interpolation at the physics rate) after holding its
         first pose for `settle` seconds; signals are sampled at `rate`. `feedforward` (T, nq) [N m]: joint
         torques given to the controller (for instance the planned static torques), interpolated the same way.
         `controller`: an object with reset(sim) and torque(sim, sample, q_ref, tau_ff) -> (nq,) [N m]
         (`latentctl.sim.tracking`; default: joint PD with this simulation's gains); torques are clipped to
-        the URDF efforts."""
+        the URDF efforts. `pushes`: external forces on the base (`Push`), timed from the trajectory's start."""
         import mujoco
 
         from latentctl.sim.tracking import PDController
@@ -211,17 +260,23 @@ class Simulation:
         dt = m.opt.timestep
         substeps = max(1, int(round(1.0 / (rate * dt))))
 
+        base = m.body("base").id
+        settle_steps = int(settle / dt)
+
         def step_to(k: int, q_ref: np.ndarray, tau_ff: np.ndarray) -> None:
             tau = np.clip(controller.torque(self, k, q_ref, tau_ff), -self.effort, self.effort)
             d.qfrc_applied[:] = 0.0
             d.qfrc_applied[self.dadr] = tau
+            t = d.time - t0
+            d.xfrc_applied[base, :3] = sum((p.wrench(t) for p in pushes), np.zeros(3))
             mujoco.mj_step(m, d)
 
-        for _ in range(int(settle / dt)):
+        t0 = d.time + settle_steps * dt  # the trajectory's start, after the settling
+        for _ in range(settle_steps):
             step_to(0, q_traj[0], feedforward[0])
         rows = {k: [] for k in ("time", "base", "rpy", "q", "contacts", "feet", "quat", "points", "rot")}
         fell, fall_time = False, None
-        t0 = d.time
+        t0 = d.time  # the same instant, without the rounding of the sum
         for i in range(len(q_traj)):
             # row i is the state at time i / rate: the reference moves from sample i - 1 to sample i before it
             if i > 0:

@@ -43,13 +43,16 @@ class TrackingConfig:
     kp: float = 300.0               #: [N m/rad] joint PD stiffness (every leg with 'pd', swing legs with 'balance')
     kd: float = 6.0                 #: [N m s/rad] joint PD damping
     feedforward: bool = True        #: 'pd': add the planned static joint torques (the oracle's force distribution)
-    stance_kp: float = 100.0        #: [N m/rad] 'balance': joint PD stiffness of the stance legs
+    stance_kp: float = 50.0         #: [N m/rad] 'balance': joint PD stiffness of the stance legs
     stance_kd: float = 6.0          #: [N m s/rad] 'balance': joint PD damping of the stance legs
     com_kp: float = 50.0            #: [1/s^2] 'balance': CoM position gain
     com_kd: float = 10.0            #: [1/s] 'balance': CoM velocity gain
+    height_kp: float = 50.0         #: [1/s^2] 'balance': CoM height gain (vertical forces cannot make feet slide)
+    height_kd: float = 10.0         #: [1/s] 'balance': CoM vertical velocity gain
     attitude_kp: float = 100.0      #: [N m/rad] 'balance': base attitude gain
     attitude_kd: float = 10.0       #: [N m s/rad] 'balance': base angular velocity gain
     friction_fraction: float = 0.2  #: 'balance': the share of μ the force distribution may use
+    relative: bool = True           #: 'balance': targets from the measured stance feet (see BalanceController)
     regularisation: float = 1e-4    #: 'balance': weight of the edge forces' squared norm [1/N^2 relative]
 
     def __post_init__(self) -> None:
@@ -143,11 +146,13 @@ class BalanceController:
     """The contact-force balance controller of the module docstring, for one plan.
 
     plan_feet (T, 4, 3), plan_com (T, 3) [m]: the plan's feet and CoM in the base frame; contacts (T, 4);
-    rate [Hz]: the plan's sample rate."""
+    rate [Hz]: the plan's sample rate; friction: the μ the controller assumes (the plan's oracle's: it does
+    not know the ground's), None for the simulated ground's."""
 
     def __init__(self, config: TrackingConfig, plan_feet: np.ndarray, plan_com: np.ndarray, contacts: np.ndarray,
-                 rate: float) -> None:
+                 rate: float, friction: float | None = None) -> None:
         self.config, self.rate = config, float(rate)
+        self.friction = friction  # the μ the controller assumes (the plan's); None: the simulated ground's
         self.plan_feet, self.plan_com = np.asarray(plan_feet, float), np.asarray(plan_com, float)
         self.contacts = np.asarray(contacts, dtype=bool)
         if self.plan_feet.shape != (len(self.contacts), 4, 3) or self.plan_com.shape != (len(self.contacts), 3):
@@ -171,28 +176,49 @@ class BalanceController:
             if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE and m.geom_bodyid[g] in sim.foot_bodies:
                 self.radius[sim.foot_bodies.index(m.geom_bodyid[g])] = m.geom_size[g][0]
         self.jacobian = np.zeros((3, m.nv))
-        self.mu = sim.friction * self.config.friction_fraction
+        self.mu = (sim.friction if self.friction is None else self.friction) * self.config.friction_fraction
         self.leg_of_joint = np.zeros(sim.robot.nq, dtype=int)  # the leg (foot index) that moves each joint
         for leg in range(4):
             self.leg_of_joint[sim.robot.leg_joints(leg)] = leg
+
+    def _targets(self, sim: Simulation, k: int, q_ref: np.ndarray, stance: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(base rotation (3, 3), CoM (3,), joint angles (nq,)) to track at sample k. With config.relative and
+        three or more stance feet, the base pose is the plan's relative to where those feet are now (the rigid
+        fit of the planned feet to the measured ones), and the stance legs' joint targets reach the measured
+        feet from it (leg IK): the stance PD then moves the body as planned instead of pulling the feet
+        towards where the plan had put them. Otherwise, the plan's world motion and joint angles."""
+        if not (self.config.relative and len(stance) >= 3):
+            return self.rotations[k], self.com[k], q_ref
+        feet = np.array([sim.data.xpos[sim.foot_bodies[f]] for f in stance])
+        rot, trans = kabsch(self.plan_feet[k, stance], feet)
+        targets = sim.robot.foot_positions(q_ref)
+        targets[stance] = (feet - trans) @ rot                       # the measured feet in the target base frame
+        q_ik, converged, _ = sim.robot.inverse_kinematics(targets, q_ref)
+        legs = np.zeros(4, dtype=bool)
+        legs[stance] = converged[stance]
+        return rot, rot @ self.plan_com[k] + trans, np.where(legs[self.leg_of_joint], q_ik, q_ref)
 
     def torque(self, sim: Simulation, k: int, q_ref: np.ndarray, tau_ff: np.ndarray) -> np.ndarray:
         """Joint torques (nq,) [N m] towards sample k of the plan (q_ref: its interpolated joint angles)."""
         import mujoco
 
         c, d, m = self.config, sim.data, sim.model
+        touching, _ = sim._foot_contacts()
+        stance = np.flatnonzero(self.contacts[k] & touching)
+        rot_target, com_target, q_target = self._targets(sim, k, q_ref, stance)
         q, qd = d.qpos[sim.qadr], d.qvel[sim.dadr]
         stance_joint = self.contacts[k][self.leg_of_joint]
         kp = np.where(stance_joint, c.stance_kp, c.kp)
         kd = np.where(stance_joint, c.stance_kd, c.kd)
-        tau = kp * (q_ref - q) - kd * qd + d.qfrc_bias[sim.dadr]
-        touching, _ = sim._foot_contacts()
-        stance = np.flatnonzero(self.contacts[k] & touching)
+        tau = kp * (q_target - q) - kd * qd + d.qfrc_bias[sim.dadr]
         com = d.subtree_com[self.base].copy()
         rot = d.xmat[self.base].reshape(3, 3)
-        force = self.mass * (np.array([0, 0, GRAVITY]) + c.com_kp * (self.com[k] - com)
-                             + c.com_kd * (self.com_velocity[k] - d.qvel[:3]))
-        moment = c.attitude_kp * _rotation_log(self.rotations[k] @ rot.T) - c.attitude_kd * (rot @ d.qvel[3:6])
+        kp_com = np.array([c.com_kp, c.com_kp, c.height_kp])
+        kd_com = np.array([c.com_kd, c.com_kd, c.height_kd])
+        force = self.mass * (np.array([0, 0, GRAVITY]) + kp_com * (com_target - com)
+                             + kd_com * (self.com_velocity[k] - d.qvel[:3]))
+        moment = c.attitude_kp * _rotation_log(rot_target @ rot.T) - c.attitude_kd * (rot @ d.qvel[3:6])
         points = np.array([d.xpos[sim.foot_bodies[f]] - [0, 0, self.radius[f]] for f in stance]).reshape(-1, 3)
         forces = distribute_wrench(points, com, np.concatenate([force, moment]), self.mu, c.regularisation)
         for f, p, fc in zip(stance, points, forces):
@@ -224,9 +250,10 @@ def describe_tracking(tracking: dict) -> str:
             f"stance {t['stance_kp']:g}/{t['stance_kd']:g}")
 
 
-def make_controller(config: TrackingConfig, plan: dict[str, np.ndarray], rate: float
+def make_controller(config: TrackingConfig, plan: dict[str, np.ndarray], rate: float, friction: float | None = None
                     ) -> PDController | BalanceController:
-    """The controller of `config` for a plan (walk.npz arrays: feet, com, contacts)."""
+    """The controller of `config` for a plan (walk.npz arrays: feet, com, contacts); friction: the μ it
+    assumes (see BalanceController)."""
     if config.controller == "pd":
         return PDController(config.kp, config.kd)
-    return BalanceController(config, plan["feet"], plan["com"], plan["contacts"], rate)
+    return BalanceController(config, plan["feet"], plan["com"], plan["contacts"], rate, friction)

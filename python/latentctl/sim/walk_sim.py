@@ -15,7 +15,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -23,7 +23,7 @@ import latentctl
 from latentctl.control.judge import SLIP_TOLERANCE  # [m] sliding over a contact phase still counted as held
 from latentctl.control.walk_contacts import contact_phases
 from latentctl.io import atomic_path, write_json_atomic, write_npz_atomic
-from latentctl.sim.mujoco_sim import Simulation, SimulationResult
+from latentctl.sim.mujoco_sim import Push, Simulation, SimulationResult
 from latentctl.sim.tracking import TrackingConfig, describe_tracking, make_controller
 
 #: "walks without falling": bounds on the base over the whole walk (documented in docs/walking.md)
@@ -95,6 +95,29 @@ def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], rate: float
         "max_simulated_joint_speed_rad_s": float(speed_sim.max()),
         "planned_poses_stable_by_oracle": float(plan["oracle_stable"].mean()),
     }
+
+
+def retime_plan(plan: dict[str, np.ndarray], horizon: int, new_horizon: float) -> dict[str, np.ndarray]:
+    """The plan played at another pace: each window of `horizon` samples stretched or squeezed to
+    round(new_horizon) samples at the same rate. Real arrays are interpolated linearly in time; flags and
+    labels (bool, integer) take the nearest earlier sample."""
+    if not (np.isfinite(new_horizon) and round(new_horizon) >= 2):
+        raise ValueError(f"transition_seconds: at least 2 samples per stance transition expected, got {new_horizon:.3g}")
+    new = int(round(new_horizon))
+    T = len(plan["q"])
+    positions = np.arange(int(round((T - 1) * new / horizon)) + 1) * (horizon / new)       # in old samples
+    lo = np.minimum(positions.astype(int), T - 1)
+    hi, w = np.minimum(lo + 1, T - 1), positions - lo
+    out = {}
+    for k, v in plan.items():
+        if v.ndim == 0 or len(v) != T:
+            out[k] = v
+        elif np.issubdtype(v.dtype, np.floating):
+            ww = w.reshape((-1,) + (1,) * (v.ndim - 1))
+            out[k] = (1 - ww) * v[lo] + ww * v[hi]
+        else:
+            out[k] = v[lo]
+    return out
 
 
 class RenderingUnavailable(RuntimeError):
@@ -199,22 +222,36 @@ def walk_figures(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
 
 
 def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, tracking: TrackingConfig | None = None,
+                  pushes: Sequence[Push] = (), payload: float = 0.0, transition_seconds: float | None = None,
                   render: bool = True, figures: bool = True) -> dict[str, Any]:
     """Simulate WALK/walk.npz; writes WALK/simulation.json, WALK/simulation.npz, the figures and walk.gif.
     friction: the ground's (default: the oracle's, from walk.json); tracking: the controller and its gains
-    (default: joint PD with the planned static torques)."""
+    (default: joint PD with the planned static torques); pushes: forces on the base; payload [kg]: a mass
+    on the base that the plan does not know of; transition_seconds: the time per stance transition, the plan
+    played faster or slower (default: as planned, its horizon at its rate)."""
     walk_dir = Path(walk_dir)
     tracking = TrackingConfig() if tracking is None else tracking
     plan, meta = load_walk(walk_dir)
     robot = latentctl.load_robot(meta["robot"])
     mu = float(meta["oracle"]["friction"] if friction is None else friction)
-    sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu)
-    rate = float(meta["rate_hz"])
+    sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu, payload=payload)
+    rate, horizon = float(meta["rate_hz"]), int(meta["config"]["horizon"])
+    if transition_seconds is not None:
+        plan = retime_plan(plan, horizon, transition_seconds * rate)
+        horizon = int(round(transition_seconds * rate))
+        plan["time"] = np.arange(len(plan["q"])) / rate
     # the planned static torques: the PD law's feed-forward (the balance controller makes its own)
     tau_ff = plan["torques"] if tracking.controller == "pd" and tracking.feedforward else None
-    result = sim.run(plan["q"], rate=rate, feedforward=tau_ff, controller=make_controller(tracking, plan, rate))
-    cycle = 8 * int(meta["config"]["horizon"])
+    # the controller assumes the plan's friction, not the ground's: it is not told of a slippery floor
+    controller = make_controller(tracking, plan, rate, friction=float(meta["oracle"]["friction"]))
+    result = sim.run(plan["q"], rate=rate, feedforward=tau_ff, controller=controller, pushes=pushes)
+    cycle = 8 * horizon
     metrics = walk_metrics(result, plan, rate, cycle)
+    # a push is survived when the robot does not fall after it (None: it had fallen before)
+    metrics["pushes"] = [{**dataclasses.asdict(p), "survived": None if result.fell and result.fall_time < p.time
+                          else not result.fell} for p in pushes]
+    metrics["payload_kg"] = float(payload)
+    metrics["transition_seconds"] = horizon / rate
     report = {"walk": str(walk_dir), "robot": meta["robot"], "friction": mu, "tracking": dataclasses.asdict(tracking),
               "latentctl_version": latentctl.__version__, "metrics": metrics,
               "plan": meta["summary"]}
@@ -256,6 +293,13 @@ def format_walk(report: dict[str, Any]) -> str:
         ("planned poses stable by the oracle", f"{100 * m['planned_poses_stable_by_oracle']:.1f} %"),
         ("max planned joint speed", f"{m['max_planned_joint_speed_rad_s']:.2f} rad/s (limit {plan['speed_limit_rad_s']:.0f})"),
     ]
+    if "transition_seconds" in m:
+        rows.append(("time per stance transition", f"{m['transition_seconds']:g} s"))
+    if m.get("payload_kg"):
+        rows.append(("payload on the base", f"{m['payload_kg']:g} kg"))
+    for p in m.get("pushes", []):
+        rows.append((f"push {p['force']:+g} N along {p['axis']} at {p['time']:g} s for {p['duration']:g} s",
+                     {True: "survived", False: "fell", None: "fell before it"}[p["survived"]]))
     lines = [f"MuJoCo, friction {report['friction']}, {describe_tracking(tracking)}.", "",
              "| quantity | value |", "|---|---|"]
     return "\n".join(lines + [f"| {a} | {b} |" for a, b in rows])
