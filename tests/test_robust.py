@@ -191,7 +191,20 @@ def test_gradient_matching_aligns_the_head_with_physics(tiny_runs, tmp_path):
         with torch.no_grad():
             return float(((model.stability_head(z).squeeze(-1) > 0) == (margin > 0)).float().mean())
 
-    assert agreement(tmp_path / "gm") >= agreement(root / "latent")
+    after, before = agreement(tmp_path / "gm"), agreement(root / "latent")
+    assert after >= before
+
+
+def test_rounds_take_their_heads_defaults():
+    from latentctl.training.robustify import RobustifyConfig
+
+    plain, gm = RobustifyConfig().for_head("pose"), RobustifyConfig().for_head("gradient-matched")
+    assert (plain.rounds, plain.patience, plain.accuracy_drop) == (3, 1, 0.005)
+    assert (gm.rounds, gm.patience, gm.accuracy_drop) == (10, 3, 0.02)
+    given = RobustifyConfig(rounds=2, patience=0, accuracy_drop=0.1).for_head("gradient-matched")
+    assert (given.rounds, given.patience, given.accuracy_drop) == (2, 0, 0.1)  # what was given stays
+    with pytest.raises(ValueError, match="patience"):
+        RobustifyConfig(patience=-1)
 
 
 def test_certified_stopping_freezes_certified_episodes(tiny_runs):

@@ -80,7 +80,7 @@ def _derived_run(models: Path, out: Path, row: Ablation, data: str, mining_episo
     derived = out / "models" / (f"{run.name}-pose" if row.derive == "pose" else f"{run.name}-rounds-{contact}")
     if not (derived / "evaluation.json").is_file():
         head = "pose" if row.derive == "pose" else ("latent" if row.kind == "latent" else "auto")
-        rounds = 0 if row.derive == "pose" else RobustifyConfig().rounds
+        rounds = 0 if row.derive == "pose" else None  # None: the head's default
         robustify(run, data, derived, RobustifyConfig(rounds=rounds, head=head, episodes=mining_episodes,
                                                       stabilise=dict(contact=contact)), progress=False)
         evaluate_run(derived, data)

@@ -455,11 +455,12 @@ def build_parser() -> argparse.ArgumentParser:
     from latentctl.training.robustify import HEADS, RobustifyConfig
 
     add_config_flags(p, RobustifyConfig, help={
-        "rounds": "fine-tunings at most (they stop when fooling stops falling)",
         "head": "auto: the pose head of a latent model (fitted if missing), the classifier of an input run; "
                 "gradient-matched: the head on z fitted to the oracle's margin of the decoded pose and to its "
                 "exact gradient in z (Sobolev training)",
         "episodes": "mining episodes per round",
+        "rounds": "fine-tunings at most, they stop when fooling stops falling (None: 3, 10 for gradient-matched)",
+        "patience": "rounds without a lower fooled rate before they stop (None: 1, 3 for gradient-matched)",
         "accuracy_drop": "a round whose training-split accuracy falls more than this ends the rounds "
                          "(None: 0.005, 0.02 for gradient-matched)",
     }, choices={"head": HEADS})

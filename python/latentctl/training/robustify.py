@@ -57,7 +57,7 @@ HEADS = ("auto", "pose", "latent", "gradient-matched")
 class RobustifyConfig:
     """Oracle-in-the-loop rounds. The stabilisation settings of the mining runs are `stabilise`'s."""
 
-    rounds: int = 3                #: at most this many fine-tunings
+    rounds: int | None = None      #: at most this many fine-tunings (None: the head's default, HEAD_DEFAULTS)
     head: str = "auto"             #: 'auto' (pose for latent models, input for classifiers), 'pose', 'latent',
                                    #: 'gradient-matched'
     episodes: int = 2000           #: mining AM episodes per round (unstable training-split states)
@@ -67,22 +67,24 @@ class RobustifyConfig:
     margin_weight: float = 0.1     #: weight of the margin regression (cm^2) against the BCE (pose head)
     lr: float = 2e-3               #: initial step size fitting a new pose head
     min_steps: int = 2000          #: optimiser steps at least, in any fit (small datasets)
-    #: a round whose training-split accuracy falls more than this ends the rounds (None: 0.005, and 0.02 for
-    #: 'gradient-matched', whose first rounds learn a new function and dip before they recover)
+    #: a round whose training-split accuracy falls more than this ends the rounds (None: the head's default;
+    #: 'gradient-matched' allows more, its first rounds learn a new function and dip before they recover)
     accuracy_drop: float | None = None
-    patience: int = 1              #: rounds without a lower fooled rate before they stop
+    patience: int | None = None    #: rounds without a lower fooled rate before they stop (None: the head's default)
     tune_lr: float = 3e-4          #: initial step size of each round's fine-tuning
     batch_size: int = 512
     value_weight: float = 0.1      #: 'gradient-matched': weight of (logit - margin in cm)^2
-    gradient_weight: float = 1.0   #: 'gradient-matched': weight of 1 - cos(head gradient, physical gradient)
+    gradient_weight: float = 3.0   #: 'gradient-matched': weight of 1 - cos(head gradient, physical gradient)
     sobolev_epochs: int = 10       #: 'gradient-matched': epochs per round (it learns a new function, not a patch)
     sobolev_lr: float = 1e-3       #: 'gradient-matched': initial step size per round
     seed: int = 0
     stabilise: dict[str, Any] = dataclasses.field(default_factory=dict)  #: StabiliseConfig overrides
 
     def __post_init__(self) -> None:
-        if self.rounds < 0 or self.episodes <= 0 or self.collect_every <= 0:
+        if (self.rounds is not None and self.rounds < 0) or self.episodes <= 0 or self.collect_every <= 0:
             raise ValueError("rounds must be nonnegative; episodes and collect_every positive")
+        if self.patience is not None and self.patience < 0:
+            raise ValueError("patience must be nonnegative")
         if self.head not in HEADS:
             raise ValueError(f"head must be one of {HEADS}, got '{self.head}'")
         if self.accuracy_drop is not None and not self.accuracy_drop >= 0:
@@ -91,6 +93,20 @@ class RobustifyConfig:
             raise ValueError("value_weight and gradient_weight must be nonnegative")
         if min(self.fit_epochs, self.tune_epochs, self.batch_size) <= 0 or min(self.lr, self.tune_lr) <= 0:
             raise ValueError("fit_epochs, tune_epochs, batch_size, lr and tune_lr must be positive")
+
+
+    def for_head(self, kind: str) -> "RobustifyConfig":
+        """This configuration with every field left None set to head `kind`'s default (HEAD_DEFAULTS)."""
+        defaults = HEAD_DEFAULTS.get(kind, HEAD_DEFAULTS["default"])
+        return dataclasses.replace(self, **{k: v for k, v in defaults.items() if getattr(self, k) is None})
+
+
+#: Per-head defaults of the rounds. The gradient-matched head learns a new function over its rounds: on the
+#: beta = 1e-2 model its training-split fooled rate was still falling at round 10 (docs/stabilisation.md).
+HEAD_DEFAULTS: dict[str, dict[str, Any]] = {
+    "default": dict(rounds=3, patience=1, accuracy_drop=0.005),
+    "gradient-matched": dict(rounds=10, patience=3, accuracy_drop=0.02),
+}
 
 
 class _HeadView:
@@ -246,6 +262,7 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
         raise ValueError(f"head '{kind}' needs a latent model; '{run}' is an input classifier")
     if kind == "input" and isinstance(model, LatentModel):
         raise ValueError("head 'input' needs an input-classifier run")
+    config = config.for_head(kind)
     torch.manual_seed(config.seed)
     gen = torch.Generator().manual_seed(config.seed)
     cols = dataset.columns("train")
@@ -304,8 +321,7 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
         # got worse at its job on the data (it can stop being fooled by never saying stable) ends them.
         if r == 0:
             accuracy0 = row["train_accuracy"]
-        drop = config.accuracy_drop if config.accuracy_drop is not None else (0.02 if kind == "gradient-matched" else 0.005)
-        if row["train_accuracy"] < accuracy0 - drop:
+        if row["train_accuracy"] < accuracy0 - config.accuracy_drop:
             row["seconds"] = round(time.perf_counter() - t0, 2)
             break
         if best is None or fooled < best[0]:
