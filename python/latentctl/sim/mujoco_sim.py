@@ -238,70 +238,97 @@ class Simulation:
         `controller`: an object with reset(sim) and torque(sim, sample, q_ref, tau_ff) -> (nq,) [N m]
         (`latentctl.sim.tracking`; default: joint PD with this simulation's gains); torques are clipped to
         the URDF efforts. `pushes`: external forces on the base (`Push`), timed from the trajectory's start."""
-        import mujoco
+        q_traj, feedforward = self._checked(q_traj, feedforward)
+        self.start(q_traj[0], rate, settle, feedforward[0], controller, pushes)
+        self.track(q_traj[1:], feedforward[1:])
+        return self.result()
 
-        from latentctl.sim.tracking import PDController
-
+    def _checked(self, q_traj: np.ndarray, feedforward: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         q_traj = np.asarray(q_traj, dtype=float)
-        if q_traj.ndim != 2 or q_traj.shape[1] != self.robot.nq or len(q_traj) < 1:
+        if q_traj.ndim != 2 or q_traj.shape[1] != self.robot.nq:
             raise ValueError(f"q_traj: expected shape (T, {self.robot.nq}), got {q_traj.shape}")
         if not np.isfinite(q_traj).all():
             raise ValueError("q_traj: contains NaN or infinite values")
-        if feedforward is None:
-            feedforward = np.zeros_like(q_traj)
-        feedforward = np.asarray(feedforward, dtype=float)
+        feedforward = np.zeros_like(q_traj) if feedforward is None else np.asarray(feedforward, dtype=float)
         if feedforward.shape != q_traj.shape or not np.isfinite(feedforward).all():
             raise ValueError(f"feedforward: expected finite torques of shape {q_traj.shape}, got {feedforward.shape}")
-        controller = PDController(self.kp, self.kd) if controller is None else controller
-        self.reset(q_traj[0])
-        controller.reset(self)
-        m, d = self.model, self.data
-        touch_height = float(d.qpos[2])  # base height of the first pose with its feet just on the floor
-        dt = m.opt.timestep
-        substeps = max(1, int(round(1.0 / (rate * dt))))
+        return q_traj, feedforward
 
-        base = m.body("base").id
-        settle_steps = int(settle / dt)
+    def start(self, q0: np.ndarray, rate: float = 200.0, settle: float = 0.5, feedforward0: np.ndarray | None = None,
+              controller: Any = None, pushes: Sequence[Push] = ()) -> None:
+        """Begin a run in pieces (`track`, then `result`): the robot at q0 on the floor, held there for `settle`
+        seconds by `controller`, then sampled (row 0). Pushes are timed from the end of the settling."""
+        from latentctl.sim.tracking import PDController
 
-        def step_to(k: int, q_ref: np.ndarray, tau_ff: np.ndarray) -> None:
-            tau = np.clip(controller.torque(self, k, q_ref, tau_ff), -self.effort, self.effort)
-            d.qfrc_applied[:] = 0.0
-            d.qfrc_applied[self.dadr] = tau
-            t = d.time - t0
-            d.xfrc_applied[base, :3] = sum((p.wrench(t) for p in pushes), np.zeros(3))
-            mujoco.mj_step(m, d)
+        q0 = self._checked(np.asarray(q0, dtype=float)[None], None if feedforward0 is None
+                           else np.asarray(feedforward0, dtype=float)[None])
+        self.controller = PDController(self.kp, self.kd) if controller is None else controller
+        self.rate, self.settle, self.pushes = float(rate), float(settle), tuple(pushes)
+        self.reset(q0[0][0])
+        self.controller.reset(self)
+        self.touch_height = float(self.data.qpos[2])  # base height of the first pose with its feet just on the floor
+        self._t0 = None
+        self._rows: dict[str, list] = {k: [] for k in ("time", "base", "rpy", "q", "contacts", "feet", "quat", "points",
+                                                       "rot")}
+        self.fell, self.fall_time = False, None
+        self._ref, self._ff = q0[0][0], q0[1][0]
+        self._sample = 0
+        for _ in range(int(settle / self.model.opt.timestep)):
+            self._step(self._ref, self._ff)
+        self._t0 = self.data.time
+        self._record()
 
-        t0 = d.time + settle_steps * dt  # the trajectory's start, after the settling
-        for _ in range(settle_steps):
-            step_to(0, q_traj[0], feedforward[0])
-        rows = {k: [] for k in ("time", "base", "rpy", "q", "contacts", "feet", "quat", "points", "rot")}
-        fell, fall_time = False, None
-        t0 = d.time  # the same instant, without the rounding of the sum
-        for i in range(len(q_traj)):
-            # row i is the state at time i / rate: the reference moves from sample i - 1 to sample i before it
-            if i > 0:
-                for s in range(1, substeps + 1):
-                    u = s / substeps
-                    step_to(i, q_traj[i - 1] + (q_traj[i] - q_traj[i - 1]) * u,
-                            feedforward[i - 1] + (feedforward[i] - feedforward[i - 1]) * u)
-            rpy = _rpy(d.qpos[3:7])
-            rows["time"].append(d.time - t0)
-            rows["base"].append(d.qpos[:3].copy())
-            rows["rpy"].append(rpy)
-            rows["quat"].append(d.qpos[3:7].copy())
-            rows["q"].append(d.qpos[self.qadr].copy())
-            flags, points = self._foot_contacts()
-            rows["contacts"].append(flags)
-            rows["points"].append(points)
-            rows["feet"].append(np.array([d.xpos[b] for b in self.foot_bodies]))
-            rows["rot"].append(np.array([d.xmat[b].reshape(3, 3) for b in self.foot_bodies]))
-            if not fell and (d.qpos[2] < self.min_height or abs(rpy[0]) > self.max_tilt or abs(rpy[1]) > self.max_tilt):
-                fell, fall_time = True, float(d.time - t0)
+    def track(self, q_traj: np.ndarray, feedforward: np.ndarray | None = None, controller: Any = None) -> None:
+        """Continue the run: the reference moves from the last tracked sample through q_traj (T, nq), one
+        sample per 1/rate seconds, each recorded. `controller` replaces the current one (it is reset at the
+        current state)."""
+        q_traj, feedforward = self._checked(q_traj, feedforward)
+        if controller is not None:
+            self.controller = controller
+            controller.reset(self)
+        substeps = max(1, int(round(1.0 / (self.rate * self.model.opt.timestep))))
+        for q_i, ff_i in zip(q_traj, feedforward):
+            self._sample += 1
+            for s in range(1, substeps + 1):
+                u = s / substeps
+                self._step(self._ref + (q_i - self._ref) * u, self._ff + (ff_i - self._ff) * u)
+            self._ref, self._ff = q_i, ff_i
+            self._record()
+
+    def _step(self, q_ref: np.ndarray, tau_ff: np.ndarray) -> None:
+        import mujoco
+
+        d = self.data
+        tau = np.clip(self.controller.torque(self, self._sample, q_ref, tau_ff), -self.effort, self.effort)
+        d.qfrc_applied[:] = 0.0
+        d.qfrc_applied[self.dadr] = tau
+        t = d.time - self._t0 if self._t0 is not None else -1.0
+        d.xfrc_applied[self.model.body("base").id, :3] = sum((p.wrench(t) for p in self.pushes), np.zeros(3))
+        mujoco.mj_step(self.model, d)
+
+    def _record(self) -> None:
+        d, rows = self.data, self._rows
+        rpy = _rpy(d.qpos[3:7])
+        rows["time"].append(d.time - self._t0)
+        rows["base"].append(d.qpos[:3].copy())
+        rows["rpy"].append(rpy)
+        rows["quat"].append(d.qpos[3:7].copy())
+        rows["q"].append(d.qpos[self.qadr].copy())
+        flags, points = self._foot_contacts()
+        rows["contacts"].append(flags)
+        rows["points"].append(points)
+        rows["feet"].append(np.array([d.xpos[b] for b in self.foot_bodies]))
+        rows["rot"].append(np.array([d.xmat[b].reshape(3, 3) for b in self.foot_bodies]))
+        if not self.fell and (d.qpos[2] < self.min_height or abs(rpy[0]) > self.max_tilt or abs(rpy[1]) > self.max_tilt):
+            self.fell, self.fall_time = True, float(d.time - self._t0)
+
+    def result(self) -> SimulationResult:
+        """The signals of the run so far (`start`, `track`)."""
+        rows = self._rows
         return SimulationResult(time=np.array(rows["time"]), base_position=np.array(rows["base"]),
                                 base_rpy=np.array(rows["rpy"]), q=np.array(rows["q"]),
                                 contacts=np.array(rows["contacts"]), feet_world=np.array(rows["feet"]),
                                 quaternion=np.array(rows["quat"]), contact_points=np.array(rows["points"]),
-                                feet_rotation=np.array(rows["rot"]),
-                                fell=fell, fall_time=fall_time,
-                                info={"controller": type(controller).__name__, "rate": rate, "settle": settle,
-                                      "touch_height": touch_height})
+                                feet_rotation=np.array(rows["rot"]), fell=self.fell, fall_time=self.fall_time,
+                                info={"controller": type(self.controller).__name__, "rate": self.rate,
+                                      "settle": self.settle, "touch_height": self.touch_height})
