@@ -268,3 +268,45 @@ def test_contact_consistent_walk_holds_the_feet_by_construction(loco_run, tmp_pa
         WalkConfig(contact="glue")
     with pytest.raises(ValueError, match="drop contact_projection"):
         WalkConfig(contact="project", contact_projection=True)
+
+
+def test_closed_loop_walk_plans_from_the_measured_state_and_resumes(loco_run, tmp_path):
+    """The first window is the open-loop walk's own (both start standing); later windows start from the
+    simulated robot's measured state, so they differ from the open-loop plan; a rerun resumes from the saved
+    windows and replays the same simulation bit for bit."""
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
+    from latentctl.sim.closed_loop import closed_loop_walk
+    from latentctl.sim.tracking import TrackingConfig
+
+    _, root = loco_run
+    cfg = WalkConfig(**{**SMALL, "iterations": 10})
+    kw = dict(tracking=TrackingConfig(controller="balance"), render=False, figures=False, progress=False)
+    report = closed_loop_walk(root / "loco", cfg, tmp_path / "cl", **kw)
+    loop = report["closed_loop"]
+    n = loop["windows_planned"]
+    assert n >= 2 and len(loop["planning_seconds"]) == n and report["tracking"]["controller"] == "balance"
+    plan, sim = np.load(tmp_path / "cl" / "walk.npz"), np.load(tmp_path / "cl" / "simulation.npz")
+    assert plan["q"].shape == (1 + 16 * n, 12) and sim["q"].shape == plan["q"].shape
+    assert json.loads((tmp_path / "cl" / "walk.json").read_text())["closed_loop"]["windows_planned"] == n
+    open_loop = walk(root / "loco", cfg, progress=False)
+    np.testing.assert_allclose(plan["q"][:17], open_loop["q"][:17], atol=1e-6)     # window 0: the same plan
+    assert np.abs(plan["q"][17:33] - open_loop["q"][17:33]).max() > 1e-4          # window 1: from the robot
+    (tmp_path / "cl" / "simulation.json").unlink()
+    again = closed_loop_walk(root / "loco", cfg, tmp_path / "cl", **kw)
+    assert again["closed_loop"]["planning_seconds"] == loop["planning_seconds"]   # loaded, not re-planned
+    np.testing.assert_array_equal(np.load(tmp_path / "cl" / "simulation.npz")["q"], sim["q"])
+
+
+def test_measured_gravity_is_the_imu_reading(anymal_b):
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
+    from latentctl.sim import Simulation
+    from latentctl.sim.closed_loop import measured_gravity
+
+    sim = Simulation(anymal_b)
+    sim.reset(anymal_b.standing)
+    np.testing.assert_allclose(measured_gravity(sim), [0, 0, -9.81], atol=1e-12)
+    sim.data.qpos[3:7] = [np.cos(0.1), np.sin(0.1), 0, 0]    # rolled by 0.2 rad about x
+    import mujoco
+
+    mujoco.mj_forward(sim.model, sim.data)
+    np.testing.assert_allclose(measured_gravity(sim), [0, -9.81 * np.sin(0.2), -9.81 * np.cos(0.2)], atol=1e-12)

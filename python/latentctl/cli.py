@@ -332,6 +332,24 @@ def _cmd_walk(args: argparse.Namespace) -> int:
     from latentctl.control.walk import WalkConfig, walk
 
     config = config_from_args(WalkConfig, args)
+    if args.closed_loop:
+        from latentctl.sim.closed_loop import closed_loop_walk
+        from latentctl.sim.mujoco_sim import Push
+        from latentctl.sim.tracking import TrackingConfig
+        from latentctl.sim.walk_sim import format_walk
+
+        report = closed_loop_walk(args.run, config, args.out, data=args.data,
+                                  tracking=config_from_args(TrackingConfig, args),
+                                  pushes=[Push.parse(p) for p in args.push], payload=args.payload,
+                                  friction=args.friction, render=not args.no_render, progress=not args.quiet)
+        loop = report["closed_loop"]
+        print(f"closed loop: {loop['windows_planned']} of {loop['windows_asked']} windows planned from the measured "
+              f"state ({loop['planning_seconds_total']:.1f} s of planning; per window "
+              + ", ".join(f"{t:.1f}" for t in loop["planning_seconds"]) + " s)")
+        print(format_walk(report))
+        for f in report["files"]:
+            print(f"wrote {f}")
+        return 0
     res = walk(args.run, config, out=args.out, data=args.data, progress=not args.quiet)
     s = res["meta"]["summary"]
     print(f"planned {s['seconds']:.1f} s ({config.cycles} cycles, {s['samples']} samples at 200 Hz) into {args.out}")
@@ -358,6 +376,18 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     for f in report["files"]:
         print(f"wrote {f}")
     return 0
+
+
+def _add_simulation_flags(p: Any) -> None:
+    """The MuJoCo flags of `simulate` and `walk --closed-loop`: tracking controller, ground, disturbances."""
+    from latentctl.sim.tracking import CONTROLLERS, TrackingConfig
+
+    p.add_argument("--friction", type=float, default=None, help="ground friction (default: the oracle's)")
+    add_config_flags(p, TrackingConfig, choices={"controller": CONTROLLERS})
+    p.add_argument("--push", action="append", default=[], metavar="T:NEWTONS:AXIS[:SECONDS]",
+                   help="an external force on the base at T s (axis x, y or z; default 0.1 s); repeatable")
+    p.add_argument("--payload", type=float, default=0.0, metavar="KG", help="extra mass on the base [kg]")
+    p.add_argument("--no-render", action="store_true", help="skip the GIF")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -522,20 +552,17 @@ def build_parser() -> argparse.ArgumentParser:
         choices={"contact": ("free", "project"), "base_motion": ("translate", "yaw", "tilt")}, skip=("seed",))
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    g = p.add_argument_group("closed loop", "plan each window from the simulated robot's measured state and "
+                             "track it in MuJoCo (latentctl.sim.closed_loop); the simulate flags below apply")
+    g.add_argument("--closed-loop", action="store_true", help="plan window by window from the simulated state")
+    _add_simulation_flags(g)
     p.set_defaults(func=_cmd_walk)
 
     p = sub.add_parser("simulate", help="track a planned walk in MuJoCo and report how it walks")
     p.add_argument("walk", help="walk directory of `latentctl walk`")
-    p.add_argument("--friction", type=float, default=None, help="ground friction (default: the oracle's)")
-    from latentctl.sim.tracking import CONTROLLERS, TrackingConfig
-
-    add_config_flags(p, TrackingConfig, choices={"controller": CONTROLLERS})
-    p.add_argument("--push", action="append", default=[], metavar="T:NEWTONS:AXIS[:SECONDS]",
-                   help="an external force on the base at T s (axis x, y or z; default 0.1 s); repeatable")
-    p.add_argument("--payload", type=float, default=0.0, metavar="KG", help="extra mass on the base [kg]")
+    _add_simulation_flags(p)
     p.add_argument("--transition-seconds", type=float, default=None, metavar="S",
                    help="time per stance transition: the plan played at this pace (default: as planned, 2 s)")
-    p.add_argument("--no-render", action="store_true", help="skip the GIF")
     p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser("inspect", help="summarise a dataset and validate its shards")

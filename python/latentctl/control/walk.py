@@ -66,20 +66,25 @@ from latentctl.runs import open_run
 FORMAT = "latentctl-walk"
 
 
-def standing_state(robot: latentctl.Robot, oracle: latentctl.StabilityOracle, layout: list) -> np.ndarray:
-    """x (d,) of the standing configuration on flat ground, all feet down, in the model's layout."""
-    q = robot.standing
-    contacts = np.ones(4, dtype=bool)
-    res = oracle.check(q, G_WORLD, contacts)
-    blocks = {"q": q, "feet": robot.foot_positions(q).ravel(), "g_b": G_WORLD, "com": robot.center_of_mass(q)}
+def state_x(robot: latentctl.Robot, oracle: latentctl.StabilityOracle, layout: list, q: np.ndarray, g_b: np.ndarray,
+            contacts: np.ndarray) -> np.ndarray:
+    """x (d,) of the static state (q, g_b, contacts) in the model's layout, every block from the robot and
+    the oracle as the dataset makes it: feet and CoM by forward kinematics, lambda* and its torques (the
+    'star' force source; walk() refuses 'bal' models). What a robot would measure is q and g_b (its IMU)."""
+    blocks = {"q": q, "feet": robot.foot_positions(q).ravel(), "g_b": g_b, "com": robot.center_of_mass(q)}
     names = [name for name, _ in layout]
     if "forces" in names:
-        # lambda* and its torques, the 'star' force source (walk() refuses 'bal' models)
+        res = oracle.check(q, g_b, contacts)
         blocks["tau"], blocks["forces"] = res["torques"], res["forces"].ravel()
-    return np.concatenate([blocks[name] for name in names])
+    return np.concatenate([np.asarray(blocks[name], dtype=float).ravel() for name in names])
 
 
-class _Problem:
+def standing_state(robot: latentctl.Robot, oracle: latentctl.StabilityOracle, layout: list) -> np.ndarray:
+    """x (d,) of the standing configuration on flat ground, all feet down, in the model's layout."""
+    return state_x(robot, oracle, layout, robot.standing, G_WORLD, np.ones(4, dtype=bool))
+
+
+class WalkProblem:
     """The decoder, heads, kinematics and loss terms of one walk (shared by every window)."""
 
     def __init__(self, model: LatentModel, robot: latentctl.Robot, x_stand: torch.Tensor, z0: torch.Tensor,
@@ -178,7 +183,7 @@ class _Problem:
         return terms, forward
 
 
-def _config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentctl.StabilityOracle) -> str:
+def config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentctl.StabilityOracle) -> str:
     """Fingerprint of what the optimised latents depend on: the model's weights, the dataset and the oracle
     (they give the standing state's x and so z_0) and the optimisation's settings; not the settings applied
     after it (the contact projection, and the clearance when only the projection uses it)."""
@@ -193,12 +198,10 @@ def _config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentc
     return h.hexdigest()[:16]
 
 
-def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | os.PathLike | None = None,
-         data: str | os.PathLike | None = None, progress: bool = True) -> dict[str, Any]:
-    """Optimise a walk with the locomotion model of `run`; returns the trajectory (and, with `out`, writes
-    out/walk.npz and out/walk.json, resuming after an interruption from out/windows.npz).
-
-    The oracle uses the friction and torque limits of the run's dataset (`data` overrides its path)."""
+def open_locomotion(run: str | os.PathLike, data: str | os.PathLike | None = None
+                    ) -> tuple[LatentModel, dict[str, Any], Dataset, latentctl.Robot, latentctl.StabilityOracle, list]:
+    """(model, run info, dataset, robot, oracle, x layout) of a locomotion run, the model frozen in eval mode;
+    a clear error for any other run. The oracle has the dataset's friction, torque limit and cone edges."""
     opened = open_run(run, data)
     model, info = opened.model, opened.info
     if not isinstance(model, LatentModel):
@@ -210,24 +213,47 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
     if mcfg["forces"] == "bal":
         raise ValueError(f"{run}: walking supports models with forces 'star' or 'none', this one has 'bal'")
     dataset = opened.dataset
-    dcfg = dataset.config
     robot = dataset.robot()
-    oracle = dataset.oracle(robot)  # the dataset's friction, torque limit and cone edges
-    layout = x_layout(mcfg["forces"], mcfg["locomotion"])
-    torch.manual_seed(config.seed)
     model.eval()
     for p in model.parameters():
         p.requires_grad_(False)
+    return model, info, dataset, robot, dataset.oracle(robot), x_layout(mcfg["forces"], mcfg["locomotion"])
+
+
+def optimise_window(problem: "WalkProblem", plan: WindowPlan, context: torch.Tensor, anchor: Anchor | None,
+                    on_step: Any = None) -> tuple[torch.Tensor, Any, dict[str, np.ndarray]]:
+    """(latents v (H, 64), the window's forward function, loss histories) of one window by gradient descent
+    from the last context latent repeated; a clear error if it diverges."""
+    config = problem.config
+    terms, forward = problem.window_terms(plan, context, anchor if config.contact == "project" else None)
+    v0 = context[-1:].repeat(len(plan.target), 1)
+    res = activation_maximisation(v0, forward, terms, config.iterations, on_step, history="sums")
+    if not torch.isfinite(res["variables"]).all() or any(not torch.isfinite(v[-1]) for k, v in res.items()
+                                                          if k.startswith("loss_")):
+        raise ValueError(f"window ({plan.start} -> {plan.end}): the descent diverged (non-finite latents or "
+                         f"losses); lower alpha or the term weights")
+    return res["variables"][0], forward, {k[5:]: v.numpy() for k, v in res.items() if k.startswith("loss_")}
+
+
+def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | os.PathLike | None = None,
+         data: str | os.PathLike | None = None, progress: bool = True) -> dict[str, Any]:
+    """Optimise a walk with the locomotion model of `run`; returns the trajectory (and, with `out`, writes
+    out/walk.npz and out/walk.json, resuming after an interruption from out/windows.npz).
+
+    The oracle uses the friction and torque limits of the run's dataset (`data` overrides its path)."""
+    model, info, dataset, robot, oracle, layout = open_locomotion(run, data)
+    dcfg = dataset.config
+    torch.manual_seed(config.seed)
 
     x_stand = torch.as_tensor(standing_state(robot, oracle, layout), dtype=torch.float32)
     with torch.no_grad():
         z0 = model.encode(x_stand[None])[0][0]
-    problem = _Problem(model, robot, x_stand, z0, config, oracle)
+    problem = WalkProblem(model, robot, x_stand, z0, config, oracle)
     H = config.horizon
     plans = [plan_window(w % gait.NUM_STANCES, H, config) for w in range(config.windows)]
 
     out_dir = Path(out) if out is not None else None
-    key = _config_hash(str(run), config, dataset, oracle)
+    key = config_hash(str(run), config, dataset, oracle)
     done: list[np.ndarray] = []
     histories: list[dict[str, np.ndarray]] = []
     if out_dir is not None:
@@ -266,20 +292,11 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
     for w, z_w in enumerate(done):  # resumed windows: replay their projection (one forward pass each)
         finish(w, problem.window_terms(plans[w], context(), anchor)[1], torch.as_tensor(z_w))
     for w in range(len(done), config.windows):
-        prev = context()
-        terms, forward = problem.window_terms(plans[w], prev, anchor if project else None)
-        v0 = prev[-1:].repeat(H, 1)
-
         bar.set_postfix(window=f"{w + 1}/{config.windows}", stance=f"{plans[w].start}->{plans[w].end}")
-        res = activation_maximisation(v0, forward, terms, config.iterations,
-                                      lambda t, _v, _o: bar.update(1 if t < config.iterations else 0),
-                                      history="sums")
-        if not torch.isfinite(res["variables"]).all() or any(not torch.isfinite(v[-1]) for k, v in res.items()
-                                                              if k.startswith("loss_")):
-            raise ValueError(f"window {w} ({plans[w].start} -> {plans[w].end}): the descent diverged (non-finite "
-                             f"latents or losses); lower alpha or the term weights")
-        finish(w, forward, res["variables"][0])
-        histories.append({k[5:]: v.numpy() for k, v in res.items() if k.startswith("loss_")})
+        v, forward, history = optimise_window(problem, plans[w], context(), anchor,
+                                              lambda t, _v, _o: bar.update(1 if t < config.iterations else 0))
+        finish(w, forward, v)
+        histories.append(history)
         if out_dir is not None:
             arrays = {"key": np.array(key), "done": np.array(w + 1)}
             for i, z in enumerate(Z[1:]):

@@ -1,5 +1,5 @@
 """The loss terms of a walking window, one function each, registered with the WalkConfig field that weighs
-it. `_Problem.window_terms` (walk.py) adds every registered term whose weight is positive, in registration
+it. `WalkProblem.window_terms` (walk.py) adds every registered term whose weight is positive, in registration
 order, and the command line derives a `--<field>` flag from each weight field.
 
 Adding a term takes one function here and one field in WalkConfig:

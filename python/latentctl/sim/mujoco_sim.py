@@ -280,12 +280,14 @@ class Simulation:
 
     def track(self, q_traj: np.ndarray, feedforward: np.ndarray | None = None, controller: Any = None) -> None:
         """Continue the run: the reference moves from the last tracked sample through q_traj (T, nq), one
-        sample per 1/rate seconds, each recorded. `controller` replaces the current one (it is reset at the
-        current state)."""
+        sample per 1/rate seconds, each recorded. The controller sees the samples of each call as 1..T (0 is
+        the sample before the call), so a controller built for one piece of a plan indexes that piece;
+        `controller` replaces the current one (it is reset at the current state)."""
         q_traj, feedforward = self._checked(q_traj, feedforward)
         if controller is not None:
             self.controller = controller
             controller.reset(self)
+        self._sample = 0
         substeps = max(1, int(round(1.0 / (self.rate * self.model.opt.timestep))))
         for q_i, ff_i in zip(q_traj, feedforward):
             self._sample += 1

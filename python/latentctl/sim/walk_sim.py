@@ -245,19 +245,28 @@ def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, tr
     # the controller assumes the plan's friction, not the ground's: it is not told of a slippery floor
     controller = make_controller(tracking, plan, rate, friction=float(meta["oracle"]["friction"]))
     result = sim.run(plan["q"], rate=rate, feedforward=tau_ff, controller=controller, pushes=pushes)
-    cycle = 8 * horizon
-    metrics = walk_metrics(result, plan, rate, cycle)
+    return write_simulation(walk_dir, sim, result, plan, meta, tracking, pushes, payload, horizon, rate,
+                            render=render, figures=figures)
+
+
+def write_simulation(walk_dir: Path, sim: Simulation, result: SimulationResult, plan: dict[str, np.ndarray],
+                     meta: dict[str, Any], tracking: TrackingConfig, pushes: Sequence[Push], payload: float,
+                     horizon: int, rate: float, render: bool = True, figures: bool = True,
+                     extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The report of a simulated walk (metrics against the plan, the disturbances) with its figures and GIF:
+    WALK/simulation.json (the report, plus `extra`), WALK/simulation.npz (the signals)."""
+    metrics = walk_metrics(result, plan, rate, 8 * horizon)
     # a push is survived when the robot does not fall after it (None: it had fallen before)
     metrics["pushes"] = [{**dataclasses.asdict(p), "survived": None if result.fell and result.fall_time < p.time
                           else not result.fell} for p in pushes]
     metrics["payload_kg"] = float(payload)
     metrics["transition_seconds"] = horizon / rate
-    report = {"walk": str(walk_dir), "robot": meta["robot"], "friction": mu, "tracking": dataclasses.asdict(tracking),
-              "latentctl_version": latentctl.__version__, "metrics": metrics,
-              "plan": meta["summary"]}
+    report = {"walk": str(walk_dir), "robot": meta["robot"], "friction": sim.friction,
+              "tracking": dataclasses.asdict(tracking), "latentctl_version": latentctl.__version__,
+              "metrics": metrics, "plan": meta["summary"], **(extra or {})}
     files = []
     if figures:
-        files += [str(p) for p in walk_figures(result, plan, robot, walk_dir)]
+        files += [str(p) for p in walk_figures(result, plan, sim.robot, walk_dir)]
     if render:
         try:
             files.append(str(render_gif(sim, result, walk_dir / "walk.gif", rate=rate)))

@@ -1,0 +1,184 @@
+"""Closed-loop walking in MuJoCo (`latentctl walk RUN --closed-loop --out W`): each window is planned in the
+latent space from the simulated robot's measured state, tracked in MuJoCo, and the next one is planned from
+where the robot really is.
+
+Per window (a receding horizon of one stance transition):
+1. Measure what a real robot would: the joint angles, gravity in the base frame (the simulated IMU: the
+   base's orientation), and the planned contacts. Fill the other blocks of x as the dataset does: feet and CoM
+   by forward kinematics, the oracle's force distribution λ* and its joint torques (`control.walk.state_x`).
+2. Encode it (the posterior mean z_m) and plan the window by the open-loop walk's optimisation
+   (`control.walk.optimise_window`), from z_m: with delta decoding, x(z) = x_m + dec(z) − dec(z_m), so the
+   window starts exactly at the measured state; with `--contact project`, the held feet are anchored where
+   the robot's feet are.
+3. Track the window in MuJoCo with the chosen controller (`--controller pd | balance`), from the state the
+   previous window left, under the disturbances asked for (pushes, payload, friction).
+
+The first window starts from the encoding of the true standing state, like the open-loop walk. A fall
+ends the walk. Windows are saved as they finish (W/windows.npz); an interrupted walk resumes by replaying the
+saved windows' latents through MuJoCo (deterministic: the same states, bit for bit) and planning on.
+Outputs: W/walk.npz and W/walk.json in the open-loop walk's format (the plan that was tracked, window by
+window), W/simulation.json and .npz, the figures and walk.gif as `latentctl simulate` writes them, and the
+planning time of each window.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+
+import latentctl
+from latentctl import gait
+from latentctl.constants import G_WORLD, RATE_HZ
+from latentctl.control.walk import (FORMAT, config_hash, WalkProblem, open_locomotion, optimise_window,
+                                    standing_state, state_x, summarise_plan)
+from latentctl.control.walk_contacts import Anchor, phase_slip, planned_gravity
+from latentctl.control.walk_plan import WalkConfig, plan_window
+from latentctl.io import write_json_atomic, write_npz_atomic
+from latentctl.models.latent import stance_from_logits
+from latentctl.sim.mujoco_sim import Push, Simulation
+from latentctl.sim.tracking import TrackingConfig, make_controller
+from latentctl.sim.walk_sim import write_simulation
+
+
+def measured_gravity(sim: Simulation) -> np.ndarray:
+    """g_b (3,) [m/s^2]: gravity in the simulated base frame, what an IMU at rest measures."""
+    rot = sim.data.xmat[sim.model.body("base").id].reshape(3, 3)
+    return rot.T @ G_WORLD
+
+
+def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.PathLike,
+                     data: str | os.PathLike | None = None, tracking: TrackingConfig | None = None,
+                     pushes: Sequence[Push] = (), payload: float = 0.0, friction: float | None = None,
+                     render: bool = True, figures: bool = True, progress: bool = True) -> dict[str, Any]:
+    """Plan and track a walk window by window from the simulated robot's measured state (module docstring).
+    friction: the ground's μ (default: the dataset's, which the planner and controller always assume).
+    Returns the simulation report (also in out/simulation.json)."""
+    tracking = TrackingConfig() if tracking is None else tracking
+    model, _, dataset, robot, oracle, layout = open_locomotion(run, data)
+    torch.manual_seed(config.seed)
+    mu_plan = float(dataset.config["friction"])
+    mu = mu_plan if friction is None else float(friction)
+    H, rate = config.horizon, float(RATE_HZ)
+    plans = [plan_window(w % gait.NUM_STANCES, H, config) for w in range(config.windows)]
+    project = config.contact == "project"
+
+    out_dir = Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    # the latents depend on the simulation too: its controller, disturbances and ground
+    key = hashlib.sha256(json.dumps([config_hash(str(run), config, dataset, oracle), dataclasses.asdict(tracking),
+                                     [dataclasses.asdict(p) for p in pushes], payload, mu]).encode()).hexdigest()[:16]
+    saved: list[np.ndarray] = []
+    saved_seconds: list[float] = []
+    partial = out_dir / "windows.npz"
+    if partial.exists():
+        old = np.load(partial)
+        if str(old["key"]) == key:
+            saved = [old[f"z{w}"] for w in range(int(old["done"]))]
+            saved_seconds = [float(t) for t in old["planning_seconds"]]
+
+    sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu, payload=payload)
+    x_stand = standing_state(robot, oracle, layout)
+    with torch.no_grad():
+        z0 = model.encode(torch.as_tensor(x_stand, dtype=torch.float32)[None])[0][0]
+    contacts0 = np.ones(4, dtype=bool)
+    stand = {"feet": robot.foot_positions(robot.standing)[None], "com": robot.center_of_mass(robot.standing)[None],
+             "contacts": contacts0[None]}
+    tau0 = oracle.check(robot.standing, G_WORLD, contacts0)["torques"]
+    use_ff = tracking.controller == "pd" and tracking.feedforward
+    sim.start(robot.standing, rate, feedforward0=tau0 if use_ff else None,
+              controller=make_controller(tracking, stand, rate, friction=mu_plan), pushes=pushes)
+
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in ("z", "q", "x", "g_b", "contacts", "stable", "margin",
+                                                          "torques")}
+    planning: list[float] = []
+    from tqdm import tqdm
+
+    bar = tqdm(total=config.windows, desc="closed-loop walk", unit="window", disable=not progress, file=sys.stderr)
+    for w in range(config.windows):
+        if sim.fell:
+            break
+        q_m = sim.data.qpos[sim.qadr].copy() if w else robot.standing.copy()
+        g_m = measured_gravity(sim) if w else G_WORLD.copy()
+        c_m = plans[w - 1].contacts[-1] if w else contacts0
+        x_m = state_x(robot, oracle, layout, q_m, g_m, c_m) if w else x_stand
+        x_t = torch.as_tensor(x_m, dtype=torch.float32)
+        with torch.no_grad():
+            z_m = model.encode(x_t[None])[0][0] if w else z0
+        problem = WalkProblem(model, robot, x_t, z_m, config, oracle)
+        context = z_m[None].repeat(2, 1)
+        anchor = Anchor(robot.foot_positions(q_m), g_m, np.repeat(q_m[None], 2, 0))
+        t0 = time.perf_counter()
+        if w < len(saved):
+            v = torch.as_tensor(saved[w])
+            forward = problem.window_terms(plans[w], context, anchor if project else None)[1]
+            seconds = saved_seconds[w]
+        else:
+            v, forward, _ = optimise_window(problem, plans[w], context, anchor)
+            seconds = time.perf_counter() - t0
+        with torch.no_grad():
+            x_w = problem.decode(torch.cat([context, v]))[2:].double().numpy()
+            if project:
+                o = forward(v)
+                q_w, g_w = o["q"][2:].double().numpy(), o["g_b"].double().numpy()
+            else:
+                q_w = x_w[:, : robot.nq]
+                g_w = planned_gravity(robot.foot_positions(q_w), plans[w].contacts)
+        verdict = oracle.check_batch(q_w, g_w, plans[w].contacts, margin=True)
+        piece = {"feet": robot.foot_positions(np.vstack([q_m[None], q_w])),
+                 "com": robot.center_of_mass(np.vstack([q_m[None], q_w])),
+                 "contacts": np.vstack([c_m[None], plans[w].contacts])}
+        sim.track(q_w, verdict["torques"] if use_ff else None,
+                  controller=make_controller(tracking, piece, rate, friction=mu_plan))
+        for k, val in (("z", v.numpy()), ("q", q_w), ("x", x_w), ("g_b", g_w), ("contacts", plans[w].contacts),
+                       ("stable", verdict["stable"]), ("margin", verdict["margin"]), ("torques", verdict["torques"])):
+            rows[k].append(val)
+        planning.append(round(seconds, 3))
+        write_npz_atomic(partial, key=np.array(key), done=np.array(w + 1), planning_seconds=np.array(planning),
+                         **{f"z{i}": z for i, z in enumerate(rows["z"])})
+        bar.update(1)
+        bar.set_postfix(planned=f"{seconds:.1f}s", x=f"{sim.data.qpos[0]:+.3f}m")
+    bar.close()
+
+    n = len(rows["q"])
+    z = np.vstack([z0[None].numpy()] + rows["z"])
+    with torch.no_grad():
+        stab, stance_logits = model.predict(torch.as_tensor(z))
+    plan = {
+        "time": np.arange(1 + n * H) / rate, "q": np.vstack([robot.standing[None]] + rows["q"]), "z": z,
+        "x": np.vstack([x_stand[None]] + rows["x"]), "contacts": np.vstack([contacts0[None]] + rows["contacts"]),
+        "g_b": np.vstack([G_WORLD[None]] + rows["g_b"]),
+        "oracle_stable": np.concatenate([[True]] + rows["stable"]),
+        "oracle_margin": np.concatenate([[oracle.check(robot.standing, G_WORLD, contacts0, margin=True)["margin"]]]
+                                        + rows["margin"]),
+        "torques": np.vstack([tau0[None]] + rows["torques"]),
+        "p_stable": torch.sigmoid(stab).numpy(), "p_stance": torch.sigmoid(stance_logits).numpy(),
+        "predicted_stance": stance_from_logits(stance_logits).numpy(),
+        "planned_stance": np.concatenate([[0]] + [p.stance for p in plans[:n]]),
+        "stance_target": np.vstack([gait.stance_label(0)[None]] + [p.target for p in plans[:n]]),
+    }
+    plan["feet"], plan["com"] = robot.foot_positions(plan["q"]), robot.center_of_mass(plan["q"])
+    plan["support_margin"] = latentctl.support_margin(robot, plan["q"], plan["g_b"], plan["contacts"])
+    summary = summarise_plan(plan, robot)
+    summary["planned_slip_per_contact_phase_m"] = phase_slip(plan["feet"], plan["contacts"])
+    loop = {"windows_planned": n, "windows_asked": config.windows, "planning_seconds": planning,
+            "planning_seconds_total": float(sum(planning)), "stopped_by_fall": bool(n < config.windows)}
+    dcfg = dataset.config
+    meta = {"format": FORMAT, "latentctl_version": latentctl.__version__, "config": dataclasses.asdict(config),
+            "run": str(run), "robot": dcfg["robot"], "dataset": str(dataset.path),
+            "dataset_fingerprint": dataset.fingerprint,
+            "oracle": {"friction": dcfg["friction"], "torque_limit": dcfg["torque_limit"]}, "rate_hz": RATE_HZ,
+            "x_layout": [list(b) for b in layout], "summary": summary, "closed_loop": loop,
+            "tracking": dataclasses.asdict(tracking)}
+    write_npz_atomic(out_dir / "walk.npz", **plan)
+    write_json_atomic(out_dir / "walk.json", meta)
+    return write_simulation(out_dir, sim, sim.result(), plan, meta, tracking, pushes, payload, H, rate,
+                            render=render, figures=figures, extra={"closed_loop": loop})
