@@ -270,7 +270,8 @@ def test_contact_consistent_walk_holds_the_feet_by_construction(loco_run, tmp_pa
         WalkConfig(contact="project", contact_projection=True)
 
 
-def test_closed_loop_walk_plans_from_the_measured_state_and_resumes(loco_run, tmp_path):
+@pytest.mark.parametrize("start", ["encode", "plan"])
+def test_closed_loop_walk_plans_from_the_measured_state_and_resumes(loco_run, tmp_path, start):
     """The first window is the open-loop walk's own (both start standing); later windows start from the
     simulated robot's measured state, so they differ from the open-loop plan; a rerun resumes from the saved
     windows and replays the same simulation bit for bit."""
@@ -280,11 +281,12 @@ def test_closed_loop_walk_plans_from_the_measured_state_and_resumes(loco_run, tm
 
     _, root = loco_run
     cfg = WalkConfig(**{**SMALL, "iterations": 10})
-    kw = dict(tracking=TrackingConfig(controller="balance"), render=False, figures=False, progress=False)
+    kw = dict(tracking=TrackingConfig(controller="balance"), start=start, render=False, figures=False, progress=False)
     report = closed_loop_walk(root / "loco", cfg, tmp_path / "cl", **kw)
     loop = report["closed_loop"]
     n = loop["windows_planned"]
     assert n >= 2 and len(loop["planning_seconds"]) == n and report["tracking"]["controller"] == "balance"
+    assert loop["start"] == start
     plan, sim = np.load(tmp_path / "cl" / "walk.npz"), np.load(tmp_path / "cl" / "simulation.npz")
     assert plan["q"].shape == (1 + 16 * n, 12) and sim["q"].shape == plan["q"].shape
     assert json.loads((tmp_path / "cl" / "walk.json").read_text())["closed_loop"]["windows_planned"] == n

@@ -341,7 +341,8 @@ def _cmd_walk(args: argparse.Namespace) -> int:
         report = closed_loop_walk(args.run, config, args.out, data=args.data,
                                   tracking=config_from_args(TrackingConfig, args),
                                   pushes=[Push.parse(p) for p in args.push], payload=args.payload,
-                                  friction=args.friction, render=not args.no_render, progress=not args.quiet)
+                                  friction=args.friction, start=args.loop_start, render=not args.no_render,
+                                  progress=not args.quiet)
         loop = report["closed_loop"]
         print(f"closed loop: {loop['windows_planned']} of {loop['windows_asked']} windows planned from the measured "
               f"state ({loop['planning_seconds_total']:.1f} s of planning; per window "
@@ -555,6 +556,9 @@ def build_parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("closed loop", "plan each window from the simulated robot's measured state and "
                              "track it in MuJoCo (latentctl.sim.closed_loop); the simulate flags below apply")
     g.add_argument("--closed-loop", action="store_true", help="plan window by window from the simulated state")
+    g.add_argument("--loop-start", default="encode", choices=("encode", "plan"),
+                   help="each window starts at the encoding of the measured state (encode), or at the plan's "
+                        "latents with the decoding re-anchored at the measured state (plan)")
     _add_simulation_flags(g)
     p.set_defaults(func=_cmd_walk)
 

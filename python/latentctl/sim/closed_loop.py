@@ -49,6 +49,9 @@ from latentctl.sim.tracking import TrackingConfig, make_controller
 from latentctl.sim.walk_sim import write_simulation
 
 
+START_MODES = ("encode", "plan")
+
+
 def measured_gravity(sim: Simulation) -> np.ndarray:
     """g_b (3,) [m/s^2]: gravity in the simulated base frame, what an IMU at rest measures."""
     rot = sim.data.xmat[sim.model.body("base").id].reshape(3, 3)
@@ -58,10 +61,16 @@ def measured_gravity(sim: Simulation) -> np.ndarray:
 def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.PathLike,
                      data: str | os.PathLike | None = None, tracking: TrackingConfig | None = None,
                      pushes: Sequence[Push] = (), payload: float = 0.0, friction: float | None = None,
-                     render: bool = True, figures: bool = True, progress: bool = True) -> dict[str, Any]:
+                     start: str = "encode", render: bool = True, figures: bool = True,
+                     progress: bool = True) -> dict[str, Any]:
     """Plan and track a walk window by window from the simulated robot's measured state (module docstring).
     friction: the ground's μ (default: the dataset's, which the planner and controller always assume).
-    Returns the simulation report (also in out/simulation.json)."""
+    start: where each window's latents start: 'encode', the encoding of the measured state; 'plan', the
+    previous window's last planned latents, the decoding re-anchored at the measured state (x(z) = x_m +
+    dec(z) − dec(z_last)), so that the heads read the plan's own latents and the measured state enters
+    through the decoded poses and the held feet. Returns the simulation report (also in out/simulation.json)."""
+    if start not in START_MODES:
+        raise ValueError(f"start must be one of {START_MODES}, got '{start}'")
     tracking = TrackingConfig() if tracking is None else tracking
     model, _, dataset, robot, oracle, layout = open_locomotion(run, data)
     torch.manual_seed(config.seed)
@@ -74,8 +83,9 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     out_dir = Path(out)
     out_dir.mkdir(parents=True, exist_ok=True)
     # the latents depend on the simulation too: its controller, disturbances and ground
-    key = hashlib.sha256(json.dumps([config_hash(str(run), config, dataset, oracle), dataclasses.asdict(tracking),
-                                     [dataclasses.asdict(p) for p in pushes], payload, mu]).encode()).hexdigest()[:16]
+    fields = [start, config_hash(str(run), config, dataset, oracle), dataclasses.asdict(tracking),
+              [dataclasses.asdict(p) for p in pushes], payload, mu]
+    key = hashlib.sha256(json.dumps(fields).encode()).hexdigest()[:16]
     saved: list[np.ndarray] = []
     saved_seconds: list[float] = []
     partial = out_dir / "windows.npz"
@@ -111,10 +121,13 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
         c_m = plans[w - 1].contacts[-1] if w else contacts0
         x_m = state_x(robot, oracle, layout, q_m, g_m, c_m) if w else x_stand
         x_t = torch.as_tensor(x_m, dtype=torch.float32)
-        with torch.no_grad():
-            z_m = model.encode(x_t[None])[0][0] if w else z0
-        problem = WalkProblem(model, robot, x_t, z_m, config, oracle)
-        context = z_m[None].repeat(2, 1)
+        if w and start == "plan":
+            context = torch.as_tensor(rows["z"][-1][-2:])
+        else:
+            with torch.no_grad():
+                z_m = model.encode(x_t[None])[0][0] if w else z0
+            context = z_m[None].repeat(2, 1)
+        problem = WalkProblem(model, robot, x_t, context[-1], config, oracle)
         anchor = Anchor(robot.foot_positions(q_m), g_m, np.repeat(q_m[None], 2, 0))
         t0 = time.perf_counter()
         if w < len(saved):
@@ -169,7 +182,7 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     plan["support_margin"] = latentctl.support_margin(robot, plan["q"], plan["g_b"], plan["contacts"])
     summary = summarise_plan(plan, robot)
     summary["planned_slip_per_contact_phase_m"] = phase_slip(plan["feet"], plan["contacts"])
-    loop = {"windows_planned": n, "windows_asked": config.windows, "planning_seconds": planning,
+    loop = {"start": start, "windows_planned": n, "windows_asked": config.windows, "planning_seconds": planning,
             "planning_seconds_total": float(sum(planning)), "stopped_by_fall": bool(n < config.windows)}
     dcfg = dataset.config
     meta = {"format": FORMAT, "latentctl_version": latentctl.__version__, "config": dataclasses.asdict(config),
