@@ -41,9 +41,11 @@ def test_report_builds(tiny_pipeline):
     compact = text[text.index("## Table I"):text.index("## Models")]
     assert compact.count("| latent-AM (") == 4 and compact.count("| input-AM (") == 1  # one row per setting
     for png in ("latent/figures/latent_kpca.png", "figures/joint_velocity_acceleration.png",
-                "figures/trajectory_snapshots.png", "walk/stances.png", "walk/joints.png"):
+                "figures/trajectory_snapshots.png", "walk/stances.png", "walk/joints.png",
+                "walk-closed-loop/stances.png"):
         assert (out / png).is_file() and png in text
     assert not any("already complete" in m for m in messages)
+    assert "closed loop (re-planned from the measured state each window, balance controller)" in text
 
 
 def test_reproduce_resumes_without_redoing(tiny_pipeline):
@@ -53,7 +55,7 @@ def test_reproduce_resumes_without_redoing(tiny_pipeline):
                                                 out / "walk" / "walk.npz", out / "walk" / "simulation.json")}
     messages: list[str] = []
     reproduce(out, preset="tiny", log=messages.append)
-    assert sum("already complete" in m for m in messages) == 15  # every stage
+    assert sum("already complete" in m for m in messages) == 16  # every stage
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
     with pytest.raises(ValueError, match="holds a 'tiny' run"):
         reproduce(out, preset="quick")

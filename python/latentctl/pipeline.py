@@ -9,7 +9,7 @@ import json
 import os
 import platform
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -46,6 +46,8 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     from latentctl.control.table import evaluate_result
     from latentctl.control.walk import WalkConfig, walk
     from latentctl.data import Dataset, generate, make_config
+    from latentctl.sim.closed_loop import closed_loop_walk
+    from latentctl.sim.tracking import TrackingConfig
     from latentctl.sim.walk_sim import simulate_walk
     from latentctl.training import TrainConfig, train
     from latentctl.training.evaluate import evaluate_run
@@ -105,6 +107,11 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     stage("walk", (out / "walk" / "walk.json").is_file(),
           lambda: walk(out / "locomotion", walk_cfg, out=out / "walk", data=data_dir, progress=False))
     stage("simulate walk", (out / "walk" / "simulation.json").is_file(), lambda: simulate_walk(out / "walk"))
+    loop_cfg = replace(walk_cfg, **CLOSED_LOOP["walk"])
+    stage("closed-loop walk", (out / "walk-closed-loop" / "simulation.json").is_file(),
+          lambda: closed_loop_walk(out / "locomotion", loop_cfg, out / "walk-closed-loop", data=data_dir,
+                                   tracking=TrackingConfig(**CLOSED_LOOP["tracking"]), start=CLOSED_LOOP["start"],
+                                   render=False, progress=False))
     report = write_report(out, dataset, params, timings)
     log(f"[reproduce] report: {report}")
     return report
@@ -121,6 +128,13 @@ EXPERIMENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "stab-latent-paper": ("latent-beta0.3", dict(head="latent", contact="free", alpha=1e-3, delta_decoding=False)),
     "stab-input": ("input", {}),
 }
+
+
+#: The closed-loop walk of the report: contact-consistent decoding with the support term, each window planned
+#: from the plan's latents re-anchored at the measured state, tracked by the balance controller (the best
+#: measured combination, docs/walking.md).
+CLOSED_LOOP: dict[str, Any] = {"walk": dict(contact="project", support_weight=3e4), "start": "plan",
+                               "tracking": dict(controller="balance")}
 
 
 def _bench(out: Path, dataset) -> None:
@@ -145,7 +159,7 @@ def _summary(params: dict[str, Any], files: dict[str, Any], timings: dict[str, f
 
     latent, inp = files["stab-latent"], files["stab-input"]
     ev = files["latent"]
-    walk_m = files["walk"]["metrics"]
+    walk_m, loop_m = files["walk"]["metrics"], files["walk-closed-loop"]["metrics"]
     bench = {r["oracle"]: r["seconds_per_state"] for r in files["bench"]}
     net = next(v for k, v in bench.items() if k.startswith("network (latent), C++") and "single" in k)
     lp = next(v for k, v in bench.items() if k.startswith("analytical lp (label), single"))
@@ -167,7 +181,10 @@ def _summary(params: dict[str, Any], files: dict[str, Any], timings: dict[str, f
         f"- **Walk** (MuJoCo, {params['walk_cycles']} cycles): {100 * walk_m['forward_distance_m']:.1f} cm forward, "
         f"contacts as planned {100 * walk_m['contact_agreement_all_feet']:.1f} %, slip "
         f"{1e3 * walk_m['slip_per_contact_phase_m']['median']:.1f} mm per contact phase, "
-        f"{'no fall' if not walk_m['fell'] else 'fell'}.",
+        f"{'no fall' if not walk_m['fell'] else 'fell'}; closed loop (re-planned from the measured state each "
+        f"window, balance controller): {100 * loop_m['forward_distance_m']:.1f} cm, "
+        f"{100 * loop_m['contact_agreement_all_feet']:.1f} %, {1e3 * loop_m['slip_per_contact_phase_m']['median']:.1f} mm, "
+        f"{'no fall' if not loop_m['fell'] else 'fell'}.",
         f"- **Oracles** (one state): network {1e3 * net:.3f} ms, analytical {1e3 * lp:.3f} ms (the paper: 0.72 and "
         f"6.56 ms). Figures: latent/figures/, figures/, walk/; every column of Table I in the appendix; "
         f"this report as one file: report.html.",
@@ -190,7 +207,8 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
     # every result file the report reads, read once
     files: dict[str, Any] = {n: load(out / n / "results.json") for n in EXPERIMENTS}
     files.update({kind: load(out / kind / "evaluation.json") for kind in ("latent", "input", "locomotion")},
-                 walk=load(out / "walk" / "simulation.json"), bench=load(out / "bench.json"))
+                 walk=load(out / "walk" / "simulation.json"), bench=load(out / "bench.json"),
+                 **{"walk-closed-loop": load(out / "walk-closed-loop" / "simulation.json")})
     results = [files[n] for n in EXPERIMENTS]
     lines = [
         "# latentctl: reproduction of *First Steps: Latent-Space Control with Semantic Constraints for Quadruped "
@@ -224,6 +242,12 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         format_walk(files["walk"]), "",
         "![walk](walk/walk.gif)", "", "![stances and contacts](walk/stances.png)", "", "![joints](walk/joints.png)", "",
         "![base](walk/base.png)", "",
+        "Closed loop: `latentctl walk --closed-loop --loop-start plan --contact project --support-weight 3e4 "
+        "--controller balance`, each window planned from the simulated robot's measured state and tracked by the "
+        "balance controller (planning "
+        f"{files['walk-closed-loop']['closed_loop']['planning_seconds_total']:.0f} s in all):", "",
+        format_walk(files["walk-closed-loop"]), "",
+        "![stances and contacts](walk-closed-loop/stances.png)", "",
         "## Oracle timing (same states, this machine)", "", format_timings(files["bench"]), "",
         "The paper: 0.72 ms (network) vs 6.56 ms (analytical) per state.", "",
         "## Dataset", "", "```", format_summary(summarise(dataset)), "```", "",
