@@ -168,10 +168,7 @@ def _cmd_stabilise(args: argparse.Namespace) -> int:
     from latentctl.control.stabilise import StabiliseConfig, stabilise
     from latentctl.control.table import evaluate_result, format_table
 
-    config = StabiliseConfig(episodes=args.episodes, steps=args.steps, alpha=args.alpha, split=args.split,
-                             seed=args.seed, delta_decoding=args.delta_decoding, reencode=args.reencode,
-                             loss=args.loss, target_logit=args.target_logit, target_margin=args.target_margin,
-                             foot_weight=args.foot_weight, head=args.head, contact=args.contact, certify=args.certify)
+    config = config_from_args(StabiliseConfig, args)
     stabilise(args.run, args.data, config, out=args.out)
     print(format_table([evaluate_result(args.out, collisions=not args.no_collisions)]))
     return 0
@@ -454,28 +451,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run", help="run directory of a latent model (latent-AM) or an input classifier (input-AM)")
     p.add_argument("--data", required=True, help="dataset directory")
     p.add_argument("--out", required=True, type=nonempty_path, help="result directory (trajectories.npz, results.json)")
-    p.add_argument("--episodes", type=positive_int, default=1000)
-    p.add_argument("--steps", type=int, default=300)
-    p.add_argument("--alpha", type=float, default=None,
-                   help="step size (default per head: pose 3e-3, latent 1e-2, input 1e-3, oracle 3e-3; the paper's: 1e-3)")
-    p.add_argument("--split", default="test", choices=["train", "test"],
-                   help="choose settings on 'train'; the test split is for the final table")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--delta-decoding", action=argparse.BooleanOptionalAction, default=True,
-                   help="x_t = x0 + dec(z_t) - dec(z_0) (default on; --no-delta-decoding: the paper's decoding)")
-    p.add_argument("--reencode", action="store_true", help="re-encode the decoded pose after each step")
-    p.add_argument("--loss", default="auto", choices=["auto", "bce", "hinge", "margin"],
-                   help="auto: the margin hinge with the pose head, BCE(1, y') otherwise")
-    p.add_argument("--target-logit", type=float, default=5.0)
-    p.add_argument("--target-margin", type=float, default=0.03, help="m, for --loss margin (default 0.03)")
-    p.add_argument("--head", default="auto", choices=["auto", "latent", "pose", "oracle"],
-                   help="the head AM climbs (default: the pose head when the run has one); oracle: the C++ "
-                        "oracle's feasible-region margin with its exact gradient (no learned head)")
-    p.add_argument("--contact", default="project", choices=["project", "free"],
-                   help="project: contact-consistent decoding (default); free: as decoded")
-    p.add_argument("--certify", type=float, default=None, metavar="M",
-                   help="stop an episode once the oracle certifies it with a support margin of M metres")
-    p.add_argument("--foot-weight", type=float, default=0.0, help="step size of the keep-the-contact-feet term")
+    from latentctl.control.stabilise import HEADS as AM_HEADS, StabiliseConfig
+
+    add_config_flags(p, StabiliseConfig, help={
+        "episodes": "unstable states to stabilise", "steps": "AM steps per episode (200 Hz)",
+        "alpha": "step size (None: per head, pose 3e-3, latent 1e-2, input 1e-3, oracle 3e-3; the paper's 1e-3)",
+        "split": "choose settings on 'train'; the test split is for the final table",
+        "delta_decoding": "x_t = x0 + dec(z_t) - dec(z_0) (--no-delta-decoding: the paper's decoding)",
+        "reencode": "re-encode the decoded pose after each step",
+        "loss": "auto: the margin hinge with the pose head, BCE(1, y') otherwise",
+        "head": "the head AM climbs (auto: the pose head when the run has one); oracle: the C++ oracle's "
+                "feasible-region margin with its exact gradient (no learned head)",
+        "certify": "m: stop an episode once the oracle certifies it with this support margin",
+    }, choices={"split": ("train", "test"), "loss": ("auto", "bce", "hinge", "margin"), "head": AM_HEADS,
+                "contact": ("project", "free")})
     p.add_argument("--no-collisions", action="store_true", help="skip the self-collision check (faster)")
     p.set_defaults(func=_cmd_stabilise)
 
