@@ -312,3 +312,65 @@ def test_measured_gravity_is_the_imu_reading(anymal_b):
 
     mujoco.mj_forward(sim.model, sim.data)
     np.testing.assert_allclose(measured_gravity(sim), [0, -9.81 * np.sin(0.2), -9.81 * np.cos(0.2)], atol=1e-12)
+
+
+def test_the_measured_standing_state_encodes_and_decodes_back(loco_run):
+    """The state a closed-loop window starts from: measured in the simulation (joint angles, IMU gravity),
+    completed by kinematics and the oracle, it is the true standing state to within the PD sag; a window's
+    decoding, re-anchored at it, starts there exactly."""
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
+    from latentctl.control.walk import WalkProblem, open_locomotion, standing_state, state_x
+    from latentctl.sim import Simulation
+    from latentctl.sim.closed_loop import measured_gravity
+
+    _, root = loco_run
+    model, _, _, robot, oracle, layout = open_locomotion(root / "loco")
+    sim = Simulation(robot)
+    res = sim.run(np.tile(robot.standing, (100, 1)))
+    x_m = state_x(robot, oracle, layout, res.q[-1], measured_gravity(sim), np.ones(4, dtype=bool))
+    x_true = standing_state(robot, oracle, layout)
+    q_block = slice(0, robot.nq)
+    np.testing.assert_allclose(x_m[q_block], x_true[q_block], atol=0.07)    # the PD sag under load (test_sim)
+    g_block = slice(len(x_m) - 6, len(x_m) - 3)                            # g_b, then the CoM, last in x
+    np.testing.assert_allclose(x_m[g_block], [0, 0, -9.81], atol=0.01)
+    x_t = torch.as_tensor(x_m, dtype=torch.float32)
+    with torch.no_grad():
+        z_m = model.encode(x_t[None])[0][0]
+        problem = WalkProblem(model, robot, x_t, z_m, WalkConfig(), oracle)
+        np.testing.assert_allclose(problem.decode(z_m[None])[0].numpy(), x_m, atol=1e-5)
+        raw = model.decode(z_m[None])[0].numpy()
+    # the raw decoder's own error on it, which the re-anchoring removes: the tiny model's, stated loosely
+    assert np.abs(raw[q_block] - x_m[q_block]).max() < 0.5
+
+
+def test_walk_closed_loop_from_the_command_line(loco_run, tmp_path, capsys):
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
+    from latentctl.cli import main
+
+    _, root = loco_run
+    out = tmp_path / "cl"
+    base = ["walk", str(root / "loco"), "--out", str(out), "--cycles", "1", "--horizon", "16", "--iterations", "5",
+            "--closed-loop", "--no-render", "--quiet"]
+    assert main(base + ["--push", "0.3:40:y:0.1"]) == 0
+    printed = capsys.readouterr().out
+    assert "closed loop: 8 of 8 windows planned" in printed and "push +40 N along y" in printed
+    report = json.loads((out / "simulation.json").read_text())
+    walk_meta = json.loads((out / "walk.json").read_text())
+    # the closed loop's defaults: contact-consistent decoding with the support term, the balance controller
+    assert walk_meta["config"]["contact"] == "project" and walk_meta["config"]["support_weight"] == 3e4
+    assert report["tracking"]["controller"] == "balance" and report["closed_loop"]["start"] == "plan"
+    for bad in ("0.3:40", "x:40:y", "0.3:40:w", "0.3:40:y:-1"):
+        assert main(base + ["--push", bad]) == 2
+        assert "push" in capsys.readouterr().err
+
+
+def test_a_push_moves_the_base_its_way(anymal_b):
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
+    from latentctl.sim import Push, Simulation
+
+    q = np.tile(anymal_b.standing, (60, 1))
+    rest = Simulation(anymal_b).run(q).base_position[-1]
+    for axis, k in (("x", 0), ("y", 1)):
+        for force in (80.0, -80.0):
+            moved = Simulation(anymal_b).run(q, pushes=[Push(0.05, force, axis, 0.15)]).base_position[-1] - rest
+            assert np.sign(moved[k]) == np.sign(force) and abs(moved[k]) > 0.003 and abs(moved[k]) > 3 * abs(moved[1 - k])

@@ -328,15 +328,18 @@ def config_from_args(config: type, args: argparse.Namespace, **fixed: Any) -> An
 def _cmd_walk(args: argparse.Namespace) -> int:
     from latentctl.control.walk import WalkConfig, walk
 
-    config = config_from_args(WalkConfig, args)
     if args.closed_loop:
-        from latentctl.sim.closed_loop import closed_loop_walk
+        from latentctl.sim.closed_loop import CLOSED_LOOP_DEFAULTS, closed_loop_walk
         from latentctl.sim.mujoco_sim import Push
         from latentctl.sim.tracking import TrackingConfig
         from latentctl.sim.walk_sim import format_walk
 
-        report = closed_loop_walk(args.run, config, args.out, data=args.data,
-                                  tracking=config_from_args(TrackingConfig, args),
+        # the closed loop's own defaults, under the flags given
+        config = config_from_args(WalkConfig, args, **{k: v for k, v in CLOSED_LOOP_DEFAULTS["walk"].items()
+                                                      if getattr(args, k) is None})
+        tracking = config_from_args(TrackingConfig, args, **{k: v for k, v in CLOSED_LOOP_DEFAULTS["tracking"].items()
+                                                            if getattr(args, k) is None})
+        report = closed_loop_walk(args.run, config, args.out, data=args.data, tracking=tracking,
                                   pushes=[Push.parse(p) for p in args.push], payload=args.payload,
                                   friction=args.friction, start=args.loop_start, render=not args.no_render,
                                   progress=not args.quiet)
@@ -348,6 +351,7 @@ def _cmd_walk(args: argparse.Namespace) -> int:
         for f in report["files"]:
             print(f"wrote {f}")
         return 0
+    config = config_from_args(WalkConfig, args)
     res = walk(args.run, config, out=args.out, data=args.data, progress=not args.quiet)
     s = res["meta"]["summary"]
     print(f"planned {s['seconds']:.1f} s ({config.cycles} cycles, {s['samples']} samples at 200 Hz) into {args.out}")
@@ -545,9 +549,11 @@ def build_parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("closed loop", "plan each window from the simulated robot's measured state and "
                              "track it in MuJoCo (latentctl.sim.closed_loop); the simulate flags below apply")
     g.add_argument("--closed-loop", action="store_true", help="plan window by window from the simulated state")
-    g.add_argument("--loop-start", default="encode", choices=("encode", "plan"),
-                   help="each window starts at the encoding of the measured state (encode), or at the plan's "
-                        "latents with the decoding re-anchored at the measured state (plan)")
+    g.add_argument("--loop-start", default="plan", choices=("plan", "encode"),
+                   help="each window starts at the plan's latents with the decoding re-anchored at the measured "
+                        "state (plan, the default), or at the encoding of the measured state (encode). Without "
+                        "flags saying otherwise the closed loop plans with --contact project --support-weight 3e4 "
+                        "and tracks with --controller balance (latentctl.sim.closed_loop.CLOSED_LOOP_DEFAULTS)")
     _add_simulation_flags(g)
     p.set_defaults(func=_cmd_walk)
 

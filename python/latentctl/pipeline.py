@@ -46,7 +46,7 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     from latentctl.control.table import evaluate_result
     from latentctl.control.walk import WalkConfig, walk
     from latentctl.data import Dataset, generate, make_config
-    from latentctl.sim.closed_loop import closed_loop_walk
+    from latentctl.sim.closed_loop import CLOSED_LOOP_DEFAULTS, closed_loop_walk
     from latentctl.sim.tracking import TrackingConfig
     from latentctl.sim.walk_sim import simulate_walk
     from latentctl.training import TrainConfig, train
@@ -107,11 +107,12 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     stage("walk", (out / "walk" / "walk.json").is_file(),
           lambda: walk(out / "locomotion", walk_cfg, out=out / "walk", data=data_dir, progress=False))
     stage("simulate walk", (out / "walk" / "simulation.json").is_file(), lambda: simulate_walk(out / "walk"))
-    loop_cfg = replace(walk_cfg, **CLOSED_LOOP["walk"])
+    # the closed loop with its defaults (the best measured combination, docs/walking.md)
+    loop_cfg = replace(walk_cfg, **CLOSED_LOOP_DEFAULTS["walk"])
     stage("closed-loop walk", (out / "walk-closed-loop" / "simulation.json").is_file(),
           lambda: closed_loop_walk(out / "locomotion", loop_cfg, out / "walk-closed-loop", data=data_dir,
-                                   tracking=TrackingConfig(**CLOSED_LOOP["tracking"]), start=CLOSED_LOOP["start"],
-                                   render=False, progress=False))
+                                   tracking=TrackingConfig(**CLOSED_LOOP_DEFAULTS["tracking"]), render=False,
+                                   progress=False))
     report = write_report(out, dataset, params, timings)
     log(f"[reproduce] report: {report}")
     return report
@@ -128,13 +129,6 @@ EXPERIMENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "stab-latent-paper": ("latent-beta0.3", dict(head="latent", contact="free", alpha=1e-3, delta_decoding=False)),
     "stab-input": ("input", {}),
 }
-
-
-#: The closed-loop walk of the report: contact-consistent decoding with the support term, each window planned
-#: from the plan's latents re-anchored at the measured state, tracked by the balance controller (the best
-#: measured combination, docs/walking.md).
-CLOSED_LOOP: dict[str, Any] = {"walk": dict(contact="project", support_weight=3e4), "start": "plan",
-                               "tracking": dict(controller="balance")}
 
 
 def _bench(out: Path, dataset) -> None:
@@ -242,8 +236,8 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         format_walk(files["walk"]), "",
         "![walk](walk/walk.gif)", "", "![stances and contacts](walk/stances.png)", "", "![joints](walk/joints.png)", "",
         "![base](walk/base.png)", "",
-        "Closed loop: `latentctl walk --closed-loop --loop-start plan --contact project --support-weight 3e4 "
-        "--controller balance`, each window planned from the simulated robot's measured state and tracked by the "
+        "Closed loop: `latentctl walk --closed-loop` (its defaults: `--loop-start plan --contact project "
+        "--support-weight 3e4 --controller balance`), each window planned from the simulated robot's measured state and tracked by the "
         "balance controller (planning "
         f"{files['walk-closed-loop']['closed_loop']['planning_seconds_total']:.0f} s in all):", "",
         format_walk(files["walk-closed-loop"]), "",

@@ -51,6 +51,13 @@ from latentctl.sim.walk_sim import write_simulation
 
 START_MODES = ("encode", "plan")
 
+#: What `latentctl walk --closed-loop` uses unless its flags say otherwise: the combination that walked best
+#: (docs/walking.md, "Closed-loop walking"). The open-loop walk's defaults are not changed by it.
+CLOSED_LOOP_DEFAULTS: dict[str, dict[str, Any]] = {
+    "walk": {"contact": "project", "support_weight": 3e4},
+    "tracking": {"controller": "balance"},
+}
+
 
 def measured_gravity(sim: Simulation) -> np.ndarray:
     """g_b (3,) [m/s^2]: gravity in the simulated base frame, what an IMU at rest measures."""
@@ -61,14 +68,15 @@ def measured_gravity(sim: Simulation) -> np.ndarray:
 def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.PathLike,
                      data: str | os.PathLike | None = None, tracking: TrackingConfig | None = None,
                      pushes: Sequence[Push] = (), payload: float = 0.0, friction: float | None = None,
-                     start: str = "encode", render: bool = True, figures: bool = True,
+                     start: str = "plan", render: bool = True, figures: bool = True,
                      progress: bool = True) -> dict[str, Any]:
     """Plan and track a walk window by window from the simulated robot's measured state (module docstring).
     friction: the ground's μ (default: the dataset's, which the planner and controller always assume).
-    start: where each window's latents start: 'encode', the encoding of the measured state; 'plan', the
+    start: where each window's latents start: 'plan' (the default), the
     previous window's last planned latents, the decoding re-anchored at the measured state (x(z) = x_m +
     dec(z) − dec(z_last)), so that the heads read the plan's own latents and the measured state enters
-    through the decoded poses and the held feet. Returns the simulation report (also in out/simulation.json)."""
+    through the decoded poses and the held feet; 'encode', the encoding of the measured state.
+    Returns the simulation report (also in out/simulation.json)."""
     if start not in START_MODES:
         raise ValueError(f"start must be one of {START_MODES}, got '{start}'")
     tracking = TrackingConfig() if tracking is None else tracking
