@@ -194,6 +194,11 @@ def test_rendered_gif(anymal_b, tmp_path):
 
     with Image.open(path) as im:
         assert im.n_frames == 4 and im.size == (320, 240)
+    part = render_gif(sim, res, tmp_path / "part.gif", fps=20, speedup=1.0, seconds=(0.1, 0.2))
+    with Image.open(part) as im:
+        assert im.n_frames == 2                                       # samples 20 and 30 of 0..39
+    with pytest.raises(ValueError, match="no simulated sample"):
+        render_gif(sim, res, tmp_path / "none.gif", seconds=(5.0, 6.0))
 
 
 def test_planned_slip_is_zero_for_rigid_motion_only(anymal_b):

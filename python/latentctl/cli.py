@@ -342,7 +342,7 @@ def _cmd_walk(args: argparse.Namespace) -> int:
         report = closed_loop_walk(args.run, config, args.out, data=args.data, tracking=tracking,
                                   pushes=[Push.parse(p) for p in args.push], payload=args.payload,
                                   friction=args.friction, start=args.loop_start, render=not args.no_render,
-                                  progress=not args.quiet)
+                                  progress=not args.quiet, gif_seconds=args.gif_seconds)
         loop = report["closed_loop"]
         print(f"closed loop: {loop['windows_planned']} of {loop['windows_asked']} windows planned from the measured "
               f"state ({loop['planning_seconds_total']:.1f} s of planning; per window "
@@ -373,7 +373,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     report = simulate_walk(args.walk, friction=args.friction, tracking=config_from_args(TrackingConfig, args),
                            pushes=[Push.parse(p) for p in args.push], payload=args.payload,
-                           transition_seconds=args.transition_seconds, render=not args.no_render)
+                           transition_seconds=args.transition_seconds, render=not args.no_render,
+                           gif_seconds=args.gif_seconds)
     print(format_walk(report))
     for f in report["files"]:
         print(f"wrote {f}")
@@ -390,6 +391,19 @@ def _add_simulation_flags(p: Any) -> None:
                    help="an external force on the base at T s (axis x, y or z; default 0.1 s); repeatable")
     p.add_argument("--payload", type=float, default=0.0, metavar="KG", help="extra mass on the base [kg]")
     p.add_argument("--no-render", action="store_true", help="skip the GIF")
+    p.add_argument("--gif-seconds", type=_span, default=None, metavar="T0:T1",
+                   help="the GIF shows only this part of the walk [s] (default: all of it)")
+
+
+def _span(text: str) -> tuple[float, float]:
+    """'T0:T1' -> (T0, T1) seconds, T0 < T1 (argparse type: a clear error otherwise)."""
+    try:
+        t0, t1 = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected T0:T1 in seconds, got '{text}'") from None
+    if not (np.isfinite([t0, t1]).all() and 0 <= t0 < t1):
+        raise argparse.ArgumentTypeError(f"expected 0 <= T0 < T1, got '{text}'")
+    return t0, t1
 
 
 def build_parser() -> argparse.ArgumentParser:

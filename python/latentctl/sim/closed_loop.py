@@ -69,7 +69,7 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
                      data: str | os.PathLike | None = None, tracking: TrackingConfig | None = None,
                      pushes: Sequence[Push] = (), payload: float = 0.0, friction: float | None = None,
                      start: str = "plan", render: bool = True, figures: bool = True,
-                     progress: bool = True) -> dict[str, Any]:
+                     progress: bool = True, gif_seconds: tuple[float, float] | None = None) -> dict[str, Any]:
     """Plan and track a walk window by window from the simulated robot's measured state (module docstring).
     friction: the ground's μ (default: the dataset's, which the planner and controller always assume).
     start: where each window's latents start: 'plan' (the default), the
@@ -202,4 +202,4 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     write_npz_atomic(out_dir / "walk.npz", **plan)
     write_json_atomic(out_dir / "walk.json", meta)
     return write_simulation(out_dir, sim, sim.result(), plan, meta, tracking, pushes, payload, H, rate,
-                            render=render, figures=figures, extra={"closed_loop": loop})
+                            render=render, figures=figures, extra={"closed_loop": loop}, gif_seconds=gif_seconds)

@@ -125,10 +125,15 @@ class RenderingUnavailable(RuntimeError):
 
 
 def render_gif(sim: Simulation, result: SimulationResult, path: Path, fps: float = 10.0, size=(320, 240),
-               rate: float = 200.0, speedup: float = 2.0, colors: int = 64) -> Path:
+               rate: float = 200.0, speedup: float = 2.0, colors: int = 64,
+               seconds: tuple[float, float] | None = None) -> Path:
     """Replay the simulated states offscreen (MUJOCO_GL=egl by default, set by latentctl.sim) into an
     animated GIF played `speedup` times faster than real time, `fps` frames per second, a palette of
-    `colors`. Raises RenderingUnavailable when no OpenGL context can be made."""
+    `colors`; `seconds` (t0, t1): only that part of the walk. Raises RenderingUnavailable when no OpenGL
+    context can be made."""
+    first, last = (0, len(result.time)) if seconds is None else np.searchsorted(result.time, seconds)
+    if last <= first:
+        raise ValueError(f"gif seconds {seconds}: no simulated sample in that span (0 to {result.time[-1]:.1f} s)")
     import mujoco
     from PIL import Image
 
@@ -143,7 +148,7 @@ def render_gif(sim: Simulation, result: SimulationResult, path: Path, fps: float
     camera.distance, camera.elevation, camera.azimuth = 2.0, -20.0, 120.0
     frames = []
     every = max(1, int(round(rate * speedup / fps)))
-    for i in range(0, len(result.time), every):
+    for i in range(first, last, every):
         d.qpos[:3] = result.base_position[i]
         d.qpos[3:7] = result.quaternion[i]
         d.qpos[sim.qadr] = result.q[i]
@@ -223,12 +228,14 @@ def walk_figures(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
 
 def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, tracking: TrackingConfig | None = None,
                   pushes: Sequence[Push] = (), payload: float = 0.0, transition_seconds: float | None = None,
-                  render: bool = True, figures: bool = True) -> dict[str, Any]:
+                  render: bool = True, figures: bool = True, gif_seconds: tuple[float, float] | None = None
+                  ) -> dict[str, Any]:
     """Simulate WALK/walk.npz; writes WALK/simulation.json, WALK/simulation.npz, the figures and walk.gif.
     friction: the ground's (default: the oracle's, from walk.json); tracking: the controller and its gains
     (default: joint PD with the planned static torques); pushes: forces on the base; payload [kg]: a mass
     on the base that the plan does not know of; transition_seconds: the time per stance transition, the plan
-    played faster or slower (default: as planned, its horizon at its rate)."""
+    played faster or slower (default: as planned, its horizon at its rate); gif_seconds: the part of the
+    walk the GIF shows (default: all of it)."""
     walk_dir = Path(walk_dir)
     tracking = TrackingConfig() if tracking is None else tracking
     plan, meta = load_walk(walk_dir)
@@ -246,13 +253,14 @@ def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, tr
     controller = make_controller(tracking, plan, rate, friction=float(meta["oracle"]["friction"]))
     result = sim.run(plan["q"], rate=rate, feedforward=tau_ff, controller=controller, pushes=pushes)
     return write_simulation(walk_dir, sim, result, plan, meta, tracking, pushes, payload, horizon, rate,
-                            render=render, figures=figures)
+                            render=render, figures=figures, gif_seconds=gif_seconds)
 
 
 def write_simulation(walk_dir: Path, sim: Simulation, result: SimulationResult, plan: dict[str, np.ndarray],
                      meta: dict[str, Any], tracking: TrackingConfig, pushes: Sequence[Push], payload: float,
                      horizon: int, rate: float, render: bool = True, figures: bool = True,
-                     extra: dict[str, Any] | None = None) -> dict[str, Any]:
+                     extra: dict[str, Any] | None = None, gif_seconds: tuple[float, float] | None = None
+                     ) -> dict[str, Any]:
     """The report of a simulated walk (metrics against the plan, the disturbances) with its figures and GIF:
     WALK/simulation.json (the report, plus `extra`), WALK/simulation.npz (the signals)."""
     metrics = walk_metrics(result, plan, rate, 8 * horizon)
@@ -269,7 +277,7 @@ def write_simulation(walk_dir: Path, sim: Simulation, result: SimulationResult, 
         files += [str(p) for p in walk_figures(result, plan, sim.robot, walk_dir)]
     if render:
         try:
-            files.append(str(render_gif(sim, result, walk_dir / "walk.gif", rate=rate)))
+            files.append(str(render_gif(sim, result, walk_dir / "walk.gif", rate=rate, seconds=gif_seconds)))
         except RenderingUnavailable as exc:  # keep the metrics and figures; say why there is no GIF
             print(f"warning: no GIF rendered: {exc}", file=sys.stderr)
     report["files"] = files
