@@ -298,6 +298,8 @@ def test_closed_loop_walk_plans_from_the_measured_state_and_resumes(loco_run, tm
     open_loop = walk(root / "loco", cfg, progress=False)
     np.testing.assert_allclose(plan["q"][:17], open_loop["q"][:17], atol=1e-6)     # window 0: the same plan
     assert np.abs(plan["q"][17:33] - open_loop["q"][17:33]).max() > 1e-4          # window 1: from the robot
+    if start == "encode":
+        return  # the resume is the same code for both
     (tmp_path / "cl" / "simulation.json").unlink()
     again = closed_loop_walk(root / "loco", cfg, tmp_path / "cl", **kw)
     assert again["closed_loop"]["planning_seconds"] == loop["planning_seconds"]   # loaded, not re-planned
