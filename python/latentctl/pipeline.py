@@ -111,8 +111,8 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     loop_cfg = replace(walk_cfg, **CLOSED_LOOP_DEFAULTS["walk"])
     stage("closed-loop walk", (out / "walk-closed-loop" / "simulation.json").is_file(),
           lambda: closed_loop_walk(out / "locomotion", loop_cfg, out / "walk-closed-loop", data=data_dir,
-                                   tracking=TrackingConfig(**CLOSED_LOOP_DEFAULTS["tracking"]), render=False,
-                                   progress=False))
+                                   tracking=TrackingConfig(**CLOSED_LOOP_DEFAULTS["tracking"]),
+                                   gif_seconds=(0.0, 12.0), progress=False))
     report = write_report(out, dataset, params, timings)
     log(f"[reproduce] report: {report}")
     return report
@@ -241,6 +241,7 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         "balance controller (planning "
         f"{files['walk-closed-loop']['closed_loop']['planning_seconds_total']:.0f} s in all):", "",
         format_walk(files["walk-closed-loop"]), "",
+        "![closed-loop walk, the first 12 s](walk-closed-loop/walk.gif)", "",
         "![stances and contacts](walk-closed-loop/stances.png)", "",
         "## Oracle timing (same states, this machine)", "", format_timings(files["bench"]), "",
         "The paper: 0.72 ms (network) vs 6.56 ms (analytical) per state.", "",
