@@ -214,7 +214,7 @@ class Simulation:
         d.qpos[2] = -min(d.geom_xpos[g, 2] - self.model.geom_rbound[g] for g in self.foot_geoms)
         mujoco.mj_forward(self.model, d)
 
-    def _foot_contacts(self) -> tuple[np.ndarray, np.ndarray]:
+    def foot_contacts(self) -> tuple[np.ndarray, np.ndarray]:
         """Flags (4,) of feet touching the floor and their contact points (4, 3) [m] (NaN: none)."""
         flags = np.zeros(4, dtype=bool)
         points = np.full((4, 3), np.nan)
@@ -316,7 +316,7 @@ class Simulation:
         rows["rpy"].append(rpy)
         rows["quat"].append(d.qpos[3:7].copy())
         rows["q"].append(d.qpos[self.qadr].copy())
-        flags, points = self._foot_contacts()
+        flags, points = self.foot_contacts()
         rows["contacts"].append(flags)
         rows["points"].append(points)
         rows["feet"].append(np.array([d.xpos[b] for b in self.foot_bodies]))

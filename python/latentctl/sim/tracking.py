@@ -204,7 +204,7 @@ class BalanceController:
         import mujoco
 
         c, d, m = self.config, sim.data, sim.model
-        touching, _ = sim._foot_contacts()
+        touching, _ = sim.foot_contacts()
         stance = np.flatnonzero(self.contacts[k] & touching)
         rot_target, com_target, q_target = self._targets(sim, k, q_ref, stance)
         q, qd = d.qpos[sim.qadr], d.qvel[sim.dadr]
