@@ -364,6 +364,13 @@ def test_bad_state_input(anymal_b):
         oracle.check(q, [0, np.inf, -9.81], ALL)
     with pytest.raises(ValueError, match="g_b: gravity vector must be nonzero"):
         oracle.check(q, [0, 0, 0], ALL)
+    # beyond any physical acceleration (at 1e154 the ground normal's norm overflowed and the margin came out 0)
+    for huge in ([0, 0, -1e154], [0, 0, -2e4]):
+        with pytest.raises(ValueError, match="g_b: gravity magnitude must be at most"):
+            oracle.check(q, huge, ALL)
+        with pytest.raises(ValueError, match="g_b: gravity magnitude must be at most"):
+            latentctl.support_margin(anymal_b, q, huge, ALL)
+    assert oracle.check(q, [0, 0, -9.81e3], ALL)["stable"] in (True, False)  # 1000 g is still accepted
     with pytest.raises(ValueError, match="contacts: state 0 has no foot in contact"):
         oracle.check(q, G0, [0, 0, 0, 0])
     with pytest.raises(ValueError, match=r"contacts: expected shape \(4,\) or \(N, 4\)"):

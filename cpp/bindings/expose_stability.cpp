@@ -64,9 +64,18 @@ Eigen::Vector3d gravityAt(const Batch& g, py::ssize_t i) {
   return v;
 }
 
+/// Gravity beyond this magnitude is not a physical input: the LP's rows scale with it, and at ~1e154 the
+/// ground normal's norm overflows and the margin silently comes out 0.
+constexpr double kMaxGravity = 1e4;  // [m/s^2], about 1000 g
+
 void checkGravity(const Batch& g) {
-  for (py::ssize_t i = 0; i < g.n; ++i)
-    if (!(gravityAt(g, i).norm() > 1e-6)) throw py::value_error("g_b: gravity vector must be nonzero [m/s^2]");
+  for (py::ssize_t i = 0; i < g.n; ++i) {
+    const double norm = gravityAt(g, i).norm();
+    if (!(norm > 1e-6)) throw py::value_error("g_b: gravity vector must be nonzero [m/s^2]");
+    if (!(norm <= kMaxGravity))
+      throw py::value_error("g_b: gravity magnitude must be at most " + std::to_string(kMaxGravity) +
+                            " m/s^2 (a physical acceleration), got " + std::to_string(norm));
+  }
 }
 
 /// The inputs of one stability call, checked and broadcast.
