@@ -26,7 +26,7 @@ LAYERS = [
     {"training"},
     {"analysis"},
     {"sim"},
-    {"ablations", "pipeline", "cli"},
+    {"ablations", "pipeline", "cli", "flags"},
 ]
 RANK = {name: i for i, layer in enumerate(LAYERS) for name in layer}
 

@@ -15,6 +15,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from latentctl.flags import add_config_flags, config_from_args, nonempty_path, positive_int, span
+
 
 def _cmd_info(args: argparse.Namespace) -> int:
     """Print the model facts of a robot: mass, joints and limits, standing pose, feet, CoM, torques."""
@@ -247,84 +249,6 @@ def _cmd_export(args: argparse.Namespace) -> int:
     return 0
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1 (a bad value is a one-line usage error, exit code 2)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
-
-
-def nonempty_path(text: str) -> str:
-    """argparse type: a path that is not empty (an empty --out would write into the current directory)."""
-    if not text.strip():
-        raise argparse.ArgumentTypeError("expected a path, got an empty string")
-    return text
-
-
-def _field_comments(config: type) -> dict[str, str]:
-    """The `#:` comment of each field in the dataclass's source (continued on the following `#:` lines): the
-    flags' help, kept beside the field it documents."""
-    import inspect
-    import re
-
-    try:
-        lines = inspect.getsource(config).splitlines()
-    except (OSError, TypeError):
-        return {}
-    docs: dict[str, str] = {}
-    name, column, before = None, -1, []  # `#:` lines aligned with a field's inline comment continue it;
-    for line in lines:                    # others document the field that follows them
-        field = re.match(r"\s+(\w+)\s*:[^=]*=.*?#:\s*(.*)$", line)
-        alone = re.match(r"(\s+)#:\s*(.*)$", line)
-        if field:
-            name, column = field.group(1), line.index("#:")
-            docs[name] = " ".join(before + [field.group(2)])
-            before = []
-        elif alone and len(alone.group(1)) == column and name:
-            docs[name] += " " + alone.group(2)
-        elif alone:
-            before.append(alone.group(2))
-        else:
-            declared = re.match(r"\s+(\w+)\s*:", line)
-            if declared and before:
-                docs[declared.group(1)] = " ".join(before)
-            name, column, before = None, -1, []
-    return docs
-
-
-def add_config_flags(parser: argparse.ArgumentParser, config: type, help: dict[str, str] | None = None,
-                     choices: dict[str, tuple[str, ...]] | None = None, skip: Sequence[str] = ()) -> None:
-    """One `--field-name` flag per scalar field of the dataclass `config`, typed by its default (bool fields get
-    --x/--no-x; a None default takes its annotation's type); every flag defaults to None, so that only the flags
-    given override the config's defaults (`config_from_args`). Fields without a plain default are skipped."""
-    import dataclasses
-
-    help, choices = {**_field_comments(config), **(help or {})}, choices or {}
-    for f in dataclasses.fields(config):
-        if f.name in skip or f.default is dataclasses.MISSING:
-            continue
-        flag, default = "--" + f.name.replace("_", "-"), f.default
-        text = f"{help.get(f.name, f'see {config.__name__}.{f.name}')} (default {default})"
-        if isinstance(default, bool):
-            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=None, help=text)
-        else:
-            kind = type(default) if default is not None else {"int": int, "str": str}.get(
-                str(f.type).split("|")[0].strip(), float)
-            parser.add_argument(flag, dest=f.name, type=kind, default=None, choices=choices.get(f.name), help=text)
-
-
-def config_from_args(config: type, args: argparse.Namespace, **fixed: Any) -> Any:
-    """The dataclass `config` with the fields whose flags (`add_config_flags`) were given, and `fixed`."""
-    import dataclasses
-
-    fields = {f.name for f in dataclasses.fields(config)}
-    return config(**{k: v for k, v in vars(args).items() if k in fields and v is not None}, **fixed)
-
-
 def _cmd_walk(args: argparse.Namespace) -> int:
     from latentctl.control.walk import WalkConfig, walk
 
@@ -335,10 +259,8 @@ def _cmd_walk(args: argparse.Namespace) -> int:
         from latentctl.sim.walk_sim import format_walk
 
         # the closed loop's own defaults, under the flags given
-        config = config_from_args(WalkConfig, args, **{k: v for k, v in CLOSED_LOOP_DEFAULTS["walk"].items()
-                                                      if getattr(args, k) is None})
-        tracking = config_from_args(TrackingConfig, args, **{k: v for k, v in CLOSED_LOOP_DEFAULTS["tracking"].items()
-                                                            if getattr(args, k) is None})
+        config = config_from_args(WalkConfig, args, CLOSED_LOOP_DEFAULTS["walk"])
+        tracking = config_from_args(TrackingConfig, args, CLOSED_LOOP_DEFAULTS["tracking"])
         report = closed_loop_walk(args.run, config, args.out, data=args.data, tracking=tracking,
                                   pushes=[Push.parse(p) for p in args.push], payload=args.payload,
                                   friction=args.friction, start=args.loop_start, render=not args.no_render,
@@ -365,11 +287,9 @@ def _cmd_walk(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from latentctl.sim.walk_sim import format_walk, simulate_walk
-
-    from latentctl.sim.tracking import TrackingConfig
-
     from latentctl.sim.mujoco_sim import Push
+    from latentctl.sim.tracking import TrackingConfig
+    from latentctl.sim.walk_sim import format_walk, simulate_walk
 
     report = simulate_walk(args.walk, friction=args.friction, tracking=config_from_args(TrackingConfig, args),
                            pushes=[Push.parse(p) for p in args.push], payload=args.payload,
@@ -391,19 +311,8 @@ def _add_simulation_flags(p: Any) -> None:
                    help="an external force on the base at T s (axis x, y or z; default 0.1 s); repeatable")
     p.add_argument("--payload", type=float, default=0.0, metavar="KG", help="extra mass on the base [kg]")
     p.add_argument("--no-render", action="store_true", help="skip the GIF")
-    p.add_argument("--gif-seconds", type=_span, default=None, metavar="T0:T1",
+    p.add_argument("--gif-seconds", type=span, default=None, metavar="T0:T1",
                    help="the GIF shows only this part of the walk [s] (default: all of it)")
-
-
-def _span(text: str) -> tuple[float, float]:
-    """'T0:T1' -> (T0, T1) seconds, T0 < T1 (argparse type: a clear error otherwise)."""
-    try:
-        t0, t1 = (float(v) for v in text.split(":"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected T0:T1 in seconds, got '{text}'") from None
-    if not (np.isfinite([t0, t1]).all() and 0 <= t0 < t1):
-        raise argparse.ArgumentTypeError(f"expected 0 <= T0 < T1, got '{text}'")
-    return t0, t1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -490,17 +399,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run", help="run directory (a latent model, or an input classifier)")
     p.add_argument("--data", required=True, help="the run's dataset directory")
     p.add_argument("--out", default=None, help="output run directory (default: the run itself)")
-    from latentctl.training.robustify import HEADS, RobustifyConfig
+    from latentctl.training.robustify import HEAD_DEFAULTS, HEADS, RobustifyConfig
 
+    plain, gm = HEAD_DEFAULTS["default"], HEAD_DEFAULTS["gradient-matched"]
     add_config_flags(p, RobustifyConfig, help={
         "head": "auto: the pose head of a latent model (fitted if missing), the classifier of an input run; "
                 "gradient-matched: the head on z fitted to the oracle's margin of the decoded pose and to its "
                 "exact gradient in z (Sobolev training)",
         "episodes": "mining episodes per round",
-        "rounds": "fine-tunings at most, they stop when fooling stops falling (None: 3, 10 for gradient-matched)",
-        "patience": "rounds without a lower fooled rate before they stop (None: 1, 3 for gradient-matched)",
-        "accuracy_drop": "a round whose training-split accuracy falls more than this ends the rounds "
-                         "(None: 0.005, 0.02 for gradient-matched)",
+        **{k: f"{text} (None: {plain[k]:g}, {gm[k]:g} for gradient-matched)" for k, text in (
+            ("rounds", "fine-tunings at most, they stop when fooling stops falling"),
+            ("patience", "rounds without a lower fooled rate before they stop"),
+            ("accuracy_drop", "a round whose training-split accuracy falls more than this ends the rounds"))},
     }, choices={"head": HEADS})
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_robustify)
@@ -560,14 +470,16 @@ def build_parser() -> argparse.ArgumentParser:
         choices={"contact": ("free", "project"), "base_motion": ("translate", "yaw", "tilt")}, skip=("seed",))
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from latentctl.sim.closed_loop import START_MODES, closed_loop_flags
+
     g = p.add_argument_group("closed loop", "plan each window from the simulated robot's measured state and "
                              "track it in MuJoCo (latentctl.sim.closed_loop); the simulate flags below apply")
     g.add_argument("--closed-loop", action="store_true", help="plan window by window from the simulated state")
-    g.add_argument("--loop-start", default="plan", choices=("plan", "encode"),
+    g.add_argument("--loop-start", default=START_MODES[0], choices=START_MODES,
                    help="each window starts at the plan's latents with the decoding re-anchored at the measured "
                         "state (plan, the default), or at the encoding of the measured state (encode). Without "
-                        "flags saying otherwise the closed loop plans with --contact project --support-weight 3e4 "
-                        "and tracks with --controller balance (latentctl.sim.closed_loop.CLOSED_LOOP_DEFAULTS)")
+                        f"flags saying otherwise the closed loop uses {closed_loop_flags()} "
+                        "(latentctl.sim.closed_loop.CLOSED_LOOP_DEFAULTS)")
     _add_simulation_flags(g)
     p.set_defaults(func=_cmd_walk)
 

@@ -191,6 +191,7 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
     from latentctl.analysis.html import markdown_to_html
     from latentctl.control.table import format_compact, format_table
     from latentctl.data import format_summary, summarise
+    from latentctl.sim.closed_loop import closed_loop_flags
     from latentctl.sim.walk_sim import format_walk
     from latentctl.timing import format_timings
     from latentctl.training.evaluate import format_evaluation
@@ -236,8 +237,7 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         format_walk(files["walk"]), "",
         "![walk](walk/walk.gif)", "", "![stances and contacts](walk/stances.png)", "", "![joints](walk/joints.png)", "",
         "![base](walk/base.png)", "",
-        "Closed loop: `latentctl walk --closed-loop` (its defaults: `--loop-start plan --contact project "
-        "--support-weight 3e4 --controller balance`), each window planned from the simulated robot's measured state and tracked by the "
+        f"Closed loop: `latentctl walk --closed-loop` (its defaults: `{closed_loop_flags()}`), each window planned from the simulated robot's measured state and tracked by the "
         "balance controller (planning "
         f"{files['walk-closed-loop']['closed_loop']['planning_seconds_total']:.0f} s in all):", "",
         format_walk(files["walk-closed-loop"]), "",

@@ -242,7 +242,6 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
 
     The oracle uses the friction and torque limits of the run's dataset (`data` overrides its path)."""
     model, info, dataset, robot, oracle, layout = open_locomotion(run, data)
-    dcfg = dataset.config
     torch.manual_seed(config.seed)
 
     x_stand = torch.as_tensor(standing_state(robot, oracle, layout), dtype=torch.float32)
@@ -342,12 +341,8 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
     summary = summarise_plan(result, robot)
     summary["decoded_slip_per_contact_phase_m"] = phase_slip(robot.foot_positions(q_decoded), contacts)
     summary["contact_projection"] = projection or None
-    meta = {"format": FORMAT, "latentctl_version": latentctl.__version__, "config": dataclasses.asdict(config),
-            "run": str(run), "robot": dcfg["robot"], "dataset": str(dataset.path),
-            "dataset_fingerprint": dataset.fingerprint, "oracle": {"friction": dcfg["friction"],
-                                                                   "torque_limit": dcfg["torque_limit"]},
-            "rate_hz": RATE_HZ, "x_layout": [list(b) for b in layout], "summary": summary,
-            "final_losses": [{k: float(v[-1]) for k, v in h.items()} for h in histories]}
+    meta = walk_meta(run, config, dataset, layout, summary,
+                     final_losses=[{k: float(v[-1]) for k, v in h.items()} for h in histories])
     result["meta"] = meta
     result["histories"] = histories
     if out_dir is not None:
@@ -355,6 +350,18 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
         write_npz_atomic(out_dir / "losses.npz", **{f"w{i}_{k}": v for i, h in enumerate(histories) for k, v in h.items()})
         write_json_atomic(out_dir / "walk.json", meta)
     return result
+
+
+def walk_meta(run: str | os.PathLike, config: WalkConfig, dataset: Dataset, layout: list, summary: dict[str, Any],
+              **extra: Any) -> dict[str, Any]:
+    """walk.json of a walk: what made it (configuration, run, robot, dataset and its oracle's parameters,
+    version), the plan's summary, and `extra`."""
+    dcfg = dataset.config
+    return {"format": FORMAT, "latentctl_version": latentctl.__version__, "config": dataclasses.asdict(config),
+            "run": str(run), "robot": dcfg["robot"], "dataset": str(dataset.path),
+            "dataset_fingerprint": dataset.fingerprint,
+            "oracle": {"friction": dcfg["friction"], "torque_limit": dcfg["torque_limit"]},
+            "rate_hz": RATE_HZ, "x_layout": [list(b) for b in layout], "summary": summary, **extra}
 
 
 def summarise_plan(result: dict[str, np.ndarray], robot: latentctl.Robot) -> dict[str, Any]:

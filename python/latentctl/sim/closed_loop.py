@@ -38,9 +38,9 @@ import torch
 import latentctl
 from latentctl import gait
 from latentctl.constants import G_WORLD, RATE_HZ
-from latentctl.control.walk import (FORMAT, config_hash, WalkProblem, open_locomotion, optimise_window,
-                                    standing_state, state_x, summarise_plan)
-from latentctl.control.walk_contacts import Anchor, phase_slip, planned_gravity
+from latentctl.control.walk import (WalkProblem, config_hash, open_locomotion, optimise_window, standing_state,
+                                    state_x, summarise_plan, walk_meta)
+from latentctl.control.walk_contacts import Anchor, planned_gravity
 from latentctl.control.walk_plan import WalkConfig, plan_window
 from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.models.latent import stance_from_logits
@@ -49,7 +49,7 @@ from latentctl.sim.tracking import TrackingConfig, make_controller
 from latentctl.sim.walk_sim import write_simulation
 
 
-START_MODES = ("encode", "plan")
+START_MODES = ("plan", "encode")  #: where a window's latents start; the first is the default
 
 #: What `latentctl walk --closed-loop` uses unless its flags say otherwise: the combination that walked best
 #: (docs/walking.md, "Closed-loop walking"). The open-loop walk's defaults are not changed by it.
@@ -59,9 +59,16 @@ CLOSED_LOOP_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 
+def closed_loop_flags() -> str:
+    """CLOSED_LOOP_DEFAULTS as the command-line flags that give them (for help texts and reports)."""
+    values = {**CLOSED_LOOP_DEFAULTS["walk"], **CLOSED_LOOP_DEFAULTS["tracking"]}
+    return " ".join(f"--{k.replace('_', '-')} {v:g}" if isinstance(v, float) else f"--{k.replace('_', '-')} {v}"
+                    for k, v in values.items())
+
+
 def measured_gravity(sim: Simulation) -> np.ndarray:
     """g_b (3,) [m/s^2]: gravity in the simulated base frame, what an IMU at rest measures."""
-    rot = sim.data.xmat[sim.model.body("base").id].reshape(3, 3)
+    rot = sim.data.xmat[sim.base].reshape(3, 3)
     return rot.T @ G_WORLD
 
 
@@ -110,7 +117,8 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     contacts0 = np.ones(4, dtype=bool)
     stand = {"feet": robot.foot_positions(robot.standing)[None], "com": robot.center_of_mass(robot.standing)[None],
              "contacts": contacts0[None]}
-    tau0 = oracle.check(robot.standing, G_WORLD, contacts0)["torques"]
+    standing = oracle.check(robot.standing, G_WORLD, contacts0, margin=True)
+    tau0 = standing["torques"]
     use_ff = tracking.controller == "pd" and tracking.feedforward
     sim.start(robot.standing, rate, feedforward0=tau0 if use_ff else None,
               controller=make_controller(tracking, stand, rate, friction=mu_plan), pushes=pushes)
@@ -178,8 +186,7 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
         "x": np.vstack([x_stand[None]] + rows["x"]), "contacts": np.vstack([contacts0[None]] + rows["contacts"]),
         "g_b": np.vstack([G_WORLD[None]] + rows["g_b"]),
         "oracle_stable": np.concatenate([[True]] + rows["stable"]),
-        "oracle_margin": np.concatenate([[oracle.check(robot.standing, G_WORLD, contacts0, margin=True)["margin"]]]
-                                        + rows["margin"]),
+        "oracle_margin": np.concatenate([[standing["margin"]]] + rows["margin"]),
         "torques": np.vstack([tau0[None]] + rows["torques"]),
         "p_stable": torch.sigmoid(stab).numpy(), "p_stance": torch.sigmoid(stance_logits).numpy(),
         "predicted_stance": stance_from_logits(stance_logits).numpy(),
@@ -188,17 +195,10 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     }
     plan["feet"], plan["com"] = robot.foot_positions(plan["q"]), robot.center_of_mass(plan["q"])
     plan["support_margin"] = latentctl.support_margin(robot, plan["q"], plan["g_b"], plan["contacts"])
-    summary = summarise_plan(plan, robot)
-    summary["planned_slip_per_contact_phase_m"] = phase_slip(plan["feet"], plan["contacts"])
     loop = {"start": start, "windows_planned": n, "windows_asked": config.windows, "planning_seconds": planning,
             "planning_seconds_total": float(sum(planning)), "stopped_by_fall": bool(n < config.windows)}
-    dcfg = dataset.config
-    meta = {"format": FORMAT, "latentctl_version": latentctl.__version__, "config": dataclasses.asdict(config),
-            "run": str(run), "robot": dcfg["robot"], "dataset": str(dataset.path),
-            "dataset_fingerprint": dataset.fingerprint,
-            "oracle": {"friction": dcfg["friction"], "torque_limit": dcfg["torque_limit"]}, "rate_hz": RATE_HZ,
-            "x_layout": [list(b) for b in layout], "summary": summary, "closed_loop": loop,
-            "tracking": dataclasses.asdict(tracking)}
+    meta = walk_meta(run, config, dataset, layout, summarise_plan(plan, robot), closed_loop=loop,
+                     tracking=dataclasses.asdict(tracking))
     write_npz_atomic(out_dir / "walk.npz", **plan)
     write_json_atomic(out_dir / "walk.json", meta)
     return write_simulation(out_dir, sim, sim.result(), plan, meta, tracking, pushes, payload, H, rate,

@@ -170,7 +170,8 @@ def _rpy(quat: np.ndarray) -> np.ndarray:
 
 
 class Simulation:
-    """PD tracking (torques clipped to the URDF effort limits) of joint trajectories on flat ground.
+    """Tracking of joint trajectories on flat ground by a controller (`latentctl.sim.tracking`; default: joint PD
+    with gains kp, kd), torques clipped to the URDF effort limits.
 
     A fall: the base lower than `min_height` [m] or |roll|, |pitch| above `max_tilt` [rad]. `payload` [kg]: a
     point mass added to the base at its origin (a carried load the plan does not know of)."""
@@ -184,8 +185,9 @@ class Simulation:
         self.robot, self.kp, self.kd, self.friction = robot, kp, kd, float(friction)
         self.min_height, self.max_tilt, self.payload = min_height, max_tilt, float(payload)
         self.model, self.qadr, self.dadr = load_model(robot, friction, timestep)
+        self.base = self.model.body("base").id
         if payload > 0:  # a point mass at the base origin: the base's mass grows, its CoM moves towards the origin
-            base = self.model.body("base").id
+            base = self.base
             m0, c0 = self.model.body_mass[base], self.model.body_ipos[base].copy()
             self.model.body_mass[base] = m0 + payload
             self.model.body_ipos[base] = c0 * m0 / (m0 + payload)
@@ -260,18 +262,18 @@ class Simulation:
         seconds by `controller`, then sampled (row 0). Pushes are timed from the end of the settling."""
         from latentctl.sim.tracking import PDController
 
-        q0 = self._checked(np.asarray(q0, dtype=float)[None], None if feedforward0 is None
-                           else np.asarray(feedforward0, dtype=float)[None])
+        q0s, ff0s = self._checked(np.asarray(q0, dtype=float)[None],
+                                  None if feedforward0 is None else np.asarray(feedforward0, dtype=float)[None])
         self.controller = PDController(self.kp, self.kd) if controller is None else controller
         self.rate, self.settle, self.pushes = float(rate), float(settle), tuple(pushes)
-        self.reset(q0[0][0])
+        self.reset(q0s[0])
         self.controller.reset(self)
         self.touch_height = float(self.data.qpos[2])  # base height of the first pose with its feet just on the floor
         self._t0 = None
         self._rows: dict[str, list] = {k: [] for k in ("time", "base", "rpy", "q", "contacts", "feet", "quat", "points",
                                                        "rot")}
         self.fell, self.fall_time = False, None
-        self._ref, self._ff = q0[0][0], q0[1][0]
+        self._ref, self._ff = q0s[0], ff0s[0]
         self._sample = 0
         for _ in range(int(settle / self.model.opt.timestep)):
             self._step(self._ref, self._ff)
@@ -304,8 +306,9 @@ class Simulation:
         tau = np.clip(self.controller.torque(self, self._sample, q_ref, tau_ff), -self.effort, self.effort)
         d.qfrc_applied[:] = 0.0
         d.qfrc_applied[self.dadr] = tau
-        t = d.time - self._t0 if self._t0 is not None else -1.0
-        d.xfrc_applied[self.model.body("base").id, :3] = sum((p.wrench(t) for p in self.pushes), np.zeros(3))
+        if self.pushes:  # none while settling (no trajectory time yet)
+            t = d.time - self._t0 if self._t0 is not None else -1.0
+            d.xfrc_applied[self.base, :3] = sum((p.wrench(t) for p in self.pushes), np.zeros(3))
         mujoco.mj_step(self.model, d)
 
     def _record(self) -> None:

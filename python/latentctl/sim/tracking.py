@@ -27,11 +27,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from latentctl.constants import G_WORLD
+
 if TYPE_CHECKING:
     from latentctl.sim.mujoco_sim import Simulation
 
 CONTROLLERS = ("pd", "balance")
-GRAVITY = 9.81  #: [m/s^2], as the core's
 
 
 @dataclass(frozen=True)
@@ -164,7 +165,7 @@ class BalanceController:
         import mujoco
 
         d, m = sim.data, sim.model
-        base = m.body("base").id
+        base = sim.base
         rot0 = d.xmat[base].reshape(3, 3).copy()
         self.rotations, trans = planned_base_motion(self.plan_feet, self.contacts, rot0, d.xpos[base].copy())
         self.com = np.einsum("tij,tj->ti", self.rotations, self.plan_com) + trans
@@ -216,7 +217,7 @@ class BalanceController:
         rot = d.xmat[self.base].reshape(3, 3)
         kp_com = np.array([c.com_kp, c.com_kp, c.height_kp])
         kd_com = np.array([c.com_kd, c.com_kd, c.height_kd])
-        force = self.mass * (np.array([0, 0, GRAVITY]) + kp_com * (com_target - com)
+        force = self.mass * (-G_WORLD + kp_com * (com_target - com)
                              + kd_com * (self.com_velocity[k] - d.qvel[:3]))
         moment = c.attitude_kp * _rotation_log(rot_target @ rot.T) - c.attitude_kd * (rot @ d.qvel[3:6])
         points = np.array([d.xpos[sim.foot_bodies[f]] - [0, 0, self.radius[f]] for f in stance]).reshape(-1, 3)

@@ -94,7 +94,6 @@ class RobustifyConfig:
         if min(self.fit_epochs, self.tune_epochs, self.batch_size) <= 0 or min(self.lr, self.tune_lr) <= 0:
             raise ValueError("fit_epochs, tune_epochs, batch_size, lr and tune_lr must be positive")
 
-
     def for_head(self, kind: str) -> "RobustifyConfig":
         """This configuration with every field left None set to head `kind`'s default (HEAD_DEFAULTS)."""
         defaults = HEAD_DEFAULTS.get(kind, HEAD_DEFAULTS["default"])

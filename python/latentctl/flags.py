@@ -1,0 +1,97 @@
+"""Command-line flags: argparse types that refuse bad values with a one-line usage error (exit code 2), and the
+flags of a dataclass config, one per field, typed by its default and documented by its `#:` comment, so that a
+new config field is a new flag with no CLI code (`add_config_flags`, `config_from_args`)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import inspect
+import re
+from typing import Any, Sequence
+
+import numpy as np
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1 (a bad value is a one-line usage error, exit code 2)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got '{text}'") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def nonempty_path(text: str) -> str:
+    """argparse type: a path that is not empty (an empty --out would write into the current directory)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("expected a path, got an empty string")
+    return text
+
+
+def field_comments(config: type) -> dict[str, str]:
+    """The `#:` comment of each field in the dataclass's source (continued on the following `#:` lines): the
+    flags' help, kept beside the field it documents."""
+    try:
+        lines = inspect.getsource(config).splitlines()
+    except (OSError, TypeError):
+        return {}
+    docs: dict[str, str] = {}
+    name, column, before = None, -1, []  # `#:` lines aligned with a field's inline comment continue it;
+    for line in lines:                    # others document the field that follows them
+        field = re.match(r"\s+(\w+)\s*:[^=]*=.*?#:\s*(.*)$", line)
+        alone = re.match(r"(\s+)#:\s*(.*)$", line)
+        if field:
+            name, column = field.group(1), line.index("#:")
+            docs[name] = " ".join(before + [field.group(2)])
+            before = []
+        elif alone and len(alone.group(1)) == column and name:
+            docs[name] += " " + alone.group(2)
+        elif alone:
+            before.append(alone.group(2))
+        else:
+            declared = re.match(r"\s+(\w+)\s*:", line)
+            if declared and before:
+                docs[declared.group(1)] = " ".join(before)
+            name, column, before = None, -1, []
+    return docs
+
+
+def add_config_flags(parser: argparse.ArgumentParser, config: type, help: dict[str, str] | None = None,
+                     choices: dict[str, tuple[str, ...]] | None = None, skip: Sequence[str] = ()) -> None:
+    """One `--field-name` flag per scalar field of the dataclass `config`, typed by its default (bool fields get
+    --x/--no-x; a None default takes its annotation's type); every flag defaults to None, so that only the flags
+    given override the config's defaults (`config_from_args`). Fields without a plain default are skipped."""
+    help, choices = {**field_comments(config), **(help or {})}, choices or {}
+    for f in dataclasses.fields(config):
+        if f.name in skip or f.default is dataclasses.MISSING:
+            continue
+        flag, default = "--" + f.name.replace("_", "-"), f.default
+        text = f"{help.get(f.name, f'see {config.__name__}.{f.name}')} (default {default})"
+        if isinstance(default, bool):
+            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=None, help=text)
+        else:
+            kind = type(default) if default is not None else {"int": int, "str": str}.get(
+                str(f.type).split("|")[0].strip(), float)
+            parser.add_argument(flag, dest=f.name, type=kind, default=None, choices=choices.get(f.name), help=text)
+
+
+def config_from_args(config: type, args: argparse.Namespace, defaults: dict[str, Any] | None = None) -> Any:
+    """The dataclass `config` with the fields whose flags (`add_config_flags`) were given; `defaults`: values
+    used for the fields whose flags were not given, instead of the dataclass's own."""
+    fields = {f.name for f in dataclasses.fields(config)}
+    given = {k: v for k, v in vars(args).items() if k in fields and v is not None}
+    return config(**{**(defaults or {}), **given})
+
+
+def span(text: str) -> tuple[float, float]:
+    """'T0:T1' -> (T0, T1) seconds, T0 < T1 (argparse type: a clear error otherwise)."""
+    try:
+        t0, t1 = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected T0:T1 in seconds, got '{text}'") from None
+    if not (np.isfinite([t0, t1]).all() and 0 <= t0 < t1):
+        raise argparse.ArgumentTypeError(f"expected 0 <= T0 < T1, got '{text}'")
+    return t0, t1
