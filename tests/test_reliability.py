@@ -1,5 +1,7 @@
-"""Crashes of the interpreter that must not happen (reliability issue, items 1-4). Each case runs in a fresh
-interpreter, so that a crash fails its test instead of ending the test run."""
+"""The reliability issue's defects, one regression test each: crashes of the interpreter (items 1-4; each
+case runs in a fresh interpreter, so that a crash fails its test instead of ending the test run), wrong
+answers in silence (the accepted ranges of mu, tau_max and cone edges; conversions), files and the command
+line."""
 
 from __future__ import annotations
 
@@ -12,6 +14,10 @@ import numpy as np
 import pytest
 
 import latentctl
+from helpers import random_static_states
+
+G0 = np.array([0.0, 0.0, -9.81])
+ALL = np.ones(4, dtype=bool)
 
 
 def run_python(code: str, timeout: float = 300) -> subprocess.CompletedProcess:
@@ -199,3 +205,111 @@ def test_degenerate_masses_are_refused_naming_the_link(tmp_path):
     path.write_text(_four_leg_urdf("10", "-1"))
     with pytest.raises(ValueError, match="link 'LF_FOOT' has mass -1"):
         latentctl.load_robot(str(path))
+
+
+# --- Wrong answers in silence: the accepted ranges of mu and tau_max (items 5, 6, 11) -------------------------
+
+def _reference_labels(robot: latentctl.Robot, q, g, contacts, mu: float, tau: float) -> tuple[np.ndarray, np.ndarray]:
+    """HiGHS labels and depths of tests/reference/statics.py, on Pinocchio's kinematics."""
+    from reference import statics as ref
+    from reference.pinocchio_ref import PinocchioReference
+
+    pin = PinocchioReference(robot.urdf_path, tuple(robot.foot_names))
+    stable, depth = np.empty(len(q), dtype=bool), np.empty(len(q))
+    for i in range(len(q)):
+        args = (pin.foot_positions(q[i]), contacts[i], pin.center_of_mass(q[i]), pin.total_mass(), g[i],
+                pin.foot_jacobians(q[i]), pin.gravity_torques(q[i], g[i]))
+        stable[i] = ref.feasibility_lp(*args, mu=mu, tau_max=tau)["stable"]
+        depth[i] = ref.depth_lp(*args, mu=mu, tau_max=tau, unilateral=False)
+    return stable, depth
+
+
+def test_large_and_infinite_torque_limits_keep_stable_states_stable(anymal_b):
+    """Item 5: at 1e6-1e20 N m the lp backend called stable states unstable (a depth of +18.6 N became
+    -3896 N, "optimal"), and at 1e20 even standing on four feet. inf now means "no limit"."""
+    q, g, contacts = random_static_states(anymal_b, 2000, seed=51)
+    at40 = latentctl.StabilityOracle(anymal_b, torque_limit=40.0).check_batch(q, g, contacts, forces=False)
+    free = latentctl.StabilityOracle(anymal_b, torque_limit=np.inf).check_batch(q, g, contacts, forces=False)
+    assert 0.3 < at40["stable"].mean() < 0.9
+    for tau in (1e6, 1e9, 1e14, 1e20):
+        got = latentctl.StabilityOracle(anymal_b, torque_limit=tau).check_batch(q, g, contacts, forces=False)
+        assert got["stable"][at40["stable"]].all(), tau
+        np.testing.assert_array_equal(got["stable"], free["stable"])  # no state needs 1e6 N m
+        np.testing.assert_allclose(got["depth"], free["depth"], rtol=1e-9, atol=1e-9)
+    standing = latentctl.StabilityOracle(anymal_b, torque_limit=1e20).check(anymal_b.standing, G0, ALL)
+    assert standing["stable"] and standing["depth"] > 1.0
+
+
+@pytest.mark.parametrize("mu, tau", [(1e-6, 40.0), (1e6, 40.0), (0.5, 1e9), (0.5, np.inf), (1e6, np.inf)])
+def test_labels_at_the_ends_of_the_accepted_ranges_match_the_reference(anymal_b, mu, tau):
+    """Items 5, 6: at mu = 1e-9 the pyramid's faces lost their normal component to rounding, and large
+    limits swamped the simplex; both ends of the accepted ranges now agree with HiGHS."""
+    q, g, contacts = random_static_states(anymal_b, 150, seed=52, spread=0.35)
+    got = latentctl.StabilityOracle(anymal_b, friction=mu, torque_limit=tau).check_batch(q, g, contacts, margin=True)
+    want_stable, want_depth = _reference_labels(anymal_b, q, g, contacts, mu, tau)
+    clear = np.abs(want_depth) > 1e-6
+    assert clear.mean() > 0.95 and 0.3 < want_stable.mean() <= 1.0
+    np.testing.assert_array_equal(got["stable"][clear], want_stable[clear])
+    np.testing.assert_allclose(got["depth"], want_depth, rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(got["margin"] > 0, got["stable"])  # the region agrees with the label
+
+
+def test_labels_are_monotone_in_friction_and_torque_limit(anymal_b):
+    """Property, over 10,000 seeded states: raising mu or tau_max never turns a stable state unstable."""
+    q, g, contacts = random_static_states(anymal_b, 10_000, seed=53, spread=0.35, max_tilt=0.5)
+    for name, values in (("friction", (1e-6, 1e-3, 0.1, 0.5, 1.0, 3.0, 10.0, 1e3, 1e6)),
+                         ("torque_limit", (0.0, 5.0, 20.0, 40.0, 100.0, 1e3, 1e6, 1e9, 1e14, np.inf))):
+        counts, before = [], None
+        for v in values:
+            stable = latentctl.StabilityOracle(anymal_b, **{name: v}).check_batch(q, g, contacts, forces=False)["stable"]
+            if before is not None:
+                assert not (before & ~stable).any(), (name, v, int((before & ~stable).sum()))
+            before = stable
+            counts.append(int(stable.sum()))
+        assert counts[-1] - counts[0] > 500, (name, counts)  # the parameter binds on these states
+
+
+def test_ipopt_pyramid_agrees_with_lp_at_the_ends_of_the_ranges(anymal_b):
+    q, g, contacts = random_static_states(anymal_b, 40, seed=54, spread=0.3)
+    for mu, tau in ((1e6, 40.0), (0.5, np.inf), (1e-6, 1e9)):
+        lp = latentctl.StabilityOracle(anymal_b, friction=mu, torque_limit=tau).check_batch(q, g, contacts)
+        ip = latentctl.StabilityOracle(anymal_b, friction=mu, torque_limit=tau, backend="ipopt",
+                                       cone="pyramid").check_batch(q, g, contacts)
+        clear = np.abs(lp["depth"]) > 1e-6
+        assert clear.mean() > 0.9
+        np.testing.assert_array_equal(ip["stable"][clear], lp["stable"][clear])
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(friction=1e-9), r"friction must be a Coulomb coefficient in \[1e-06, 1e\+06\], got 1e-09"),
+    (dict(friction=1e7), "friction must be a Coulomb coefficient in"),
+    (dict(friction=1e100), "friction must be a Coulomb coefficient in"),
+    (dict(friction=np.inf), "friction must be a Coulomb coefficient in"),
+    (dict(friction=0.0), "friction must be a Coulomb coefficient in"),
+    (dict(cone_edges=65), r"cone_edges must be in \[3, 64\], got 65"),
+    (dict(cone_edges=1000), r"cone_edges must be in \[3, 64\], got 1000"),
+    (dict(torque_limit=np.nan), "torque_limit must be nonnegative"),
+    (dict(torque_limit=-np.inf), "torque_limit must be nonnegative"),
+    (dict(torque_limit="40"), r"torque_limit: expected a real scalar or shape \(12,\)"),
+    (dict(torque_limit=np.full((2, 12), 40.0)), r"torque_limit: expected a real scalar or shape \(12,\) \[N m\], got shape \(2, 12\)"),
+    (dict(torque_limit=40 + 1j), r"torque_limit: expected a real scalar"),
+])
+def test_parameters_outside_their_ranges_are_refused_by_name(anymal_b, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        latentctl.StabilityOracle(anymal_b, **kwargs)
+
+
+@pytest.mark.parametrize("tau", [40, np.float32(40), np.int64(40), np.array(40.0), [40.0] * 12, np.full(12, 40, np.int32)])
+def test_torque_limits_of_any_real_type_are_accepted(anymal_b, tau):
+    """Item 11: np.float32(40) was refused with a message about shapes."""
+    oracle = latentctl.StabilityOracle(anymal_b, torque_limit=tau)
+    np.testing.assert_array_equal(oracle.torque_limits, np.full(12, 40.0))
+
+
+def test_complex_joint_angles_are_refused(anymal_b):
+    """Item 11: complex angles passed with only NumPy's ComplexWarning (the imaginary part dropped)."""
+    oracle = latentctl.StabilityOracle(anymal_b)
+    with pytest.raises(ValueError, match="q: expected real values, got the complex dtype 'complex128'"):
+        oracle.check(anymal_b.standing.astype(complex), G0, ALL)
+    with pytest.raises(ValueError, match="g_b: expected real values"):
+        anymal_b.gravity_torques(anymal_b.standing, np.array([0, 0, -9.81], dtype=complex))

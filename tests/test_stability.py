@@ -54,6 +54,32 @@ def test_dense_lp_matches_highs():
             assert np.all(A @ y <= b + 1e-7)
 
 
+def test_dense_lp_holding_rows_back_keeps_the_optimum():
+    # Rows whose right-hand side exceeds held_rhs are held back while slack and added when violated: the
+    # optimum is that of the whole LP, whether none, some or all of them turn out to bind.
+    from scipy.optimize import linprog
+
+    rng = np.random.default_rng(2)
+    added = 0
+    for trial in range(300):
+        d, m = rng.integers(1, 7), rng.integers(0, 12)
+        A = np.vstack([rng.standard_normal((m, d)), np.eye(d), -np.eye(d)])
+        b = np.concatenate([rng.uniform(-0.5, 1.0, m) * 10.0 ** rng.integers(0, 4, m), rng.uniform(2, 50, 2 * d)])
+        c = rng.standard_normal(d)
+        held = 1.0
+        status, y, obj = latentctl._core._solve_lp(c, A, b, held_rhs=held)
+        want = linprog(c, A_ub=A, b_ub=b, bounds=[(None, None)] * d, method="highs")
+        if want.status == 2:
+            assert status == "infeasible", trial
+            continue
+        assert status == "optimal", trial
+        assert obj == pytest.approx(want.fun, abs=1e-7 * max(1.0, abs(want.fun)))
+        assert np.all(A @ y <= b + 1e-7 * np.maximum(1.0, np.abs(b)))
+        scaled = b / np.linalg.norm(A, axis=1)
+        added += int(np.any(np.isclose(A @ want.x, b, rtol=1e-9) & (scaled > held)))
+    assert added > 100  # held rows did bind, and were added back
+
+
 def test_dense_qp_matches_least_distance_nnls():
     from scipy.optimize import nnls
 
@@ -339,11 +365,11 @@ def test_batch_equals_single_calls(oracle, robot):
 
 
 @pytest.mark.parametrize("kwargs,match", [
-    (dict(friction=-0.5), "friction must be a positive"),
-    (dict(friction=float("nan")), "friction must be a positive"),
+    (dict(friction=-0.5), r"friction must be a Coulomb coefficient in \[1e-06, 1e\+06\], got -0.5"),
+    (dict(friction=float("nan")), "friction must be a Coulomb coefficient in"),
     (dict(torque_limit=-1.0), "torque_limit must be nonnegative"),
-    (dict(torque_limit=np.ones(11)), r"torque_limit: expected shape \(12,\)"),
-    (dict(cone_edges=2), "cone_edges must be at least 3"),
+    (dict(torque_limit=np.ones(11)), r"torque_limit: expected a real scalar or shape \(12,\) \[N m\], got shape \(11,\)"),
+    (dict(cone_edges=2), r"cone_edges must be in \[3, 64\], got 2"),
     (dict(backend="highs"), "backend must be 'lp' or 'ipopt'"),
     (dict(cone="exact"), "lp backend linearises the cone"),
     (dict(cone="round"), "cone must be 'pyramid' or 'exact'"),

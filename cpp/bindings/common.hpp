@@ -51,6 +51,10 @@ struct Batch {
 
 /// Convert `obj` to a Batch, checking shape and finiteness. \throws py::value_error
 inline Batch asBatch(const py::handle& obj, const char* name, const std::vector<py::ssize_t>& item) {
+  // Complex values would be cast to their real part with only NumPy's warning.
+  if (const py::array raw = py::array::ensure(obj); raw && raw.dtype().kind() == 'c')
+    throw py::value_error(std::string(name) + ": expected real values, got the complex dtype '" +
+                          std::string(py::str(raw.dtype())) + "'");
   Array a;
   try {
     a = py::cast<Array>(obj);

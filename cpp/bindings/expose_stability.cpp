@@ -100,27 +100,24 @@ StateBatch asStates(const RobotModel& model, const py::handle& q, const py::hand
   return s;
 }
 
+/// Convert the Python parameters; their values are checked once, by the oracle (validateParams).
 StaticsParams makeParams(const RobotModel& model, double friction, const py::handle& torque_limit, int cone_edges,
                          const std::string& cone) {
   StaticsParams p;
-  if (!(friction > 0.0) || !std::isfinite(friction))
-    throw py::value_error("friction must be a positive finite coefficient, got " + std::to_string(friction));
   p.friction = friction;
   p.cone_edges = cone_edges;
   if (cone == "pyramid") p.cone = ConeModel::kPyramid;
   else if (cone == "exact") p.cone = ConeModel::kExact;
   else throw py::value_error("cone must be 'pyramid' or 'exact', got '" + cone + "'");
-  if (py::isinstance<py::float_>(torque_limit) || py::isinstance<py::int_>(torque_limit)) {
-    p.torque_limits = VectorXd::Constant(model.nq(), py::cast<double>(torque_limit));
-  } else {
-    const Batch t = asBatch(torque_limit, "torque_limit", {model.nq()});
-    if (t.batched) throw py::value_error("torque_limit: expected a scalar or shape (" + std::to_string(model.nq()) + ",)");
-    p.torque_limits = Map<const VectorXd>(t.data(), model.nq());
-  }
-  for (int k = 0; k < model.nq(); ++k)
-    if (!(p.torque_limits[k] >= 0.0) || !std::isfinite(p.torque_limits[k]))
-      throw py::value_error("torque_limit must be nonnegative and finite [N m]");
-  if (cone_edges < 3) throw py::value_error("cone_edges must be at least 3, got " + std::to_string(cone_edges));
+  // A scalar of any real type (float, int, np.float32, a 0-d array) or one limit per joint; inf is allowed.
+  const std::string expected = "torque_limit: expected a real scalar or shape (" + std::to_string(model.nq()) + ",) [N m]";
+  const py::array raw = py::array::ensure(torque_limit);
+  if (!raw || (raw.dtype().kind() != 'f' && raw.dtype().kind() != 'i' && raw.dtype().kind() != 'u'))
+    throw py::value_error(expected);
+  const auto t = py::cast<Array>(raw);
+  if (t.ndim() == 0) p.torque_limits = VectorXd::Constant(model.nq(), t.data()[0]);
+  else if (t.ndim() == 1 && t.shape(0) == model.nq()) p.torque_limits = Map<const VectorXd>(t.data(), model.nq());
+  else throw py::value_error(expected + ", got shape " + shapeString(t));
   return p;
 }
 
@@ -306,9 +303,9 @@ robot inside the friction cones (linearised pyramid or exact cone) and within th
 
 Args:
     robot: the RobotModel (kept alive by the oracle).
-    friction: Coulomb coefficient mu [-] (> 0).
-    torque_limit: |tau_k| limit [N m], a scalar or one per joint (nq,).
-    cone_edges: edges of the inscribed pyramid (>= 3).
+    friction: Coulomb coefficient mu [-], in [1e-6, 1e6].
+    torque_limit: |tau_k| limit [N m], a scalar or one per joint (nq,); inf: no limit.
+    cone_edges: edges of the inscribed pyramid, in [3, 64].
     backend: 'lp' (dense LP/QP, fast, pyramid only) or 'ipopt' (NLP, exact cone or pyramid).
     cone: 'pyramid' or 'exact' (default: 'pyramid' for lp, 'exact' for ipopt).
 )doc")
@@ -319,11 +316,8 @@ Args:
              else if (backend == "ipopt") b = Backend::kIpopt;
              else throw py::value_error("backend must be 'lp' or 'ipopt', got '" + backend + "'");
              const std::string cone_name = cone.is_none() ? (b == Backend::kLp ? "pyramid" : "exact") : py::cast<std::string>(cone);
-             try {
-               return new StabilityOracle(robot, makeParams(robot, friction, torque_limit, cone_edges, cone_name), b);
-             } catch (const std::invalid_argument& e) {
-               throw py::value_error(e.what());
-             }
+             // std::invalid_argument from the oracle's one parameter check reaches Python as ValueError
+             return new StabilityOracle(robot, makeParams(robot, friction, torque_limit, cone_edges, cone_name), b);
            }),
            py::arg("robot"), py::arg("friction") = 0.5, py::arg("torque_limit") = 40.0, py::arg("cone_edges") = 4,
            py::arg("backend") = "lp", py::arg("cone") = py::none(), py::keep_alive<1, 2>())
@@ -430,10 +424,11 @@ Args:
         }, py::arg("polygon"), py::arg("point"),
         "Signed distance [m] of a point to a convex polygon (either orientation), > 0 inside. NaN or infinite "
         "coordinates raise ValueError.");
-  m.def("_solve_lp", [](const VectorXd& c, const Eigen::MatrixXd& A, const VectorXd& b) {
-          const LpResult r = solveLp(c, A, b);
+  m.def("_solve_lp", [](const VectorXd& c, const Eigen::MatrixXd& A, const VectorXd& b, double held_rhs) {
+          const LpResult r = solveLp(c, A, b, 1e-9, 500, held_rhs);
           return py::make_tuple(std::string(toString(r.status)), r.y, r.objective);
-        }, py::arg("c"), py::arg("A"), py::arg("b"), "Test hook: min c^T y s.t. A y <= b (y free).");
+        }, py::arg("c"), py::arg("A"), py::arg("b"), py::arg("held_rhs") = std::numeric_limits<double>::infinity(),
+        "Test hook: min c^T y s.t. A y <= b (y free); rows with scaled rhs above held_rhs are held back.");
   m.def("_solve_qp", [](const Eigen::MatrixXd& H, const VectorXd& g, const Eigen::MatrixXd& CE, const VectorXd& ce,
                         const Eigen::MatrixXd& CI, const VectorXd& ci) {
           const QpResult r = solveQp(H, g, CE, ce, CI, ci);

@@ -6,6 +6,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <Eigen/QR>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -78,28 +79,13 @@ struct Tableau {
   }
 };
 
-}  // namespace
 
-LpResult solveLp(const Eigen::VectorXd& c, const Eigen::MatrixXd& A_in, const Eigen::VectorXd& b_in, double tol,
-                 int max_iterations) {
-  const int d = static_cast<int>(A_in.cols());  // primal variables = dual equality rows
-  const int m = static_cast<int>(A_in.rows());  // primal rows = dual variables
+/// solveLp on rows already scaled to unit norm (zero rows allowed, with b >= 0); `dual` is that of these rows.
+LpResult solveScaled(const Eigen::VectorXd& c, const Eigen::MatrixXd& A, const Eigen::VectorXd& b, double tol,
+                     int max_iterations) {
+  const int d = static_cast<int>(A.cols());  // primal variables = dual equality rows
+  const int m = static_cast<int>(A.rows());  // primal rows = dual variables
   LpResult result;
-  // Scale rows to unit norm so that tolerances mean the same on every row.
-  Eigen::MatrixXd A = A_in;
-  Eigen::VectorXd b = b_in;
-  Eigen::VectorXd scale = Eigen::VectorXd::Zero(m);
-  for (int i = 0; i < m; ++i) {
-    const double s = A.row(i).norm();
-    scale[i] = s;
-    if (s > 0.0) {
-      A.row(i) /= s;
-      b[i] /= s;
-    } else if (b[i] < -tol) {  // 0 <= b with b < 0: a constant row that can never hold
-      result.status = SolverStatus::kInfeasible;
-      return result;
-    }
-  }
   // Dual: min b^T w, A^T w = -c, w >= 0. Columns: w (m), artificials (d); rows flipped to rhs >= 0.
   Tableau tab{Eigen::MatrixXd::Zero(d + 1, m + d + 1), std::vector<int>(d), d, m + d};
   Eigen::VectorXd sign(d);
@@ -149,14 +135,73 @@ LpResult solveLp(const Eigen::VectorXd& c, const Eigen::MatrixXd& A_in, const Ei
   result.y.resize(d);
   for (int i = 0; i < d; ++i) result.y[i] = -sign[i] * tab.T(d, m + i);
   result.objective = c.dot(result.y);
-  // The dual's basic values are the multipliers of the scaled rows; undo the scaling for the caller's rows.
+  // The dual's basic values are the multipliers of the rows.
   result.dual = Eigen::VectorXd::Zero(m);
   for (int i = 0; i < d; ++i) {
     const int j = tab.basis[i];
-    if (j < m && scale[j] > 0.0) result.dual[j] = std::max(0.0, tab.T(i, m + d)) / scale[j];
+    if (j < m) result.dual[j] = std::max(0.0, tab.T(i, m + d));
   }
   result.status = SolverStatus::kOptimal;
   return result;
+}
+
+}  // namespace
+
+LpResult solveLp(const Eigen::VectorXd& c, const Eigen::MatrixXd& A_in, const Eigen::VectorXd& b_in, double tol,
+                 int max_iterations, double held_rhs) {
+  const int m = static_cast<int>(A_in.rows());
+  // Scale rows to unit norm so that tolerances mean the same on every row.
+  Eigen::MatrixXd A = A_in;
+  Eigen::VectorXd b = b_in;
+  Eigen::VectorXd scale = Eigen::VectorXd::Zero(m);
+  std::vector<int> rows, held;
+  for (int i = 0; i < m; ++i) {
+    const double s = A.row(i).norm();
+    scale[i] = s;
+    if (s > 0.0) {
+      A.row(i) /= s;
+      b[i] /= s;
+    } else if (b[i] < -tol) {  // 0 <= b with b < 0: a constant row that can never hold
+      LpResult infeasible;
+      infeasible.status = SolverStatus::kInfeasible;
+      return infeasible;
+    }
+    (s > 0.0 && b[i] > held_rhs ? held : rows).push_back(i);
+  }
+  // Rows with a huge right-hand side (a torque limit of 1e9 N m) put costs of that size into the dual's
+  // reduced costs, whose rounding then swamps the others: they are held back while the solution satisfies
+  // them, which leaves the optimum unchanged, and added where it does not.
+  int iterations = 0;
+  for (;;) {
+    Eigen::MatrixXd As(rows.size(), A.cols());
+    Eigen::VectorXd bs(rows.size());
+    for (size_t k = 0; k < rows.size(); ++k) {
+      As.row(k) = A.row(rows[k]);
+      bs[k] = b[rows[k]];
+    }
+    LpResult r = solveScaled(c, As, bs, tol, max_iterations);
+    iterations += r.iterations;
+    r.iterations = iterations;
+    std::vector<int> violated;
+    if (r.status == SolverStatus::kOptimal) {
+      for (const int i : held)
+        if (A.row(i).dot(r.y) > b[i]) violated.push_back(i);
+    } else if (r.status == SolverStatus::kUnbounded && !held.empty()) {
+      violated = held;  // the held rows may be what bounds it
+    }
+    if (violated.empty()) {
+      if (r.status == SolverStatus::kOptimal) {  // undo the scaling for the caller's rows
+        Eigen::VectorXd dual = Eigen::VectorXd::Zero(m);
+        for (size_t k = 0; k < rows.size(); ++k) dual[rows[k]] = r.dual[k] / scale[rows[k]];
+        r.dual = std::move(dual);
+      }
+      return r;
+    }
+    for (const int i : violated) {
+      rows.push_back(i);
+      held.erase(std::find(held.begin(), held.end(), i));
+    }
+  }
 }
 
 QpResult solveQp(const Eigen::MatrixXd& H, const Eigen::VectorXd& g, const Eigen::MatrixXd& CE, const Eigen::VectorXd& ce,

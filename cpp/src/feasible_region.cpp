@@ -43,7 +43,7 @@ FeasibleRegion feasibleRegion(const StaticsProblem& p, const Eigen::Vector3d& co
   Eigen::VectorXd x;  // the lifted solution of the last support query
   auto support = [&](const Eigen::Vector2d& dir, Eigen::Vector2d& point) -> bool {
     ++region.lp_calls;
-    const LpResult lp = solveLp(-PN.transpose() * dir, At, bt);
+    const LpResult lp = solveLp(-PN.transpose() * dir, At, bt, 1e-9, 500, kHeldRhs);
     if (lp.status != SolverStatus::kOptimal) return false;
     x = e.x0 + e.N * lp.y;
     point = region.com + x.tail<2>();

@@ -14,13 +14,7 @@ namespace latentctl {
 StabilityOracle::StabilityOracle(const RobotModel& model, const StaticsParams& params, Backend backend)
     : model_(model), params_(params), backend_(backend) {
   if (!model.hasLegStructure()) throw std::invalid_argument("the stability oracle needs four legs of three joints");
-  if (!(params.friction > 0.0) || !std::isfinite(params.friction))
-    throw std::invalid_argument("friction must be a positive finite coefficient, got " + std::to_string(params.friction));
-  if (params.cone_edges < 3) throw std::invalid_argument("cone_edges must be at least 3");
-  if (params.torque_limits.size() != model.nq())
-    throw std::invalid_argument("torque limits must have " + std::to_string(model.nq()) + " entries");
-  for (int k = 0; k < model.nq(); ++k)
-    if (!(params.torque_limits[k] >= 0.0)) throw std::invalid_argument("torque limits must be nonnegative [N m]");
+  validateParams(params, model.nq());
   if (backend == Backend::kLp && params.cone == ConeModel::kExact)
     throw std::invalid_argument("the lp backend linearises the cone: use cone='pyramid' or backend='ipopt'");
 }
@@ -70,7 +64,7 @@ StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces, Depth
   bool troubled = false;
   Eigen::VectorXd depth_y;
   if (balance_possible) {
-    const LpResult lp = solveLp(cost, L, lb);
+    const LpResult lp = solveLp(cost, L, lb, 1e-9, 500, kHeldRhs);
     r.iterations += lp.iterations;
     if (lp.status == SolverStatus::kOptimal) {
       r.depth = -lp.objective;

@@ -5,6 +5,7 @@
 
 #include <Eigen/SVD>
 #include <cmath>
+#include <sstream>
 #include <stdexcept>
 
 namespace latentctl {
@@ -25,6 +26,23 @@ void appendRows(Eigen::MatrixXd& A, Eigen::VectorXd& b, const Eigen::MatrixXd& r
 }
 }  // namespace
 
+void validateParams(const StaticsParams& params, int nq) {
+  auto fail = [](auto... parts) {
+    std::ostringstream s;
+    (s << ... << parts);
+    throw std::invalid_argument(s.str());
+  };
+  if (!(params.friction >= kMinFriction && params.friction <= kMaxFriction))
+    fail("friction must be a Coulomb coefficient in [", kMinFriction, ", ", kMaxFriction, "], got ", params.friction);
+  if (params.cone_edges < 3 || params.cone_edges > kMaxConeEdges)
+    fail("cone_edges must be in [3, ", kMaxConeEdges, "], got ", params.cone_edges);
+  if (params.torque_limits.size() != nq)
+    fail("torque_limit must have ", nq, " entries (one per joint), got ", params.torque_limits.size());
+  for (int k = 0; k < nq; ++k)
+    if (!(params.torque_limits[k] >= 0.0))  // NaN fails too; +inf is "no limit"
+      fail("torque_limit must be nonnegative (inf: no limit) [N m], got ", params.torque_limits[k], " for joint ", k);
+}
+
 GroundFrame groundFrame(const Eigen::Vector3d& g_b) {
   GroundFrame f;
   f.n = -g_b.normalized();
@@ -36,15 +54,16 @@ GroundFrame groundFrame(const Eigen::Vector3d& g_b) {
 }
 
 Eigen::Matrix<double, Eigen::Dynamic, 3> pyramidFaces(const GroundFrame& frame, double mu, int k) {
-  Eigen::Matrix<double, Eigen::Dynamic, 3> edges(k, 3), faces(k, 3);
+  // The face between edges j and j+1 faces the mid direction w = cos(a) t1 + sin(a) t2, a = a_j + pi/k; both
+  // edges project onto w by mu cos(pi/k), so f = (mu cos(pi/k) n - w) / |.| is orthogonal to both and points
+  // inward. In closed form, not as a cross product of edges: for mu -> 0 the edges become parallel and the
+  // cross product loses the normal component (at mu = 1e-9 entirely), for mu -> inf the normal itself.
+  Eigen::Matrix<double, Eigen::Dynamic, 3> faces(k, 3);
+  const double a_n = mu * std::cos(M_PI / k), scale = 1.0 / std::hypot(1.0, a_n);
   for (int j = 0; j < k; ++j) {
-    const double a = M_PI / 4.0 + 2.0 * M_PI * j / k;
-    edges.row(j) = (frame.n + mu * (std::cos(a) * frame.t1 + std::sin(a) * frame.t2)).transpose();
-  }
-  for (int j = 0; j < k; ++j) {
-    Eigen::Vector3d f = edges.row(j).transpose().cross(edges.row((j + 1) % k).transpose());
-    if (f.dot(frame.n) < 0) f = -f;
-    faces.row(j) = f.normalized().transpose();
+    const double a = M_PI / 4.0 + M_PI * (2 * j + 1) / k;
+    const Eigen::Vector3d w = std::cos(a) * frame.t1 + std::sin(a) * frame.t2;
+    faces.row(j) = ((a_n * scale) * frame.n - scale * w).transpose();
   }
   return faces;
 }
@@ -86,10 +105,12 @@ void addFrictionPyramid(StaticsProblem& p, double mu, int edges) {
 
 void addTorqueLimits(StaticsProblem& p, const Eigen::VectorXd& tau_max) {
   // -tau_max <= G - JT lambda <= tau_max. Joints no contact force acts on give constant rows: their excess
-  // is recorded instead of adding rows an LP could not satisfy anyway.
+  // is recorded instead of adding rows an LP could not satisfy anyway. An infinite limit adds nothing; a
+  // large finite one gives rows with a large right-hand side, which solveLp holds back while they are slack.
   const Eigen::Index nq = p.G.size();
   std::vector<Eigen::Index> free_rows;
   for (Eigen::Index k = 0; k < nq; ++k) {
+    if (std::isinf(tau_max[k])) continue;  // no limit: no rows
     if (p.JT.row(k).isZero(0.0))
       p.constant_violation += std::max(0.0, std::abs(p.G[k]) - tau_max[k]);
     else

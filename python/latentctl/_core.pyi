@@ -60,7 +60,10 @@ class RobotModel:
         """(q (nq,)|(N, nq), converged (4,)|(N, 4), residual (4,)|(N, 4) [m])."""
 
 class StabilityOracle:
-    """Static stability, force distribution and margin of quadruped states (see the class docstring)."""
+    """Static stability, force distribution and margin of quadruped states (see the class docstring).
+
+    friction in [1e-6, 1e6]; torque_limit >= 0 [N m], a scalar or (nq,), inf for no limit; cone_edges in
+    [3, 64]. Out of range: ValueError naming the parameter."""
 
     def __init__(self, robot: RobotModel, friction: float = 0.5, torque_limit: float | ArrayLike = 40.0,
                  cone_edges: int = 4, backend: str = "lp", cone: str | None = None) -> None: ...
@@ -112,6 +115,6 @@ class NetworkOracle:
     def num_layers(self) -> int: ...
     def probabilities(self, x: ArrayLike) -> float | npt.NDArray[np.float32]:
         """x (d,) -> float; x (N, d) -> (N,) float32."""
-def _solve_lp(c: ArrayLike, A: ArrayLike, b: ArrayLike) -> tuple[str, NDArray, float]: ...
+def _solve_lp(c: ArrayLike, A: ArrayLike, b: ArrayLike, held_rhs: float = ...) -> tuple[str, NDArray, float]: ...
 def _solve_qp(H: ArrayLike, g: ArrayLike, CE: ArrayLike, ce: ArrayLike, CI: ArrayLike,
               ci: ArrayLike) -> tuple[str, NDArray, float]: ...

@@ -119,7 +119,11 @@ def pyramid_faces(
         raise ValueError("cone_edges must be >= 3")
     n, t1, t2 = ground_frame(g_b)
     e = pyramid_edges(g_b, mu, cone_edges)
-    F = np.cross(e, np.roll(e, -1, axis=0))
+    # e_j x e_j+1 / mu, expanded: with v_j = (e_j - n) / mu, it is n x v_j+1 + v_j x n + mu v_j x v_j+1. The
+    # plain cross product of nearly parallel edges (mu -> 0) would lose its normal component to rounding.
+    v = (e - n[None, :]) / mu
+    v_next = np.roll(v, -1, axis=0)
+    F = np.cross(n[None, :], v_next) + np.cross(v, n[None, :]) + mu * np.cross(v, v_next)
     F *= np.sign(F @ n)[:, None]  # orient inward (n is inside the pyramid)
     F /= np.linalg.norm(F, axis=1, keepdims=True)
     return n, t1, t2, F
@@ -155,8 +159,8 @@ def build_lp(
       origin (N m).
     * A_ub: per contact foot k friction-face rows ``-F lambda_i <= 0`` and one
       unilateral row ``-n . lambda_i <= 0`` (N, unit normals); then for every
-      joint ``-(J^T x)_k <= tau_max_k - G_k`` and ``(J^T x)_k <= tau_max_k + G_k``
-      (N m), i.e. |G - J^T x| <= tau_max.
+      joint with a finite limit ``-(J^T x)_k <= tau_max_k - G_k`` and
+      ``(J^T x)_k <= tau_max_k + G_k`` (N m), i.e. |G - J^T x| <= tau_max.
 
     Args: see :func:`feasibility_lp`.
 
@@ -199,8 +203,9 @@ def build_lp(
     Jt = np.zeros((nq, nx))
     for j, i in enumerate(idx):
         Jt[:, 3 * j:3 * j + 3] = J[i].T
-    A_ub = np.vstack([A_fr, -Jt, Jt])
-    b_ub = np.concatenate([b_fr, tmax - Gv, tmax + Gv])
+    limited = np.isfinite(tmax)  # an infinite limit is no limit: no rows
+    A_ub = np.vstack([A_fr, -Jt[limited], Jt[limited]])
+    b_ub = np.concatenate([b_fr, (tmax - Gv)[limited], (tmax + Gv)[limited]])
     return dict(A_eq=A_eq, b_eq=b_eq, A_ub=A_ub, b_ub=b_ub, idx=idx, nq=nq)
 
 

@@ -10,6 +10,7 @@
 ///   method of Goldfarb and Idnani (1983), which detects infeasibility directly.
 
 #include <Eigen/Core>
+#include <limits>
 
 namespace latentctl {
 
@@ -33,9 +34,11 @@ struct LpResult {
 };
 
 /// min c^T y s.t. A y <= b (y free). Rows of A are scaled internally; `tol` is the feasibility tolerance
-/// relative to unit-norm rows.
+/// relative to unit-norm rows. Rows whose right-hand side, so scaled, exceeds `held_rhs` are held back and
+/// added only if the solution without them violates them (the optimum is the same; the simplex's rounding
+/// is not swamped by their size).
 LpResult solveLp(const Eigen::VectorXd& c, const Eigen::MatrixXd& A, const Eigen::VectorXd& b, double tol = 1e-9,
-                 int max_iterations = 500);
+                 int max_iterations = 500, double held_rhs = std::numeric_limits<double>::infinity());
 
 struct QpResult {
   SolverStatus status = SolverStatus::kIterationLimit;

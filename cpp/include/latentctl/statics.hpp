@@ -21,13 +21,30 @@ namespace latentctl {
 
 enum class ConeModel { kPyramid, kExact };
 
+/// The accepted range of the friction coefficient. Beyond it the answers are decided by tolerances, not
+/// by physics: at mu = 1e-6 a stable state's depth is already only ~mu times its smallest normal force.
+inline constexpr double kMinFriction = 1e-6;
+inline constexpr double kMaxFriction = 1e6;
+/// The most pyramid edges accepted: 64 edges are within 0.12 % of the cone (cos(pi/64)), and the rows of
+/// every contact grow with k.
+inline constexpr int kMaxConeEdges = 64;
+/// Rows of the statics LPs whose unit-norm right-hand side exceeds this are held back while slack
+/// (solveLp's `held_rhs`; a torque limit of 1e9 N m gives such rows) [N]: far above any force a balance of
+/// a legged robot needs.
+inline constexpr double kHeldRhs = 1e5;
+
 /// Parameters of the stability test; defaults are the paper's setting (DESIGN.md).
 struct StaticsParams {
-  double friction = 0.5;            ///< Coulomb coefficient mu [-]
-  Eigen::VectorXd torque_limits;    ///< |tau_k| <= torque_limits[k] [N m], size nq
-  int cone_edges = 4;               ///< edges of the inscribed friction pyramid
+  double friction = 0.5;            ///< Coulomb coefficient mu [-], in [kMinFriction, kMaxFriction]
+  /// |tau_k| <= torque_limits[k] [N m], size nq; +inf: joint k is not limited
+  Eigen::VectorXd torque_limits;
+  int cone_edges = 4;               ///< edges of the inscribed friction pyramid, in [3, kMaxConeEdges]
   ConeModel cone = ConeModel::kPyramid;
 };
+
+/// The one check of the parameters against a model with nq joints.
+/// \throws std::invalid_argument naming the parameter, its value and the accepted range.
+void validateParams(const StaticsParams& params, int nq);
 
 /// Ground normal n = -g_b/|g_b| and tangents: t1 = base x projected on the ground plane, t2 = n x t1.
 struct GroundFrame {
