@@ -3,6 +3,7 @@ killed mid-run loses nothing, a failing shard is retried a bounded number of tim
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import threading
@@ -118,3 +119,29 @@ def test_ablations_on_a_local_cluster(reference, tmp_path):
     assert [r["setting"] for r in on_cluster] == [r["setting"] for r in here] and len(here) >= 10
     for a, b in zip(on_cluster, here):
         assert a["strict_success"] == b["strict_success"] and a["loose_success"] == b["loose_success"]
+
+
+def test_local_cluster_serves_no_http_and_keeps_its_scratch_private():
+    """Reliability item 19: the local cluster served HTTP routes on 8787 and wrote dask-scratch-space into
+    the shared temp directory."""
+    import tempfile
+    import urllib.error
+    import urllib.request
+
+    from latentctl.cluster import cluster_client
+
+    with cluster_client(None, 1) as client:
+        ports = client.run_on_scheduler(lambda dask_scheduler: [s.getsockname()[1] for s in
+                                                                dask_scheduler.http_server._sockets.values()])
+        assert ports and 8787 not in ports
+        for route in ("", "health", "metrics", "status", "info/main/workers.html"):
+            with pytest.raises(urllib.error.HTTPError) as err:
+                urllib.request.urlopen(f"http://127.0.0.1:{ports[0]}/{route}", timeout=5)
+            assert err.value.code == 404
+        # Dask's router always answers its own site map: it lists nothing else
+        with urllib.request.urlopen(f"http://127.0.0.1:{ports[0]}/sitemap.json", timeout=5) as sitemap:
+            assert json.loads(sitemap.read()) == {"paths": ["/sitemap.json"]}
+        (scratch,) = client.run(lambda dask_worker: dask_worker.local_directory).values()
+    shared = Path(tempfile.gettempdir()) / "dask-scratch-space"
+    assert "latentctl-dask-" in scratch and not Path(scratch).exists()
+    assert not Path(scratch).is_relative_to(shared)

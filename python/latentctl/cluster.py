@@ -1,12 +1,14 @@
 """Scale-out on a Dask distributed cluster (PyPI `distributed`): shards of dataset generation and runs of a
 sweep become cluster tasks. `scheduler="tcp://HOST:PORT"` uses a running cluster; `workers=N` starts a local
-one bound to 127.0.0.1 (no dashboard). Tasks are idempotent (each writes its own files atomically), so a lost
+one bound to 127.0.0.1 (its HTTP servers serve no routes; its scratch space is a private temporary
+directory). Tasks are idempotent (each writes its own files atomically), so a lost
 or restarted worker loses nothing: Dask reruns its tasks elsewhere, and a rerun of the command finishes only
 what is missing. A task that keeps failing is retried a bounded number of times, then reported by name."""
 
 from __future__ import annotations
 
 import contextlib
+import tempfile
 from typing import Any, Callable, Iterator, Sequence
 
 #: attempts of a failing task beyond the first
@@ -35,10 +37,19 @@ def cluster_client(scheduler: str | None, workers: int) -> Iterator[Any]:
         with client:
             yield client
         return
-    cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       dashboard_address=None, silence_logs=40)
-    with cluster, distributed.Client(cluster) as client:
-        yield client
+    import dask
+
+    # Dask starts an HTTP server on every node whatever the dashboard setting (the scheduler's at port
+    # 8787): without routes or dashboard it serves only its router's site map, on a free loopback port. The workers' spill and lock files
+    # go into a private directory, not the shared temp directory's dask-scratch-space.
+    no_http = {"distributed.scheduler.http.routes": [], "distributed.worker.http.routes": []}
+    with dask.config.set(no_http), tempfile.TemporaryDirectory(prefix="latentctl-dask-") as scratch:
+        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                           dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0",
+                                           scheduler_kwargs={"dashboard": False}, local_directory=scratch,
+                                           silence_logs=40)
+        with cluster, distributed.Client(cluster) as client:
+            yield client
 
 
 def run_tasks(client: Any, fn: Callable, args: Sequence[tuple], names: Sequence[str],
