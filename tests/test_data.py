@@ -206,6 +206,70 @@ def test_damaged_shards_are_reported_by_name(small, tmp_path):
     assert _bytes(copy) == _bytes(small.path)
 
 
+def test_single_byte_flips_in_a_shard_never_pass_silently(small, tmp_path):
+    """Reliability item 12: of 300 single-byte flips, 272 had passed as intact, changing joint angles."""
+    from latentctl.data.dataset import read_shard
+
+    good = small.shard_path(1).read_bytes()
+    want = small.read_shard(1)
+    rng = np.random.default_rng(12)
+    victim, caught = tmp_path / shard_name(1), 0
+    for pos in rng.choice(len(good), 300, replace=False):
+        damaged = bytearray(good)
+        damaged[pos] ^= 1 << int(rng.integers(8))
+        victim.write_bytes(bytes(damaged))
+        try:
+            table = read_shard(victim, small.fingerprint, small.shard_rows(1), 1)
+        except ValueError:
+            caught += 1
+            continue
+        assert table.equals(want), f"a flip at byte {pos} changed the data silently"
+    assert caught > 250  # the rest fell on bytes that carry no value (page statistics, padding)
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda m: [m], "must hold a JSON object, got a list"),
+    (lambda m: {k: v for k, v in m.items() if k != "config"}, "'config' is missing or not a JSON object"),
+    (lambda m: {**m, "config": {**m["config"], "shard_size": 0}}, "shard_size must be positive"),
+    (lambda m: {**m, "config": {**m["config"], "n": "480"}}, "generation parameter n must be an integer, got '480'"),
+    (lambda m: {**m, "config": {k: v for k, v in m["config"].items() if k != "n"}}, r"the config lacks \['n'\]"),
+    (lambda m: {**m, "config": {**m["config"], "torque_limit": 20.0}}, "was edited: its config and robot no longer match"),
+    (lambda m: {**m, "robot": {**m["robot"], "total_mass": 1.0}}, "was edited"),
+    (lambda m: {**m, "fingerprint": 7}, "'fingerprint' is missing or not a JSON string"),
+])
+def test_damaged_or_edited_dataset_json_is_refused_by_name(small, tmp_path, edit, match, capsys):
+    """Reliability item 13: these gave tracebacks, and an edited robot or torque limit went unnoticed."""
+    import shutil
+
+    from latentctl.cli import main
+
+    copy = tmp_path / "copy"
+    shutil.copytree(small.path, copy)
+    meta = json.loads((copy / "dataset.json").read_text())
+    (copy / "dataset.json").write_text(json.dumps(edit(meta)))
+    with pytest.raises(ValueError, match=match):
+        Dataset(copy)
+    assert main(["inspect", str(copy)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "dataset.json" in err and len(err.splitlines()) == 1
+
+
+def test_a_directory_named_dataset_json_or_bad_shard_metadata_is_refused(small, tmp_path):
+    import pyarrow.parquet as pq
+
+    from latentctl.data.dataset import META_KEY, read_shard
+
+    (tmp_path / "dir" / "dataset.json").mkdir(parents=True)
+    with pytest.raises(ValueError, match="dataset.json' is a directory, not a file"):
+        Dataset(tmp_path / "dir")
+    table = small.read_shard(0)
+    for raw in (b"[1, 2]", b"{not json", b"\xff\xfe"):
+        path = tmp_path / f"shard-{len(raw)}.parquet"
+        pq.write_table(table.replace_schema_metadata({META_KEY: raw}), path)
+        with pytest.raises(ValueError, match="metadata is not a JSON object"):
+            read_shard(path, small.fingerprint, small.shard_rows(0), 0)
+
+
 def test_refuses_other_parameters_in_the_same_directory(small):
     with pytest.raises(ValueError, match="holds a dataset made with other parameters.*'seed': \\(0, 3\\)"):
         generate(make_config(**SMALL, seed=3), small.path, workers=1, progress=False)
@@ -214,6 +278,10 @@ def test_refuses_other_parameters_in_the_same_directory(small):
 def test_bad_inputs(tmp_path):
     with pytest.raises(ValueError, match="n must be positive"):
         make_config(n=0)
+    with pytest.raises(ValueError, match="gives 50000000000000000 shards, at most 100000"):
+        make_config(n=10**20)  # hung after writing dataset.json
+    with pytest.raises(ValueError, match="generation parameter friction must be a finite number, got 'high'"):
+        make_config(friction="high")
     with pytest.raises(ValueError, match="unknown preset 'fast'"):
         make_config("fast")
     with pytest.raises(ValueError, match=r"unknown generation parameter\(s\) \['steps'\]"):

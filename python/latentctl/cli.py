@@ -95,7 +95,9 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
         print(f"latentctl inspect: {len(problems)} of {dataset.num_shards} shards missing or damaged; rerun "
               "`latentctl generate` with the same parameters to finish the dataset", file=sys.stderr)
         return 2
-    print(f"all {dataset.num_shards} shards intact and consistent with dataset.json")
+    verified = ("content sha256 verified" if dataset.checksums else
+                "written before shards carried checksums: their contents are not verified")
+    print(f"all {dataset.num_shards} shards intact and consistent with dataset.json ({verified})")
     print(format_summary(summarise(dataset)))
     return 0
 

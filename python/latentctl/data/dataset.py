@@ -2,11 +2,14 @@
 
 Each shard ``shard-NNNNN.parquet`` holds the states with indices [k * shard_size, ...) in index order and is
 written to a temporary name, then renamed, so a shard either exists whole or not at all. Its Parquet
-metadata names the dataset fingerprint (config and robot), so a shard from another dataset is refused.
+metadata names the dataset fingerprint (config and robot), so a shard from another dataset is refused, and
+the sha256 of its content, so a flipped byte that still decodes is caught on every read. ``dataset.json``
+is checked against its own fingerprint, so an edited config or robot is refused too.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -70,8 +73,19 @@ def fingerprint(config: dict[str, Any], robot: dict[str, Any]) -> str:
     return hashlib.sha256(blob).hexdigest()
 
 
+def content_sha256(table: pa.Table) -> str:
+    """sha256 of a shard's values: each column's name and its values' bytes, in COLUMNS order."""
+    h = hashlib.sha256()
+    for name, (width, _) in COLUMNS.items():
+        col = table.column(name).combine_chunks()
+        values = col.flatten() if width else col
+        h.update(name.encode())
+        h.update(np.ascontiguousarray(values.to_numpy(zero_copy_only=False)).tobytes())
+    return h.hexdigest()
+
+
 def write_shard(path: Path, columns: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
-    """Write one shard atomically: a temporary file, fsync, rename."""
+    """Write one shard atomically (a temporary file, fsync, rename), with its content's sha256 in `meta`."""
     arrays = []
     for name, (width, t) in COLUMNS.items():
         values = np.asarray(columns[name])
@@ -80,7 +94,9 @@ def write_shard(path: Path, columns: dict[str, np.ndarray], meta: dict[str, Any]
             arrays.append(pa.FixedSizeListArray.from_arrays(flat, width))
         else:
             arrays.append(pa.array(values, type=t))
-    table = pa.Table.from_arrays(arrays, schema=schema().with_metadata({META_KEY: json.dumps(meta, sort_keys=True)}))
+    table = pa.Table.from_arrays(arrays, schema=schema())
+    meta = {**meta, "sha256": content_sha256(table)}
+    table = table.replace_schema_metadata({META_KEY: json.dumps(meta, sort_keys=True)})
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp, compression="zstd")
 
@@ -91,9 +107,10 @@ class ShardProblem:
     reason: str
 
 
-def read_shard(path: Path, fingerprint_: str, expected_rows: int, shard: int) -> pa.Table:
+def read_shard(path: Path, fingerprint_: str, expected_rows: int, shard: int, checksum: bool = True) -> pa.Table:
     """Read and validate one shard. Raises ValueError naming the shard when it is corrupt, truncated or
-    belongs to another dataset."""
+    belongs to another dataset. `checksum`: its content must match the sha256 it stores (False only for
+    datasets written before shards carried one)."""
     name = path.name
     try:
         table = pq.read_table(path)
@@ -102,7 +119,12 @@ def read_shard(path: Path, fingerprint_: str, expected_rows: int, shard: int) ->
     raw = (table.schema.metadata or {}).get(META_KEY)
     if raw is None:
         raise ValueError(f"shard {name} is not a latentctl shard (no '{META_KEY.decode()}' metadata)")
-    meta = json.loads(raw)
+    try:
+        meta = json.loads(raw)
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        meta = None
+    if not isinstance(meta, dict):
+        raise ValueError(f"shard {name} is corrupt: its '{META_KEY.decode()}' metadata is not a JSON object")
     if meta.get("fingerprint") != fingerprint_:
         raise ValueError(f"shard {name} belongs to another dataset (fingerprint {meta.get('fingerprint', '?')[:12]}, "
                          f"expected {fingerprint_[:12]})")
@@ -112,7 +134,48 @@ def read_shard(path: Path, fingerprint_: str, expected_rows: int, shard: int) ->
         raise ValueError(f"shard {name} has {table.num_rows} rows, expected {expected_rows}")
     if not table.schema.remove_metadata().equals(schema()):
         raise ValueError(f"shard {name} has an unexpected schema")
+    if checksum and meta.get("sha256") != content_sha256(table):
+        raise ValueError(f"shard {name} is corrupt: its content does not match the sha256 it stores")
     return table
+
+
+def load_metadata(path: Path) -> dict[str, Any]:
+    """``dataset.json`` of the dataset at `path`, checked: a JSON object of this format and version, whose
+    config is a complete, well-typed generation config and whose config and robot match its fingerprint.
+    Raises ValueError naming the file and what is wrong."""
+    from latentctl.data.config import GenerationConfig
+
+    meta_path = path / "dataset.json"
+    if not meta_path.exists():
+        raise ValueError(f"'{path}' is not a latentctl dataset (no dataset.json)")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except IsADirectoryError:
+        raise ValueError(f"'{meta_path}' is a directory, not a file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"'{meta_path}' cannot be read as JSON: {e}") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"'{meta_path}' must hold a JSON object, got a {type(meta).__name__}")
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"'{path}' is not a latentctl dataset (format {meta.get('format')!r})")
+    if meta.get("format_version") != FORMAT_VERSION:
+        raise ValueError(f"dataset format version {meta.get('format_version')!r} is not supported "
+                         f"(this latentctl reads version {FORMAT_VERSION})")
+    for key, kind in (("fingerprint", str), ("config", dict), ("robot", dict)):
+        if not isinstance(meta.get(key), kind):
+            raise ValueError(f"'{meta_path}': '{key}' is missing or not a JSON {'string' if kind is str else 'object'}")
+    missing = sorted({f.name for f in dataclasses.fields(GenerationConfig)} - set(meta["config"]))
+    if missing:
+        raise ValueError(f"'{meta_path}': the config lacks {missing}")
+    try:
+        GenerationConfig.from_dict(meta["config"])
+    except (ValueError, TypeError) as e:
+        raise ValueError(f"'{meta_path}': {e}") from None
+    if fingerprint(meta["config"], meta["robot"]) != meta["fingerprint"]:
+        raise ValueError(f"'{meta_path}' was edited: its config and robot no longer match its fingerprint "
+                         f"{meta['fingerprint'][:12]} (the shards were made with other parameters); restore the "
+                         "file, or generate the dataset anew")
+    return meta
 
 
 class Dataset:
@@ -121,20 +184,11 @@ class Dataset:
 
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = Path(path)
-        meta_path = self.path / "dataset.json"
-        if not meta_path.is_file():
-            raise ValueError(f"'{self.path}' is not a latentctl dataset (no dataset.json)")
-        try:
-            self.metadata: dict[str, Any] = json.loads(meta_path.read_text())
-        except json.JSONDecodeError as e:
-            raise ValueError(f"'{meta_path}' is not valid JSON: {e}") from None
-        if self.metadata.get("format") != FORMAT:
-            raise ValueError(f"'{self.path}' is not a latentctl dataset (format {self.metadata.get('format')!r})")
-        if self.metadata.get("format_version") != FORMAT_VERSION:
-            raise ValueError(f"dataset format version {self.metadata.get('format_version')} is not supported "
-                             f"(this latentctl reads version {FORMAT_VERSION})")
+        self.metadata: dict[str, Any] = load_metadata(self.path)
         self.config: dict[str, Any] = self.metadata["config"]
         self.fingerprint: str = self.metadata["fingerprint"]
+        #: shards carry a content sha256 (every dataset written since; older ones are read unverified)
+        self.checksums: bool = self.metadata.get("shard_checksums") is True
         self._columns: dict[str, np.ndarray] | None = None  # all columns, read once (shards never change)
 
     def robot(self) -> "latentctl.Robot":
@@ -171,7 +225,7 @@ class Dataset:
         path = self.shard_path(k)
         if not path.is_file():
             raise ValueError(f"shard {path.name} is missing (the dataset is incomplete: rerun generate to finish it)")
-        return read_shard(path, self.fingerprint, self.shard_rows(k), k)
+        return read_shard(path, self.fingerprint, self.shard_rows(k), k, checksum=self.checksums)
 
     def validate(self) -> list[ShardProblem]:
         """Problems of every shard (empty when the dataset is complete and intact)."""

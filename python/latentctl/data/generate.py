@@ -277,7 +277,7 @@ def _generate(config: GenerationConfig, out: Path, workers: int, progress: bool,
     else:
         write_json_atomic(meta_path, sort_keys=True, data={
             "format": FORMAT, "format_version": FORMAT_VERSION, "fingerprint": fp, "config": config.to_dict(),
-            "robot": robot_meta, "latentctl_version": latentctl.__version__,
+            "robot": robot_meta, "latentctl_version": latentctl.__version__, "shard_checksums": True,
             "columns": "see latentctl.data.dataset.COLUMNS",
         })
     dataset = Dataset(out)
@@ -286,7 +286,7 @@ def _generate(config: GenerationConfig, out: Path, workers: int, progress: bool,
         path = dataset.shard_path(k)
         if path.is_file():
             try:
-                read_shard(path, fp, dataset.shard_rows(k), k)
+                read_shard(path, fp, dataset.shard_rows(k), k, checksum=dataset.checksums)
                 continue
             except ValueError as e:
                 log(f"regenerating {path.name}: {e}")
