@@ -18,7 +18,7 @@ PACKAGE = Path(latentctl.__file__).parent
 
 #: Lowest first. A module may import from its own layer and every layer before it, nothing after.
 LAYERS = [
-    {"latentctl", "_core", "constants", "robots", "collision", "io", "gait", "cluster"},
+    {"latentctl", "_core", "constants", "fieldtypes", "robots", "collision", "io", "gait", "cluster"},
     {"data"},
     {"models"},
     {"runs", "export"},

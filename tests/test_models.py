@@ -146,6 +146,53 @@ def test_foreign_checkpoints_and_layouts_are_refused(latent_run, tiny_data, tmp_
         load_checkpoint(bad)
 
 
+@pytest.mark.parametrize("edit, match", [
+    (lambda info: {**info, "model": {**info["model"], "hidden": 10**9}}, r"first mismatch at 'encoder.0.weight'"),
+    (lambda info: {**info, "model": {**info["model"], "hidden": "256"}}, "model parameter hidden must be an integer"),
+    (lambda info: {**info, "model": {**info["model"], "locomotion": 1}}, "model parameter locomotion must be true or false"),
+    (lambda info: {**info, "model": {**info["model"], "wings": 2}}, "unexpected keyword argument 'wings'"),
+    (lambda info: {**info, "model": [1, 2]}, "expected a JSON object with a 'model' object"),
+    (lambda info: [info], "expected a JSON object with a 'model' object"),
+])
+def test_hostile_run_json_is_refused_before_allocating(latent_run, tmp_path, edit, match):
+    """Reliability item 15: huge hidden sizes allocated terabytes before the weights were checked; wrong
+    types gave tracebacks."""
+    import shutil
+
+    bad = tmp_path / "bad"
+    shutil.copytree(latent_run, bad)
+    info = json.loads((bad / "run.json").read_text())
+    (bad / "run.json").write_text(json.dumps(edit(info)))
+    with pytest.raises(ValueError, match=match):
+        load_checkpoint(bad)
+
+
+def test_deep_json_wrong_weights_and_nan_weights_are_refused(latent_run, tmp_path):
+    import shutil
+
+    import torch
+
+    bad = tmp_path / "bad"
+    shutil.copytree(latent_run, bad)
+    (bad / "run.json").write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ValueError, match="is not a valid run description: RecursionError"):
+        load_checkpoint(bad)
+    shutil.copy(latent_run / "run.json", bad / "run.json")
+    state = torch.load(latent_run / "weights.pt", weights_only=True)
+    for wrong in ([1, 2, 3], {"encoder.0.weight": 3}, {1: torch.zeros(1)}):
+        torch.save(wrong, bad / "weights.pt")
+        with pytest.raises(ValueError, match="does not hold a model's weights"):
+            load_checkpoint(bad)
+    state["mu.bias"][3] = float("nan")
+    torch.save(state, bad / "weights.pt")
+    with pytest.raises(ValueError, match="hold NaN or infinite values \\(first in 'mu.bias'\\)"):
+        load_checkpoint(bad)
+    from latentctl.cli import main
+
+    assert main(["export", str(bad), "--out", str(tmp_path / "nan.lcnet")]) == 2  # no silent NaN export
+    assert not (tmp_path / "nan.lcnet").exists()
+
+
 def test_bad_train_config():
     with pytest.raises(ValueError, match="model must be 'latent' or 'input'"):
         TrainConfig(model="gan")

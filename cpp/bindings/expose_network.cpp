@@ -9,6 +9,15 @@
 
 namespace latentctl::bind {
 
+namespace {
+/// A str or os.PathLike path as a string (os.fspath); bytes and other objects raise TypeError.
+std::string fsPath(const py::object& path) {
+  const py::object p = py::module_::import("os").attr("fspath")(path);
+  if (!py::isinstance<py::str>(p)) throw py::type_error("path: expected str or os.PathLike of str");
+  return py::cast<std::string>(p);
+}
+}  // namespace
+
 void exposeNetwork(py::module_& m) {
   using FArray = py::array_t<float, py::array::c_style | py::array::forcecast>;
   py::class_<NetworkOracle>(m, "NetworkOracle", R"doc(
@@ -19,22 +28,14 @@ logit, sigmoid. Build it from a trained run with `latentctl.export_network(run)`
                        const Eigen::VectorXf& mean, const Eigen::VectorXf& std) {
              std::vector<DenseLayer> ls;
              for (const auto& [w, b, elu] : layers) ls.push_back({w, b, elu});
-             try {
-               return NetworkOracle(std::move(ls), mean, std);
-             } catch (const std::invalid_argument& e) {
-               throw py::value_error(e.what());
-             }
+             return NetworkOracle(std::move(ls), mean, std);  // std::invalid_argument reaches Python as ValueError
            }),
            py::arg("layers"), py::arg("mean"), py::arg("std"),
            "layers: [(weight (out, in), bias (out,), elu: bool)], the last giving one logit; mean, std (in,).")
-      .def_static("load", [](const std::string& path) {
-             try {
-               return NetworkOracle::load(path);
-             } catch (const std::invalid_argument& e) {
-               throw py::value_error(e.what());
-             }
-           }, py::arg("path"), "Read a file written by `save` / `latentctl export`.")
-      .def("save", &NetworkOracle::save, py::arg("path"))
+      .def_static("load", [](const py::object& path) { return NetworkOracle::load(fsPath(path)); }, py::arg("path"),
+                  "Read a file written by `save` / `latentctl export` (str or os.PathLike).")
+      .def("save", [](const NetworkOracle& o, const py::object& path) { o.save(fsPath(path)); }, py::arg("path"),
+           "Write the network (str or os.PathLike); `latentctl.export_network` writes atomically.")
       .def_property_readonly("input_dim", &NetworkOracle::inputDim)
       .def_property_readonly("num_layers", [](const NetworkOracle& o) { return o.layers().size(); })
       .def("probabilities", [](const NetworkOracle& o, const py::handle& x_obj) {

@@ -15,10 +15,40 @@ namespace {
 constexpr char kMagic[8] = {'L', 'C', 'N', 'E', 'T', '0', '0', '1'};
 constexpr long kBlock = 512;  // rows per matrix-matrix block
 
-template <class T>
-void readExact(std::ifstream& in, T* data, size_t count, const std::string& path) {
-  in.read(reinterpret_cast<char*>(data), static_cast<std::streamsize>(count * sizeof(T)));
-  if (!in) throw std::invalid_argument("network file '" + path + "' is truncated");
+/// Reads a network file, checking every declared size against the bytes left before allocating for it.
+class Reader {
+ public:
+  explicit Reader(const std::string& path) : path_(path), in_(path, std::ios::binary | std::ios::ate) {
+    if (!in_) throw std::invalid_argument("network file not found: '" + path + "'");
+    left_ = static_cast<uint64_t>(in_.tellg());
+    in_.seekg(0);
+  }
+  /// Fail unless `count` items of T are left in the file.
+  template <class T>
+  void require(uint64_t count, const char* what) const {
+    if (count > left_ / sizeof(T))
+      throw std::invalid_argument("network file '" + path_ + "' is truncated or declares a " + what + " larger than "
+                                  "the file (" + std::to_string(count * sizeof(T)) + " bytes needed, " +
+                                  std::to_string(left_) + " left)");
+  }
+  template <class T>
+  void read(T* data, uint64_t count, const char* what) {
+    require<T>(count, what);
+    in_.read(reinterpret_cast<char*>(data), static_cast<std::streamsize>(count * sizeof(T)));
+    if (!in_) throw std::invalid_argument("network file '" + path_ + "' could not be read");
+    left_ -= count * sizeof(T);
+  }
+  uint64_t left() const { return left_; }
+
+ private:
+  std::string path_;
+  std::ifstream in_;
+  uint64_t left_ = 0;
+};
+
+void checkPath(const std::string& path) {
+  if (path.find('\0') != std::string::npos)
+    throw std::invalid_argument("a network file path must not contain NUL characters");
 }
 }  // namespace
 
@@ -38,6 +68,11 @@ NetworkOracle::NetworkOracle(std::vector<DenseLayer> layers, Eigen::VectorXf mea
     width = l.weight.rows();
   }
   if (width != 1) throw std::invalid_argument("the last layer must give one logit");
+  // NaN or infinite parameters would make every probability NaN (or a constant) without a word.
+  if (!mean_.allFinite() || !std.allFinite()) throw std::invalid_argument("mean and std must be finite");
+  for (size_t k = 0; k < layers_.size(); ++k)
+    if (!layers_[k].weight.allFinite() || !layers_[k].bias.allFinite())
+      throw std::invalid_argument("layer " + std::to_string(k) + " has NaN or infinite weights or biases");
 }
 
 void NetworkOracle::forwardBlock(const float* X, long rows, float* out) const {
@@ -74,6 +109,7 @@ float NetworkOracle::probability(const Eigen::VectorXf& x) const {
 }
 
 void NetworkOracle::save(const std::string& path) const {
+  checkPath(path);
   std::ofstream out(path, std::ios::binary);
   if (!out) throw std::invalid_argument("cannot write '" + path + "'");
   out.write(kMagic, 8);
@@ -97,33 +133,39 @@ void NetworkOracle::save(const std::string& path) const {
 }
 
 NetworkOracle NetworkOracle::load(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::invalid_argument("network file not found: '" + path + "'");
+  checkPath(path);
+  Reader in(path);
   char magic[8];
-  readExact(in, magic, 8, path);
+  in.require<char>(8, "header");
+  in.read(magic, 8, "header");
   if (std::memcmp(magic, kMagic, 8) != 0)
     throw std::invalid_argument("'" + path + "' is not a latentctl network file (expected LCNET001)");
   uint32_t d = 0, nl = 0;
-  readExact(in, &d, 1, path);
-  readExact(in, &nl, 1, path);
-  if (d == 0 || d > 100000 || nl == 0 || nl > 1000) throw std::invalid_argument("'" + path + "' has an invalid header");
+  in.read(&d, 1, "header");
+  in.read(&nl, 1, "header");
+  if (d == 0 || nl == 0) throw std::invalid_argument("'" + path + "' has an invalid header (no inputs or no layers)");
+  in.require<float>(2 * static_cast<uint64_t>(d), "input statistics");
   Eigen::VectorXf mean(d), std(d);
-  readExact(in, mean.data(), d, path);
-  readExact(in, std.data(), d, path);
+  in.read(mean.data(), d, "input statistics");
+  in.read(std.data(), d, "input statistics");
+  in.require<uint32_t>(3 * static_cast<uint64_t>(nl), "layer count");
   std::vector<DenseLayer> layers(nl);
   for (auto& l : layers) {
     uint32_t rows = 0, cols = 0, elu = 0;
-    readExact(in, &rows, 1, path);
-    readExact(in, &cols, 1, path);
-    readExact(in, &elu, 1, path);
-    if (rows == 0 || cols == 0 || rows > 100000 || cols > 100000) throw std::invalid_argument("'" + path + "' has an invalid layer");
+    in.read(&rows, 1, "layer");
+    in.read(&cols, 1, "layer");
+    in.read(&elu, 1, "layer");
+    if (rows == 0 || cols == 0 || elu > 1) throw std::invalid_argument("'" + path + "' has an invalid layer header");
+    in.require<float>(static_cast<uint64_t>(rows) * cols + rows, "layer");  // before allocating
     Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> w(rows, cols);
-    readExact(in, w.data(), static_cast<size_t>(rows) * cols, path);
+    in.read(w.data(), static_cast<uint64_t>(rows) * cols, "layer");
     l.weight = w;
     l.bias.resize(rows);
-    readExact(in, l.bias.data(), rows, path);
+    in.read(l.bias.data(), rows, "layer");
     l.elu = elu != 0;
   }
+  if (in.left() != 0)
+    throw std::invalid_argument("'" + path + "' has " + std::to_string(in.left()) + " trailing bytes after its last layer");
   return NetworkOracle(std::move(layers), mean, std);
 }
 

@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from latentctl.fieldtypes import check_field_types
 
 
 @dataclass(frozen=True)
@@ -37,7 +38,7 @@ class GenerationConfig:
     preset: str = "paper"                   #: "paper" or "actuation" (see PRESETS)
 
     def __post_init__(self) -> None:
-        _check_types(self)
+        check_field_types(self, "generation parameter")
         checks = [
             (self.n > 0, f"n must be positive, got {self.n}"),
             (self.shard_size > 0, f"shard_size must be positive, got {self.shard_size}"),
@@ -86,34 +87,6 @@ class GenerationConfig:
 
 #: Shards are named shard-NNNNN.parquet
 MAX_SHARDS = 100_000
-
-
-def _is_int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
-
-
-def _is_real(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _check_types(config: "GenerationConfig") -> None:
-    """Each field has its annotated type (a config file or a damaged dataset.json can hold anything):
-    ValueError naming the field, the value and the type expected."""
-    expected = {"int": (_is_int, "an integer"), "float": (_is_real, "a finite number"), "str": (
-        lambda v: isinstance(v, str), "a string")}
-    for f in dataclasses.fields(config):
-        value, kind = getattr(config, f.name), str(f.type)
-        if kind == "int | None":
-            ok, what = value is None or _is_int(value), "an integer or null"
-        elif kind.startswith("tuple["):
-            ok = isinstance(value, tuple) and all(_is_real(v) for v in value)
-            ok = ok and (kind.endswith("...]") or len(value) == kind.count("float"))
-            what = "a list of finite numbers" + ("" if kind.endswith("...]") else f" of length {kind.count('float')}")
-        else:
-            check, what = expected[kind]
-            ok = check(value)
-        if not ok:
-            raise ValueError(f"generation parameter {f.name} must be {what}, got {value!r}")
 
 
 #: Presets: the paper's setting, and DESIGN.md's actuation-bound setting (tau_max 20 N m, near the actuators'

@@ -29,25 +29,43 @@ def save_checkpoint(run_dir: Path, model: torch.nn.Module, info: dict[str, Any])
 
 
 def load_checkpoint(run_dir: str | os.PathLike, device: str = "cpu") -> tuple[torch.nn.Module, dict[str, Any]]:
-    """Rebuild the model of a run. Raises ValueError for a missing or foreign run, or weights that do not fit
-    the recorded architecture."""
+    """Rebuild the model of a run. Raises ValueError naming the file for a missing or foreign run, a run.json
+    that is not a valid description, or weights that are not tensors, do not fit the recorded architecture,
+    or are not finite. The architecture is checked against the weights' shapes before anything is allocated
+    for it (a hostile run.json could otherwise ask for terabytes)."""
     run_dir = Path(run_dir)
     cfg_path, w_path = run_dir / CONFIG, run_dir / WEIGHTS
     if not cfg_path.is_file() or not w_path.is_file():
         raise ValueError(f"'{run_dir}' is not a latentctl run (expected {CONFIG} and {WEIGHTS})")
     try:
         info = json.loads(cfg_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+        raise ValueError(f"'{cfg_path}' is not a valid run description: {type(e).__name__}: {e}") from None
+    if not isinstance(info, dict) or not isinstance(info.get("model"), dict):
+        raise ValueError(f"'{cfg_path}' is not a valid run description: expected a JSON object with a 'model' object")
+    try:
         model_cfg = ModelConfig(**info["model"])
-    except (json.JSONDecodeError, KeyError, TypeError) as e:
+    except (TypeError, ValueError) as e:
         raise ValueError(f"'{cfg_path}' is not a valid run description: {e}") from None
-    model = build_model(model_cfg)
     try:
         state = torch.load(w_path, map_location=device, weights_only=True)
     except Exception as e:
         raise ValueError(f"'{w_path}' could not be read as tensors: {e}") from None
-    try:
-        model.load_state_dict(state)
-    except RuntimeError as e:
+    if not isinstance(state, dict) or not all(isinstance(k, str) and isinstance(v, torch.Tensor)
+                                              for k, v in state.items()):
+        raise ValueError(f"'{w_path}' does not hold a model's weights (expected a dict of named tensors)")
+    with torch.device("meta"):  # shapes only: no memory
+        expected = {k: tuple(v.shape) for k, v in build_model(model_cfg).state_dict().items()}
+    got = {k: tuple(v.shape) for k, v in state.items()}
+    if got != expected:
+        wrong = sorted(set(got) ^ set(expected)) or [k for k in expected if got[k] != expected[k]]
         raise ValueError(f"the weights in '{w_path}' do not fit the model described in {CONFIG} "
-                         f"({model_cfg.kind}, input_dim {model_cfg.input_dim}): {str(e).splitlines()[0]}") from None
+                         f"({model_cfg.kind}, input_dim {model_cfg.input_dim}): first mismatch at '{wrong[0]}' "
+                         f"(weights {got.get(wrong[0])}, model {expected.get(wrong[0])})")
+    bad = [k for k, v in state.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:
+        raise ValueError(f"the weights in '{w_path}' hold NaN or infinite values (first in '{bad[0]}'): the "
+                         "training diverged or the file is damaged")
+    model = build_model(model_cfg)
+    model.load_state_dict(state)
     return model.to(device).eval(), info

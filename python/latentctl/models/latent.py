@@ -15,6 +15,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from latentctl import gait
+from latentctl.fieldtypes import check_field_types
 from latentctl.models.modules import Standardizer, mlp
 from latentctl.models.pose_head import PoseHead
 
@@ -35,6 +36,7 @@ class ModelConfig:
     pose_head: bool = False    #: also a stability head on the decoded pose's kinematics (models.pose_head)
 
     def __post_init__(self) -> None:
+        check_field_types(self, "model parameter")
         if self.kind not in ("latent", "input"):
             raise ValueError(f"model kind must be 'latent' or 'input', got '{self.kind}'")
         if self.forces not in ("star", "bal", "none"):
