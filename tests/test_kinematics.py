@@ -127,8 +127,11 @@ def test_ik_seed_selects_the_knee_branch(anymal_b):
     feet = robot.foot_positions(robot.standing)
     flipped = robot.standing.copy()
     flipped[[1, 2]] *= -1  # LF leg with its knee bent the other way
-    q, converged, _ = robot.inverse_kinematics(feet, q_seed=flipped)
-    assert converged.all()
+    q, converged, residual = robot.inverse_kinematics(feet, q_seed=flipped)
+    assert residual.max() < 1e-10
+    # converged also asks for the joint limits, which the flipped knee leaves
+    within = (q[:3] >= robot.lower_limits[:3]) & (q[:3] <= robot.upper_limits[:3])
+    assert not within.all() and converged.tolist() == [False, True, True, True]
     np.testing.assert_allclose(robot.foot_positions(q), feet, atol=1e-9)
     assert np.sign(q[2]) != np.sign(robot.standing[2])  # LF knee stayed on the seed's branch
     np.testing.assert_allclose(q[3:], robot.standing[3:], atol=1e-9)

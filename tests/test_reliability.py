@@ -166,6 +166,46 @@ def test_cli_rejects_bad_counts_and_empty_paths_up_front(argv, flag, capsys):
     assert f"argument {flag}:" in err[-1]
 
 
+@pytest.mark.parametrize("argv, message", [
+    (["generate", "--n", "10", "--out", "{file}"], "argument --out: '{file}' exists and is not a directory"),
+    (["generate", "--n", "10", "--out", "{file}/sub"], "argument --out: '{file}/sub' lies under"),
+    (["reproduce", "--quick", "--out", "{file}"], "argument --out: '{file}' exists and is not a directory"),
+    (["export", "run", "--out", "{dir}"], "argument --out: '{dir}' is a directory, expected a file name"),
+    (["generate", "--n", "10", "--out", "{dir}/d", "--config", "{list}"], "must hold a table of parameters, got a list"),
+    (["generate", "--n", "10", "--out", "{dir}/d", "--set", "n=abc"], "generation parameter n must be an integer"),
+    (["generate", "--n", "10", "--out", "{dir}/d", "--set", "friction"], "--set expects KEY=VALUE"),
+    (["train", "--data", "{dir}", "--out", "{dir}/r", "--device", "meta"], "device must be 'cpu', 'cuda' or 'cuda:N'"),
+    (["train", "--data", "{dir}", "--out", "{dir}/r", "--lr", "inf"], "lr must be positive and finite, got inf"),
+])
+def test_cli_errors_are_one_line_and_exit_code_2(tmp_path, capsys, argv, message):
+    """Reliability item 17: these gave tracebacks and exit code 1."""
+    from latentctl.cli import main
+
+    (tmp_path / "file").write_text("")
+    (tmp_path / "list.json").write_text("[1, 2]")
+    names = {"file": str(tmp_path / "file"), "dir": str(tmp_path), "list": str(tmp_path / "list.json")}
+    argv = [a.format(**names) for a in argv]
+    try:
+        code = main(argv)
+    except SystemExit as e:  # argparse's usage errors
+        code = e.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and message.format(**names) in err[-1]
+    assert not any("Traceback" in line for line in err)
+
+
+def test_a_diverged_training_says_so(tmp_path, capsys):
+    """Reliability item 18: `--lr 1e6` ended in "No such file ... run.json"."""
+    from latentctl.cli import main
+    from latentctl.data import generate, make_config
+
+    data = generate(make_config(n=120, shard_size=120), tmp_path / "data", workers=1, progress=False)
+    code = main(["train", "--data", str(data.path), "--out", str(tmp_path / "run"), "--lr", "1e6", "--epochs", "3",
+                 "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "training diverged at epoch" in err and "lower --lr" in err
+
+
 def test_two_generate_runs_into_one_directory_refuse_instead_of_colliding(tmp_path):
     """The second run would delete the first one's temporary shards: it is refused, naming the directory."""
     import fcntl
@@ -313,3 +353,16 @@ def test_complex_joint_angles_are_refused(anymal_b):
         oracle.check(anymal_b.standing.astype(complex), G0, ALL)
     with pytest.raises(ValueError, match="g_b: expected real values"):
         anymal_b.gravity_torques(anymal_b.standing, np.array([0, 0, -9.81], dtype=complex))
+
+
+def test_inverse_kinematics_reports_solutions_outside_the_joint_limits(anymal_b):
+    """Reliability item 10: IK returned converged=True with a joint outside the robot's limits."""
+    q_out = anymal_b.standing.copy()
+    q_out[0] = anymal_b.upper_limits[0] + 0.15          # LF hip abduction past its limit
+    inside = anymal_b.standing.copy()
+    inside[3] += 0.05                                     # LH within its limits
+    targets = anymal_b.foot_positions(np.where(np.arange(12) < 3, q_out, inside))
+    q, converged, residual = anymal_b.inverse_kinematics(targets, anymal_b.standing)
+    assert residual.max() < 1e-10                          # every foot is reached...
+    assert q[0] > anymal_b.upper_limits[0]                 # ...LF only past its limit
+    np.testing.assert_array_equal(converged, [False, True, True, True])

@@ -27,6 +27,11 @@ def reference_inputs(pin_ref: PinocchioReference, q: np.ndarray, g: np.ndarray) 
 
 
 @pytest.fixture(scope="module")
+def pin_ref_b(anymal_b) -> PinocchioReference:
+    return PinocchioReference(anymal_b.urdf_path, tuple(anymal_b.foot_names))
+
+
+@pytest.fixture(scope="module")
 def oracle(robot):
     return latentctl.StabilityOracle(robot)
 
@@ -78,6 +83,23 @@ def test_dense_lp_holding_rows_back_keeps_the_optimum():
         scaled = b / np.linalg.norm(A, axis=1)
         added += int(np.any(np.isclose(A @ want.x, b, rtol=1e-9) & (scaled > held)))
     assert added > 100  # held rows did bind, and were added back
+
+
+def test_dense_lp_on_a_degenerate_vertex_keeps_large_pivots(anymal_b, pin_ref_b):
+    # A paper-preset state whose depth LP has nine active rows in seven variables. Taking the plain minimum
+    # ratio there pivoted on 1.8e-8 (a ratio of -1e-9 from rounding) and stopped 2e-4 N short, with a point
+    # violating its rows by 1e-4; Harris's ratio test prefers the largest pivot among near-ties.
+    data = np.load(Path(__file__).parent / "data" / "degenerate_depth_lp.npz")
+    A, b = data["A"], data["b"]
+    c = np.zeros(A.shape[1])
+    c[-1] = 1.0
+    status, y, obj = latentctl._core._solve_lp(c, A, b)
+    assert status == "optimal" and -obj == pytest.approx(13.927700051757, abs=1e-9)
+    assert np.max(A @ y - b) < 1e-9
+    q, g, contacts = data["q"], data["g_b"], data["contacts"]
+    feet, com, mass, J, G = reference_inputs(pin_ref_b, q, g)
+    want = ref.depth_lp(feet, contacts, com, mass, g, J, G, unilateral=False)
+    assert latentctl.StabilityOracle(anymal_b).check(q, g, contacts)["depth"] == pytest.approx(want, abs=1e-9)
 
 
 def test_dense_qp_matches_least_distance_nnls():

@@ -228,8 +228,10 @@ the GIL and run on `latentctl.set_num_threads` threads.
            py::arg("tolerance") = 1e-10, py::arg("max_iterations") = 100,
            "Leg IK: joint angles placing the feet at `feet` (4, 3) or (N, 4, 3) [m, base frame], seeded by q_seed "
            "(default: the SRDF 'standing' configuration), which selects the knee branch. Returns (q, converged, "
-           "residual): q (nq,) or (N, nq) [rad], converged (4,) or (N, 4) bool per leg, residual [m] per leg. A "
-           "target out of reach gives converged = False and the closest reach found.");
+           "residual): q (nq,) or (N, nq) [rad], converged (4,) or (N, 4) bool per leg, residual [m] per leg. "
+           "converged means the foot is reached (residual <= tolerance) by joint angles within the robot's position "
+           "limits; a target out of reach gives converged = False and the closest reach found, one reachable only "
+           "outside the limits converged = False with a small residual.");
 }
 
 }  // namespace latentctl::bind

@@ -61,17 +61,25 @@ struct Tableau {
         }
       }
       if (c < 0) return SolverStatus::kOptimal;
+      // Harris's two-pass ratio test. Pass 1: the largest step that keeps every basic value above -tol.
+      // Pass 2: of the rows whose own ratio is within that step, the largest pivot element (Bland: the
+      // lowest basis index). Taking the plain minimum ratio picked pivots of ~1e-8 on degenerate vertices
+      // (ratios of -1e-9 from rounding), whose amplified rounding then ended at a wrong "optimum".
+      double bound = std::numeric_limits<double>::infinity();
+      for (int i = 0; i < m; ++i)
+        if (T(i, c) > tol) bound = std::min(bound, (std::max(T(i, n), 0.0) + tol) / T(i, c));
+      if (!std::isfinite(bound)) return SolverStatus::kUnbounded;
       int r = -1;
-      double ratio = std::numeric_limits<double>::infinity();
+      double ratio = 0.0;
       for (int i = 0; i < m; ++i) {
         if (T(i, c) <= tol) continue;
-        const double q = T(i, n) / T(i, c);
-        if (q < ratio - 1e-14 || (q <= ratio + 1e-14 && r >= 0 && basis[i] < basis[r])) {
-          ratio = q;
+        const double q = std::max(T(i, n), 0.0) / T(i, c);
+        if (q > bound) continue;
+        if (r < 0 || (bland ? basis[i] < basis[r] : T(i, c) > T(r, c))) {
           r = i;
+          ratio = q;
         }
       }
-      if (r < 0) return SolverStatus::kUnbounded;
       degenerate = ratio <= tol ? degenerate + 1 : 0;
       pivot(r, c);
     }

@@ -16,6 +16,7 @@ IkResult inverseKinematics(const RobotModel& model, const Matrix43& feet_b, cons
   IkResult result;
   result.q = q_seed;
   KinematicsData data(model);
+  const Eigen::VectorXd lower = model.lowerLimits(), upper = model.upperLimits();
   for (int leg = 0; leg < kNumLegs; ++leg) {
     const auto& idx = model.legJoints(leg);
     const Eigen::Vector3d target = feet_b.row(leg).transpose();
@@ -53,7 +54,10 @@ IkResult inverseKinematics(const RobotModel& model, const Matrix43& feet_b, cons
       }
     }
     result.residual[leg] = std::sqrt(cost);
-    result.converged[leg] = result.residual[leg] <= options.tolerance;
+    result.within_limits[leg] = true;
+    for (const int k : idx)  // the same 1e-12 rad slack as the dataset's joint-limit test
+      result.within_limits[leg] = result.within_limits[leg] && result.q[k] >= lower[k] - 1e-12 && result.q[k] <= upper[k] + 1e-12;
+    result.converged[leg] = result.residual[leg] <= options.tolerance && result.within_limits[leg];
   }
   return result;
 }

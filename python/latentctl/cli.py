@@ -15,7 +15,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from latentctl.flags import add_config_flags, config_from_args, nonempty_path, positive_int, span
+from latentctl.flags import add_config_flags, config_from_args, output_dir, output_file, positive_int, span
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -332,7 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
     from latentctl.data import PRESETS
 
     p = sub.add_parser("generate", help="generate a labelled dataset of static states (resumable)")
-    p.add_argument("--out", required=True, type=nonempty_path, help="output directory (a rerun finishes an interrupted dataset)")
+    p.add_argument("--out", required=True, type=output_dir, help="output directory (a rerun finishes an interrupted dataset)")
     p.add_argument("--robot", default=None, help="robot name (default anymal_b)")
     p.add_argument("--n", type=int, default=None, help="number of states (default 88000)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default 0)")
@@ -355,7 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default="latent", choices=["latent", "input"])
     p.add_argument("--forces", default="star", choices=["star", "bal", "none"], help="force source in x")
     p.add_argument("--locomotion", action="store_true", help="append the CoM to x (locomotion variant)")
-    p.add_argument("--out", required=True, type=nonempty_path, help="run directory")
+    p.add_argument("--out", required=True, type=output_dir, help="run directory")
     _add_train_flags(p)
     p.set_defaults(func=_cmd_train)
 
@@ -368,7 +368,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="train a grid (beta x force source) and tabulate it")
     p.add_argument("--data", required=True, help="dataset directory")
-    p.add_argument("--out", required=True, type=nonempty_path, help="sweep directory (finished runs are kept)")
+    p.add_argument("--out", required=True, type=output_dir, help="sweep directory (finished runs are kept)")
     p.add_argument("--betas", type=float, nargs="+", default=[1e-3, 1e-2, 1e-1, 0.3])
     p.add_argument("--forces", nargs="+", default=["star", "bal"], choices=["star", "bal", "none"])
     p.add_argument("--scheduler", default=None, help="run every training as a task on this Dask scheduler")
@@ -379,7 +379,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("stabilise", help="latent-AM / input-AM stabilisation of unstable states, judged by physics")
     p.add_argument("run", help="run directory of a latent model (latent-AM) or an input classifier (input-AM)")
     p.add_argument("--data", required=True, help="dataset directory")
-    p.add_argument("--out", required=True, type=nonempty_path, help="result directory (trajectories.npz, results.json)")
+    p.add_argument("--out", required=True, type=output_dir, help="result directory (trajectories.npz, results.json)")
     from latentctl.control.stabilise import HEADS as AM_HEADS, StabiliseConfig
 
     add_config_flags(p, StabiliseConfig, help={
@@ -400,7 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("robustify", help="oracle-in-the-loop rounds: heads trained on the states AM visits")
     p.add_argument("run", help="run directory (a latent model, or an input classifier)")
     p.add_argument("--data", required=True, help="the run's dataset directory")
-    p.add_argument("--out", default=None, help="output run directory (default: the run itself)")
+    p.add_argument("--out", default=None, type=output_dir, help="output run directory (default: the run itself)")
     from latentctl.training.robustify import HEAD_DEFAULTS, HEADS, RobustifyConfig
 
     plain, gm = HEAD_DEFAULTS["default"], HEAD_DEFAULTS["gradient-matched"]
@@ -425,7 +425,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("ablate", help="the stabilisation ablation table on training-split states")
     p.add_argument("--models", required=True, help="a `latentctl sweep` directory (beta x forces runs, input runs)")
     p.add_argument("--data", required=True, help="dataset directory")
-    p.add_argument("--out", required=True, type=nonempty_path, help="output directory (rows are cached and not redone)")
+    p.add_argument("--out", required=True, type=output_dir, help="output directory (rows are cached and not redone)")
     p.add_argument("--episodes", type=positive_int, default=300)
     p.add_argument("--steps", type=int, default=300)
     p.add_argument("--seed", type=int, default=0)
@@ -434,7 +434,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_ablate)
 
     p = sub.add_parser("reproduce", help="the whole pipeline with a report (resumes finished stages)")
-    p.add_argument("--out", required=True, type=nonempty_path, help="run directory")
+    p.add_argument("--out", required=True, type=output_dir, help="run directory")
     p.add_argument("--quick", action="store_true", help="small preset: a few minutes on 2 cores")
     p.add_argument("--workers", type=positive_int, default=max(1, os.cpu_count() or 1))
     p.set_defaults(func=_cmd_reproduce)
@@ -447,12 +447,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("export", help="export a run's stability path to the C++ network oracle file")
     p.add_argument("run", help="run directory")
-    p.add_argument("--out", required=True, type=nonempty_path, help="output file (.lcnet)")
+    p.add_argument("--out", required=True, type=output_file, help="output file (.lcnet)")
     p.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("walk", help="optimise a walking trajectory in the latent space of a locomotion model")
     p.add_argument("run", help="run directory of a latent model trained with --locomotion")
-    p.add_argument("--out", required=True, type=nonempty_path, help="walk directory (walk.npz, walk.json; resumes finished windows)")
+    p.add_argument("--out", required=True, type=output_dir, help="walk directory (walk.npz, walk.json; resumes finished windows)")
     p.add_argument("--data", default=None, help="dataset directory (default: the run's; gives the oracle's mu, tau)")
     from latentctl.control.walk import WalkConfig
     from latentctl.control.walk_terms import TERMS
@@ -504,7 +504,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)
-    except (ValueError, FileNotFoundError) as e:
+    except (ValueError, OSError) as e:  # bad input, or a file that cannot be read or written: one line
         print(f"latentctl {args.command}: error: {e}", file=sys.stderr)
         return 2
 

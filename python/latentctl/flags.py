@@ -7,7 +7,9 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import inspect
+import os
 import re
+from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -24,11 +26,31 @@ def positive_int(text: str) -> int:
     return value
 
 
-def nonempty_path(text: str) -> str:
-    """argparse type: a path that is not empty (an empty --out would write into the current directory)."""
-    if not text.strip():
+def _writable(text: str, directory: bool) -> str:
+    if not text.strip():  # an empty --out would write into the current directory
         raise argparse.ArgumentTypeError("expected a path, got an empty string")
+    path = Path(text).absolute()
+    if directory and path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"'{text}' exists and is not a directory")
+    if not directory and path.is_dir():
+        raise argparse.ArgumentTypeError(f"'{text}' is a directory, expected a file name")
+    existing = path if path.exists() else next(p for p in path.parents if p.exists())
+    if not existing.is_dir():
+        raise argparse.ArgumentTypeError(f"'{text}' lies under '{existing}', which is not a directory")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"'{existing}' is not writable")
     return text
+
+
+def output_dir(text: str) -> str:
+    """argparse type: a directory to write into: not empty, not an existing file, not under a file, writable
+    (a bad value is a one-line usage error, exit code 2, before any work)."""
+    return _writable(text, directory=True)
+
+
+def output_file(text: str) -> str:
+    """argparse type: a file to write: not empty, not a directory, in a writable directory."""
+    return _writable(text, directory=False)
 
 
 def field_comments(config: type) -> dict[str, str]:

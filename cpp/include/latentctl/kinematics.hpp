@@ -40,8 +40,10 @@ Eigen::VectorXd gravityTorques(const RobotModel& model, const KinematicsData& da
 /// Result of the leg inverse kinematics.
 struct IkResult {
   Eigen::VectorXd q;                         ///< joint angles (nq) [rad]
-  std::array<bool, kNumLegs> converged{};    ///< per leg: foot reached within tolerance
+  /// per leg: foot reached within tolerance by joint angles within the model's position limits
+  std::array<bool, kNumLegs> converged{};
   std::array<double, kNumLegs> residual{};   ///< per leg: final foot position error [m]
+  std::array<bool, kNumLegs> within_limits{};  ///< per leg: its joint angles within the position limits
   bool success() const { return converged[0] && converged[1] && converged[2] && converged[3]; }
 };
 
@@ -53,8 +55,9 @@ struct IkOptions {
 };
 
 /// Joint angles placing each foot at `feet_b` (4 x 3, base frame) [m], starting from `q_seed` (which picks
-/// the knee branch). A leg that cannot reach its target is flagged in `converged`; its angles are then the
-/// best reach found. Needs RobotModel::hasLegStructure().
+/// the knee branch). A leg that cannot reach its target, or reaches it only outside its joint limits, is
+/// flagged in `converged` (the iteration itself is not bounded: its angles are the best reach found, and
+/// `residual` and `within_limits` tell which test failed). Needs RobotModel::hasLegStructure().
 IkResult inverseKinematics(const RobotModel& model, const Matrix43& feet_b, const Eigen::VectorXd& q_seed,
                            const IkOptions& options = IkOptions());
 

@@ -117,7 +117,8 @@ def project_contacts(robot: latentctl.Robot, q: np.ndarray, contacts: np.ndarray
         rel = feet[max(a - 1, 0):last + 1, f, 2] - ground
         lift = rel[1:b - a + 1] - ((1 - u) * rel[0] + u * rel[-1])
         targets[a:b, f, 2] = np.maximum(lift, clearance * np.sin(np.pi * u)) - base[a:b, 2]
-    q_proj, converged, residual = robot.inverse_kinematics(targets, q)
+    q_proj, _, residual = robot.inverse_kinematics(targets, q)
+    converged = residual <= 1e-10  # reached (the walk's joint limits are judged with the plan, not here)
     if not converged.all():
         bad = np.argwhere(~converged)
         raise ValueError(f"contact projection: IK failed at {len(bad)} foot-samples (first: sample {bad[0, 0]}, "

@@ -110,6 +110,8 @@ def make_config(preset: str = "paper", config_file: str | Path | None = None, **
             loaded = tomllib.loads(path.read_text()) if path.suffix == ".toml" else json.loads(path.read_text())
         except (json.JSONDecodeError, tomllib.TOMLDecodeError) as e:
             raise ValueError(f"config file '{path}' is not valid {'TOML' if path.suffix == '.toml' else 'JSON'}: {e}")
+        if not isinstance(loaded, dict):
+            raise ValueError(f"config file '{path}' must hold a table of parameters, got a {type(loaded).__name__}")
         values.update(loaded)
     values.update({k: v for k, v in overrides.items() if v is not None})
     return GenerationConfig.from_dict(values)

@@ -45,6 +45,7 @@ from latentctl.io import write_json_atomic
 
 REJECTION_REASONS = ("ik", "joint_limits", "self_collision")
 MAX_DRAWS_PER_STATE = 1000  # guards against settings under which almost nothing is accepted
+IK_TOLERANCE = 1e-10  # [m]
 
 
 def robot_description(robot: latentctl.Robot) -> dict[str, Any]:
@@ -114,10 +115,11 @@ class ShardSampler:
         for _ in range(self.config.com_iterations):
             base[:, :2] = cand["com_target"] - np.einsum("nij,nj->ni", R, com_b)[:, :2]
             feet_b = np.einsum("nij,nkj->nki", Rt, cand["feet_w"] - base[:, None, :])
-            q, converged, _ = self.robot.inverse_kinematics(feet_b)
+            q, _, residual = self.robot.inverse_kinematics(feet_b, tolerance=IK_TOLERANCE)
             com_b = self.robot.center_of_mass(q)
         g_b = np.einsum("nij,j->ni", Rt, G_WORLD)
-        return q, converged.all(axis=1), g_b
+        # reached, whatever the limits: the joint limits are a rejection reason of their own (sample)
+        return q, (residual <= IK_TOLERANCE).all(axis=1), g_b
 
     def sample(self, shard: int) -> tuple[dict[str, np.ndarray], dict[str, int]]:
         """Columns of shard `shard` (in index order) and its rejection counts."""

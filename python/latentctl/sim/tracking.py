@@ -195,9 +195,9 @@ class BalanceController:
         rot, trans = kabsch(self.plan_feet[k, stance], feet)
         targets = sim.robot.foot_positions(q_ref)
         targets[stance] = (feet - trans) @ rot                       # the measured feet in the target base frame
-        q_ik, converged, _ = sim.robot.inverse_kinematics(targets, q_ref)
+        q_ik, _, residual = sim.robot.inverse_kinematics(targets, q_ref)
         legs = np.zeros(4, dtype=bool)
-        legs[stance] = converged[stance]
+        legs[stance] = residual[stance] <= 1e-10  # reached: a target past a joint limit only presses on MuJoCo's limit
         return rot, rot @ self.plan_com[k] + trans, np.where(legs[self.leg_of_joint], q_ik, q_ref)
 
     def torque(self, sim: Simulation, k: int, q_ref: np.ndarray, tau_ff: np.ndarray) -> np.ndarray:

@@ -8,6 +8,7 @@ saved atomically; one metrics line per epoch in metrics.jsonl.
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import time
@@ -59,7 +60,7 @@ class TrainConfig:
             (self.model in ("latent", "input"), f"model must be 'latent' or 'input', got '{self.model}'"),
             (self.forces in ("star", "bal", "none"), f"forces must be 'star', 'bal' or 'none', got '{self.forces}'"),
             (self.beta >= 0 and self.mu1 >= 0 and self.mu2 >= 0, "beta, mu1, mu2 must be nonnegative"),
-            (self.lr > 0, "lr must be positive"),
+            (self.lr > 0 and math.isfinite(self.lr), f"lr must be positive and finite, got {self.lr}"),
             (self.batch_size > 0 and self.epochs > 0 and self.patience > 0, "batch_size, epochs, patience must be positive"),
             (0 < self.val_fraction < 1, "val_fraction must be in (0, 1)"),
             (self.beta_warmup >= 0, "beta_warmup must be nonnegative"),
@@ -70,7 +71,13 @@ class TrainConfig:
         for ok, msg in checks:
             if not ok:
                 raise ValueError(msg)
-        if self.device.startswith("cuda") and not torch.cuda.is_available():
+        try:
+            device = torch.device(self.device)
+        except (RuntimeError, TypeError):
+            raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got '{self.device}'") from None
+        if device.type not in ("cpu", "cuda"):  # 'meta' holds no data; others are untested here
+            raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got '{self.device}'")
+        if device.type == "cuda" and not torch.cuda.is_available():
             raise ValueError(f"device '{self.device}' requested but CUDA is not available")
 
     def beta_at(self, epoch: int) -> float:
@@ -138,6 +145,10 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
             out_ = model(x)
             terms = loss_terms(model, out_, model.standardizer(x), y, s)
             loss = _weighted_loss(terms, config, beta)
+            if not torch.isfinite(loss):  # later epochs cannot recover, and no weights would ever be saved
+                bar.close()
+                raise ValueError(f"training diverged at epoch {epoch} (the loss is {loss.item()}): lower --lr "
+                                 f"(now {config.lr:g}) or check the data")
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
