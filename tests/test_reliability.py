@@ -245,6 +245,11 @@ def test_degenerate_masses_are_refused_naming_the_link(tmp_path):
     path.write_text(_four_leg_urdf("10", "-1"))
     with pytest.raises(ValueError, match="link 'LF_FOOT' has mass -1"):
         latentctl.load_robot(str(path))
+    # urdfdom drops a mass it cannot parse with only a message on stderr: the link would weigh nothing
+    for typo in ("nan", "abc", "1O", "", "inf", "1e400"):
+        path.write_text(_four_leg_urdf("10", typo))
+        with pytest.raises(ValueError, match=f"link 'LF_FOOT' has the mass '{typo}', expected a finite number"):
+            latentctl.load_robot(str(path))
 
 
 # --- Wrong answers in silence: the accepted ranges of mu and tau_max (items 5, 6, 11) -------------------------

@@ -1,10 +1,13 @@
 /// \file urdf_parser.cpp
 /// The only file that touches urdfdom: URDF text -> RobotModel (revolute tree, lumped inertias, feet).
 
+#include <tinyxml.h>
 #include <urdf_parser/urdf_parser.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <limits>
 #include <set>
@@ -110,6 +113,29 @@ struct TreeBuilder {
 
 }  // namespace
 
+/// urdfdom drops an <inertial> whose mass does not parse (a typo, "nan", "1e400") with only a message on
+/// stderr, and the link then weighs nothing: every mass must be a finite, nonnegative number.
+void checkMasses(const std::string& xml) {
+  TiXmlDocument doc;
+  doc.Parse(xml.c_str());
+  const TiXmlElement* robot = doc.FirstChildElement("robot");
+  if (doc.Error() || !robot) return;  // urdfdom reports malformed XML itself
+  for (const TiXmlElement* link = robot->FirstChildElement("link"); link; link = link->NextSiblingElement("link")) {
+    const TiXmlElement* inertial = link->FirstChildElement("inertial");
+    const TiXmlElement* mass = inertial ? inertial->FirstChildElement("mass") : nullptr;
+    if (!mass) continue;
+    const char* name = link->Attribute("name");
+    const char* value = mass->Attribute("value");
+    const std::string text = value ? value : "";
+    char* end = nullptr;
+    const double m = std::strtod(text.c_str(), &end);
+    while (end && std::isspace(static_cast<unsigned char>(*end))) ++end;
+    if (text.empty() || end == text.c_str() || *end != '\0' || !std::isfinite(m))  // negative: TreeBuilder
+      throw std::invalid_argument("URDF: link '" + std::string(name ? name : "?") + "' has the mass '" + text +
+                                  "', expected a finite number [kg] (urdfdom would drop it without a word)");
+  }
+}
+
 RobotModel parseUrdf(const std::string& source, bool is_path, const std::vector<std::string>& feet) {
   std::string xml = source;
   if (is_path) {
@@ -119,6 +145,7 @@ RobotModel parseUrdf(const std::string& source, bool is_path, const std::vector<
     ss << in.rdbuf();
     xml = ss.str();
   }
+  checkMasses(xml);
   const urdf::ModelInterfaceSharedPtr urdf = urdf::parseURDF(xml);
   if (!urdf || !urdf->getRoot())
     throw std::invalid_argument("could not parse URDF" + (is_path ? " '" + source + "'" : std::string()));
