@@ -100,6 +100,38 @@ StateBatch asStates(const RobotModel& model, const py::handle& q, const py::hand
   return s;
 }
 
+/// Per-contact surfaces: normals (4, 3) or (N, 4, 3), friction (4,) or (N, 4); either may be None (then the
+/// ground normal to each state's gravity, or the oracle's mu). Values are checked by the core.
+struct SurfaceBatch {
+  Batch normals, friction;
+  bool has_normals = false, has_friction = false;
+  bool given() const { return has_normals || has_friction; }
+  ContactSurfaces at(py::ssize_t i, const Eigen::Vector3d& g_b, double mu) const {
+    ContactSurfaces c;
+    if (has_normals) c.normals = Map<const Matrix43>(normals.data() + (normals.batched ? 12 * i : 0));
+    else c.normals.rowwise() = (-g_b.normalized()).transpose();
+    if (has_friction) c.friction = Map<const Eigen::Vector4d>(friction.data() + (friction.batched ? 4 * i : 0));
+    else c.friction.setConstant(mu);
+    return c;
+  }
+};
+
+SurfaceBatch asSurfaces(const py::handle& normals, const py::handle& friction, const StateBatch& s) {
+  SurfaceBatch b;
+  b.has_normals = !normals.is_none();
+  b.has_friction = !friction.is_none();
+  if (b.has_normals) b.normals = asBatch(normals, "normals", {kNumLegs, 3});
+  if (b.has_friction) b.friction = asBatch(friction, "friction", {kNumLegs});
+  for (const auto& [given, batch, name] : {std::tuple{b.has_normals, &b.normals, "normals"},
+                                            std::tuple{b.has_friction, &b.friction, "friction"}}) {
+    if (!given || !batch->batched) continue;
+    if (!s.batched || batch->n != s.n)
+      throw py::value_error(std::string(name) + ": a batch of " + std::to_string(batch->n) + " needs as many states, got " +
+                            (s.batched ? std::to_string(s.n) : std::string("one")));
+  }
+  return b;
+}
+
 /// Convert the Python parameters; their values are checked once, by the oracle (validateParams).
 StaticsParams makeParams(const RobotModel& model, double friction, const py::handle& torque_limit, int cone_edges,
                          const std::string& cone) {
@@ -185,10 +217,12 @@ CheckOptions checkOptions(const StabilityOracle& oracle, bool margin, bool force
 }
 
 py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, const py::handle& g_obj,
-                    const py::handle& c_obj, bool margin, bool with_forces, bool gradient) {
+                    const py::handle& c_obj, bool margin, bool with_forces, bool gradient, const py::handle& normals,
+                    const py::handle& friction) {
   const RobotModel& model = oracle.model();
   const int nq = model.nq();
   const StateBatch s = asStates(model, q_obj, g_obj, c_obj);
+  const SurfaceBatch surfaces = asSurfaces(normals, friction, s);
   const py::ssize_t n = s.n;
   const CheckOptions options = checkOptions(oracle, margin, with_forces, gradient);
   const py::ssize_t ng = gradient ? n : 0;
@@ -208,7 +242,13 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
       KinematicsData data(model);
       for (long i = begin; i < end; ++i) {
         const VectorXd q = Map<const VectorXd>(s.q.data() + (s.q.batched ? i : 0) * nq, nq);
-        const StabilityResult r = oracle.check(data, q, gravityAt(s.g, i), s.contacts.at(i), options);
+        CheckOptions state_options = options;
+        ContactSurfaces surface;
+        if (surfaces.given()) {
+          surface = surfaces.at(i, gravityAt(s.g, i), oracle.params().friction);
+          state_options.surfaces = &surface;
+        }
+        const StabilityResult r = oracle.check(data, q, gravityAt(s.g, i), s.contacts.at(i), state_options);
         if (gradient) {
           dg.set(i, r.depth_gradient);
           if (margin) mg.set(i, r.margin_gradient);
@@ -327,10 +367,13 @@ Args:
       .def_property_readonly("backend", [](const StabilityOracle& o) { return o.backend() == Backend::kLp ? "lp" : "ipopt"; })
       .def_property_readonly("cone", [](const StabilityOracle& o) { return o.params().cone == ConeModel::kExact ? "exact" : "pyramid"; })
       .def("check", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c, bool margin,
-                       const py::handle& com, bool gradient) {
+                       const py::handle& com, bool gradient, const py::handle& normals, const py::handle& friction) {
              const StateBatch s = asStates(o.model(), q, g, c);
              CheckOptions options = checkOptions(o, margin, true, gradient);
              if (s.batched) throw py::value_error("check takes one state: q (nq,), g_b (3,), contacts (4,); use check_batch for N");
+             const SurfaceBatch surfaces = asSurfaces(normals, friction, s);
+             const ContactSurfaces surface = surfaces.at(0, gravityAt(s.g, 0), o.params().friction);
+             if (surfaces.given()) options.surfaces = &surface;
              Eigen::Vector3d com_value;
              if (!com.is_none()) {
                const Batch cb = asBatch(com, "com", {3});
@@ -348,16 +391,20 @@ Args:
              }
              return d;
            }, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("margin") = false, py::arg("com") = py::none(),
-           py::arg("gradient") = false,
-           "One state: q (nq,) [rad], g_b (3,) [m/s^2], contacts (4,) bool. Returns a dict: stable (bool), margin "
+           py::arg("gradient") = false, py::arg("normals") = py::none(), py::arg("friction") = py::none(),
+           "One state: q (nq,) [rad], g_b (3,) [m/s^2], contacts (4,) bool; optionally the surface under each foot: "
+           "normals (4, 3) unit vectors in the base frame (default -g_b/|g_b|), friction (4,) (0 or in [1e-6, 1e6]; "
+           "default the oracle's). Returns a dict: stable (bool), margin "
            "[m] (NaN unless margin=True), forces (4, 3) [N], torques (nq,) [N m], depth [N], violation, status, iterations. "
            "`com` (3,) [m] overrides the CoM computed from q. gradient=True (lp backend) adds the exact gradients of the "
            "depth: depth_grad_q (nq,) [N/rad], depth_grad_g (3,) [N per m/s^2], depth_grad_com (3,) [N/m] (the CoM of the "
            "balance moved alone) and depth_degenerate (bool: not differentiable here, see docs/oracle.md); with "
            "margin=True also margin_grad_q, margin_grad_g, margin_grad_com [m per unit] and margin_degenerate.")
       .def("check_batch", &checkBatch, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("margin") = false,
-           py::arg("forces") = true, py::arg("gradient") = false,
-           "N states (GIL released, threads): q (N, nq), g_b (3,) or (N, 3), contacts (4,) or (N, 4). Returns a dict "
+           py::arg("forces") = true, py::arg("gradient") = false, py::arg("normals") = py::none(),
+           py::arg("friction") = py::none(),
+           "N states (GIL released, threads): q (N, nq), g_b (3,) or (N, 3), contacts (4,) or (N, 4), normals (4, 3) "
+           "or (N, 4, 3) and friction (4,) or (N, 4) as in check. Returns a dict "
            "of arrays: stable (N,), margin (N,), forces (N, 4, 3), torques (N, nq), depth (N,), violation (N,), "
            "status (N,) int (0 optimal, 1 infeasible, 2 unbounded, 3 iteration limit). forces=False (lp backend): label "
            "and depth only, one LP per state; forces zero, torques G, violation NaN where unstable. gradient=True adds "
@@ -367,30 +414,30 @@ Args:
            "Balance-only minimum-norm forces (pseudo-inverse of the balance equations, no cones or limits) and their "
            "torques: ((4, 3) [N], (nq,) [N m]) for one state, ((N, 4, 3), (N, nq)) for a batch.")
       .def("feasible_region", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c,
-                                 double tolerance) {
+                                 double tolerance, const py::handle& normals, const py::handle& friction) {
              const StateBatch s = asStates(o.model(), q, g, c);
              if (s.batched) throw py::value_error("feasible_region takes one state");
-             if (!(tolerance > 0.0)) throw py::value_error("tolerance must be positive [m]");
+             const SurfaceBatch surfaces = asSurfaces(normals, friction, s);
+             const ContactSurfaces surface = surfaces.at(0, gravityAt(s.g, 0), o.params().friction);
              KinematicsData data(o.model());
-             forwardKinematics(o.model(), data, Map<const VectorXd>(s.q.data(), o.model().nq()));
-             centerOfMass(o.model(), data);
-             StaticsParams params = o.params();
-             params.cone = ConeModel::kPyramid;
-             const StaticsProblem p = buildStaticsProblem(o.model(), data, gravityAt(s.g, 0), s.contacts.at(0), params, true);
-             const FeasibleRegion region = feasibleRegion(p, data.com, tolerance);
+             const FeasibleRegion region = o.feasibleRegion(data, Map<const VectorXd>(s.q.data(), o.model().nq()),
+                                                            gravityAt(s.g, 0), s.contacts.at(0), tolerance,
+                                                            surfaces.given() ? &surface : nullptr);
+             const GroundFrame frame = groundFrame(gravityAt(s.g, 0));
              py::dict d;
              d["vertices"] = Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>(region.vertices);
              d["com"] = region.com;
              d["margin"] = region.margin;
              d["lp_calls"] = region.lp_calls;
              d["complete"] = region.complete;
-             d["t1"] = p.frame.t1;
-             d["t2"] = p.frame.t2;
+             d["t1"] = frame.t1;
+             d["t2"] = frame.t2;
              return d;
-           }, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("tolerance") = 1e-4,
-           "Feasible region of the CoM projection (linearised cone, Jacobians frozen at q) by iterative projection: "
-           "dict with vertices (V, 2) CCW [m] in ground coordinates (p.t1, p.t2), com (2,), margin [m] (> 0 inside), "
-           "lp_calls, complete, t1, t2 (3,).");
+           }, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("tolerance") = 1e-4, py::arg("normals") = py::none(),
+           py::arg("friction") = py::none(),
+           "Feasible region of the CoM projection along gravity (linearised cone, Jacobians frozen at q) by iterative "
+           "projection, with the surfaces of check: dict with vertices (V, 2) CCW [m] in ground coordinates (t1, t2 of "
+           "the plane normal to gravity), com (2,), margin [m] (> 0 inside), lp_calls, complete, t1, t2 (3,).");
 
   m.attr("VIOLATION_WEIGHT") = kViolationWeight;
   m.attr("SLACK_REGULARISATION") = kSlackRegularisation;

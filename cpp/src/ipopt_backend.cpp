@@ -104,8 +104,9 @@ class StaticsNlp : public Ipopt::TNLP {
     for (int r = 0; r < ml_; ++r) g[6 + r] = in[r] - slack(x, r);
     for (int c = 0; c < p_.num_contacts && mc_ > 0; ++c) {
       const Eigen::Vector3d l = lam.segment<3>(3 * c);
-      const double ln = l.dot(p_.frame.n), a = l.dot(p_.frame.t1), b = l.dot(p_.frame.t2);
-      g[6 + ml_ + 2 * c] = p_.friction * ln - std::sqrt(a * a + b * b + kConeSmoothing * kConeSmoothing) +
+      const GroundFrame& f = p_.contact_frames[c];
+      const double ln = l.dot(f.n), a = l.dot(f.t1), b = l.dot(f.t2);
+      g[6 + ml_ + 2 * c] = p_.contact_friction[c] * ln - std::sqrt(a * a + b * b + kConeSmoothing * kConeSmoothing) +
                            slack(x, ml_ + 2 * c);
       g[6 + ml_ + 2 * c + 1] = ln + slack(x, ml_ + 2 * c + 1);
     }
@@ -138,12 +139,13 @@ class StaticsNlp : public Ipopt::TNLP {
     }
     for (int c = 0; c < p_.num_contacts && mc_ > 0; ++c) {
       const Eigen::Map<const Eigen::Vector3d> l(x + 3 * c);
-      const double a = l.dot(p_.frame.t1), b = l.dot(p_.frame.t2);
+      const GroundFrame& f = p_.contact_frames[c];
+      const double a = l.dot(f.t1), b = l.dot(f.t2);
       const double s = std::sqrt(a * a + b * b + kConeSmoothing * kConeSmoothing);
-      const Eigen::Vector3d grad = p_.friction * p_.frame.n - (a * p_.frame.t1 + b * p_.frame.t2) / s;
+      const Eigen::Vector3d grad = p_.contact_friction[c] * f.n - (a * f.t1 + b * f.t2) / s;
       for (int j = 0; j < 3; ++j) values[k++] = grad[j];
       if (slack_) values[k++] = 1.0;
-      for (int j = 0; j < 3; ++j) values[k++] = p_.frame.n[j];
+      for (int j = 0; j < 3; ++j) values[k++] = f.n[j];
       if (slack_) values[k++] = 1.0;
     }
     return true;
@@ -164,8 +166,8 @@ class StaticsNlp : public Ipopt::TNLP {
       if (mc_ > 0) {  // - d^2 sqrt(a^2 + b^2 + eps^2), a = t1.l, b = t2.l
         const Eigen::Map<const Eigen::Vector3d> l(x + 3 * c);
         Eigen::Matrix<double, 2, 3> T;
-        T.row(0) = p_.frame.t1.transpose();
-        T.row(1) = p_.frame.t2.transpose();
+        T.row(0) = p_.contact_frames[c].t1.transpose();
+        T.row(1) = p_.contact_frames[c].t2.transpose();
         const Eigen::Vector2d v = T * l;
         const double s = std::sqrt(v.squaredNorm() + kConeSmoothing * kConeSmoothing);
         const Eigen::Matrix2d d2 = (Eigen::Matrix2d::Identity() * s * s - v * v.transpose()) / (s * s * s);

@@ -7,7 +7,6 @@
 #include <limits>
 #include <stdexcept>
 
-#include "latentctl/feasible_region.hpp"
 
 namespace latentctl {
 
@@ -143,7 +142,8 @@ StabilityResult StabilityOracle::check(KinematicsData& data, const Eigen::Vector
   centerOfMass(model_, data);
   if (options.com != nullptr) data.com = *options.com;  // G(q) keeps the legs' own masses: only the balance moves
   const bool com_from_q = options.com == nullptr;
-  const StaticsProblem problem = buildStaticsProblem(model_, data, g_b, contacts, params_);
+  if (options.surfaces != nullptr) validateSurfaces(*options.surfaces, contacts);
+  const StaticsProblem problem = buildStaticsProblem(model_, data, g_b, contacts, params_, false, options.surfaces);
   StabilityResult r;
   if (backend_ == Backend::kLp) {
     DepthSolution depth;
@@ -153,14 +153,30 @@ StabilityResult StabilityOracle::check(KinematicsData& data, const Eigen::Vector
     r = solveIpopt(problem);
   }
   if (options.margin) {
-    StaticsParams pyramid = params_;
-    pyramid.cone = ConeModel::kPyramid;  // the region is a polygon of the linearised problem
-    const StaticsProblem free_com = buildStaticsProblem(model_, data, g_b, contacts, pyramid, /*com_free=*/true);
-    const FeasibleRegion region = feasibleRegion(free_com, data.com);
+    const StaticsProblem free_com = freeComProblem(data, g_b, contacts, options.surfaces);
+    const FeasibleRegion region = latentctl::feasibleRegion(free_com, data.com);
     r.margin = region.margin;
     if (options.gradient) r.margin_gradient = marginGradient(model_, data, free_com, g_b, region, com_from_q);
   }
   return r;
+}
+
+StaticsProblem StabilityOracle::freeComProblem(const KinematicsData& data, const Eigen::Vector3d& g_b,
+                                               const std::array<bool, kNumLegs>& contacts,
+                                               const ContactSurfaces* surfaces) const {
+  StaticsParams pyramid = params_;
+  pyramid.cone = ConeModel::kPyramid;  // the region is a polygon of the linearised problem
+  return buildStaticsProblem(model_, data, g_b, contacts, pyramid, /*com_free=*/true, surfaces);
+}
+
+FeasibleRegion StabilityOracle::feasibleRegion(KinematicsData& data, const Eigen::VectorXd& q, const Eigen::Vector3d& g_b,
+                                               const std::array<bool, kNumLegs>& contacts, double tolerance,
+                                               const ContactSurfaces* surfaces) const {
+  if (!(tolerance > 0.0)) throw std::invalid_argument("tolerance must be positive [m]");
+  if (surfaces != nullptr) validateSurfaces(*surfaces, contacts);
+  forwardKinematics(model_, data, q);
+  centerOfMass(model_, data);
+  return latentctl::feasibleRegion(freeComProblem(data, g_b, contacts, surfaces), data.com, tolerance);
 }
 
 std::pair<Matrix43, Eigen::VectorXd> StabilityOracle::balanceForces(KinematicsData& data, const Eigen::VectorXd& q,

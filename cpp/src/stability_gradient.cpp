@@ -98,7 +98,7 @@ class RowDerivatives {
     const int nq = model.nq();
     for (int i = 0; i < kNumLegs; ++i)
       if (p.block[i] >= 0) J_[i] = footJacobian(model, data, i);
-    if (p.cone_edges > 0) {
+    if (p.cone_edges > 0 && !p.custom_surfaces) {  // given surfaces are fixed in the base frame: no derivative
       const auto faces = pyramidFaces(p.frame, p.friction, p.cone_edges);
       for (int j = 0; j < p.cone_edges; ++j) {  // faces are fixed in the ground frame: f_j = R(g_b) f_j0
         const Eigen::Vector3d f = faces.row(j).transpose();
@@ -154,7 +154,7 @@ class RowDerivatives {
     for (int i = 0; i < kNumLegs && p.cone_edges > 0; ++i) {
       if (p.block[i] < 0) continue;
       for (int j = 0; j < p.cone_edges; ++j, ++row)
-        if (nu[row] != 0.0) out.g_b -= nu[row] * face_derivative_[j].transpose() * lambda[i];
+        if (nu[row] != 0.0 && !p.custom_surfaces) out.g_b -= nu[row] * face_derivative_[j].transpose() * lambda[i];
     }
 
     // Torque rows: sigma (u_k - G_k) - tau_max_k <= 0 with u_k = sum_i J_i[:, k] . lambda_i, sigma = -1, +1.

@@ -43,9 +43,29 @@ void validateParams(const StaticsParams& params, int nq) {
       fail("torque_limit must be nonnegative (inf: no limit) [N m], got ", params.torque_limits[k], " for joint ", k);
 }
 
-GroundFrame groundFrame(const Eigen::Vector3d& g_b) {
+void validateSurfaces(const ContactSurfaces& surfaces, const std::array<bool, kNumLegs>& contacts) {
+  for (int i = 0; i < kNumLegs; ++i) {
+    if (!contacts[i]) continue;
+    const double norm = surfaces.normals.row(i).norm(), mu = surfaces.friction[i];
+    if (!(std::abs(norm - 1.0) <= 1e-6)) {
+      std::ostringstream s;
+      s << "normals: the normal of foot " << i << " must be a unit vector, got norm " << norm;
+      throw std::invalid_argument(s.str());
+    }
+    if (!(mu == 0.0 || (mu >= kMinFriction && mu <= kMaxFriction))) {
+      std::ostringstream s;
+      s << "friction: the coefficient of foot " << i << " must be 0 or in [" << kMinFriction << ", " << kMaxFriction
+        << "], got " << mu;
+      throw std::invalid_argument(s.str());
+    }
+  }
+}
+
+GroundFrame groundFrame(const Eigen::Vector3d& g_b) { return surfaceFrame(-g_b.normalized()); }
+
+GroundFrame surfaceFrame(const Eigen::Vector3d& n) {
   GroundFrame f;
-  f.n = -g_b.normalized();
+  f.n = n;
   Eigen::Vector3d t1 = Eigen::Vector3d::UnitX() - f.n.x() * f.n;
   if (t1.norm() < 1e-9) t1 = Eigen::Vector3d::UnitY() - f.n.y() * f.n;  // base x vertical: never when standing
   f.t1 = t1.normalized();
@@ -94,10 +114,10 @@ void addMomentBalance(StaticsProblem& p, const Matrix43& feet, const Eigen::Vect
   appendRows(p.A_eq, p.b_eq, rows, -com.cross(mg));
 }
 
-void addFrictionPyramid(StaticsProblem& p, double mu, int edges) {
-  const auto faces = pyramidFaces(p.frame, mu, edges);
+void addFrictionPyramid(StaticsProblem& p, int edges) {
   Eigen::MatrixXd rows = Eigen::MatrixXd::Zero(edges * p.num_contacts, p.nx);
-  for (int b = 0; b < p.num_contacts; ++b) rows.block(edges * b, 3 * b, edges, 3) = -faces;  // -F lambda <= 0
+  for (int b = 0; b < p.num_contacts; ++b)  // -F lambda <= 0
+    rows.block(edges * b, 3 * b, edges, 3) = -pyramidFaces(p.contact_frames[b], p.contact_friction[b], edges);
   appendRows(p.A_in, p.b_in, rows, Eigen::VectorXd::Zero(rows.rows()));
   p.kinds.insert(p.kinds.end(), rows.rows(), RowKind::kFriction);
   p.cone_edges = edges;
@@ -133,7 +153,7 @@ void addTorqueLimits(StaticsProblem& p, const Eigen::VectorXd& tau_max) {
 
 StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData& data, const Eigen::Vector3d& g_b,
                                    const std::array<bool, kNumLegs>& contacts, const StaticsParams& params,
-                                   bool com_free) {
+                                   bool com_free, const ContactSurfaces* surfaces) {
   StaticsProblem p;
   for (int i = 0; i < kNumLegs; ++i) p.block[i] = contacts[i] ? p.num_contacts++ : -1;
   p.com_free = com_free;
@@ -142,6 +162,12 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
   p.A_in.resize(0, p.nx);
   p.frame = groundFrame(g_b);
   p.friction = params.friction;
+  p.custom_surfaces = surfaces != nullptr;
+  for (int i = 0; i < kNumLegs; ++i) {
+    if (p.block[i] < 0) continue;
+    p.contact_frames.push_back(surfaces ? surfaceFrame(surfaces->normals.row(i).transpose().normalized()) : p.frame);
+    p.contact_friction.push_back(surfaces ? surfaces->friction[i] : params.friction);
+  }
   p.exact_cone = params.cone == ConeModel::kExact;
   p.G = gravityTorques(model, data, g_b);
   p.JT = Eigen::MatrixXd::Zero(model.nq(), 3 * p.num_contacts);
@@ -150,7 +176,7 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
 
   addForceBalance(p, model.totalMass(), g_b);
   addMomentBalance(p, data.feet, data.com, model.totalMass(), g_b);
-  if (!p.exact_cone) addFrictionPyramid(p, params.friction, params.cone_edges);
+  if (!p.exact_cone) addFrictionPyramid(p, params.cone_edges);
   addTorqueLimits(p, params.torque_limits);
   return p;
 }

@@ -49,6 +49,12 @@ STATUS_INFEASIBLE = 2
 # --------------------------------------------------------------------------
 # Friction pyramid
 # --------------------------------------------------------------------------
+def surface_frame(normal: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(n, t1, t2)`` of a surface with unit normal n (base frame): t1 = base x projected onto the surface
+    (base y where the normal is base x), t2 = n x t1; :func:`ground_frame` for n = -g_b/|g_b|."""
+    return ground_frame(-np.asarray(normal, dtype=float).reshape(3))
+
+
 def ground_frame(g_b: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Ground normal and tangent basis from the gravity direction.
 
@@ -90,6 +96,16 @@ def pyramid_edges(g_b: ArrayLike, mu: float, cone_edges: int) -> FloatArray:
     k = int(cone_edges)
     a = np.pi / 4.0 + 2.0 * np.pi * np.arange(k) / k
     return n[None, :] + mu * (np.cos(a)[:, None] * t1[None, :] + np.sin(a)[:, None] * t2[None, :])
+
+
+def surface_faces(normal: ArrayLike, mu: float, cone_edges: int) -> FloatArray:
+    """(k, 3) unit inward face normals of the pyramid about a surface normal (see :func:`pyramid_faces`);
+    mu = 0 gives the faces of a frictionless contact (the normal ray)."""
+    if mu == 0.0:
+        n, t1, t2 = surface_frame(normal)
+        a = np.pi / 4.0 + 2.0 * np.pi * (np.arange(cone_edges) + 0.5) / cone_edges
+        return -(np.cos(a)[:, None] * t1 + np.sin(a)[:, None] * t2)
+    return pyramid_faces(-np.asarray(normal, dtype=float).reshape(3), mu, cone_edges)[3]
 
 
 def pyramid_faces(
@@ -149,6 +165,8 @@ def build_lp(
     tau_max: float | ArrayLike = 40.0,
     cone_edges: int = 4,
     unilateral: bool = True,
+    normals: ArrayLike | None = None,
+    friction: ArrayLike | None = None,
 ) -> dict[str, Any]:
     """Assemble the static-feasibility LP  ``A_eq x = b_eq, A_ub x <= b_ub``.
 
@@ -162,7 +180,8 @@ def build_lp(
       joint with a finite limit ``-(J^T x)_k <= tau_max_k - G_k`` and
       ``(J^T x)_k <= tau_max_k + G_k`` (N m), i.e. |G - J^T x| <= tau_max.
 
-    Args: see :func:`feasibility_lp`.
+    Args: see :func:`feasibility_lp`; ``normals`` (4, 3) unit surface normals and ``friction`` (4,) per
+    contact (default: -g_b/|g_b| and ``mu``).
 
     Returns:
         dict with ``A_eq, b_eq, A_ub, b_ub`` (float arrays), ``idx`` (indices
@@ -181,7 +200,9 @@ def build_lp(
     idx = np.flatnonzero(C)
     nc = idx.size
     nx = 3 * nc
-    n, _, _, F = pyramid_faces(g, mu, cone_edges)
+    n_ground = -g / np.linalg.norm(g)
+    N_surf = np.tile(n_ground, (4, 1)) if normals is None else np.asarray(normals, dtype=float).reshape(4, 3)
+    mus = np.full(4, float(mu)) if friction is None else np.asarray(friction, dtype=float).reshape(4)
 
     mg = mass * g
     A_eq = np.zeros((6, nx))
@@ -190,12 +211,13 @@ def build_lp(
         A_eq[3:6, 3 * j:3 * j + 3] = _skew(p[i])
     b_eq = np.concatenate([-mg, -np.cross(c, mg)])
 
-    # friction + unilateral rows
+    # friction + unilateral rows, about each contact's surface normal
     # (the faces imply n . lambda >= 0; `unilateral=False` drops that row, as the C++ oracle does)
-    cone = np.vstack([F, n[None, :]]) if unilateral else F  # (k+1, 3) or (k, 3)
-    r = cone.shape[0]
+    r = cone_edges + (1 if unilateral else 0)
     A_fr = np.zeros((r * nc, nx))
-    for j in range(nc):
+    for j, i in enumerate(idx):
+        F = surface_faces(N_surf[i], mus[i], cone_edges)
+        cone = np.vstack([F, N_surf[i][None, :]]) if unilateral else F  # (k+1, 3) or (k, 3)
         A_fr[r * j:r * (j + 1), 3 * j:3 * j + 3] = -cone
     b_fr = np.zeros(r * nc)
 
@@ -300,6 +322,8 @@ def feasibility_lp(
     mu: float = 0.5,
     tau_max: float | ArrayLike = 40.0,
     cone_edges: int = 4,
+    normals: ArrayLike | None = None,
+    friction: ArrayLike | None = None,
 ) -> dict[str, Any]:
     """Decide static stability with a HiGHS feasibility LP.
 
@@ -314,6 +338,8 @@ def feasibility_lp(
         mu: friction coefficient.
         tau_max: scalar or (nq,) torque limits [N m].
         cone_edges: number of friction-pyramid edges k.
+        normals: (4, 3) unit surface normals per contact, base frame (default -g_b/|g_b|).
+        friction: (4,) friction coefficient per contact (default mu).
 
     Returns:
         dict with
@@ -329,7 +355,8 @@ def feasibility_lp(
           LP was feasible);
         * ``decided_by`` (str): ``"lp"`` or ``"phase1"``.
     """
-    lp = build_lp(feet, contacts, com, mass, g_b, jacobians, G, mu, tau_max, cone_edges)
+    lp = build_lp(feet, contacts, com, mass, g_b, jacobians, G, mu, tau_max, cone_edges, normals=normals,
+                  friction=friction)
     idx = lp["idx"]
     nx = 3 * idx.size
     forces = np.zeros((4, 3))

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "latentctl/dense_solvers.hpp"
+#include "latentctl/feasible_region.hpp"
 #include "latentctl/stability_gradient.hpp"
 #include "latentctl/statics.hpp"
 
@@ -54,6 +55,8 @@ struct CheckOptions {
   /// The CoM of the balance (base frame) [m], in place of the one computed from q (a payload, a what-if
   /// query); gradients are then with respect to this CoM, and d/dq leaves it fixed.
   const Eigen::Vector3d* com = nullptr;
+  /// The surface under each foot (normals and friction); nullptr: the ground normal to gravity, the oracle's mu.
+  const ContactSurfaces* surfaces = nullptr;
 };
 
 inline constexpr double kDepthCap = 1e4;
@@ -75,6 +78,12 @@ class StabilityOracle {
   StabilityResult check(KinematicsData& data, const Eigen::VectorXd& q, const Eigen::Vector3d& g_b,
                         const std::array<bool, kNumLegs>& contacts, const CheckOptions& options = {}) const;
 
+  /// The feasible region of the CoM projection (linearised cone, Jacobians frozen at q) and the margin of
+  /// the CoM computed from q; `surfaces` as in CheckOptions.
+  FeasibleRegion feasibleRegion(KinematicsData& data, const Eigen::VectorXd& q, const Eigen::Vector3d& g_b,
+                                const std::array<bool, kNumLegs>& contacts, double tolerance = 1e-4,
+                                const ContactSurfaces* surfaces = nullptr) const;
+
   /// Balance-only minimum-norm forces lambda_bal (the pseudo-inverse solution of the two balance equations,
   /// ignoring cones and limits) [N] and their torques tau_bal = G - sum J^T lambda_bal [N m].
   std::pair<Matrix43, Eigen::VectorXd> balanceForces(KinematicsData& data, const Eigen::VectorXd& q,
@@ -82,6 +91,10 @@ class StabilityOracle {
                                                      const std::array<bool, kNumLegs>& contacts) const;
 
  private:
+  /// The problem of the feasible region: the pyramid, with the CoM offset along the ground tangents free.
+  StaticsProblem freeComProblem(const KinematicsData& data, const Eigen::Vector3d& g_b,
+                                const std::array<bool, kNumLegs>& contacts, const ContactSurfaces* surfaces) const;
+
   const RobotModel& model_;
   StaticsParams params_;
   Backend backend_;

@@ -42,6 +42,18 @@ struct StaticsParams {
   ConeModel cone = ConeModel::kPyramid;
 };
 
+/// The surface under each foot, for slopes, steps and uneven ground: a unit normal in the base frame and a
+/// friction coefficient per contact. Without it every contact stands on the ground normal to gravity,
+/// n = -g_b/|g_b|, with the oracle's mu. (Only the rows of feet in contact are used.)
+struct ContactSurfaces {
+  Matrix43 normals;          ///< unit surface normals n_i (rows, pointing out of the surface) [-], base frame
+  Eigen::Vector4d friction;  ///< mu_i [-]: 0 (frictionless) or in [kMinFriction, kMaxFriction]
+};
+
+/// \throws std::invalid_argument naming the foot when a normal is not a unit vector or a friction
+/// coefficient is outside {0} and [kMinFriction, kMaxFriction].
+void validateSurfaces(const ContactSurfaces& surfaces, const std::array<bool, kNumLegs>& contacts);
+
 /// The one check of the parameters against a model with nq joints.
 /// \throws std::invalid_argument naming the parameter, its value and the accepted range.
 void validateParams(const StaticsParams& params, int nq);
@@ -51,6 +63,9 @@ struct GroundFrame {
   Eigen::Vector3d n, t1, t2;
 };
 GroundFrame groundFrame(const Eigen::Vector3d& g_b);
+/// The frame of a surface with unit normal n: t1 = base x projected on its tangent plane (base y where
+/// the normal is base x), t2 = n x t1.
+GroundFrame surfaceFrame(const Eigen::Vector3d& n);
 
 /// Unit inward normals (k x 3) of the pyramid with k edges inscribed in the cone (edges at pi/4 + 2 pi j/k
 /// from t1): lambda is inside iff faces * lambda >= 0.
@@ -72,8 +87,13 @@ struct StaticsProblem {
   int cone_edges = 0;                 ///< friction rows per contact (block b, face j at row b * cone_edges + j)
   std::vector<int> torque_joints;     ///< joint of each pair of torque rows (-tau_max <= tau, tau <= tau_max)
   double constant_violation = 0.0;    ///< torque excess of joints that carry no contact force [N m]
-  GroundFrame frame;
-  double friction = 0.0;
+  GroundFrame frame;                  ///< of gravity: the feasible region is the CoM projected along it
+  double friction = 0.0;              ///< the oracle's mu
+  /// Per contact block: the frame of its surface (n, and t1 = base x projected on its tangent plane) and its
+  /// mu; `frame` and `friction` unless ContactSurfaces were given (`custom_surfaces`).
+  std::vector<GroundFrame> contact_frames;
+  std::vector<double> contact_friction;
+  bool custom_surfaces = false;
   bool exact_cone = false;            ///< friction rows omitted; impose ||lambda_t|| <= mu lambda_n instead
   Eigen::VectorXd G;                  ///< gravity torques [N m]
   Eigen::MatrixXd JT;                 ///< tau = G - JT * lambda (nq x 3 nc)
@@ -87,13 +107,13 @@ struct StaticsProblem {
 /// Assemble the problem at a state; `data` must hold forwardKinematics and centerOfMass of q.
 StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData& data, const Eigen::Vector3d& g_b,
                                    const std::array<bool, kNumLegs>& contacts, const StaticsParams& params,
-                                   bool com_free = false);
+                                   bool com_free = false, const ContactSurfaces* surfaces = nullptr);
 
 // The pieces (each appends its rows).
 void addForceBalance(StaticsProblem& p, double mass, const Eigen::Vector3d& g_b);
 void addMomentBalance(StaticsProblem& p, const Matrix43& feet, const Eigen::Vector3d& com, double mass,
                       const Eigen::Vector3d& g_b);
-void addFrictionPyramid(StaticsProblem& p, double mu, int edges);
+void addFrictionPyramid(StaticsProblem& p, int edges);  ///< about each contact's frame, with its mu
 void addTorqueLimits(StaticsProblem& p, const Eigen::VectorXd& tau_max);
 
 /// The balance equations eliminated: x = x0 + N y with N (nx x d) orthonormal and x0 the least-norm
