@@ -49,10 +49,16 @@ STATUS_INFEASIBLE = 2
 # --------------------------------------------------------------------------
 # Friction pyramid
 # --------------------------------------------------------------------------
-def surface_frame(normal: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
+def surface_frame(normal: ArrayLike, axis: ArrayLike | None = None) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``(n, t1, t2)`` of a surface with unit normal n (base frame): t1 = base x projected onto the surface
-    (base y where the normal is base x), t2 = n x t1; :func:`ground_frame` for n = -g_b/|g_b|."""
-    return ground_frame(-np.asarray(normal, dtype=float).reshape(3))
+    (base y where the normal is base x), t2 = n x t1; :func:`ground_frame` for n = -g_b/|g_b|. `axis`
+    replaces base x (a peer that orients its pyramids otherwise)."""
+    if axis is None:
+        return ground_frame(-np.asarray(normal, dtype=float).reshape(3))
+    n = np.asarray(normal, dtype=float).reshape(3)
+    t1 = np.asarray(axis, dtype=float) - (np.asarray(axis, dtype=float) @ n) * n
+    t1 /= np.linalg.norm(t1)
+    return n, t1, np.cross(n, t1)
 
 
 def ground_frame(g_b: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -98,14 +104,20 @@ def pyramid_edges(g_b: ArrayLike, mu: float, cone_edges: int) -> FloatArray:
     return n[None, :] + mu * (np.cos(a)[:, None] * t1[None, :] + np.sin(a)[:, None] * t2[None, :])
 
 
-def surface_faces(normal: ArrayLike, mu: float, cone_edges: int) -> FloatArray:
-    """(k, 3) unit inward face normals of the pyramid about a surface normal (see :func:`pyramid_faces`);
-    mu = 0 gives the faces of a frictionless contact (the normal ray)."""
+def surface_faces(normal: ArrayLike, mu: float, cone_edges: int, axis: ArrayLike | None = None) -> FloatArray:
+    """(k, 3) unit inward face normals of the pyramid about a surface normal (see :func:`pyramid_faces`),
+    its edges at pi/4 + 2 pi j/k from t1 of :func:`surface_frame`; mu = 0 gives the faces of a frictionless
+    contact (the normal ray)."""
+    n, t1, t2 = surface_frame(normal, axis)
     if mu == 0.0:
-        n, t1, t2 = surface_frame(normal)
         a = np.pi / 4.0 + 2.0 * np.pi * (np.arange(cone_edges) + 0.5) / cone_edges
         return -(np.cos(a)[:, None] * t1 + np.sin(a)[:, None] * t2)
-    return pyramid_faces(-np.asarray(normal, dtype=float).reshape(3), mu, cone_edges)[3]
+    a = np.pi / 4.0 + 2.0 * np.pi * np.arange(cone_edges) / cone_edges
+    v = np.cos(a)[:, None] * t1 + np.sin(a)[:, None] * t2  # the edges are n + mu v_j
+    v_next = np.roll(v, -1, axis=0)
+    F = np.cross(n[None, :], v_next) + np.cross(v, n[None, :]) + mu * np.cross(v, v_next)  # e_j x e_j+1 / mu
+    F *= np.sign(F @ n)[:, None]
+    return F / np.linalg.norm(F, axis=1, keepdims=True)
 
 
 def pyramid_faces(
@@ -167,6 +179,7 @@ def build_lp(
     unilateral: bool = True,
     normals: ArrayLike | None = None,
     friction: ArrayLike | None = None,
+    tangent_axes: ArrayLike | None = None,
 ) -> dict[str, Any]:
     """Assemble the static-feasibility LP  ``A_eq x = b_eq, A_ub x <= b_ub``.
 
@@ -181,7 +194,8 @@ def build_lp(
       ``(J^T x)_k <= tau_max_k + G_k`` (N m), i.e. |G - J^T x| <= tau_max.
 
     Args: see :func:`feasibility_lp`; ``normals`` (4, 3) unit surface normals and ``friction`` (4,) per
-    contact (default: -g_b/|g_b| and ``mu``).
+    contact (default: -g_b/|g_b| and ``mu``); ``tangent_axes`` (4, 3): the axis each contact's t1 is
+    projected from (default base x).
 
     Returns:
         dict with ``A_eq, b_eq, A_ub, b_ub`` (float arrays), ``idx`` (indices
@@ -216,7 +230,7 @@ def build_lp(
     r = cone_edges + (1 if unilateral else 0)
     A_fr = np.zeros((r * nc, nx))
     for j, i in enumerate(idx):
-        F = surface_faces(N_surf[i], mus[i], cone_edges)
+        F = surface_faces(N_surf[i], mus[i], cone_edges, None if tangent_axes is None else np.asarray(tangent_axes)[i])
         cone = np.vstack([F, N_surf[i][None, :]]) if unilateral else F  # (k+1, 3) or (k, 3)
         A_fr[r * j:r * (j + 1), 3 * j:3 * j + 3] = -cone
     b_fr = np.zeros(r * nc)
@@ -324,6 +338,7 @@ def feasibility_lp(
     cone_edges: int = 4,
     normals: ArrayLike | None = None,
     friction: ArrayLike | None = None,
+    tangent_axes: ArrayLike | None = None,
 ) -> dict[str, Any]:
     """Decide static stability with a HiGHS feasibility LP.
 
@@ -340,6 +355,7 @@ def feasibility_lp(
         cone_edges: number of friction-pyramid edges k.
         normals: (4, 3) unit surface normals per contact, base frame (default -g_b/|g_b|).
         friction: (4,) friction coefficient per contact (default mu).
+        tangent_axes: (4, 3) the axis each contact's t1 is projected from (default base x).
 
     Returns:
         dict with
@@ -356,7 +372,7 @@ def feasibility_lp(
         * ``decided_by`` (str): ``"lp"`` or ``"phase1"``.
     """
     lp = build_lp(feet, contacts, com, mass, g_b, jacobians, G, mu, tau_max, cone_edges, normals=normals,
-                  friction=friction)
+                  friction=friction, tangent_axes=tangent_axes)
     idx = lp["idx"]
     nx = 3 * idx.size
     forces = np.zeros((4, 3))
