@@ -87,6 +87,21 @@ def test_feasible_region_single(benchmark, lp, static_states):
 
 
 @pytest.mark.benchmark(group="feasible region")
+@pytest.mark.parametrize("ground", ["flat", "non-coplanar"])
+def test_feasible_region_on_terrain(benchmark, anymal_b, lp, ground):
+    """The region with every contact on its own tilted surface (up to 30 degrees) against flat ground, on the
+    same states: the ratio of the two rows is the cost of terrain."""
+    from test_terrain import random_terrain
+
+    q, g, c, normals, friction = random_terrain(anymal_b, 50, seed=0)
+    kw = [dict(normals=normals[i], friction=friction[i]) if ground == "non-coplanar" else {} for i in range(len(q))]
+    benchmark.extra_info.update(states=len(q))
+    regions = benchmark(lambda: [lp.feasible_region(q[i], g[i], c[i], **kw[i]) for i in range(len(q))])
+    benchmark.extra_info["mean_vertices"] = float(np.mean([len(r["vertices"]) for r in regions]))
+    benchmark.extra_info["mean_lp_calls"] = float(np.mean([r["lp_calls"] for r in regions]))
+
+
+@pytest.mark.benchmark(group="feasible region")
 def test_margin_batch(benchmark, lp, static_states):
     q, g, c = static_states
     benchmark.extra_info.update(states=len(q))

@@ -166,3 +166,13 @@ def test_a_lifted_foot_needs_no_surface(anymal_b):
     normals[3] = 0.0  # no surface under the lifted RH foot: never read
     r = latentctl.StabilityOracle(anymal_b).check(anymal_b.standing, G0, [1, 1, 1, 0], normals=normals)
     assert r["stable"] in (True, False) and np.all(r["forces"][3] == 0)
+
+
+def test_the_terrain_figure_is_drawn(anymal_b, tmp_path):
+    from latentctl.analysis.terrain import terrain_cases, terrain_figure
+
+    oracle = latentctl.StabilityOracle(anymal_b)
+    for kw in terrain_cases(anymal_b).values():
+        assert oracle.check(kw["q"], kw["g_b"], kw["contacts"], normals=kw.get("normals"))["stable"]
+    path = terrain_figure(anymal_b, tmp_path / "regions.png")
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
