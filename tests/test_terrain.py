@@ -176,3 +176,36 @@ def test_the_terrain_figure_is_drawn(anymal_b, tmp_path):
         assert oracle.check(kw["q"], kw["g_b"], kw["contacts"], normals=kw.get("normals"))["stable"]
     path = terrain_figure(anymal_b, tmp_path / "regions.png")
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# --- MuJoCo: standing still on a ramp and a step -------------------------------------------------------------
+
+@pytest.mark.parametrize("terrain, oracle_stable, exact_stable, holds", [
+    ("ramp:15", True, True, True),     # below the pyramid's facet threshold atan(0.5 / sqrt 2) = 19.5 degrees
+    ("ramp:22", False, True, True),    # between it and atan(0.5) = 26.6: the pyramid is conservative
+    ("ramp:30", False, False, False),  # beyond atan(mu): it slides
+    ("step:0.1", True, True, True),
+])
+def test_standing_on_terrain_in_mujoco_agrees_with_the_oracle(anymal_b, terrain, oracle_stable, exact_stable, holds):
+    pytest.importorskip("mujoco")
+    from latentctl.sim.mujoco_sim import Terrain
+    from latentctl.sim.stand import stand_on_terrain
+
+    report = stand_on_terrain(anymal_b, Terrain.parse(terrain), seconds=2.0, friction=0.5)
+    o, s = report["oracle"], report["simulation"]
+    assert (o["stable"], o["exact_cone_stable"]) == (oracle_stable, exact_stable)
+    if holds:  # the feet stay within 2 mm for 2 s
+        assert not s["fell"] and s["all_feet_in_contact"] and s["max_foot_drift_m"] < 2e-3, s
+    else:
+        assert s["max_foot_drift_m"] > 0.1, s
+
+
+@pytest.mark.parametrize("text, match", [
+    ("ramp:90", r"the angle must be in \[0, 60\) degrees"), ("step:1", r"the height must be in \(0, 0.3\] m"),
+    ("hill:3", "expected flat, ramp:DEG or step:HEIGHT"), ("ramp:steep", "got 'ramp:steep'"),
+])
+def test_bad_terrain_is_refused(text, match):
+    from latentctl.sim.mujoco_sim import Terrain
+
+    with pytest.raises(ValueError, match=match):
+        Terrain.parse(text)

@@ -289,14 +289,29 @@ def _cmd_walk(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from latentctl.sim.mujoco_sim import Push
+    from latentctl.sim.mujoco_sim import Push, Terrain
     from latentctl.sim.tracking import TrackingConfig
     from latentctl.sim.walk_sim import format_walk, simulate_walk
 
+    terrain = Terrain.parse(args.terrain)
+    if args.walk is None:  # a pose held standing still on the terrain, beside the oracle's verdict
+        from latentctl import load_robot
+        from latentctl.io import write_json_atomic
+        from latentctl.sim.stand import format_stand, stand_on_terrain
+
+        report = stand_on_terrain(load_robot(args.robot), terrain, seconds=args.stand,
+                                  friction=0.5 if args.friction is None else args.friction,
+                                  torque_limit=args.torque_limit)
+        print(format_stand(report))
+        if args.out is not None:
+            Path(args.out).mkdir(parents=True, exist_ok=True)
+            write_json_atomic(Path(args.out) / "stand.json", report, indent=2)
+            print(f"wrote {Path(args.out) / 'stand.json'}")
+        return 0
     report = simulate_walk(args.walk, friction=args.friction, tracking=config_from_args(TrackingConfig, args),
                            pushes=[Push.parse(p) for p in args.push], payload=args.payload,
                            transition_seconds=args.transition_seconds, render=not args.no_render,
-                           gif_seconds=args.gif_seconds)
+                           gif_seconds=args.gif_seconds, terrain=terrain)
     print(format_walk(report))
     for f in report["files"]:
         print(f"wrote {f}")
@@ -485,9 +500,20 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simulation_flags(g)
     p.set_defaults(func=_cmd_walk)
 
-    p = sub.add_parser("simulate", help="track a planned walk in MuJoCo and report how it walks")
-    p.add_argument("walk", help="walk directory of `latentctl walk`")
+    p = sub.add_parser("simulate", help="track a planned walk in MuJoCo and report how it walks; without a walk, "
+                                          "hold the standing pose on --terrain")
+    p.add_argument("walk", nargs="?", default=None,
+                   help="walk directory of `latentctl walk` (omit it to stand still on --terrain)")
     _add_simulation_flags(p)
+    p.add_argument("--terrain", default="flat", metavar="flat|ramp:DEG|step:HEIGHT",
+                   help="the ground: a ramp inclined by DEG degrees (the robot faces uphill), or a step HEIGHT [m] "
+                        "high under the front feet (standing only); default flat")
+    p.add_argument("--stand", type=float, default=2.0, metavar="SECONDS",
+                   help="without a walk: how long the pose is held [s] (default 2)")
+    p.add_argument("--robot", default="anymal_b", help="without a walk: the robot (default anymal_b)")
+    p.add_argument("--torque-limit", type=float, default=40.0,
+                   help="without a walk: the oracle's torque limit [N m] (default 40)")
+    p.add_argument("--out", type=output_dir, default=None, help="without a walk: write stand.json here")
     p.add_argument("--transition-seconds", type=float, default=None, metavar="S",
                    help="time per stance transition: the plan played at this pace (default: as planned, 2 s)")
     p.set_defaults(func=_cmd_simulate)

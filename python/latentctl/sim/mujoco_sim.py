@@ -45,8 +45,54 @@ def _sanitised_urdf(path) -> str:
     return ET.tostring(tree.getroot(), encoding="unicode")
 
 
-def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 1e-3):
-    """(mujoco.MjModel, joint qpos addresses (nq,), dof addresses (nq,)) in the core's joint order."""
+@dataclass(frozen=True)
+class Terrain:
+    """The ground of a scene: 'flat'; 'ramp' inclined by `value` degrees, rising along world +x (the robot is
+    placed on it with its base parallel to it, facing uphill); or 'step', a box `value` [m] high under the
+    front feet, from halfway between the base and its front feet on (the `--terrain` flag: 'flat',
+    'ramp:DEG', 'step:HEIGHT')."""
+
+    kind: str = "flat"
+    value: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("flat", "ramp", "step"):
+            raise ValueError(f"--terrain: expected flat, ramp:DEG or step:HEIGHT, got '{self.kind}'")
+        if self.kind == "ramp" and not (np.isfinite(self.value) and 0.0 <= self.value < 60.0):
+            raise ValueError(f"--terrain ramp: the angle must be in [0, 60) degrees, got {self.value}")
+        if self.kind == "step" and not (np.isfinite(self.value) and 0.0 < self.value <= 0.3):
+            raise ValueError(f"--terrain step: the height must be in (0, 0.3] m, got {self.value}")
+
+    @classmethod
+    def parse(cls, text: str) -> "Terrain":
+        kind, _, value = text.partition(":")
+        if kind == "flat" and not value:
+            return cls()
+        try:
+            number = float(value)
+        except ValueError:
+            raise ValueError(f"--terrain: expected flat, ramp:DEG or step:HEIGHT, got '{text}'") from None
+        return cls(kind, number)
+
+    def rotation(self) -> np.ndarray:
+        """World-from-base rotation (3, 3) of a robot placed on this ground: about world y by -angle on a
+        ramp (base z = the ramp's normal, base x uphill), the identity elsewhere."""
+        a = -np.radians(self.value) if self.kind == "ramp" else 0.0
+        return np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+
+    def __str__(self) -> str:
+        return "flat" if self.kind == "flat" else f"{self.kind}:{self.value:g}"
+
+
+def _quaternion(R: np.ndarray) -> np.ndarray:
+    """(w, x, y, z) of a rotation about y (the only rotations of Terrain)."""
+    half = np.arctan2(R[0, 2], R[0, 0]) / 2.0
+    return np.array([np.cos(half), 0.0, np.sin(half), 0.0])
+
+
+def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 1e-3, terrain: Terrain = Terrain()):
+    """(mujoco.MjModel, joint qpos addresses (nq,), dof addresses (nq,)) in the core's joint order. The ground
+    geoms are named 'floor' (and 'step')."""
     import mujoco
 
     spec = mujoco.MjSpec.from_string(_sanitised_urdf(robot.urdf_path))
@@ -66,6 +112,16 @@ def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 
     floor.contype, floor.conaffinity = 2, 1
     floor.friction = [friction, 0.005, 0.0001]
     floor.name = "floor"
+    floor.quat = _quaternion(terrain.rotation())
+    if terrain.kind == "step":  # under the front feet, from halfway between the front and hind feet on
+        feet = robot.foot_positions(robot.standing)
+        edge = 0.5 * feet[[0, 2], 0].mean()  # the base origin starts at world x = 0
+        box = spec.worldbody.add_geom()
+        box.type, box.name = mujoco.mjtGeom.mjGEOM_BOX, "step"
+        box.size = [10.0, 10.0, terrain.value / 2.0]
+        box.pos = [edge + 10.0, 0.0, terrain.value / 2.0]
+        box.contype, box.conaffinity = 2, 1
+        box.friction = [friction, 0.005, 0.0001]
     # Appearance only (no effect on the physics): a checkered floor, so that motion shows in renderings,
     # a light following the robot, and the robot in a light grey.
     tex = spec.add_texture()
@@ -79,7 +135,9 @@ def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 
     light.pos, light.dir, light.diffuse = [0, 0, 4], [0, 0, -1], [0.8, 0.8, 0.8]
     light.mode = mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM
     for geom in spec.geoms:
-        if geom.name != "floor":
+        if geom.name == "step":  # (the checkered material is the floor's alone)
+            geom.rgba = [0.55, 0.5, 0.45, 1.0]
+        elif geom.name != "floor":
             geom.rgba = [0.75, 0.72, 0.68, 1.0]
     model = spec.compile()
     qadr, dadr = [], []
@@ -177,14 +235,16 @@ class Simulation:
     point mass added to the base at its origin (a carried load the plan does not know of)."""
 
     def __init__(self, robot: latentctl.Robot, kp: float = 300.0, kd: float = 6.0, friction: float = 1.0,
-                 min_height: float = 0.25, max_tilt: float = 0.6, timestep: float = 1e-3, payload: float = 0.0) -> None:
+                 min_height: float = 0.25, max_tilt: float = 0.6, timestep: float = 1e-3, payload: float = 0.0,
+                 terrain: Terrain = Terrain()) -> None:
         import mujoco
 
         if not (np.isfinite(payload) and payload >= 0):
             raise ValueError(f"payload must be a nonnegative mass [kg], got {payload}")
         self.robot, self.kp, self.kd, self.friction = robot, kp, kd, float(friction)
         self.min_height, self.max_tilt, self.payload = min_height, max_tilt, float(payload)
-        self.model, self.qadr, self.dadr = load_model(robot, friction, timestep)
+        self.terrain = terrain
+        self.model, self.qadr, self.dadr = load_model(robot, friction, timestep, terrain)
         self.base = self.model.body("base").id
         if payload > 0:  # a point mass at the base origin: the base's mass grows, its CoM moves towards the origin
             base = self.base
@@ -199,21 +259,26 @@ class Simulation:
         self.effort = np.minimum(robot.effort_limits, 1e6)
         self.foot_bodies = [self.model.body(f).id for f in robot.foot_names]
         self.floor = self.model.geom("floor").id
+        self.ground = {self.floor} | ({self.model.geom("step").id} if terrain.kind == "step" else set())
         # the feet's contact spheres (ANYmal C's foot bodies also carry a shank cylinder)
         on_feet = [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] in self.foot_bodies]
         self.foot_geoms = [g for g in on_feet if self.model.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE] or on_feet
 
     def reset(self, q0: np.ndarray) -> None:
-        """The robot at joint angles q0 with its lowest foot on the floor, at rest."""
+        """The robot at joint angles q0 with its lowest foot on the floor (on a ramp: its base parallel to the
+        ramp, the lowest foot on it), at rest."""
         import mujoco
 
         d = self.data
         mujoco.mj_resetData(self.model, d)
-        d.qpos[3:7] = [1, 0, 0, 0]
+        R = self.terrain.rotation()
+        d.qpos[3:7] = _quaternion(R)
         d.qpos[self.qadr] = q0
         mujoco.mj_forward(self.model, d)
-        # lift the base until the lowest point of the feet's collision geometry touches the floor
-        d.qpos[2] = -min(d.geom_xpos[g, 2] - self.model.geom_rbound[g] for g in self.foot_geoms)
+        # move the base along the floor's normal until the lowest point of the feet's collision geometry
+        # touches it (the floor passes through the world origin)
+        n = R[:, 2]
+        d.qpos[:3] = -n * min(d.geom_xpos[g] @ n - self.model.geom_rbound[g] for g in self.foot_geoms)
         mujoco.mj_forward(self.model, d)
 
     def foot_contacts(self) -> tuple[np.ndarray, np.ndarray]:
@@ -225,7 +290,7 @@ class Simulation:
             for g in (c.geom1, c.geom2):
                 body = self.model.geom_bodyid[g]
                 other = c.geom2 if g == c.geom1 else c.geom1
-                if other == self.floor and body in self.foot_bodies:
+                if other in self.ground and body in self.foot_bodies:
                     k = self.foot_bodies.index(body)
                     flags[k] = True
                     points[k] = c.pos

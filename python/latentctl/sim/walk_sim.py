@@ -23,7 +23,7 @@ import latentctl
 from latentctl.control.judge import SLIP_TOLERANCE  # [m] sliding over a contact phase still counted as held
 from latentctl.control.walk_contacts import contact_phases
 from latentctl.io import atomic_path, write_json_atomic, write_npz_atomic
-from latentctl.sim.mujoco_sim import Push, Simulation, SimulationResult
+from latentctl.sim.mujoco_sim import Push, Simulation, SimulationResult, Terrain
 from latentctl.sim.tracking import TrackingConfig, describe_tracking, make_controller
 
 #: "walks without falling": bounds on the base over the whole walk (documented in docs/walking.md)
@@ -228,20 +228,24 @@ def walk_figures(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
 
 def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, tracking: TrackingConfig | None = None,
                   pushes: Sequence[Push] = (), payload: float = 0.0, transition_seconds: float | None = None,
-                  render: bool = True, figures: bool = True, gif_seconds: tuple[float, float] | None = None
-                  ) -> dict[str, Any]:
+                  render: bool = True, figures: bool = True, gif_seconds: tuple[float, float] | None = None,
+                  terrain: Terrain = Terrain()) -> dict[str, Any]:
     """Simulate WALK/walk.npz; writes WALK/simulation.json, WALK/simulation.npz, the figures and walk.gif.
     friction: the ground's (default: the oracle's, from walk.json); tracking: the controller and its gains
     (default: joint PD with the planned static torques); pushes: forces on the base; payload [kg]: a mass
     on the base that the plan does not know of; transition_seconds: the time per stance transition, the plan
     played faster or slower (default: as planned, its horizon at its rate); gif_seconds: the part of the
-    walk the GIF shows (default: all of it)."""
+    walk the GIF shows (default: all of it). terrain: the ground (a ramp; the plan
+    was made for flat ground, so this shows what that plan does there)."""
+    if terrain.kind == "step":
+        raise ValueError("--terrain step: a walk is planned on flat ground; a step is for standing still "
+                         "(`latentctl simulate --terrain step:HEIGHT` without a walk)")
     walk_dir = Path(walk_dir)
     tracking = TrackingConfig() if tracking is None else tracking
     plan, meta = load_walk(walk_dir)
     robot = latentctl.load_robot(meta["robot"])
     mu = float(meta["oracle"]["friction"] if friction is None else friction)
-    sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu, payload=payload)
+    sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu, payload=payload, terrain=terrain)
     rate, horizon = float(meta["rate_hz"]), int(meta["config"]["horizon"])
     if transition_seconds is not None:
         plan = retime_plan(plan, horizon, transition_seconds * rate)
@@ -269,7 +273,7 @@ def write_simulation(walk_dir: Path, sim: Simulation, result: SimulationResult, 
                           else not result.fell} for p in pushes]
     metrics["payload_kg"] = float(payload)
     metrics["transition_seconds"] = horizon / rate
-    report = {"walk": str(walk_dir), "robot": meta["robot"], "friction": sim.friction,
+    report = {"walk": str(walk_dir), "robot": meta["robot"], "friction": sim.friction, "terrain": str(sim.terrain),
               "tracking": dataclasses.asdict(tracking), "latentctl_version": latentctl.__version__,
               "metrics": metrics, "plan": meta["summary"], **(extra or {})}
     files = []
