@@ -39,9 +39,10 @@ def test_check_and_check_batch_are_identical(anymal_b):
     stride = max(1, n // cases(1_000))  # single calls cost ~0.5 ms each: every stride-th state
     for i in range(0, n, stride):
         one = oracle.check(q[i], g[i], contacts[i], margin=True)
-        assert set(one) <= set(batch) | {"iterations"}, set(one) - set(batch)
-        for key in ("stable", "margin", "depth", "violation", "forces", "torques"):
-            np.testing.assert_array_equal(np.asarray(one[key]), batch[key][i], err_msg=f"{key} of state {i}")
+        assert set(one) == set(batch), set(one) ^ set(batch)  # the same keys, of the same types
+        for key, value in one.items():
+            assert np.asarray(value).dtype.kind == batch[key].dtype.kind, key
+            np.testing.assert_array_equal(np.asarray(value), batch[key][i], err_msg=f"{key} of state {i}")
     assert 0.2 < batch["stable"].mean() < 0.8
 
 

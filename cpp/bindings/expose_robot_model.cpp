@@ -151,21 +151,13 @@ Every kinematic method takes one state, q of shape (nq,), or a batch of shape (N
 the GIL and run on `latentctl.set_num_threads` threads.
 )doc")
       .def(py::init([](const std::string& urdf_path, const std::vector<std::string>& feet, const std::string& srdf_path) {
-             try {
-               return RobotModel(urdf_path, feet, srdf_path);
-             } catch (const std::invalid_argument& e) {
-               throw py::value_error(e.what());
-             }
+             return RobotModel(urdf_path, feet, srdf_path);
            }),
            py::arg("urdf_path"), py::arg("feet"), py::arg("srdf_path") = "",
            "Parse `urdf_path`; `feet` are the four foot link names (LF, LH, RF, RH order); an optional SRDF "
            "provides reference configurations.")
       .def_static("from_urdf_string", [](const std::string& xml, const std::vector<std::string>& feet, const std::string& name) {
-             try {
-               return RobotModel::fromUrdfString(xml, feet, name);
-             } catch (const std::invalid_argument& e) {
-               throw py::value_error(e.what());
-             }
+             return RobotModel::fromUrdfString(xml, feet, name);
            }, py::arg("urdf_xml"), py::arg("feet"), py::arg("name") = "robot", "Build a model from URDF text.")
       .def_property_readonly("name", &RobotModel::name)
       .def_property_readonly("nq", &RobotModel::nq, "Number of actuated (revolute) joints.")
@@ -180,11 +172,7 @@ the GIL and run on `latentctl.set_num_threads` threads.
       .def("set_position_limits", [](RobotModel& self, const py::handle& lower, const py::handle& upper) {
              const Batch lo = asBatch(lower, "lower", {self.nq()}), up = asBatch(upper, "upper", {self.nq()});
              if (lo.batched || up.batched) throw py::value_error("position limits must have shape (nq,)");
-             try {
-               self.setPositionLimits(Map<const VectorXd>(lo.data(), self.nq()), Map<const VectorXd>(up.data(), self.nq()));
-             } catch (const std::invalid_argument& e) {
-               throw py::value_error(e.what());
-             }
+             self.setPositionLimits(Map<const VectorXd>(lo.data(), self.nq()), Map<const VectorXd>(up.data(), self.nq()));
            }, py::arg("lower"), py::arg("upper"), "Override the joint position limits (nq,) [rad].")
       .def_property_readonly("has_leg_structure", &RobotModel::hasLegStructure,
                              "True when the feet hang from four disjoint 3-joint chains covering all joints.")
@@ -196,11 +184,7 @@ the GIL and run on `latentctl.set_num_threads` threads.
       .def_property_readonly("reference_configurations", &RobotModel::referenceConfigurations,
                              "Named configurations from the SRDF: dict name -> q (nq,) [rad].")
       .def("reference_configuration", [](const RobotModel& self, const std::string& name) {
-             try {
-               return self.referenceConfiguration(name);
-             } catch (const std::invalid_argument& e) {
-               throw py::value_error(e.what());
-             }
+             return self.referenceConfiguration(name);
            }, py::arg("name"))
       .def("add_reference_configuration", [](RobotModel& self, const std::string& name, const py::handle& q) {
              const Batch b = asBatch(q, "q", {self.nq()});
@@ -208,11 +192,7 @@ the GIL and run on `latentctl.set_num_threads` threads.
              self.addReferenceConfiguration(name, Map<const VectorXd>(b.data(), self.nq()));
            }, py::arg("name"), py::arg("q"))
       .def("joint_index", [](const RobotModel& self, const std::string& name) {
-             try {
-               return self.jointIndex(name);
-             } catch (const std::invalid_argument& e) {
-               throw py::value_error(e.what());
-             }
+             return self.jointIndex(name);
            }, py::arg("name"))
       .def("foot_positions", &footPositions, py::arg("q"),
            "Foot positions in the base frame: (4, 3) for q (nq,), (N, 4, 3) for q (N, nq) [m].")

@@ -199,7 +199,7 @@ py::dict resultDict(const StabilityResult& r) {
   d["torques"] = r.torques;
   d["depth"] = r.depth;
   d["violation"] = r.violation;
-  d["status"] = std::string(toString(r.status));
+  d["status"] = static_cast<int>(r.status);  // as check_batch's: SOLVER_STATUSES[status] names it
   d["iterations"] = r.iterations;
   return d;
 }
@@ -229,11 +229,11 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
   GradientArrays depth_grad(ng, nq), margin_grad(margin ? ng : 0, nq);
   const GradientArrays::View dg = depth_grad.view(nq), mg = margin_grad.view(nq);
   py::array_t<bool> stable(n);
-  py::array_t<int> status(n);
+  py::array_t<int> status(n), iterations(n);
   Array margin_out(std::vector<py::ssize_t>{n}), depth(std::vector<py::ssize_t>{n}), violation(std::vector<py::ssize_t>{n});
   Array forces(std::vector<py::ssize_t>{n, kNumLegs, 3}), torques(std::vector<py::ssize_t>{n, nq});
   bool* st = stable.mutable_data();
-  int* ss = status.mutable_data();
+  int *ss = status.mutable_data(), *it = iterations.mutable_data();
   double *mo = margin_out.mutable_data(), *de = depth.mutable_data(), *vi = violation.mutable_data();
   double *fo = forces.mutable_data(), *to = torques.mutable_data();
   {
@@ -255,6 +255,7 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
         }
         st[i] = r.stable;
         ss[i] = static_cast<int>(r.status);
+        it[i] = r.iterations;
         mo[i] = r.margin;
         de[i] = r.depth;
         vi[i] = r.violation;
@@ -273,6 +274,7 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
   d["depth"] = depth;
   d["violation"] = violation;
   d["status"] = status;
+  d["iterations"] = iterations;
   if (gradient) {
     depth_grad.into(d, "depth");
     if (margin) margin_grad.into(d, "margin");
@@ -395,7 +397,8 @@ Args:
            "One state: q (nq,) [rad], g_b (3,) [m/s^2], contacts (4,) bool; optionally the surface under each foot: "
            "normals (4, 3) unit vectors in the base frame (default -g_b/|g_b|), friction (4,) (0 or in [1e-6, 1e6]; "
            "default the oracle's). Returns a dict: stable (bool), margin "
-           "[m] (NaN unless margin=True), forces (4, 3) [N], torques (nq,) [N m], depth [N], violation, status, iterations. "
+           "[m] (NaN unless margin=True), forces (4, 3) [N], torques (nq,) [N m], depth [N], violation, status (int: "
+           "SOLVER_STATUSES[status] names it), iterations. "
            "`com` (3,) [m] overrides the CoM computed from q. gradient=True (lp backend) adds the exact gradients of the "
            "depth: depth_grad_q (nq,) [N/rad], depth_grad_g (3,) [N per m/s^2], depth_grad_com (3,) [N/m] (the CoM of the "
            "balance moved alone) and depth_degenerate (bool: not differentiable here, see docs/oracle.md); with "
@@ -406,7 +409,8 @@ Args:
            "N states (GIL released, threads): q (N, nq), g_b (3,) or (N, 3), contacts (4,) or (N, 4), normals (4, 3) "
            "or (N, 4, 3) and friction (4,) or (N, 4) as in check. Returns a dict "
            "of arrays: stable (N,), margin (N,), forces (N, 4, 3), torques (N, nq), depth (N,), violation (N,), "
-           "status (N,) int (0 optimal, 1 infeasible, 2 unbounded, 3 iteration limit). forces=False (lp backend): label "
+           "status (N,) int (0 optimal, 1 infeasible, 2 unbounded, 3 iteration limit; SOLVER_STATUSES names them), "
+           "iterations (N,) int: check's keys and types with a leading batch axis. forces=False (lp backend): label "
            "and depth only, one LP per state; forces zero, torques G, violation NaN where unstable. gradient=True adds "
            "the keys of check's gradient with a leading batch axis: depth_grad_q (N, nq), depth_grad_g (N, 3), "
            "depth_grad_com (N, 3), depth_degenerate (N,) (and margin_* with margin=True).")
@@ -439,6 +443,8 @@ Args:
            "projection, with the surfaces of check: dict with vertices (V, 2) CCW [m] in ground coordinates (t1, t2 of "
            "the plane normal to gravity), com (2,), margin [m] (> 0 inside), lp_calls, complete, t1, t2 (3,).");
 
+  m.attr("SOLVER_STATUSES") = py::make_tuple(toString(SolverStatus::kOptimal), toString(SolverStatus::kInfeasible),
+                                              toString(SolverStatus::kUnbounded), toString(SolverStatus::kIterationLimit));
   m.attr("VIOLATION_WEIGHT") = kViolationWeight;
   m.attr("SLACK_REGULARISATION") = kSlackRegularisation;
   m.def("ground_frame", [](const py::handle& g) {

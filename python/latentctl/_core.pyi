@@ -100,6 +100,7 @@ def support_margin(robot: RobotModel, q: ArrayLike, g_b: ArrayLike, contacts: Ar
     """Signed distance [m] of the CoM projection to the shrunk support polygon: float or (N,)."""
 def signed_distance(polygon: ArrayLike, point: ArrayLike) -> float: ...
 
+SOLVER_STATUSES: tuple[str, ...]  #: names of the `status` codes of check and check_batch
 VIOLATION_WEIGHT: float
 SLACK_REGULARISATION: float
 
