@@ -317,3 +317,32 @@ def test_config_file_and_cli(tmp_path, capsys):
     assert Dataset(flagged).config["swing_heights"] == [0.0, 0.05] and Dataset(flagged).config["tilt_range"] == 0.05
     assert main(["generate", "--out", str(tmp_path / "x"), "--set", "wobble=1", "--quiet"]) == 2
     assert "unknown generation parameter" in capsys.readouterr().err
+
+
+def test_terrain_preset_labels_with_each_contacts_surface(tmp_path):
+    """Issue 22: per-foot ground heights (steps up to 8 cm) and surface normals (up to 30 degrees), labelled
+    with those normals, stored with per-contact friction; reproducible and resumable like the rest."""
+    from latentctl.data.generate import _rotation
+
+    ds = generate(make_config("terrain", n=240, shard_size=120), tmp_path / "t", workers=1, progress=False)
+    assert ds.terrain and ds.config["step_height"] == 0.08 and ds.config["slope"] == pytest.approx(np.radians(30), abs=1e-4)
+    c = ds.columns()
+    normals = c["normals"].reshape(-1, 4, 3)
+    R = _rotation(c["roll"], c["pitch"])
+    up = np.einsum("nij,nkj->nki", R, normals)[..., 2]  # the world z of each normal
+    assert np.allclose(np.linalg.norm(normals, axis=2), 1.0) and np.degrees(np.arccos(up)).max() <= 30.0 + 1e-6
+    assert np.degrees(np.arccos(up)).max() > 20.0 and np.all(c["friction"] == 0.5)
+    heights = np.einsum("nij,nkj->nki", R, c["feet"].reshape(-1, 4, 3))[..., 2]
+    spread = np.array([np.ptp(heights[i, c["contacts"][i]]) for i in range(len(heights))])
+    assert 0.02 < np.median(spread) and spread.max() <= 0.08 + 1e-9
+    got = ds.oracle().check_batch(c["q"], c["g_b"], c["contacts"], normals=normals, friction=c["friction"])
+    np.testing.assert_array_equal(got["stable"], c["stable"])
+    np.testing.assert_array_equal(got["depth"], c["depth"])
+    again = generate(make_config("terrain", n=240, shard_size=120), tmp_path / "t2", workers=2, progress=False)
+    assert _bytes(again.path) == _bytes(ds.path)
+
+
+def test_flat_configs_keep_their_fingerprint(small):
+    """The terrain fields enter dataset.json only when set: a flat dataset's fingerprint is unchanged."""
+    assert "step_height" not in small.config and "slope" not in small.config
+    assert not make_config().terrain and "slope" not in make_config().to_dict()

@@ -35,7 +35,9 @@ class GenerationConfig:
     torque_limit: float = 40.0              #: |tau| limit of the oracle [N m]
     cone_edges: int = 4
     com_iterations: int = 3                 #: fixed-point passes placing the CoM (it moves with q)
-    preset: str = "paper"                   #: "paper" or "actuation" (see PRESETS)
+    preset: str = "paper"                   #: "paper", "actuation" or "terrain" (see PRESETS)
+    step_height: float = 0.0                #: terrain: each foot's ground raised by uniform [0, step_height] [m]
+    slope: float = 0.0                      #: terrain: each contact's surface tilted by up to this, any direction [rad]
 
     def __post_init__(self) -> None:
         check_field_types(self, "generation parameter")
@@ -53,6 +55,8 @@ class GenerationConfig:
             (self.com_iterations >= 1, "com_iterations must be at least 1"),
             (self.preset in PRESETS, f"unknown preset '{self.preset}'; known: {', '.join(PRESETS)}"),
             (self.test_size is None or 0 <= self.test_size <= self.n, "test_size must be in [0, n]"),
+            (0.0 <= self.step_height <= 0.3, f"step_height must be in [0, 0.3] m, got {self.step_height}"),
+            (0.0 <= self.slope <= 0.6, f"slope must be in [0, 0.6] rad, got {self.slope}"),
         ]
         for ok, message in checks:
             if not ok:
@@ -69,8 +73,16 @@ class GenerationConfig:
     def num_shards(self) -> int:
         return -(-self.n // self.shard_size)
 
+    @property
+    def terrain(self) -> bool:
+        """Feet on uneven ground: the states carry per-contact surface normals and friction."""
+        return self.step_height > 0.0 or self.slope > 0.0
+
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The parameters, as dataset.json records them. The terrain fields appear only when set, so a flat
+        dataset keeps the fingerprint it had before they existed."""
+        values = dataclasses.asdict(self)
+        return {k: v for k, v in values.items() if not (k in TERRAIN_FIELDS and v == 0.0)}
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "GenerationConfig":
@@ -85,6 +97,9 @@ class GenerationConfig:
         return cls(**values)
 
 
+#: The fields of uneven ground, absent from dataset.json (and the fingerprint) at their flat default 0
+TERRAIN_FIELDS = ("step_height", "slope")
+
 #: Shards are named shard-NNNNN.parquet
 MAX_SHARDS = 100_000
 
@@ -94,6 +109,8 @@ MAX_SHARDS = 100_000
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "actuation": {"torque_limit": 20.0, "base_height_range": (-0.12, 0.03)},
+    # uneven ground: footholds on steps up to 8 cm, each contact on a surface tilted by up to 30 degrees
+    "terrain": {"step_height": 0.08, "slope": 0.5236},
 }
 
 

@@ -59,8 +59,20 @@ COLUMNS: dict[str, tuple[int, pa.DataType]] = {
 }
 
 
-def schema() -> pa.Schema:
-    return pa.schema([pa.field(name, pa.list_(t, width) if width else t) for name, (width, t) in COLUMNS.items()])
+#: The extra columns of a terrain dataset: each foot's surface normal (base frame) and friction coefficient
+TERRAIN_COLUMNS: dict[str, tuple[int, pa.DataType]] = {
+    "normals": (12, pa.float64()),
+    "friction": (4, pa.float64()),
+}
+
+
+def columns_of(terrain: bool) -> dict[str, tuple[int, pa.DataType]]:
+    return {**COLUMNS, **TERRAIN_COLUMNS} if terrain else COLUMNS
+
+
+def schema(terrain: bool = False) -> pa.Schema:
+    return pa.schema([pa.field(name, pa.list_(t, width) if width else t)
+                      for name, (width, t) in columns_of(terrain).items()])
 
 
 def shard_name(k: int) -> str:
@@ -74,11 +86,11 @@ def fingerprint(config: dict[str, Any], robot: dict[str, Any]) -> str:
 
 
 def content_sha256(table: pa.Table) -> str:
-    """sha256 of a shard's values: each column's name and its values' bytes, in COLUMNS order."""
+    """sha256 of a shard's values: each column's name and its values' bytes, in the schema's order."""
     h = hashlib.sha256()
-    for name, (width, _) in COLUMNS.items():
+    for name in table.schema.names:
         col = table.column(name).combine_chunks()
-        values = col.flatten() if width else col
+        values = col.flatten() if pa.types.is_fixed_size_list(col.type) else col
         h.update(name.encode())
         h.update(np.ascontiguousarray(values.to_numpy(zero_copy_only=False)).tobytes())
     return h.hexdigest()
@@ -87,14 +99,15 @@ def content_sha256(table: pa.Table) -> str:
 def write_shard(path: Path, columns: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
     """Write one shard atomically (a temporary file, fsync, rename), with its content's sha256 in `meta`."""
     arrays = []
-    for name, (width, t) in COLUMNS.items():
+    terrain = "normals" in columns
+    for name, (width, t) in columns_of(terrain).items():
         values = np.asarray(columns[name])
         if width:
             flat = pa.array(values.reshape(len(values), width).ravel(), type=t)
             arrays.append(pa.FixedSizeListArray.from_arrays(flat, width))
         else:
             arrays.append(pa.array(values, type=t))
-    table = pa.Table.from_arrays(arrays, schema=schema())
+    table = pa.Table.from_arrays(arrays, schema=schema(terrain))
     meta = {**meta, "sha256": content_sha256(table)}
     table = table.replace_schema_metadata({META_KEY: json.dumps(meta, sort_keys=True)})
     with atomic_path(path) as tmp:
@@ -107,7 +120,8 @@ class ShardProblem:
     reason: str
 
 
-def read_shard(path: Path, fingerprint_: str, expected_rows: int, shard: int, checksum: bool = True) -> pa.Table:
+def read_shard(path: Path, fingerprint_: str, expected_rows: int, shard: int, checksum: bool = True,
+               terrain: bool = False) -> pa.Table:
     """Read and validate one shard. Raises ValueError naming the shard when it is corrupt, truncated or
     belongs to another dataset. `checksum`: its content must match the sha256 it stores (False only for
     datasets written before shards carried one)."""
@@ -132,7 +146,7 @@ def read_shard(path: Path, fingerprint_: str, expected_rows: int, shard: int, ch
         raise ValueError(f"shard {name} holds shard {meta.get('shard')}, expected {shard}")
     if table.num_rows != expected_rows or meta.get("rows") != expected_rows:
         raise ValueError(f"shard {name} has {table.num_rows} rows, expected {expected_rows}")
-    if not table.schema.remove_metadata().equals(schema()):
+    if not table.schema.remove_metadata().equals(schema(terrain)):
         raise ValueError(f"shard {name} has an unexpected schema")
     if checksum and meta.get("sha256") != content_sha256(table):
         raise ValueError(f"shard {name} is corrupt: its content does not match the sha256 it stores")
@@ -164,7 +178,9 @@ def load_metadata(path: Path) -> dict[str, Any]:
     for key, kind in (("fingerprint", str), ("config", dict), ("robot", dict)):
         if not isinstance(meta.get(key), kind):
             raise ValueError(f"'{meta_path}': '{key}' is missing or not a JSON {'string' if kind is str else 'object'}")
-    missing = sorted({f.name for f in dataclasses.fields(GenerationConfig)} - set(meta["config"]))
+    from latentctl.data.config import TERRAIN_FIELDS
+
+    missing = sorted({f.name for f in dataclasses.fields(GenerationConfig)} - set(meta["config"]) - set(TERRAIN_FIELDS))
     if missing:
         raise ValueError(f"'{meta_path}': the config lacks {missing}")
     try:
@@ -189,6 +205,8 @@ class Dataset:
         self.fingerprint: str = self.metadata["fingerprint"]
         #: shards carry a content sha256 (every dataset written since; older ones are read unverified)
         self.checksums: bool = self.metadata.get("shard_checksums") is True
+        #: uneven ground: the normals and friction columns (TERRAIN_COLUMNS)
+        self.terrain: bool = self.config.get("step_height", 0.0) > 0.0 or self.config.get("slope", 0.0) > 0.0
         self._columns: dict[str, np.ndarray] | None = None  # all columns, read once (shards never change)
 
     def robot(self) -> "latentctl.Robot":
@@ -225,7 +243,7 @@ class Dataset:
         path = self.shard_path(k)
         if not path.is_file():
             raise ValueError(f"shard {path.name} is missing (the dataset is incomplete: rerun generate to finish it)")
-        return read_shard(path, self.fingerprint, self.shard_rows(k), k, checksum=self.checksums)
+        return read_shard(path, self.fingerprint, self.shard_rows(k), k, checksum=self.checksums, terrain=self.terrain)
 
     def validate(self) -> list[ShardProblem]:
         """Problems of every shard (empty when the dataset is complete and intact)."""
@@ -247,7 +265,7 @@ class Dataset:
         if self._columns is None:
             table = self.table()
             self._columns = {}
-            for name, (width, _) in COLUMNS.items():
+            for name, (width, _) in columns_of(self.terrain).items():
                 col = table.column(name).combine_chunks()
                 self._columns[name] = np.asarray(col.flatten()).reshape(-1, width) if width else np.asarray(col)
         out = dict(self._columns)

@@ -101,8 +101,14 @@ class ShardSampler:
         com_target = centroid + rng.uniform([-c.com_range_x, -c.com_range_y], [c.com_range_x, c.com_range_y], size=(m, 2))
         base_height = rng.uniform(*c.base_height_range, size=m)
         roll, pitch = rng.uniform(-c.tilt_range, c.tilt_range, size=(2, m))
-        return dict(stance=stances, feet_w=feet_w, com_target=com_target, swing_height=heights,
+        cand = dict(stance=stances, feet_w=feet_w, com_target=com_target, swing_height=heights,
                     base_height=base_height, roll=roll, pitch=pitch)
+        if c.terrain:  # drawn after everything else: flat datasets keep their random stream
+            feet_w[:, :, 2] += rng.uniform(0.0, c.step_height, size=(m, 4))  # each foot's ground (a swing foot's too)
+            tilt, azimuth = rng.uniform(0.0, c.slope, size=(m, 4)), rng.uniform(0.0, 2 * np.pi, size=(m, 4))
+            cand["normals_w"] = np.stack([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth),
+                                          np.cos(tilt)], axis=2)  # (m, 4, 3) in the world
+        return cand
 
     def _solve_pose(self, cand: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """IK with the base placed so that the CoM projects onto its target: (q, converged (N,), g_b)."""
@@ -157,7 +163,12 @@ class ShardSampler:
         g_b = np.stack([s["g_b"] for s in states])
         stance = np.array([s["stance"] for s in states], dtype=np.int8)
         contacts = np.stack([gait.contacts(int(s)) for s in stance])
-        res = self.oracle.check_batch(q, g_b, contacts, margin=True)
+        surfaces: dict[str, np.ndarray] = {}
+        if self.config.terrain:  # the surfaces in the base frame: n_b = R^T n_w
+            R = _rotation(np.array([s["roll"] for s in states]), np.array([s["pitch"] for s in states]))
+            normals_b = np.einsum("nji,nkj->nki", R, np.stack([s["normals_w"] for s in states]))
+            surfaces = {"normals": normals_b, "friction": np.full((len(states), 4), self.config.friction)}
+        res = self.oracle.check_batch(q, g_b, contacts, margin=True, **surfaces)
         forces_bal, tau_bal = self.oracle.balance_forces(q, g_b, contacts)
         return {
             "index": indices,
@@ -183,6 +194,8 @@ class ShardSampler:
             "roll": np.array([s["roll"] for s in states]),
             "pitch": np.array([s["pitch"] for s in states]),
             "test": np.isin(indices, self.test_indices),
+            **({"normals": surfaces["normals"].reshape(len(states), 12), "friction": surfaces["friction"]}
+               if surfaces else {}),
         }
 
 
@@ -288,7 +301,7 @@ def _generate(config: GenerationConfig, out: Path, workers: int, progress: bool,
         path = dataset.shard_path(k)
         if path.is_file():
             try:
-                read_shard(path, fp, dataset.shard_rows(k), k, checksum=dataset.checksums)
+                read_shard(path, fp, dataset.shard_rows(k), k, checksum=dataset.checksums, terrain=dataset.terrain)
                 continue
             except ValueError as e:
                 log(f"regenerating {path.name}: {e}")
