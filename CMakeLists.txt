@@ -40,6 +40,7 @@ add_library(latentctl_core STATIC
   cpp/src/kinematics.cpp
   cpp/src/inverse_kinematics.cpp
   cpp/src/parallel.cpp
+  cpp/src/batch.cpp
   cpp/src/dense_solvers.cpp
   cpp/src/statics.cpp
   cpp/src/stability.cpp

@@ -7,7 +7,7 @@
 
 #include "common.hpp"
 #include "latentctl/kinematics.hpp"
-#include "latentctl/parallel.hpp"
+#include "latentctl/batch.hpp"
 
 namespace latentctl::bind {
 namespace {
@@ -15,14 +15,11 @@ namespace {
 using Eigen::Map;
 using Eigen::VectorXd;
 
-/// Run f(data, i) for each state i of a batch, without the GIL, one KinematicsData per thread.
+/// The core's forEachState, without the GIL.
 template <class F>
-void forEachState(const RobotModel& model, py::ssize_t n, F&& f) {
+void releasedForEachState(const RobotModel& model, py::ssize_t n, F&& f) {
   py::gil_scoped_release release;
-  parallelFor(n, [&](long begin, long end) {
-    KinematicsData data(model);
-    for (long i = begin; i < end; ++i) f(data, i);
-  });
+  latentctl::forEachState(model, n, std::forward<F>(f));
 }
 
 Array footPositions(const RobotModel& model, const py::handle& q_obj) {
@@ -31,7 +28,7 @@ Array footPositions(const RobotModel& model, const py::handle& q_obj) {
   Array out = makeResult(q.batched, q.n, {kNumLegs, 3});
   double* o = out.mutable_data();
   const double* qd = q.data();
-  forEachState(model, q.n, [&](KinematicsData& d, long i) {
+  releasedForEachState(model, q.n, [&](KinematicsData& d, long i) {
     forwardKinematics(model, d, Map<const VectorXd>(qd + i * nq, nq));
     Map<Matrix43>(o + i * 3 * kNumLegs) = d.feet;
   });
@@ -44,7 +41,7 @@ Array centerOfMass(const RobotModel& model, const py::handle& q_obj) {
   Array out = makeResult(q.batched, q.n, {3});
   double* o = out.mutable_data();
   const double* qd = q.data();
-  forEachState(model, q.n, [&](KinematicsData& d, long i) {
+  releasedForEachState(model, q.n, [&](KinematicsData& d, long i) {
     forwardKinematics(model, d, Map<const VectorXd>(qd + i * nq, nq));
     Map<Eigen::Vector3d>(o + 3 * i) = latentctl::centerOfMass(model, d);
   });
@@ -58,7 +55,7 @@ Array footJacobians(const RobotModel& model, const py::handle& q_obj) {
   double* o = out.mutable_data();
   const double* qd = q.data();
   using RowMat = Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor>;
-  forEachState(model, q.n, [&](KinematicsData& d, long i) {
+  releasedForEachState(model, q.n, [&](KinematicsData& d, long i) {
     forwardKinematics(model, d, Map<const VectorXd>(qd + i * nq, nq));
     for (int f = 0; f < kNumLegs; ++f)
       Map<RowMat>(o + (i * kNumLegs + f) * 3 * nq, 3, nq) = footJacobian(model, d, f);
@@ -73,7 +70,7 @@ Array comJacobian(const RobotModel& model, const py::handle& q_obj) {
   double* o = out.mutable_data();
   const double* qd = q.data();
   using RowMat = Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor>;
-  forEachState(model, q.n, [&](KinematicsData& d, long i) {
+  releasedForEachState(model, q.n, [&](KinematicsData& d, long i) {
     forwardKinematics(model, d, Map<const VectorXd>(qd + i * nq, nq));
     latentctl::centerOfMass(model, d);
     Map<RowMat>(o + i * 3 * nq, 3, nq) = latentctl::comJacobian(model, d);
@@ -90,7 +87,7 @@ Array gravityTorques(const RobotModel& model, const py::handle& q_obj, const py:
   double* o = out.mutable_data();
   const double *qd = q.data(), *gd = g.data();
   const bool qb = q.batched, gb = g.batched;
-  forEachState(model, n, [&](KinematicsData& d, long i) {
+  releasedForEachState(model, n, [&](KinematicsData& d, long i) {
     forwardKinematics(model, d, Map<const VectorXd>(qd + (qb ? i : 0) * nq, nq));
     latentctl::centerOfMass(model, d);
     Map<VectorXd>(o + i * nq, nq) = latentctl::gravityTorques(model, d, Map<const Eigen::Vector3d>(gd + (gb ? 3 * i : 0)));
@@ -128,7 +125,7 @@ py::tuple inverseKinematics(const RobotModel& model, const py::handle& feet_obj,
   IkOptions options;
   options.tolerance = tolerance;
   options.max_iterations = max_iterations;
-  forEachState(model, n, [&](KinematicsData&, long i) {
+  releasedForEachState(model, n, [&](KinematicsData&, long i) {
     const Matrix43 target = Map<const Matrix43>(fd + (fb ? i : 0) * 3 * kNumLegs);
     const IkResult r = latentctl::inverseKinematics(model, target, Map<const VectorXd>(sd + (sb ? i : 0) * nq, nq), options);
     Map<VectorXd>(qo + i * nq, nq) = r.q;

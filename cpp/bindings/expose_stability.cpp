@@ -5,9 +5,7 @@
 #include <pybind11/stl.h>
 
 #include "common.hpp"
-#include "latentctl/feasible_region.hpp"
-#include "latentctl/parallel.hpp"
-#include "latentctl/stability.hpp"
+#include "latentctl/batch.hpp"
 
 namespace latentctl::bind {
 namespace {
@@ -106,14 +104,6 @@ struct SurfaceBatch {
   Batch normals, friction;
   bool has_normals = false, has_friction = false;
   bool given() const { return has_normals || has_friction; }
-  ContactSurfaces at(py::ssize_t i, const Eigen::Vector3d& g_b, double mu) const {
-    ContactSurfaces c;
-    if (has_normals) c.normals = Map<const Matrix43>(normals.data() + (normals.batched ? 12 * i : 0));
-    else c.normals.rowwise() = (-g_b.normalized()).transpose();
-    if (has_friction) c.friction = Map<const Eigen::Vector4d>(friction.data() + (friction.batched ? 4 * i : 0));
-    else c.friction.setConstant(mu);
-    return c;
-  }
 };
 
 SurfaceBatch asSurfaces(const py::handle& normals, const py::handle& friction, const StateBatch& s) {
@@ -163,25 +153,14 @@ void addGradient(py::dict& d, const char* prefix, const StateGradient& g) {
   d[(p + "_degenerate").c_str()] = g.degenerate;
 }
 
-/// Batch arrays of the gradient keys, filled per state.
+/// Batch arrays of the gradient keys (N rows), written by the core.
 struct GradientArrays {
   Array q, g, com;
   py::array_t<bool> degenerate;
   GradientArrays(py::ssize_t n, int nq)
       : q(std::vector<py::ssize_t>{n, nq}), g(std::vector<py::ssize_t>{n, 3}), com(std::vector<py::ssize_t>{n, 3}),
         degenerate(n) {}
-  struct View {
-    double *q, *g, *com;
-    bool* degenerate;
-    int nq;
-    void set(py::ssize_t i, const StateGradient& s) const {
-      Map<VectorXd>(q + nq * i, nq) = s.q;
-      Map<Eigen::Vector3d>(g + 3 * i) = s.g_b;
-      Map<Eigen::Vector3d>(com + 3 * i) = s.com;
-      degenerate[i] = s.degenerate;
-    }
-  };
-  View view(int nq) { return {q.mutable_data(), g.mutable_data(), com.mutable_data(), degenerate.mutable_data(), nq}; }
+  CheckRows::Gradient rows() { return {q.mutable_data(), g.mutable_data(), com.mutable_data(), degenerate.mutable_data()}; }
   void into(py::dict& d, const char* prefix) const {
     const std::string p(prefix);
     d[(p + "_grad_q").c_str()] = q;
@@ -216,55 +195,48 @@ CheckOptions checkOptions(const StabilityOracle& oracle, bool margin, bool force
   return o;
 }
 
+/// The core's view of converted inputs (stride 0 where one row is broadcast).
+StateRows stateRows(const StateBatch& s, int nq, const SurfaceBatch* surfaces = nullptr) {
+  StateRows r;
+  r.n = s.n;
+  r.q = {s.q.data(), s.q.batched ? nq : 0};
+  r.g_b = {s.g.data(), s.g.batched ? 3 : 0};
+  r.contacts = s.contacts.array.data();
+  r.contacts_stride = s.contacts.batched ? kNumLegs : 0;
+  if (surfaces != nullptr && surfaces->has_normals)
+    r.normals = {surfaces->normals.data(), surfaces->normals.batched ? 3 * kNumLegs : 0};
+  if (surfaces != nullptr && surfaces->has_friction)
+    r.friction = {surfaces->friction.data(), surfaces->friction.batched ? kNumLegs : 0};
+  return r;
+}
+
 py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, const py::handle& g_obj,
                     const py::handle& c_obj, bool margin, bool with_forces, bool gradient, const py::handle& normals,
                     const py::handle& friction) {
-  const RobotModel& model = oracle.model();
-  const int nq = model.nq();
-  const StateBatch s = asStates(model, q_obj, g_obj, c_obj);
+  const int nq = oracle.model().nq();
+  const StateBatch s = asStates(oracle.model(), q_obj, g_obj, c_obj);
   const SurfaceBatch surfaces = asSurfaces(normals, friction, s);
-  const py::ssize_t n = s.n;
-  const CheckOptions options = checkOptions(oracle, margin, with_forces, gradient);
-  const py::ssize_t ng = gradient ? n : 0;
+  const py::ssize_t n = s.n, ng = gradient ? n : 0;
   GradientArrays depth_grad(ng, nq), margin_grad(margin ? ng : 0, nq);
-  const GradientArrays::View dg = depth_grad.view(nq), mg = margin_grad.view(nq);
   py::array_t<bool> stable(n);
   py::array_t<int> status(n), iterations(n);
   Array margin_out(std::vector<py::ssize_t>{n}), depth(std::vector<py::ssize_t>{n}), violation(std::vector<py::ssize_t>{n});
   Array forces(std::vector<py::ssize_t>{n, kNumLegs, 3}), torques(std::vector<py::ssize_t>{n, nq});
-  bool* st = stable.mutable_data();
-  int *ss = status.mutable_data(), *it = iterations.mutable_data();
-  double *mo = margin_out.mutable_data(), *de = depth.mutable_data(), *vi = violation.mutable_data();
-  double *fo = forces.mutable_data(), *to = torques.mutable_data();
+  CheckRows out;
+  out.stable = stable.mutable_data();
+  out.status = status.mutable_data();
+  out.iterations = iterations.mutable_data();
+  out.margin = margin_out.mutable_data();
+  out.depth = depth.mutable_data();
+  out.violation = violation.mutable_data();
+  out.forces = forces.mutable_data();
+  out.torques = torques.mutable_data();
+  out.depth_gradient = depth_grad.rows();
+  out.margin_gradient = margin_grad.rows();
+  const CheckOptions options = checkOptions(oracle, margin, with_forces, gradient);
   {
     py::gil_scoped_release release;
-    parallelFor(n, [&](long begin, long end) {
-      KinematicsData data(model);
-      for (long i = begin; i < end; ++i) {
-        const VectorXd q = Map<const VectorXd>(s.q.data() + (s.q.batched ? i : 0) * nq, nq);
-        CheckOptions state_options = options;
-        ContactSurfaces surface;
-        if (surfaces.given()) {
-          surface = surfaces.at(i, gravityAt(s.g, i), oracle.params().friction);
-          state_options.surfaces = &surface;
-        }
-        const StabilityResult r = oracle.check(data, q, gravityAt(s.g, i), s.contacts.at(i), state_options);
-        if (gradient) {
-          dg.set(i, r.depth_gradient);
-          if (margin) mg.set(i, r.margin_gradient);
-        }
-        st[i] = r.stable;
-        ss[i] = static_cast<int>(r.status);
-        it[i] = r.iterations;
-        mo[i] = r.margin;
-        de[i] = r.depth;
-        vi[i] = r.violation;
-        Map<Matrix43>(fo + 12 * i) = r.forces;
-        Map<VectorXd>(to + nq * i, nq) = r.torques;
-      }
-    },
-    // Debian's Ipopt uses sequential MUMPS, which is not thread-safe: the ipopt backend runs serially.
-    oracle.backend() == Backend::kIpopt ? std::max<long>(n, 1) : 16);
+    latentctl::checkBatch(oracle, stateRows(s, nq, &surfaces), options, out);
   }
   py::dict d;
   d["stable"] = stable;
@@ -284,31 +256,20 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
 
 py::tuple balanceForcesBatch(const StabilityOracle& oracle, const py::handle& q_obj, const py::handle& g_obj,
                              const py::handle& c_obj) {
-  const RobotModel& model = oracle.model();
-  const int nq = model.nq();
-  const StateBatch s = asStates(model, q_obj, g_obj, c_obj);
+  const int nq = oracle.model().nq();
+  const StateBatch s = asStates(oracle.model(), q_obj, g_obj, c_obj);
   Array forces = makeResult(s.batched, s.n, {kNumLegs, 3}), torques = makeResult(s.batched, s.n, {nq});
   double *fo = forces.mutable_data(), *to = torques.mutable_data();
   {
-    py::gil_scoped_release release;
-    parallelFor(s.n, [&](long begin, long end) {
-      KinematicsData data(model);
-      for (long i = begin; i < end; ++i) {
-        const VectorXd q = Map<const VectorXd>(s.q.data() + (s.q.batched ? i : 0) * nq, nq);
-        const auto [f, t] = oracle.balanceForces(data, q, gravityAt(s.g, i), s.contacts.at(i));
-        Map<Matrix43>(fo + 12 * i) = f;
-        Map<VectorXd>(to + nq * i, nq) = t;
-      }
-    });
+    py::gil_scoped_release release;  // only around the core: the results are Python objects
+    latentctl::balanceForcesBatch(oracle, stateRows(s, nq), fo, to);
   }
   return py::make_tuple(forces, torques);
 }
 
 Array supportMarginBatch(const RobotModel& model, const py::handle& q_obj, const py::handle& g_obj,
                          const py::handle& c_obj, double shrink, const py::handle& com_obj) {
-  if (!(shrink >= 0.0 && shrink < 1.0)) throw py::value_error("shrink must be in [0, 1)");
-  const int nq = model.nq();
-  const StateBatch s = asStates(model, q_obj, g_obj, c_obj);
+  StateBatch s = asStates(model, q_obj, g_obj, c_obj);
   Batch com;
   const bool have_com = !com_obj.is_none();
   if (have_com) {
@@ -316,22 +277,15 @@ Array supportMarginBatch(const RobotModel& model, const py::handle& q_obj, const
     if (com.batched && com.n != s.n && s.batched)
       throw py::value_error("batch sizes differ: com has " + std::to_string(com.n) + " rows, the states " + std::to_string(s.n));
   }
-  const py::ssize_t n = have_com && com.batched && !s.batched ? com.n : s.n;
-  Array out = makeResult(s.batched || (have_com && com.batched), n, {});
+  const bool batched = s.batched || (have_com && com.batched);
+  StateRows rows = stateRows(s, model.nq());
+  if (have_com && com.batched && !s.batched) rows.n = com.n;  // one state, many CoMs
+  Array out = makeResult(batched, rows.n, {});
+  const Rows com_rows = have_com ? Rows{com.data(), com.batched ? 3 : 0} : Rows{};
   double* o = out.mutable_data();
   {
     py::gil_scoped_release release;
-    parallelFor(n, [&](long begin, long end) {
-      KinematicsData data(model);
-      for (long i = begin; i < end; ++i) {
-        forwardKinematics(model, data, Map<const VectorXd>(s.q.data() + (s.q.batched ? i : 0) * nq, nq));
-        const Eigen::Vector3d c = have_com ? Eigen::Vector3d(Map<const Eigen::Vector3d>(com.data() + (com.batched ? 3 * i : 0)))
-                                           : centerOfMass(model, data);
-        const GroundFrame frame = groundFrame(gravityAt(s.g, i));
-        const Polygon poly = shrinkPolygon(supportPolygon(data.feet, s.contacts.at(i), frame), shrink);
-        o[i] = signedDistance(poly, projectToGround(c, frame));
-      }
-    });
+    latentctl::supportMarginBatch(model, rows, shrink, com_rows, o);
   }
   return out;
 }
@@ -374,7 +328,7 @@ Args:
              CheckOptions options = checkOptions(o, margin, true, gradient);
              if (s.batched) throw py::value_error("check takes one state: q (nq,), g_b (3,), contacts (4,); use check_batch for N");
              const SurfaceBatch surfaces = asSurfaces(normals, friction, s);
-             const ContactSurfaces surface = surfaces.at(0, gravityAt(s.g, 0), o.params().friction);
+             const ContactSurfaces surface = surfacesAt(stateRows(s, o.model().nq(), &surfaces), 0, o.params().friction);
              if (surfaces.given()) options.surfaces = &surface;
              Eigen::Vector3d com_value;
              if (!com.is_none()) {
@@ -422,7 +376,7 @@ Args:
              const StateBatch s = asStates(o.model(), q, g, c);
              if (s.batched) throw py::value_error("feasible_region takes one state");
              const SurfaceBatch surfaces = asSurfaces(normals, friction, s);
-             const ContactSurfaces surface = surfaces.at(0, gravityAt(s.g, 0), o.params().friction);
+             const ContactSurfaces surface = surfacesAt(stateRows(s, o.model().nq(), &surfaces), 0, o.params().friction);
              KinematicsData data(o.model());
              const FeasibleRegion region = o.feasibleRegion(data, Map<const VectorXd>(s.q.data(), o.model().nq()),
                                                             gravityAt(s.g, 0), s.contacts.at(0), tolerance,
