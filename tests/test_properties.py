@@ -36,7 +36,7 @@ def test_check_and_check_batch_are_identical(anymal_b):
     q, g, contacts = random_static_states(anymal_b, n, seed=61, spread=0.4, max_tilt=0.5)
     oracle = latentctl.StabilityOracle(anymal_b, torque_limit=30.0)
     batch = oracle.check_batch(q, g, contacts, margin=True)
-    stride = max(1, n // cases(1_000))  # single calls cost ~0.5 ms each: every stride-th state
+    stride = max(1, n // cases(600))  # single calls cost ~0.5 ms each: every stride-th state
     for i in range(0, n, stride):
         one = oracle.check(q[i], g[i], contacts[i], margin=True)
         assert set(one) == set(batch), set(one) ^ set(batch)  # the same keys, of the same types

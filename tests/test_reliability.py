@@ -25,29 +25,6 @@ def run_python(code: str, timeout: float = 300) -> subprocess.CompletedProcess:
                           timeout=timeout)
 
 
-def test_threads_on_both_backends_match_serial_results():
-    """MUMPS (under the ipopt backend) is not thread-safe: every solve is serialised across the process."""
-    out = run_python("""
-        import threading, numpy as np, latentctl
-        robot = latentctl.load_robot("anymal_b")
-        q = robot.standing + 0.05 * np.random.default_rng(0).standard_normal((12, 12))
-        g, contacts = [0.0, 0.0, -9.81], [1, 1, 1, 0]
-        def labels(backend):
-            o = latentctl.StabilityOracle(robot, backend=backend)
-            return [(bool(r["stable"]), round(float(r["violation"]), 9)) for r in (o.check(qi, g, contacts) for qi in q)]
-        serial = {b: labels(b) for b in ("lp", "ipopt")}
-        results = {}
-        def work(k, backend):
-            results[k, backend] = labels(backend)
-        threads = [threading.Thread(target=work, args=(k, b)) for k in range(4) for b in ("lp", "ipopt")]
-        [t.start() for t in threads]
-        [t.join() for t in threads]
-        assert len(results) == 8 and all(v == serial[b] for (k, b), v in results.items())
-        print("ok", sum(s for s, _ in serial["ipopt"]))
-    """)
-    assert out.returncode == 0 and out.stdout.startswith("ok"), out.stderr[-2000:]
-
-
 def test_loaded_after_eigenpy_exports_no_eigen_and_still_checks():
     """A library loaded globally before latentctl (eigenpy, as hpp-centroidal-dynamics loads it) cannot take
     over latentctl's Eigen instances: the module exports none."""

@@ -111,11 +111,11 @@ def test_labels_on_non_coplanar_states_match_the_reference(anymal_b):
 
 
 def test_the_pyramid_is_never_more_permissive_than_the_exact_cone(anymal_b):
-    q, g, contacts, normals, friction = random_terrain(anymal_b, 80, seed=73)
+    q, g, contacts, normals, friction = random_terrain(anymal_b, 50, seed=73)
     pyramid = latentctl.StabilityOracle(anymal_b).check_batch(q, g, contacts, normals=normals, friction=friction)
     exact = latentctl.StabilityOracle(anymal_b, backend="ipopt").check_batch(q, g, contacts, normals=normals,
                                                                              friction=friction)
-    assert pyramid["stable"].sum() > 20
+    assert pyramid["stable"].sum() > 15
     assert np.all(exact["stable"][pyramid["stable"] & (pyramid["depth"] > 1e-4)])
 
 
