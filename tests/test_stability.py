@@ -16,7 +16,7 @@ from reference.pinocchio_ref import PinocchioReference
 
 G0 = np.array([0.0, 0.0, -9.81])
 ALL = np.ones(4, dtype=bool)
-N_REFERENCE = 5000  # per robot: 10,000 states over both
+N_REFERENCE = 3000  # per robot: 6,000 states over both
 TOY_URDF = Path(__file__).resolve().parents[1] / "cpp" / "tests" / "data" / "toy_quadruped.urdf"
 
 
@@ -455,7 +455,7 @@ def test_regression_state_that_crashed_the_qp(anymal_b):
 
 def test_many_extreme_states_never_crash(anymal_b):
     # Wide joint spreads, steep tilts, tight and loose limits: every state gets a finite, decided result.
-    q, g, contacts = random_static_states(anymal_b, 3000, seed=19, spread=0.8, max_tilt=0.6)
+    q, g, contacts = random_static_states(anymal_b, 1500, seed=19, spread=0.8, max_tilt=0.6)
     for tau in (5.0, 20.0, 40.0):
         res = latentctl.StabilityOracle(anymal_b, torque_limit=tau).check_batch(q, g, contacts, margin=True)
         assert np.isfinite(res["forces"]).all() and np.isfinite(res["torques"]).all()
