@@ -17,6 +17,12 @@ from latentctl.training.robustify import RobustifyConfig, robustify
 EPISODES, STEPS = 1000, 300
 
 
+def episodes(benchmark) -> int:
+    """The experiment's size when timed; 100 episodes when the test command only checks that it runs
+    (--benchmark-disable)."""
+    return 100 if benchmark.disabled else EPISODES
+
+
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory, anymal_b):
     root = tmp_path_factory.mktemp("control")
@@ -34,15 +40,16 @@ HEADS = {"z-head": dict(head="latent", contact="free"), "pose-head-contact-consi
 @pytest.mark.parametrize("head", list(HEADS))
 def test_latent_am_1000x300(benchmark, setup, head):
     data, run = setup
-    cfg = StabiliseConfig(episodes=EPISODES, steps=STEPS, split="train", **HEADS[head])
-    benchmark.extra_info.update(episodes=EPISODES, steps=STEPS, head=head)
+    cfg = StabiliseConfig(episodes=episodes(benchmark), steps=STEPS, split="train", **HEADS[head])
+    benchmark.extra_info.update(episodes=cfg.episodes, steps=STEPS, head=head)
     benchmark.pedantic(stabilise, args=(run, data, cfg), rounds=1, iterations=1)
 
 
 @pytest.mark.benchmark(group="stabilisation experiment")
 def test_judge_1000x300_strict_with_collisions(benchmark, setup, anymal_b):
     data, run = setup
-    res = stabilise(run, data, StabiliseConfig(episodes=EPISODES, steps=STEPS, split="train", **HEADS["z-head"]))
+    n = episodes(benchmark)
+    res = stabilise(run, data, StabiliseConfig(episodes=n, steps=STEPS, split="train", **HEADS["z-head"]))
     traj = Trajectories.from_x(res["x"], res["contacts"], res["meta"]["x_layout"], res["p_stable"])
-    benchmark.extra_info.update(episodes=EPISODES, steps=STEPS)
+    benchmark.extra_info.update(episodes=n, steps=STEPS)
     benchmark.pedantic(judge, args=(traj, anymal_b), kwargs={"reading": "strict"}, rounds=1, iterations=1)
