@@ -120,8 +120,12 @@ def test_signed_distance_checks_its_input_and_takes_either_orientation():
 ])
 def test_contacts_are_booleans_or_zero_one_never_truthiness(anymal_b, contacts, accepted):
     oracle = latentctl.StabilityOracle(anymal_b)
-    if accepted:
-        assert oracle.check(anymal_b.standing, [0, 0, -9.81], contacts)["stable"] in (True, False)
+    if accepted:  # read as the booleans they stand for: LF, LH, RF down, RH lifted
+        got = oracle.check(anymal_b.standing, [0, 0, -9.81], contacts)
+        want = oracle.check(anymal_b.standing, [0, 0, -9.81], [True, True, True, False])
+        assert got["stable"] == want["stable"] and got["depth"] == want["depth"]
+        np.testing.assert_array_equal(got["forces"], want["forces"])
+        assert np.all(got["forces"][3] == 0) and np.abs(got["forces"][:3]).sum() > 100.0  # RH carries nothing
     else:
         with pytest.raises(ValueError, match="contacts: expected booleans"):
             oracle.check(anymal_b.standing, [0, 0, -9.81], contacts)

@@ -418,7 +418,9 @@ def test_bad_state_input(anymal_b):
             oracle.check(q, huge, ALL)
         with pytest.raises(ValueError, match="g_b: gravity magnitude must be at most"):
             latentctl.support_margin(anymal_b, q, huge, ALL)
-    assert oracle.check(q, [0, 0, -9.81e3], ALL)["stable"] in (True, False)  # 1000 g is still accepted
+    heavy = oracle.check(q, [0, 0, -9.81e3], ALL, margin=True)  # 1000 g is still accepted, and decided
+    assert np.isfinite(heavy["depth"]) and np.isfinite(heavy["forces"]).all()
+    np.testing.assert_allclose(heavy["forces"].sum(axis=0), [0, 0, anymal_b.total_mass * 9.81e3], rtol=1e-9, atol=1e-6)
     with pytest.raises(ValueError, match="contacts: state 0 has no foot in contact"):
         oracle.check(q, G0, [0, 0, 0, 0])
     with pytest.raises(ValueError, match=r"contacts: expected shape \(4,\) or \(N, 4\)"):

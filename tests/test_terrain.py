@@ -157,15 +157,19 @@ def test_bad_surfaces_are_refused_by_name(anymal_b, kwargs, match):
     oracle = latentctl.StabilityOracle(anymal_b)
     with pytest.raises(ValueError, match=match):
         oracle.check(anymal_b.standing, G0, ALL, **kwargs)
-    with pytest.raises(ValueError, match=match.replace("got one", "got one")):
+    with pytest.raises(ValueError, match=match):
         oracle.feasible_region(anymal_b.standing, G0, ALL, **kwargs)
 
 
 def test_a_lifted_foot_needs_no_surface(anymal_b):
     normals = UP.copy()
     normals[3] = 0.0  # no surface under the lifted RH foot: never read
-    r = latentctl.StabilityOracle(anymal_b).check(anymal_b.standing, G0, [1, 1, 1, 0], normals=normals)
-    assert r["stable"] in (True, False) and np.all(r["forces"][3] == 0)
+    oracle = latentctl.StabilityOracle(anymal_b)
+    r = oracle.check(anymal_b.standing, G0, [1, 1, 1, 0], normals=normals, margin=True)
+    want = oracle.check(anymal_b.standing, G0, [1, 1, 1, 0], normals=UP, margin=True)
+    for key in ("stable", "depth", "margin", "forces"):
+        np.testing.assert_array_equal(r[key], want[key])
+    assert np.all(r["forces"][3] == 0)
 
 
 def test_the_terrain_figure_is_drawn(anymal_b, tmp_path):
@@ -187,8 +191,8 @@ def test_the_terrain_figure_is_drawn(anymal_b, tmp_path):
     ("step:0.1", True, True, True),
 ])
 def test_standing_on_terrain_in_mujoco_agrees_with_the_oracle(anymal_b, terrain, oracle_stable, exact_stable, holds):
-    pytest.importorskip("mujoco")
-    from latentctl.sim.mujoco_sim import Terrain
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
+    from latentctl.sim.terrain import Terrain
     from latentctl.sim.stand import stand_on_terrain
 
     report = stand_on_terrain(anymal_b, Terrain.parse(terrain), seconds=2.0, friction=0.5)
@@ -205,7 +209,7 @@ def test_standing_on_terrain_in_mujoco_agrees_with_the_oracle(anymal_b, terrain,
     ("hill:3", "expected flat, ramp:DEG or step:HEIGHT"), ("ramp:steep", "got 'ramp:steep'"),
 ])
 def test_bad_terrain_is_refused(text, match):
-    from latentctl.sim.mujoco_sim import Terrain
+    from latentctl.sim.terrain import Terrain
 
     with pytest.raises(ValueError, match=match):
         Terrain.parse(text)

@@ -79,17 +79,23 @@ class StabilityOracle:
     @property
     def cone(self) -> str: ...
     def check(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, margin: bool = False,
-              com: ArrayLike | None = None, gradient: bool = False) -> dict:
+              com: ArrayLike | None = None, gradient: bool = False, normals: ArrayLike | None = None,
+              friction: ArrayLike | None = None) -> dict:
         """One state -> dict(stable, margin [m], forces (4, 3) [N], torques (nq,) [N m], depth [N], violation,
-        status, iterations); gradient=True adds depth_grad_q (nq,), depth_grad_g (3,), depth_grad_com (3,),
-        depth_degenerate (and margin_* with margin=True)."""
+        status (int, named by SOLVER_STATUSES), iterations); gradient=True adds depth_grad_q (nq,),
+        depth_grad_g (3,), depth_grad_com (3,), depth_degenerate (and margin_* with margin=True). normals
+        (4, 3) unit surface normals in the base frame and friction (4,) per foot (default: -g_b/|g_b|, the
+        oracle's mu)."""
     def check_batch(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, margin: bool = False,
-                    forces: bool = True, gradient: bool = False) -> dict:
-        """N states -> dict of arrays (stable (N,), margin (N,), forces (N, 4, 3), torques (N, nq), depth,
-        violation, status); gradient=True adds check's gradient keys with a leading batch axis."""
+                    forces: bool = True, gradient: bool = False, normals: ArrayLike | None = None,
+                    friction: ArrayLike | None = None) -> dict:
+        """N states -> check's keys and types with a leading batch axis (stable (N,), margin (N,), forces
+        (N, 4, 3), torques (N, nq), depth, violation, status, iterations); normals (4, 3) or (N, 4, 3),
+        friction (4,) or (N, 4)."""
     def balance_forces(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike) -> tuple[NDArray, NDArray]:
         """Balance-only minimum-norm forces ((4, 3) or (N, 4, 3) [N]) and their torques ((nq,) or (N, nq))."""
-    def feasible_region(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, tolerance: float = 1e-4) -> dict:
+    def feasible_region(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, tolerance: float = 1e-4,
+                        normals: ArrayLike | None = None, friction: ArrayLike | None = None) -> dict:
         """dict(vertices (V, 2) [m], com (2,), margin [m], lp_calls, complete, t1 (3,), t2 (3,))."""
 
 def ground_frame(g_b: ArrayLike) -> tuple[NDArray, NDArray, NDArray]: ...

@@ -289,24 +289,20 @@ def _cmd_walk(args: argparse.Namespace) -> int:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from latentctl.sim.mujoco_sim import Push, Terrain
+    from latentctl.sim.mujoco_sim import Push
+    from latentctl.sim.terrain import Terrain
     from latentctl.sim.tracking import TrackingConfig
     from latentctl.sim.walk_sim import format_walk, simulate_walk
 
     terrain = Terrain.parse(args.terrain)
     if args.walk is None:  # a pose held standing still on the terrain, beside the oracle's verdict
         from latentctl import load_robot
-        from latentctl.io import write_json_atomic
         from latentctl.sim.stand import format_stand, stand_on_terrain
 
         report = stand_on_terrain(load_robot(args.robot), terrain, seconds=args.stand,
                                   friction=0.5 if args.friction is None else args.friction,
-                                  torque_limit=args.torque_limit)
+                                  torque_limit=args.torque_limit, out=args.out)
         print(format_stand(report))
-        if args.out is not None:
-            Path(args.out).mkdir(parents=True, exist_ok=True)
-            write_json_atomic(Path(args.out) / "stand.json", report, indent=2)
-            print(f"wrote {Path(args.out) / 'stand.json'}")
         return 0
     report = simulate_walk(args.walk, friction=args.friction, tracking=config_from_args(TrackingConfig, args),
                            pushes=[Push.parse(p) for p in args.push], payload=args.payload,

@@ -146,14 +146,7 @@ def pyramid_faces(
     if cone_edges < 3:
         raise ValueError("cone_edges must be >= 3")
     n, t1, t2 = ground_frame(g_b)
-    e = pyramid_edges(g_b, mu, cone_edges)
-    # e_j x e_j+1 / mu, expanded: with v_j = (e_j - n) / mu, it is n x v_j+1 + v_j x n + mu v_j x v_j+1. The
-    # plain cross product of nearly parallel edges (mu -> 0) would lose its normal component to rounding.
-    v = (e - n[None, :]) / mu
-    v_next = np.roll(v, -1, axis=0)
-    F = np.cross(n[None, :], v_next) + np.cross(v, n[None, :]) + mu * np.cross(v, v_next)
-    F *= np.sign(F @ n)[:, None]  # orient inward (n is inside the pyramid)
-    F /= np.linalg.norm(F, axis=1, keepdims=True)
+    F = surface_faces(n, mu, cone_edges)  # the cross products of its edges, expanded (see there)
     return n, t1, t2, F
 
 

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 
 import latentctl
+from latentctl.constants import G_WORLD
 
-G0 = np.array([0.0, 0.0, -9.81])
 UP = np.tile([0.0, 0.0, 1.0], (4, 1))
 
 
@@ -28,10 +28,10 @@ def terrain_cases(robot: latentctl.Robot, ramp_deg: float = 15.0, step: float = 
     if not converged[0]:
         raise ValueError(f"{robot.name}: LF cannot reach a step of {step} m from standing")
     return {
-        "flat ground": dict(q=robot.standing, g_b=G0, contacts=np.ones(4, bool)),
+        "flat ground": dict(q=robot.standing, g_b=G_WORLD, contacts=np.ones(4, bool)),
         f"{ramp_deg:g}° ramp": dict(q=robot.standing, g_b=9.81 * np.array([np.sin(theta), 0.0, -np.cos(theta)]),
                                      contacts=np.ones(4, bool), normals=UP),
-        f"LF on a {step * 100:g} cm step": dict(q=q_step, g_b=G0, contacts=np.ones(4, bool), normals=UP),
+        f"LF on a {step * 100:g} cm step": dict(q=q_step, g_b=G_WORLD, contacts=np.ones(4, bool), normals=UP),
     }
 
 

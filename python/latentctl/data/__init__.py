@@ -2,7 +2,8 @@
 
 from latentctl.data.config import PRESETS, GenerationConfig, make_config
 from latentctl.data.dataset import Dataset, layout_slices, x_layout
-from latentctl.data.generate import format_summary, generate, summarise
+from latentctl.data.generate import generate
+from latentctl.data.summary import format_summary, summarise
 
 __all__ = ["PRESETS", "Dataset", "GenerationConfig", "format_summary", "generate", "make_config", "summarise",
            "x_layout", "layout_slices"]

@@ -349,6 +349,8 @@ def _generate(config: GenerationConfig, out: Path, workers: int, progress: bool,
     problems = dataset.validate()
     if problems:
         raise ValueError("dataset incomplete after generation: " + "; ".join(f"{p.name}: {p.reason}" for p in problems))
+    from latentctl.data.summary import summarise
+
     summary = summarise(dataset)
     summary["generation_seconds_last_run"] = round(elapsed, 3)
     summary["cluster_address_last_run"] = cluster_address
@@ -361,55 +363,3 @@ def _progress_bar(total: int, initial: int, enabled: bool):
 
     return tqdm(total=total, initial=initial, unit="state", unit_scale=True, desc="generate",
                 disable=not enabled, file=sys.stderr, smoothing=0.1)
-
-
-def summarise(dataset: Dataset) -> dict[str, Any]:
-    """Counts per stance, stable fraction per stance, rejections by reason, torque-decided fraction."""
-    import pyarrow.parquet as pq
-
-    cols = dataset.columns()
-    rejections = dict.fromkeys(REJECTION_REASONS, 0)
-    for k in range(dataset.num_shards):
-        meta = json.loads(pq.read_schema(dataset.shard_path(k)).metadata[b"latentctl"])
-        for reason, count in meta["rejections"].items():
-            rejections[reason] += count
-    stable = cols["stable"]
-    polygon = cols["support_margin"] > 0
-    decided = stable != polygon
-    per_stance = []
-    for s in range(gait.NUM_STANCES):
-        m = cols["stance"] == s
-        per_stance.append({
-            "stance": s,
-            "swing_foot": gait.LEGS[gait.swing_foot(s)] if gait.is_swing_stance(s) else None,
-            "count": int(m.sum()),
-            "stable_fraction": float(stable[m].mean()) if m.any() else float("nan"),
-            "torque_decided_fraction": float(decided[m].mean()) if m.any() else float("nan"),
-        })
-    attempts = len(stable) + sum(rejections.values())
-    return {
-        "states": int(len(stable)),
-        "train": int((~cols["test"]).sum()),
-        "test": int(cols["test"].sum()),
-        "stable_fraction": float(stable.mean()),
-        "torque_decided_fraction": float(decided.mean()),
-        "troubled_solves": int((cols["status"] != 0).sum()),
-        "rejections": rejections,
-        "acceptance_rate": float(len(stable) / attempts) if attempts else float("nan"),
-        "per_stance": per_stance,
-    }
-
-
-def format_summary(summary: dict[str, Any]) -> str:
-    lines = [
-        f"{summary['states']} states ({summary['train']} train / {summary['test']} test), "
-        f"stable {100 * summary['stable_fraction']:.1f} %, labels decided by the torque limits "
-        f"(differ from the support-polygon test) {100 * summary['torque_decided_fraction']:.2f} %",
-        "rejected: " + ", ".join(f"{k} {v}" for k, v in summary["rejections"].items())
-        + f"  (acceptance {100 * summary['acceptance_rate']:.1f} %); troubled solves {summary['troubled_solves']}",
-        f"{'stance':>6s} {'swing':>6s} {'count':>7s} {'stable %':>9s} {'torque-decided %':>17s}",
-    ]
-    for row in summary["per_stance"]:
-        lines.append(f"{row['stance']:6d} {row['swing_foot'] or '-':>6s} {row['count']:7d} "
-                     f"{100 * row['stable_fraction']:9.1f} {100 * row['torque_decided_fraction']:17.2f}")
-    return "\n".join(lines)

@@ -17,6 +17,7 @@ from typing import Any, Sequence
 import numpy as np
 
 import latentctl
+from latentctl.sim.terrain import Terrain
 
 
 def _sanitised_urdf(path) -> str:
@@ -45,51 +46,6 @@ def _sanitised_urdf(path) -> str:
     return ET.tostring(tree.getroot(), encoding="unicode")
 
 
-@dataclass(frozen=True)
-class Terrain:
-    """The ground of a scene: 'flat'; 'ramp' inclined by `value` degrees, rising along world +x (the robot is
-    placed on it with its base parallel to it, facing uphill); or 'step', a box `value` [m] high under the
-    front feet, from halfway between the base and its front feet on (the `--terrain` flag: 'flat',
-    'ramp:DEG', 'step:HEIGHT')."""
-
-    kind: str = "flat"
-    value: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.kind not in ("flat", "ramp", "step"):
-            raise ValueError(f"--terrain: expected flat, ramp:DEG or step:HEIGHT, got '{self.kind}'")
-        if self.kind == "ramp" and not (np.isfinite(self.value) and 0.0 <= self.value < 60.0):
-            raise ValueError(f"--terrain ramp: the angle must be in [0, 60) degrees, got {self.value}")
-        if self.kind == "step" and not (np.isfinite(self.value) and 0.0 < self.value <= 0.3):
-            raise ValueError(f"--terrain step: the height must be in (0, 0.3] m, got {self.value}")
-
-    @classmethod
-    def parse(cls, text: str) -> "Terrain":
-        kind, _, value = text.partition(":")
-        if kind == "flat" and not value:
-            return cls()
-        try:
-            number = float(value)
-        except ValueError:
-            raise ValueError(f"--terrain: expected flat, ramp:DEG or step:HEIGHT, got '{text}'") from None
-        return cls(kind, number)
-
-    def rotation(self) -> np.ndarray:
-        """World-from-base rotation (3, 3) of a robot placed on this ground: about world y by -angle on a
-        ramp (base z = the ramp's normal, base x uphill), the identity elsewhere."""
-        a = -np.radians(self.value) if self.kind == "ramp" else 0.0
-        return np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
-
-    def __str__(self) -> str:
-        return "flat" if self.kind == "flat" else f"{self.kind}:{self.value:g}"
-
-
-def _quaternion(R: np.ndarray) -> np.ndarray:
-    """(w, x, y, z) of a rotation about y (the only rotations of Terrain)."""
-    half = np.arctan2(R[0, 2], R[0, 0]) / 2.0
-    return np.array([np.cos(half), 0.0, np.sin(half), 0.0])
-
-
 def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 1e-3, terrain: Terrain = Terrain()):
     """(mujoco.MjModel, joint qpos addresses (nq,), dof addresses (nq,)) in the core's joint order. The ground
     geoms are named 'floor' (and 'step')."""
@@ -112,8 +68,8 @@ def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 
     floor.contype, floor.conaffinity = 2, 1
     floor.friction = [friction, 0.005, 0.0001]
     floor.name = "floor"
-    floor.quat = _quaternion(terrain.rotation())
-    if terrain.kind == "step":  # under the front feet, from halfway between the front and hind feet on
+    floor.quat = terrain.quaternion()
+    if terrain.kind == "step":  # under the front feet, from halfway between the base and its front feet on
         feet = robot.foot_positions(robot.standing)
         edge = 0.5 * feet[[0, 2], 0].mean()  # the base origin starts at world x = 0
         box = spec.worldbody.add_geom()
@@ -228,7 +184,7 @@ def _rpy(quat: np.ndarray) -> np.ndarray:
 
 
 class Simulation:
-    """Tracking of joint trajectories on flat ground by a controller (`latentctl.sim.tracking`; default: joint PD
+    """Tracking of joint trajectories on the ground of `terrain` (flat by default) by a controller (`latentctl.sim.tracking`; default: joint PD
     with gains kp, kd), torques clipped to the URDF effort limits.
 
     A fall: the base lower than `min_height` [m] or |roll|, |pitch| above `max_tilt` [rad]. `payload` [kg]: a
@@ -272,7 +228,7 @@ class Simulation:
         d = self.data
         mujoco.mj_resetData(self.model, d)
         R = self.terrain.rotation()
-        d.qpos[3:7] = _quaternion(R)
+        d.qpos[3:7] = self.terrain.quaternion()
         d.qpos[self.qadr] = q0
         mujoco.mj_forward(self.model, d)
         # move the base along the floor's normal until the lowest point of the feet's collision geometry

@@ -8,15 +8,17 @@ feed-forward, on the same friction."""
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import latentctl
-from latentctl.sim.mujoco_sim import Simulation, Terrain
-
-G_WORLD = np.array([0.0, 0.0, -9.81])
-
+from latentctl.constants import G_WORLD
+from latentctl.io import write_json_atomic
+from latentctl.sim.mujoco_sim import Simulation
+from latentctl.sim.terrain import Terrain
 
 def stand_pose(robot: latentctl.Robot, terrain: Terrain) -> np.ndarray:
     """Joint angles (nq,) [rad] of the robot standing on `terrain`."""
@@ -32,10 +34,12 @@ def stand_pose(robot: latentctl.Robot, terrain: Terrain) -> np.ndarray:
 
 
 def stand_on_terrain(robot: latentctl.Robot, terrain: Terrain, seconds: float = 2.0, friction: float = 0.5,
-                     torque_limit: float = 40.0, kp: float = 300.0, kd: float = 6.0) -> dict[str, Any]:
+                     torque_limit: float = 40.0, kp: float = 300.0, kd: float = 6.0,
+                     out: str | os.PathLike | None = None) -> dict[str, Any]:
     """Hold the standing pose on `terrain` for `seconds` [s] in MuJoCo. Returns the oracle's verdict (label,
     margin [m], depth [N] under the pyramid and label under the exact cone) and the simulation's: fell,
-    all four feet in contact throughout, and each foot's largest drift from where it settled [m]."""
+    all four feet in contact throughout, and each foot's largest drift from where it settled [m]; written
+    to OUT/stand.json when `out` is given (its path under the key "files")."""
     if not (np.isfinite(seconds) and seconds > 0):
         raise ValueError(f"seconds must be positive, got {seconds}")
     q = stand_pose(robot, terrain)
@@ -50,7 +54,7 @@ def stand_on_terrain(robot: latentctl.Robot, terrain: Terrain, seconds: float = 
     steps = int(round(seconds * 200.0))
     result = sim.run(np.tile(q, (steps + 1, 1)), rate=200.0, feedforward=np.tile(verdict["torques"], (steps + 1, 1)))
     drift = np.linalg.norm(result.feet_world - result.feet_world[0], axis=2).max(axis=0)
-    return {
+    report = {
         "robot": robot.name, "terrain": str(terrain), "seconds": float(seconds), "friction": float(friction),
         "torque_limit": float(torque_limit), "g_b": g_b.tolist(),
         "oracle": {"stable": bool(verdict["stable"]), "margin_m": float(verdict["margin"]),
@@ -58,7 +62,13 @@ def stand_on_terrain(robot: latentctl.Robot, terrain: Terrain, seconds: float = 
         "simulation": {"fell": bool(result.fell), "all_feet_in_contact": bool(result.contacts.all()),
                        "foot_drift_m": drift.round(6).tolist(), "max_foot_drift_m": float(drift.max())},
         "latentctl_version": latentctl.__version__,
+        "files": [],
     }
+    if out is not None:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        report["files"] = [str(Path(out) / "stand.json")]
+        write_json_atomic(Path(out) / "stand.json", report, indent=2)
+    return report
 
 
 def format_stand(report: dict[str, Any]) -> str:
@@ -69,4 +79,4 @@ def format_stand(report: dict[str, Any]) -> str:
             f"depth {o['depth_n']:.2f} N), exact cone {'stable' if o['exact_cone_stable'] else 'unstable'}\n"
             f"  MuJoCo: {held}: largest foot drift {s['max_foot_drift_m'] * 1000:.2f} mm, "
             f"{'all feet in contact' if s['all_feet_in_contact'] else 'a foot lost contact'}"
-            f"{', fell' if s['fell'] else ''}")
+            f"{', fell' if s['fell'] else ''}" + "".join(f"\nwrote {f}" for f in report["files"]))

@@ -23,7 +23,8 @@ import latentctl
 from latentctl.control.judge import SLIP_TOLERANCE  # [m] sliding over a contact phase still counted as held
 from latentctl.control.walk_contacts import contact_phases
 from latentctl.io import atomic_path, write_json_atomic, write_npz_atomic
-from latentctl.sim.mujoco_sim import Push, Simulation, SimulationResult, Terrain
+from latentctl.sim.mujoco_sim import Push, Simulation, SimulationResult
+from latentctl.sim.terrain import Terrain
 from latentctl.sim.tracking import TrackingConfig, describe_tracking, make_controller
 
 #: "walks without falling": bounds on the base over the whole walk (documented in docs/walking.md)
