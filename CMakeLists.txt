@@ -75,10 +75,20 @@ endif()
 
 if(LATENTCTL_BUILD_TESTS)
   enable_testing()
+  # doctest (Debian: doctest-dev, header-only) is needed only for the tests.
+  find_package(doctest REQUIRED)
   set(LATENTCTL_ROBOT_DATA_DIR "" CACHE PATH "example-robot-data robots/ directory for the ANYmal tests")
-  add_executable(test_kinematics cpp/tests/test_kinematics.cpp)
-  target_link_libraries(test_kinematics PRIVATE latentctl_core)
+  foreach(suite kinematics statics dense_solvers network)
+    add_executable(test_${suite} cpp/tests/test_${suite}.cpp)
+    target_link_libraries(test_${suite} PRIVATE latentctl_core doctest::doctest)
+    target_compile_definitions(test_${suite} PRIVATE LATENTCTL_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/cpp/tests/data")
+    # -Wno-maybe-uninitialized: GCC 12 flags Eigen's own AVX-512 reductions, not our code
+    target_compile_options(test_${suite} PRIVATE -Wall -Wextra -Wno-maybe-uninitialized)
+  endforeach()
   add_test(NAME kinematics_toy COMMAND test_kinematics ${CMAKE_CURRENT_SOURCE_DIR}/cpp/tests/data/toy_quadruped.urdf)
+  add_test(NAME statics_toy COMMAND test_statics --test-case=toy:*)
+  add_test(NAME dense_solvers COMMAND test_dense_solvers)
+  add_test(NAME network COMMAND test_network)
   if(LATENTCTL_ROBOT_DATA_DIR)
     add_test(NAME kinematics_anymal_b COMMAND test_kinematics
       ${LATENTCTL_ROBOT_DATA_DIR}/anymal_b_simple_description/robots/anymal.urdf
@@ -86,5 +96,7 @@ if(LATENTCTL_BUILD_TESTS)
     add_test(NAME kinematics_anymal_c COMMAND test_kinematics
       ${LATENTCTL_ROBOT_DATA_DIR}/anymal_c_simple_description/urdf/anymal.urdf
       ${LATENTCTL_ROBOT_DATA_DIR}/anymal_c_simple_description/srdf/anymal.srdf 52.13485)
+    add_test(NAME statics_anymal_c COMMAND test_statics "--test-case=ANYmal C:*")
+    set_tests_properties(statics_anymal_c PROPERTIES ENVIRONMENT "LATENTCTL_ROBOT_DATA_DIR=${LATENTCTL_ROBOT_DATA_DIR}")
   endif()
 endif()

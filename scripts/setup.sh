@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 
 # libegl1, libegl-mesa0, libgl1-mesa-dri: offscreen EGL rendering of the simulated walk (Mesa's llvmpipe)
 DEBS=(build-essential cmake ninja-build pkg-config libeigen3-dev coinor-libipopt-dev liburdfdom-dev
-      libtinyxml-dev liblapack-dev libblas-dev python3-venv python3-dev libegl1 libegl-mesa0 libgl1-mesa-dri)
+      libtinyxml-dev liblapack-dev libblas-dev python3-venv python3-dev libegl1 libegl-mesa0 libgl1-mesa-dri doctest-dev)
 missing=()
 for p in "${DEBS[@]}"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
 if [ ${#missing[@]} -gt 0 ]; then

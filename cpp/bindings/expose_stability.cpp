@@ -294,8 +294,9 @@ Array supportMarginBatch(const RobotModel& model, const py::handle& q_obj, const
 
 void exposeStability(py::module_& m) {
   py::class_<StabilityOracle>(m, "StabilityOracle", R"doc(
-Static stability of a quadruped state (DESIGN.md): is there a contact force distribution that balances the
-robot inside the friction cones (linearised pyramid or exact cone) and within the joint-torque limits?
+Static stability of a quadruped state (docs/design.md#statics-and-the-stability-lp): is there a contact force
+distribution that balances the robot inside the friction cones (linearised pyramid or exact cone) and within
+the joint-torque limits?
 
 Args:
     robot: the RobotModel (kept alive by the oracle).

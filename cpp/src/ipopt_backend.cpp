@@ -5,8 +5,9 @@
 /// Two stages, as the LP backend: (1) min |lambda|^2 over lambda (3 nc) subject to balance, the linear rows
 /// and, for the exact cone, per contact foot the cone and the unilateral row: success = stable, with
 /// lambda*; Ipopt's infeasibility certificate = unstable. (2) For unstable (or troubled) states, the same
-/// with one slack per inequality and objective |lambda|^2 + w sum s + eps |s|^2 (DESIGN.md's L1-slack
-/// distribution); a troubled stage 1 is then decided by its total slack <= kIpoptSlackTolerance.
+/// with one slack per inequality and objective |lambda|^2 + w sum s + eps |s|^2 (the L1-slack distribution
+/// of docs/design.md#statics-and-the-stability-lp); a troubled stage 1 is then decided by its total slack
+/// <= kIpoptSlackTolerance.
 
 #include <IpIpoptApplication.hpp>
 #include <IpSolveStatistics.hpp>

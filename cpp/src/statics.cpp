@@ -183,6 +183,12 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
 
 BalanceNullspace eliminateBalance(const StaticsProblem& p) {
   BalanceNullspace e;
+  if (p.nx == 0) {  // no foot in contact: nothing to solve for (Eigen's SVD of a 6 x 0 matrix is undefined)
+    e.x0 = Eigen::VectorXd::Zero(0);
+    e.N = Eigen::MatrixXd::Zero(0, 0);
+    e.residual = p.b_eq.norm();
+    return e;
+  }
   const Eigen::JacobiSVD<Eigen::MatrixXd> svd(p.A_eq, Eigen::ComputeFullU | Eigen::ComputeFullV);
   const Eigen::VectorXd& s = svd.singularValues();
   const double tol = 1e-10 * std::max(1.0, s.size() ? s[0] : 1.0);

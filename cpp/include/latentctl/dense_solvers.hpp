@@ -36,7 +36,9 @@ struct LpResult {
 /// min c^T y s.t. A y <= b (y free). Rows of A are scaled internally; `tol` is the feasibility tolerance
 /// relative to unit-norm rows. Rows whose right-hand side, so scaled, exceeds `held_rhs` are held back and
 /// added only if the solution without them violates them (the optimum is the same; the simplex's rounding
-/// is not swamped by their size).
+/// is not swamped by their size). Solved through the dual: a primal that is infeasible is reported as
+/// kInfeasible when its dual is unbounded, but as kUnbounded when the dual is infeasible too (possible only
+/// for c != 0; the depth LP never is: its cap row t >= -cap makes its dual feasible).
 LpResult solveLp(const Eigen::VectorXd& c, const Eigen::MatrixXd& A, const Eigen::VectorXd& b, double tol = 1e-9,
                  int max_iterations = 500, double held_rhs = std::numeric_limits<double>::infinity());
 

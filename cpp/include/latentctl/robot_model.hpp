@@ -2,7 +2,8 @@
 /// \file robot_model.hpp
 /// The fixed description of a legged robot: a tree of revolute joints hanging from a floating base, with
 /// lumped link inertias, named foot frames and reference configurations. Everything is expressed in the
-/// base frame; the base pose never enters (see DESIGN.md: only the gravity vector g_b does).
+/// base frame; the base pose never enters (see docs/design.md#frames-and-state: only the gravity vector g_b
+/// does).
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>

@@ -19,7 +19,8 @@ namespace latentctl {
 
 enum class Backend { kLp, kIpopt };
 
-/// Weight of the L1 penalty on constraint violation in the fallback force distribution (DESIGN.md) [1/N].
+/// Weight of the L1 penalty on constraint violation in the fallback force distribution [1/N]
+/// (docs/design.md#statics-and-the-stability-lp).
 inline constexpr double kViolationWeight = 1e4;
 /// Quadratic weight on the slacks that makes the fallback strictly convex [1/N]; against the L1 weight its
 /// effect on the solution is far below that of the |lambda|^2 term.
@@ -36,7 +37,8 @@ struct StabilityResult {
   double depth = 0.0;
   /// Total violation of the inequality rows (N for cone faces, N m for torques) by the L1-penalised force
   /// distribution, plus any balance residual: 0 when stable. The penalty trades a little violation for a
-  /// smaller |lambda|^2, so this is at most ~0.5 % above the minimum total violation (tests).
+  /// smaller |lambda|^2, so this can lie a few per cent above the minimum total violation (up to 4.3 % on
+  /// the ctest reference states; cpp/tests/test_statics.cpp bounds it by 5 %).
   double violation = 0.0;
   double margin = std::numeric_limits<double>::quiet_NaN();  ///< feasible-region margin [m] (if asked)
   Matrix43 forces = Matrix43::Zero();                         ///< lambda* [N], zero rows off contact

@@ -1,6 +1,6 @@
 #pragma once
 /// \file statics.hpp
-/// The static-equilibrium problem of one state (DESIGN.md, "Statics and the stability oracle"), assembled
+/// The static-equilibrium problem of one state (docs/design.md#statics-and-the-stability-lp), assembled
 /// once from small pieces and shared by every backend:
 ///
 ///   sum_i lambda_i + m g_b = 0                 force balance (3 rows)       addForceBalance
@@ -33,7 +33,7 @@ inline constexpr int kMaxConeEdges = 64;
 /// a legged robot needs.
 inline constexpr double kHeldRhs = 1e5;
 
-/// Parameters of the stability test; defaults are the paper's setting (DESIGN.md).
+/// Parameters of the stability test; defaults are the paper's setting (docs/design.md#statics-and-the-stability-lp).
 struct StaticsParams {
   double friction = 0.5;            ///< Coulomb coefficient mu [-], in [kMinFriction, kMaxFriction]
   /// |tau_k| <= torque_limits[k] [N m], size nq; +inf: joint k is not limited
