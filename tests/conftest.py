@@ -33,14 +33,22 @@ def pin_ref(robot) -> PinocchioReference:
 
 
 @pytest.fixture(scope="session")
-def tiny_runs(tmp_path_factory):
-    """A 960-state dataset, a beta 0.3 latent model with its pose head (no oracle rounds) and an input
-    classifier, without oracle rounds (tests run them)."""
+def tiny_data(tmp_path_factory):
+    """The tests' shared dataset: 960 states of the paper preset in two shards, seed 4 (tests that are about
+    generation itself make their own)."""
     from latentctl.data import generate, make_config
+
+    return generate(make_config(n=960, shard_size=480, seed=4), tmp_path_factory.mktemp("tiny") / "data",
+                    workers=1, progress=False)
+
+
+@pytest.fixture(scope="session")
+def tiny_runs(tiny_data, tmp_path_factory):
+    """`tiny_data`, a beta 0.3 latent model with its pose head (no oracle rounds) and an input classifier,
+    without oracle rounds (tests run them)."""
     from latentctl.training import TrainConfig, train
 
-    root = tmp_path_factory.mktemp("am")
-    data = generate(make_config(n=960, shard_size=480, seed=4), root / "data", workers=1, progress=False)
+    data, root = tiny_data, tmp_path_factory.mktemp("am")
     train(data, root / "latent", TrainConfig(epochs=40, patience=40, beta=0.3, oracle_rounds=0), progress=False)
     train(data, root / "input", TrainConfig(model="input", epochs=40, patience=40, oracle_rounds=0), progress=False)
     return data, root

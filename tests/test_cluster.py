@@ -10,13 +10,12 @@ import threading
 import time
 from pathlib import Path
 
+import distributed
 import pytest
 
-distributed = pytest.importorskip("distributed", reason="Dask distributed is the optional [cluster] extra")
-
-from latentctl.cluster import RETRIES  # noqa: E402
-from latentctl.data import Dataset, generate, make_config  # noqa: E402
-from latentctl.data.generate import ShardSampler  # noqa: E402
+from latentctl.cluster import RETRIES
+from latentctl.data import Dataset, generate, make_config
+from latentctl.data.generate import ShardSampler
 
 SMALL = dict(n=960, shard_size=60)  # 16 shards
 
@@ -31,7 +30,7 @@ def reference(tmp_path_factory) -> Dataset:
 
 
 def test_local_cluster_gives_the_same_bytes(reference, tmp_path):
-    ds = generate(make_config(**SMALL), tmp_path, workers=2, cluster=True, progress=False)
+    ds = generate(make_config(**SMALL), tmp_path, workers=2, progress=False)
     assert _bytes(ds.path) == _bytes(reference.path)
     import json
 
@@ -81,7 +80,7 @@ def test_failing_shard_is_retried_then_reported(tmp_path, monkeypatch):
                                   silence_logs=50) as cluster:
         assert cluster.scheduler_address.startswith("inproc://")  # in this process: no socket at all
         with pytest.raises(ValueError, match=r"1 shard\(s\) failed on the cluster after retries: shard-00001.parquet: "
-                                             r"RuntimeError: injected core failure"):
+                                             r"RuntimeError: injected core failure \(the others are complete; rerun to retry\)"):
             generate(make_config(n=240, shard_size=60), tmp_path, scheduler=cluster.scheduler_address, progress=False)
     assert attempts["n"] == 1 + RETRIES  # bounded, not forever
     assert sorted(p.name for p in tmp_path.glob("shard-*.parquet")) == ["shard-00000.parquet", "shard-00002.parquet",

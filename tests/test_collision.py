@@ -9,7 +9,7 @@ from helpers import random_configurations
 
 
 def test_pairs_after_srdf(anymal_b):
-    assert anymal_b.collision.num_pairs == 514  # NOTES.md: 41 primitives, 514 pairs after the SRDF
+    assert anymal_b.collision.num_pairs == 514  # docs/design.md#robots: 41 primitives, 514 pairs after the SRDF
 
 
 def test_standing_is_collision_free(robot):
@@ -29,4 +29,4 @@ def test_random_configurations_often_collide():
     q = random_configurations(anymal_b, 200, seed=4)
     hits = anymal_b.self_collision(q)
     assert hits.shape == (200,) and hits.dtype == bool
-    assert 0.5 < hits.mean() < 1.0  # NOTES.md: 424 of 500 within the URDF limits
+    assert 0.5 < hits.mean() < 1.0  # docs/design.md#robots: most collide within the URDF limits (424 of 500)

@@ -1,5 +1,5 @@
 """Models and training on tiny data: the loss falls, checkpoints round-trip exactly and refuse foreign
-configurations, gradients reach the encoder from each head, the stance encoding matches DESIGN.md."""
+configurations, gradients reach the encoder from each head, the stance encoding matches docs/design.md#gait."""
 
 from __future__ import annotations
 
@@ -17,12 +17,6 @@ from latentctl.training import TrainConfig, load_checkpoint, save_checkpoint, tr
 from latentctl.training.evaluate import evaluate_run
 
 TINY = TrainConfig(epochs=6, patience=6, batch_size=64, seed=0, beta=1e-2, pose_head=False, oracle_rounds=0)
-
-
-@pytest.fixture(scope="module")
-def tiny_data(tmp_path_factory):
-    return generate(make_config(n=480, shard_size=240, seed=3), tmp_path_factory.mktemp("tiny"), workers=1,
-                    progress=False)
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +110,7 @@ def test_input_classifier_trains_and_evaluates(tiny_data, tmp_path):
 
 def test_evaluation_metrics(latent_run, tiny_data):
     m = evaluate_run(latent_run, tiny_data)
-    assert m["states"] == round(0.2 * 480) and m["same_dataset_as_training"]
+    assert m["states"] == round(0.2 * tiny_data.config["n"]) and m["same_dataset_as_training"]
     assert set(m["reconstruction"]) == {"q", "feet", "tau", "forces", "g_b"}
     assert len(m["posterior_variance"]) == 64 and 0 <= m["active_dimensions"] <= 64
     assert m["joint_error_max_per_state"]["p95"] >= m["joint_error_max_per_state"]["median"] > 0
@@ -210,6 +204,16 @@ def test_figures_and_kernel_pca(latent_run, tiny_data):
     p = kernel_pca(z)
     assert p.shape == (100, 2) and abs(p[:, 0].mean()) < 1e-9
     assert np.sign(p[:50, 0]).std() == 0 and np.sign(p[:50, 0][0]) != np.sign(p[50:, 0][0])  # clusters split
+    # scikit-learn's projection equals the closed form the figures used before it (up to each component's sign)
+    z = rng.normal(size=(120, 4))
+    sq = np.sum(z ** 2, axis=1)
+    d2 = np.maximum(sq[:, None] + sq[None, :] - 2 * z @ z.T, 0.0)
+    K = np.exp(-d2 / np.median(d2[np.triu_indices(len(z), 1)]))
+    one = np.full(K.shape, 1.0 / len(z))
+    vals, vecs = np.linalg.eigh(K - one @ K - K @ one + one @ K @ one)
+    closed_form = vecs[:, ::-1][:, :2] * np.sqrt(vals[::-1][:2])
+    np.testing.assert_allclose(np.abs(kernel_pca(z)), np.abs(closed_form), atol=1e-9)
+    assert np.all(np.abs(np.sum(kernel_pca(z) * closed_form, axis=0)) > 0.999 * np.sum(closed_form ** 2, axis=0))
     paths = latent_figures(latent_run, tiny_data, points=90)
     assert all(path.is_file() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for path in paths)
 

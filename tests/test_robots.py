@@ -20,7 +20,7 @@ def test_unknown_robot_lists_available():
 def test_standing_configuration_from_srdf(anymal_b):
     np.testing.assert_array_equal(anymal_b.standing, [-0.1, 0.7, -1, -0.1, -0.7, 1, 0.1, 0.7, -1, 0.1, -0.7, 1])
     feet = anymal_b.foot_positions(anymal_b.standing)
-    # NOTES.md: standing feet at (+-0.3699, +-0.1986, -0.4792).
+    # docs/design.md#robots: standing feet at (+-0.3699, +-0.1986, -0.4792).
     np.testing.assert_allclose(np.abs(feet), np.tile([0.3699, 0.1986, 0.4792], (4, 1)), atol=1e-4)
     np.testing.assert_allclose(np.sign(feet[:, :2]), [[1, 1], [-1, 1], [1, -1], [-1, -1]])
 

@@ -190,7 +190,7 @@ def test_unstable_states_get_least_violating_forces(robot, oracle, pin_ref):
         v_min, x_ref = ref._phase1(lp)
         w, eps = latentctl._core.VIOLATION_WEIGHT, latentctl._core.SLACK_REGULARISATION
 
-        def objective(x):  # DESIGN.md's L1-slack problem, slacks at their optimum for x
+        def objective(x):  # the L1-slack problem of docs/design.md, Statics; slacks at their optimum for x
             slack = np.maximum(0.0, lp["A_ub"] @ x - lp["b_ub"])
             return x @ x + w * slack.sum() + eps * slack @ slack
 

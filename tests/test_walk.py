@@ -70,12 +70,10 @@ def test_plan_follows_the_cycle_of_eight_stances():
 
 
 @pytest.fixture(scope="module")
-def loco_run(tmp_path_factory):
-    from latentctl.data import generate, make_config
+def loco_run(tiny_data, tmp_path_factory):
     from latentctl.training import TrainConfig, train
 
-    root = tmp_path_factory.mktemp("walk")
-    data = generate(make_config(n=960, shard_size=480, seed=4), root / "data", workers=1, progress=False)
+    data, root = tiny_data, tmp_path_factory.mktemp("walk")
     train(data, root / "loco", TrainConfig(epochs=30, patience=30, beta=0.3, locomotion=True), progress=False)
     train(data, root / "plain", TrainConfig(epochs=2, patience=2, beta=0.3, pose_head=False), progress=False)
     return data, root

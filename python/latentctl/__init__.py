@@ -1,7 +1,7 @@
 """latentctl: latent-space control with semantic constraints for quadruped locomotion.
 
 The compiled core (``latentctl._core``) holds the robot model, kinematics and statics; this package
-re-exports what users need. Everything is SI and in the base frame (DESIGN.md).
+re-exports what users need. Everything is SI and in the base frame (docs/design.md#frames-and-state).
 """
 
 from latentctl._core import (

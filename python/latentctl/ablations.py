@@ -1,4 +1,4 @@
-"""The stabilisation ablation table: each mechanism of DESIGN.md a row, on unstable training-split states
+"""The stabilisation ablation table: each mechanism of docs/design.md a row, on unstable training-split states
 (settings are chosen there; the test split is kept for the final table). Models come from a sweep directory
 (`latentctl sweep`): latent-beta=B-forces=F and input-forces=F runs."""
 
@@ -12,6 +12,7 @@ from typing import Any
 
 from dataclasses import dataclass
 
+from latentctl.cluster import map_tasks
 from latentctl.control.judge import judge_readings
 from latentctl.control.stabilise import StabiliseConfig, stabilise
 from latentctl.data import Dataset
@@ -112,8 +113,8 @@ def ablate(models: str | os.PathLike, data: str | os.PathLike, out: str | os.Pat
            mining_episodes: int = 2000, derived: bool = True) -> list[dict[str, Any]]:
     """Run every ablation whose model exists in `models`; rows are cached in out/ablations.json. Robustified
     runs (pose head, oracle rounds with `mining_episodes` per round) are derived into out/models first
-    (`derived=False` leaves their rows out). With
-    `scheduler` (or workers > 1, a local Dask cluster) every row is a cluster task."""
+    (`derived=False` leaves their rows out). Each row is a task of latentctl.cluster.map_tasks: inline, on a
+    local cluster of `workers` processes, or on `scheduler`."""
     models, out = Path(models), Path(out)
     out.mkdir(parents=True, exist_ok=True)
     dataset = Dataset(data)
@@ -131,17 +132,8 @@ def ablate(models: str | os.PathLike, data: str | os.PathLike, out: str | os.Pat
         cache[row["setting"]] = row
         write_json_atomic(cache_path, list(cache.values()), indent=1)
 
-    if scheduler is not None or workers > 1:
-        from latentctl.cluster import cluster_client, run_tasks
-
-        with cluster_client(scheduler, workers) as client:
-            failed = run_tasks(client, _ablation_row, todo, [j[0] for j in todo], lambda i, row: keep(row))
-        if failed:
-            raise ValueError(f"{len(failed)} ablation(s) failed on the cluster after retries: " +
-                             "; ".join(f"{k}: {v}" for k, v in sorted(failed.items())))
-    else:
-        for job in todo:
-            keep(_ablation_row(*job))
+    map_tasks(_ablation_row, todo, [j[0] for j in todo], what="ablation", workers=workers, scheduler=scheduler,
+              on_done=lambda i, row: keep(row))
     rows = [cache[job[0]] for job in jobs]
     write_text_atomic(out / "ablations.md", format_ablations(rows, episodes) + "\n")
     return rows

@@ -81,23 +81,39 @@ def field_comments(config: type) -> dict[str, str]:
     return docs
 
 
-def add_config_flags(parser: argparse.ArgumentParser, config: type, help: dict[str, str] | None = None,
-                     choices: dict[str, tuple[str, ...]] | None = None, skip: Sequence[str] = ()) -> None:
-    """One `--field-name` flag per scalar field of the dataclass `config`, typed by its default (bool fields get
-    --x/--no-x; a None default takes its annotation's type); every flag defaults to None, so that only the flags
-    given override the config's defaults (`config_from_args`). Fields without a plain default are skipped."""
-    help, choices = {**field_comments(config), **(help or {})}, choices or {}
+def add_config_flags(parser: argparse.ArgumentParser | argparse._ArgumentGroup, config: type,
+                     help: dict[str, str] | None = None, choices: dict[str, tuple[str, ...]] | None = None,
+                     skip: Sequence[str] = (), types: dict[str, Any] | None = None) -> None:
+    """One `--field-name` flag per scalar field of the dataclass `config`, typed by its default or, for a None
+    default, by its annotation (bool fields get --x/--no-x), or by `types` (an argparse type per field); every
+    flag defaults to None, so that only the flags given override the config's defaults (`config_from_args`).
+    Fields without a plain scalar default are skipped."""
+    help, choices, types = {**field_comments(config), **(help or {})}, choices or {}, types or {}
     for f in dataclasses.fields(config):
-        if f.name in skip or f.default is dataclasses.MISSING:
+        if f.name in skip or f.default is dataclasses.MISSING or isinstance(f.default, (tuple, list, dict)):
             continue
         flag, default = "--" + f.name.replace("_", "-"), f.default
         text = f"{help.get(f.name, f'see {config.__name__}.{f.name}')} (default {default})"
-        if isinstance(default, bool):
+        annotated = str(f.type).split("|")[0].strip()
+        if isinstance(default, bool) or annotated == "bool":
             parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=None, help=text)
         else:
-            kind = type(default) if default is not None else {"int": int, "str": str}.get(
-                str(f.type).split("|")[0].strip(), float)
+            kind = types.get(f.name) or (type(default) if default is not None else
+                                         {"int": int, "str": str}.get(annotated, float))
             parser.add_argument(flag, dest=f.name, type=kind, default=None, choices=choices.get(f.name), help=text)
+
+
+def add_cluster_flags(parser: argparse.ArgumentParser, tasks: str, scheduler: bool = True) -> None:
+    """`--workers` (the same default everywhere: one per core) and `--scheduler`: where the `tasks` run
+    (latentctl.cluster.map_tasks)."""
+    from latentctl.cluster import DEFAULT_WORKERS
+
+    parser.add_argument("--workers", type=positive_int, default=DEFAULT_WORKERS,
+                        help=f"worker processes for the {tasks}: 1 runs them in this process, more on a local Dask "
+                             f"cluster on 127.0.0.1 (default: one per core, here {DEFAULT_WORKERS})")
+    if scheduler:
+        parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                            help=f"run the {tasks} as tasks on this running Dask scheduler (docs/cluster.md)")
 
 
 def config_from_args(config: type, args: argparse.Namespace, defaults: dict[str, Any] | None = None) -> Any:

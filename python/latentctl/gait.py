@@ -1,4 +1,4 @@
-"""The static walk of DESIGN.md: eight stances, footfall order LH, LF, RH, RF.
+"""The static walk of docs/design.md#gait: eight stances, footfall order LH, LF, RH, RF.
 
 Stances 0, 2, 4, 6 have all four feet down; stance 2k+1 lies between them while foot FOOTFALL[k] swings.
 Stance labels have four outputs: all-feet-down stance 2k is e_k, swing stance 2k+1 is e_k + e_{k+1 mod 4}.
@@ -8,7 +8,7 @@ Nominal footholds (offsets along x from each foot's standing place, step length 
   (FOOTFALL[k]) rearmost and the one that landed last frontmost;
 - in swing stance 2k+1 the swinging foot is at mid-swing, L/2 ahead of where it lifted off (-3L/8 + L/2 =
   +L/8), and every other foot halfway between its places in stances 2k and 2k+2 (the body has advanced
-  L/8: the choice latentctl makes where DESIGN.md is silent).
+  L/8: the choice latentctl makes where the paper is silent, docs/design.md#gait).
 """
 
 from __future__ import annotations

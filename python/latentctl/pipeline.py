@@ -132,15 +132,9 @@ EXPERIMENTS: dict[str, tuple[str, dict[str, Any]]] = {
 
 
 def _bench(out: Path, dataset) -> None:
-    from latentctl.timing import add_speed_ups, oracle_timings
+    from latentctl.timing import add_speed_ups, bench_run
 
-    from latentctl.runs import open_run
-
-    cols = dataset.columns("test")
-    x = open_run(out / "latent", dataset).arrays("test")["x"]
-    n = min(1000, len(cols["q"]))
-    inputs = (x[:n], cols["q"][:n], cols["g_b"][:n], cols["contacts"][:n], dataset)
-    rows = oracle_timings(str(out / "latent"), *inputs) + oracle_timings(str(out / "input"), *inputs, analytical=False)
+    rows = bench_run(out / "latent", dataset) + bench_run(out / "input", dataset, analytical=False)
     add_speed_ups(rows)  # the analytical oracle is timed once, for both models
     write_json_atomic(out / "bench.json", rows)
 

@@ -171,3 +171,38 @@ def load_robot(robot: str | os.PathLike = "anymal_b", srdf_path: str | os.PathLi
     if name.endswith(".urdf") or Path(name).is_file():
         return Robot(name, srdf_path, DEFAULT_FEET if feet is None else feet)
     raise ValueError(f"unknown robot '{name}'; available: {', '.join(available_robots())}, or a path to a .urdf file")
+
+
+def describe_robot(robot: Robot, friction: float = 0.5, torque_limit: float = 40.0) -> str:
+    """The model facts of `robot` as text (`latentctl info`): mass, joints with their limits, standing pose and
+    gravity torques, feet and CoM at standing [m, base frame], self-collision, and the oracle's verdict at
+    standing with all feet down and with each foot lifted (friction μ, |τ| <= torque_limit [N m])."""
+    from latentctl.constants import G_WORLD
+
+    q = robot.standing
+    feet = robot.foot_positions(q)
+    com = robot.center_of_mass(q)
+    tau = robot.gravity_torques(q, G_WORLD)
+    lines = [f"robot      {robot.urdf_path}",
+             f"mass       {robot.total_mass:.4f} kg (base {robot.base_mass:.4f} kg), {robot.nq} joints",
+             f"{'joint':8s} {'lower':>8s} {'upper':>8s} {'effort':>8s} {'vel':>7s} {'standing':>9s} {'G(q)':>8s}"]
+    lines += [f"{name:8s} {robot.lower_limits[j]:8.3f} {robot.upper_limits[j]:8.3f} {robot.effort_limits[j]:8.1f} "
+              f"{robot.velocity_limits[j]:7.2f} {q[j]:9.3f} {tau[j]:8.3f}" for j, name in enumerate(robot.joint_names)]
+    lines.append("feet at standing, base frame [m]:")
+    lines += [f"  {name:8s} {p[0]:+.4f} {p[1]:+.4f} {p[2]:+.4f}" for name, p in zip(robot.foot_names, feet)]
+    lines.append(f"CoM at standing, base frame [m]: {com[0]:+.4f} {com[1]:+.4f} {com[2]:+.4f}")
+    lines.append(f"standing base height {-feet[:, 2].mean():.4f} m; self-collision at standing: "
+                 f"{bool(robot.self_collision(q))} ({robot.collision.num_pairs} pairs checked)")
+    oracle = _core.StabilityOracle(robot, friction=friction, torque_limit=torque_limit)
+    lines.append(f"static stability at standing (mu {oracle.friction}, |tau| <= {torque_limit} N m, "
+                 f"{oracle.cone_edges}-edge pyramid):")
+    for lifted in (None, 0, 1, 2, 3):
+        contacts = np.ones(4, dtype=bool)
+        if lifted is not None:
+            contacts[lifted] = False
+        r = oracle.check(q, G_WORLD, contacts, margin=True)
+        stance = "all feet down" if lifted is None else f"{robot.foot_names[lifted]} lifted"
+        normal = "  ".join(f"{f:6.1f}" for f in r["forces"][:, 2])
+        lines.append(f"  {stance:16s} stable={str(r['stable']):5s} margin {r['margin'] * 1e3:+7.1f} mm  "
+                     f"normal forces [N] {normal}  max |tau| {np.abs(r['torques']).max():5.1f} N m")
+    return "\n".join(lines)

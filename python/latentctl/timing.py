@@ -4,6 +4,7 @@ one (lp label single/batched, Ipopt exact cone). The paper: 0.72 ms (network) vs
 
 from __future__ import annotations
 
+import os
 import time
 from typing import TYPE_CHECKING, Any, Callable
 
@@ -90,6 +91,20 @@ def oracle_timings(run: str, x: np.ndarray, q: np.ndarray, g: np.ndarray, contac
     if analytical:
         add_speed_ups(out)
     return out
+
+
+def bench_run(run: str | os.PathLike, data: "str | os.PathLike | Dataset", states: int = 1000,
+              analytical: bool = True) -> list[dict[str, Any]]:
+    """`oracle_timings` of run `run` on the first `states` test states of its dataset `data`, in the run's own
+    x layout (`latentctl bench`, and the report of `reproduce`)."""
+    from latentctl.runs import open_run
+
+    opened = open_run(run, data)
+    cols = opened.dataset.columns("test")
+    x = opened.arrays("test")["x"]
+    n = min(states, len(x))
+    return oracle_timings(str(run), x[:n], cols["q"][:n], cols["g_b"][:n], cols["contacts"][:n], opened.dataset,
+                          analytical=analytical)
 
 
 def add_speed_ups(rows: list[dict[str, Any]]) -> None:

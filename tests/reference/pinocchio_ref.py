@@ -1,7 +1,7 @@
 """Pinocchio as the independent reference for every kinematic quantity of the C++ core.
 
 A free-flyer model at the identity base pose makes the world frame the base frame (a fixed-base model
-would drop the base link's mass: see NOTES.md). Gravity torques use a fixed-base model with its gravity
+would drop the base link's mass: docs/design.md#build-facts). Gravity torques use a fixed-base model with its gravity
 set to g_b.
 """
 

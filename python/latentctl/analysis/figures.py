@@ -21,20 +21,15 @@ def save_figure(fig, path: Path) -> Path:
 
 
 def kernel_pca(z: np.ndarray, components: int = 2, gamma: float | None = None) -> np.ndarray:
-    """RBF kernel PCA of points z (N, d) -> (N, components). gamma defaults to 1 / (2 median^2) of the
-    pairwise distances (the median heuristic)."""
-    sq = np.sum(z ** 2, axis=1)
-    d2 = np.maximum(sq[:, None] + sq[None, :] - 2 * z @ z.T, 0.0)
+    """RBF kernel PCA of points z (N, d) -> (N, components), by scikit-learn's KernelPCA (dense eigensolver,
+    signs fixed by sklearn). gamma [1/length^2] defaults to 1 / median of the squared pairwise distances
+    (the median heuristic: 1 / (2 sigma^2) with sigma^2 = median / 2)."""
+    from scipy.spatial.distance import pdist
+    from sklearn.decomposition import KernelPCA
+
     if gamma is None:
-        med = np.median(d2[np.triu_indices(len(z), 1)])
-        gamma = 1.0 / max(med, 1e-12)  # = 1 / (2 sigma^2) with sigma^2 = median / 2
-    K = np.exp(-gamma * d2)
-    n = len(z)
-    one = np.full((n, n), 1.0 / n)
-    Kc = K - one @ K - K @ one + one @ K @ one
-    vals, vecs = np.linalg.eigh(Kc)
-    idx = np.argsort(vals)[::-1][:components]
-    return vecs[:, idx] * np.sqrt(np.maximum(vals[idx], 0.0))
+        gamma = 1.0 / max(float(np.median(pdist(z, "sqeuclidean"))), 1e-12)
+    return KernelPCA(components, kernel="rbf", gamma=gamma, eigen_solver="dense").fit_transform(z)
 
 
 def latent_figures(run: str | os.PathLike, data, points: int = 2000, seed: int = 0) -> list[Path]:

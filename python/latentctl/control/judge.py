@@ -1,7 +1,7 @@
 """Judging stabilisation trajectories by physics (the C++ core), not by the network.
 
 A trajectory is x_t (T+1, d) at 200 Hz; from its joint angles the core computes feet and CoM, with its
-decoded g_b the support polygon and stability. Two readings (DESIGN.md "Experiments"):
+decoded g_b the support polygon and stability. Two readings (docs/design.md#stabilisation-protocol-strict-judging):
 
 - strict (the headline): the trajectory starts at the true state x0; success = at the final step the CoM
   projection along the decoded g_b lies in the (shrunk) support polygon of the initial contact feet, and at
@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 import latentctl
+from latentctl.constants import RATE_HZ
 from latentctl.data import layout_slices
 
 MARGINS = (0.0, 0.07, 0.13, 0.19, 0.25, 0.31)
@@ -37,11 +38,11 @@ class Trajectories:
     g_b: np.ndarray
     contacts: np.ndarray
     p_stable: np.ndarray | None = None
-    rate: float = 200.0
+    rate: float = RATE_HZ
 
     @classmethod
     def from_x(cls, x: np.ndarray, contacts: np.ndarray, layout: list, p_stable: np.ndarray | None = None,
-               rate: float = 200.0) -> "Trajectories":
+               rate: float = RATE_HZ) -> "Trajectories":
         cols = layout_slices(layout)
         q, g = x[..., cols["q"]], x[..., cols["g_b"]]
         return cls(q=np.ascontiguousarray(q, dtype=np.float64), g_b=np.ascontiguousarray(g, dtype=np.float64),
@@ -153,7 +154,7 @@ def summarise(verdicts: dict[str, np.ndarray]) -> dict[str, Any]:
 
 def judge_readings(x: np.ndarray, x_first_decoded: np.ndarray, contacts: np.ndarray, layout: list,
                    robot: latentctl.Robot, oracle: latentctl.StabilityOracle | None = None,
-                   p_stable: np.ndarray | None = None, rate: float = 200.0,
+                   p_stable: np.ndarray | None = None, rate: float = RATE_HZ,
                    collisions: bool = True) -> dict[str, dict[str, Any]]:
     """Summaries of a stabilisation result in both readings: strict (x starts at the true state) and loose
     (the first pose replaced by the first decoded one)."""

@@ -2,7 +2,8 @@
 stable ones, in the latent space of the VAE (latent-AM) or in input space through the baseline classifier
 (input-AM). Every step is one sample of a 200 Hz trajectory.
 
-Remedies of DESIGN.md's prototype, each an option (and an ablation row):
+Remedies for what the prototypes found (docs/design.md, "Stabilisation protocol"), each an option (and an
+ablation row):
 - delta decoding: x_t = x0 + dec(z_t) - dec(z_0), so the trajectory starts exactly at the true state;
 - re-encoding after each step: z_t <- mu(dec(z_t));
 - a hinge on the stability logit (push to a target logit, then stop) instead of BCE(1, y');

@@ -1,4 +1,4 @@
-"""Walking by latent trajectory optimisation (the paper's locomotion result; DESIGN.md "Locomotion").
+"""Walking by latent trajectory optimisation (the paper's locomotion result; docs/design.md#walking).
 
 A trajectory Z (N, 64) of latents is optimised by gradient descent (the AM API of am.py) in windows of
 N = 400 samples at 200 Hz, each window taking the gait from one of the eight stances to the next:
@@ -10,10 +10,10 @@ target, whose next-stance part ramps linearly over the window. Windows chain thr
 where the previous ended, its first latents initialised with the last one repeated); the first starts at the
 encoding of the true standing state, which counts as stance 0 (all feet down, LH about to swing).
 
-The paper's loss alone does not give an executable walk (DESIGN.md's prototype: the CoM sits outside the
-support triangle while the stability head says stable, and the stance feet slide). Three optional terms act
-on what the robot would execute, the forward kinematics of the decoded joint angles (control/kinematics.py),
-each with its own weight (0 switches it off; docs/walking.md has the ablation):
+The paper's loss alone does not give an executable walk (the locomotion prototype, docs/design.md#walking: the
+CoM sits outside the support triangle while the stability head says stable, and the stance feet slide). Three
+optional terms act on what the robot would execute, the forward kinematics of the decoded joint angles
+(control/kinematics.py), each with its own weight (0 switches it off; docs/walking.md has the ablation):
 
 - support: the CoM projection inside the support polygon of the planned contacts, shrunk by a margin; in the
   first part of each lift-off window the CoM is moved over the coming support triangle while all four feet

@@ -3,6 +3,7 @@ stance transition asks for (plan_window), derived from the gait alone."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,9 +46,10 @@ class WalkConfig:
             raise ValueError("cycles must be positive, horizon at least 4 and iterations nonnegative")
         if not self.alpha > 0:
             raise ValueError("alpha must be positive")
-        for name in ("smooth_weight", "speed_weight", "max_speed", "lambda_stability", "lambda_stance", "support_weight",
-                     "support_margin", "contact_weight", "clearance_weight", "clearance", "swing_weight",
-                     "oracle_weight", "oracle_margin"):
+        # every loss weight (a new term's field included) and the terms' other nonnegative parameters
+        weights = [f.name for f in dataclasses.fields(self) if f.name.endswith("_weight")]
+        for name in weights + ["max_speed", "lambda_stability", "lambda_stance", "support_margin", "clearance",
+                               "oracle_margin"]:
             if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise ValueError(f"{name} must be finite and nonnegative")
         if not 0 < self.shift_fraction <= 0.5:

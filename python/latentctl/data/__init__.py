@@ -1,4 +1,4 @@
-"""Dataset generation and loading (DESIGN.md "Dataset")."""
+"""Dataset generation and loading (docs/design.md#dataset)."""
 
 from latentctl.data.config import PRESETS, GenerationConfig, make_config
 from latentctl.data.dataset import Dataset, layout_slices, x_layout

@@ -1,4 +1,4 @@
-"""Parameters of dataset generation, with the defaults of DESIGN.md and the paper.
+"""Parameters of dataset generation, with the defaults of docs/design.md#dataset and the paper.
 
 Every parameter is recorded in the dataset's metadata; flags and a config file (JSON or TOML, keys as the
 field names) override them; a preset changes several at once.
@@ -33,7 +33,7 @@ class GenerationConfig:
     tilt_range: float = 0.1                 #: roll and pitch uniform +- [rad]
     friction: float = 0.5                   #: mu of the oracle
     torque_limit: float = 40.0              #: |tau| limit of the oracle [N m]
-    cone_edges: int = 4
+    cone_edges: int = 4                     #: edges of the friction pyramid inscribed in the cone
     com_iterations: int = 3                 #: fixed-point passes placing the CoM (it moves with q)
     preset: str = "paper"                   #: "paper", "actuation" or "terrain" (see PRESETS)
     step_height: float = 0.0                #: terrain: each foot's ground raised by uniform [0, step_height] [m]
@@ -104,8 +104,9 @@ TERRAIN_FIELDS = ("step_height", "slope")
 MAX_SHARDS = 100_000
 
 
-#: Presets: the paper's setting, and DESIGN.md's actuation-bound setting (tau_max 20 N m, near the actuators'
-#: continuous rating, and base heights down to -120 mm) under which the torque limits decide labels.
+#: Presets: the paper's setting, and the actuation-bound setting of docs/design.md#dataset (tau_max 20 N m,
+#: near the actuators' continuous rating, and base heights down to -120 mm) under which the torque limits
+#: decide labels.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "actuation": {"torque_limit": 20.0, "base_height_range": (-0.12, 0.03)},

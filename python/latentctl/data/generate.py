@@ -5,7 +5,7 @@ Work is split into shards of ``shard_size`` states; shard k draws from its own g
 So the data do not depend on how many workers run or in which order shards finish, and a rerun after an
 interruption regenerates exactly the missing shards.
 
-Sampling one state (DESIGN.md "Dataset"): nominal footholds from the standing configuration plus the
+Sampling one state (docs/design.md#dataset): nominal footholds from the standing configuration plus the
 stance's stride offsets (gait.py), the swing foot raised to a height drawn from ``swing_heights``; the CoM
 uniform within +-com_range_x / +-com_range_y of the four nominal footholds' centroid; base height and roll /
 pitch uniform around standing (so g_b varies); joint angles by IK (the base is shifted until the CoM lands
@@ -17,10 +17,8 @@ force distributions.
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import contextlib
 import json
-import multiprocessing as mp
 import sys
 import time
 from pathlib import Path
@@ -30,6 +28,7 @@ import numpy as np
 
 import latentctl
 from latentctl import gait
+from latentctl.cluster import map_tasks
 from latentctl.constants import G_WORLD
 from latentctl.data.config import GenerationConfig
 from latentctl.data.dataset import (
@@ -199,33 +198,18 @@ class ShardSampler:
         }
 
 
-# --- worker processes ------------------------------------------------------------------------------------
+# --- the task: one shard --------------------------------------------------------------------------------
 
-_SAMPLER: ShardSampler | None = None
+_SAMPLER: tuple[str, ShardSampler] | None = None  # (fingerprint, sampler) last used in this process
 
 
-def _init_worker(config_dict: dict[str, Any]) -> None:
+def _shard_task(config_dict: dict[str, Any], shard: int, out: str, fp: str) -> tuple[int, dict[str, int]]:
+    """One shard, inline or on a cluster worker; the sampler (robot, oracle, collision model) is built once per
+    process and dataset."""
     global _SAMPLER
-    latentctl.set_num_threads(1)  # one process per core: no nested threading
-    _SAMPLER = ShardSampler(GenerationConfig.from_dict(config_dict))
-
-
-_CLUSTER_SAMPLERS: dict[str, ShardSampler] = {}
-
-
-def _cluster_task(config_dict: dict[str, Any], shard: int, out: str, fp: str) -> tuple[int, dict[str, int]]:
-    """One shard on a cluster worker; the sampler (robot, oracle, collision model) is built once per process."""
-    sampler = _CLUSTER_SAMPLERS.get(fp)
-    if sampler is None:
-        latentctl.set_num_threads(1)
-        sampler = _CLUSTER_SAMPLERS.setdefault(fp, ShardSampler(GenerationConfig.from_dict(config_dict)))
-    return _produce(sampler, shard, Path(out), fp)
-
-
-def _work(args: tuple[int, str, str]) -> tuple[int, dict[str, int]]:
-    shard, out, fp = args
-    assert _SAMPLER is not None
-    return _produce(_SAMPLER, shard, Path(out), fp)
+    if _SAMPLER is None or _SAMPLER[0] != fp:
+        _SAMPLER = (fp, ShardSampler(GenerationConfig.from_dict(config_dict)))
+    return _produce(_SAMPLER[1], shard, Path(out), fp)
 
 
 def _produce(sampler: ShardSampler, shard: int, out: Path, fp: str) -> tuple[int, dict[str, int]]:
@@ -262,22 +246,23 @@ def _exclusive(out: Path) -> Iterator[None]:
 
 
 def generate(config: GenerationConfig, out: str | Path, workers: int = 1, progress: bool = True,
-             log: Callable[[str], None] = print, scheduler: str | None = None, cluster: bool = False) -> Dataset:
+             log: Callable[[str], None] = print, scheduler: str | None = None) -> Dataset:
     """Generate (or finish) the dataset of `config` in directory `out`; returns it, validated.
 
-    workers = 1 runs in this process; workers > 1 uses that many local processes (a local Dask cluster on
-    127.0.0.1 when `cluster`, else a process pool); `scheduler` sends the shards to a running Dask cluster.
+    workers = 1 runs in this process (the core's threads label each batch); workers > 1 runs the shards on a
+    local Dask cluster of that many processes on 127.0.0.1; `scheduler` sends them to a running Dask cluster
+    (latentctl.cluster.map_tasks). The same seed gives byte-identical shards whatever the workers.
     Raises ValueError when `out` holds a dataset made with other parameters or another robot, when another
     `generate` is writing `out`, or when shards fail on a cluster after their retries (named in the message).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with _exclusive(out):
-        return _generate(config, out, workers, progress, log, scheduler, cluster)
+        return _generate(config, out, workers, progress, log, scheduler)
 
 
 def _generate(config: GenerationConfig, out: Path, workers: int, progress: bool, log: Callable[[str], None],
-              scheduler: str | None, cluster: bool) -> Dataset:
+              scheduler: str | None) -> Dataset:
     robot = latentctl.load_robot(config.robot)
     robot_meta = robot_description(robot)
     fp = fingerprint(config.to_dict(), robot_meta)
@@ -313,36 +298,10 @@ def _generate(config: GenerationConfig, out: Path, workers: int, progress: bool,
         log(f"resuming: {config.num_shards - len(todo)} of {config.num_shards} shards already complete")
     bar = _progress_bar(config.n, done_states, progress)
     t0 = time.perf_counter()
-    cluster_address = None
     try:
-        if scheduler is not None or cluster:
-            from latentctl.cluster import address, cluster_client, run_tasks
-
-            with cluster_client(scheduler, workers) as client:
-                cluster_address = address(client)
-                failures: dict[str, int] = {}
-
-                def done(i: int, result: Any) -> None:
-                    bar.update(dataset.shard_rows(todo[i]))
-                    bar.set_postfix(failed=len(failures))
-
-                failed = run_tasks(client, _cluster_task, [(config.to_dict(), k, str(out), fp) for k in todo],
-                                   [shard_name(k) for k in todo], done)
-            if failed:
-                raise ValueError(f"{len(failed)} shard(s) failed on the cluster after retries: " +
-                                 "; ".join(f"{name}: {err}" for name, err in sorted(failed.items())) +
-                                 " (the other shards are complete; rerun to retry)")
-        elif workers <= 1:
-            sampler = ShardSampler(config)
-            for k in todo:
-                _produce(sampler, k, out, fp)
-                bar.update(dataset.shard_rows(k))
-        else:
-            ctx = mp.get_context("spawn")
-            with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init_worker,
-                                        initargs=(config.to_dict(),)) as pool:
-                for k, _ in pool.map(_work, [(k, str(out), fp) for k in todo]):
-                    bar.update(dataset.shard_rows(k))
+        cluster_address = map_tasks(_shard_task, [(config.to_dict(), k, str(out), fp) for k in todo],
+                                    [shard_name(k) for k in todo], what="shard", workers=workers, scheduler=scheduler,
+                                    on_done=lambda i, result: bar.update(dataset.shard_rows(todo[i])))
     finally:
         bar.close()
     elapsed = time.perf_counter() - t0

@@ -1,19 +1,21 @@
 """The pose head: a stability head that reads the decoded pose through the robot's kinematics.
 
 The paper's stability head reads the latent z, so activation maximisation can find latents the head calls
-stable whose decoded pose is not (it is "fooled" off the data manifold, DESIGN.md). The pose head is the same
-small network (three layers of 64, ELU) on features of the pose itself, computed from the joint angles by
-forward kinematics (the core's, differentiable through its Jacobians):
+stable whose decoded pose is not (it is "fooled" off the data manifold:
+docs/design.md#stabilisation-protocol-strict-judging). The pose head is the same small network (three layers
+of 64, ELU) on features of the pose itself, computed from the joint angles by forward kinematics (the core's,
+differentiable through its Jacobians):
 
 - the contact feet relative to the CoM (4 x 3), rotated into the gravity-aligned frame (z along -g_b) and
   divided by FEATURE_SCALE, zero for feet not in contact;
 - the gravity direction g_b / |g_b| in the base frame (3);
 - the contact flags (4).
 
-These are what decides static stability (DESIGN.md's equilibrium depends on q only through the feet, the
-CoM and the Jacobians), so the decision function the head learns cannot be moved by latent directions that
-leave the pose unchanged. Outputs: a stability logit and the support-polygon margin (cm), which gives the
-head a target whose gradient points into the polygon even where the label is saturated.
+These are what decides static stability (the equilibrium of docs/design.md#statics-and-the-stability-lp
+depends on q only through the feet, the CoM and the Jacobians), so the decision function the head learns
+cannot be moved by latent directions that leave the pose unchanged. Outputs: a stability logit and the
+support-polygon margin (cm), which gives the head a target whose gradient points into the polygon even where
+the label is saturated.
 """
 
 from __future__ import annotations

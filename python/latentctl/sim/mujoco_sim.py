@@ -1,11 +1,12 @@
 """MuJoCo model of a bundled robot from the same URDF as the core, and PD tracking of a joint trajectory.
 
-Facts this relies on (NOTES.md): the raw ANYmal URDFs do not load, because ANYmal B's dummy base inertia and
-ANYmal C's camera and hatch inertias are not positive definite: each rejected tensor is replaced by its
-diagonal. The floating base gets a free joint; inertias come from the URDF, never from geometry (otherwise
-ANYmal C's base silently weighs 29 kg more). Contacts: elliptic cones with impratio 100 (pyramidal cones
-let standing feet creep), robot-floor pairs only (the thigh protectors overlap the base at standing).
-MuJoCo orders joints as the URDF lists them; everything here maps by joint name to the core's order.
+Facts this relies on (docs/design.md#simulation-mujoco): the raw ANYmal URDFs do not load, because ANYmal B's
+dummy base inertia and ANYmal C's camera and hatch inertias are not positive definite: each rejected tensor is
+replaced by its diagonal. The floating base gets a free joint; inertias come from the URDF, never from
+geometry (otherwise ANYmal C's base silently weighs 29 kg more). Contacts: elliptic cones with impratio 100
+(pyramidal cones let standing feet creep), robot-floor pairs only (the thigh protectors overlap the base at
+standing). MuJoCo orders joints as the URDF lists them; everything here maps by joint name to the core's
+order.
 """
 
 from __future__ import annotations
@@ -17,7 +18,9 @@ from typing import Any, Sequence
 import numpy as np
 
 import latentctl
+from latentctl.constants import RATE_HZ
 from latentctl.sim.terrain import Terrain
+from latentctl.sim.tracking import PDController, TrackingConfig
 
 
 def _sanitised_urdf(path) -> str:
@@ -190,9 +193,9 @@ class Simulation:
     A fall: the base lower than `min_height` [m] or |roll|, |pitch| above `max_tilt` [rad]. `payload` [kg]: a
     point mass added to the base at its origin (a carried load the plan does not know of)."""
 
-    def __init__(self, robot: latentctl.Robot, kp: float = 300.0, kd: float = 6.0, friction: float = 1.0,
-                 min_height: float = 0.25, max_tilt: float = 0.6, timestep: float = 1e-3, payload: float = 0.0,
-                 terrain: Terrain = Terrain()) -> None:
+    def __init__(self, robot: latentctl.Robot, kp: float = TrackingConfig.kp, kd: float = TrackingConfig.kd,
+                 friction: float = 1.0, min_height: float = 0.25, max_tilt: float = 0.6, timestep: float = 1e-3,
+                 payload: float = 0.0, terrain: Terrain = Terrain()) -> None:
         import mujoco
 
         if not (np.isfinite(payload) and payload >= 0):
@@ -252,7 +255,7 @@ class Simulation:
                     points[k] = c.pos
         return flags, points
 
-    def run(self, q_traj: np.ndarray, rate: float = 200.0, settle: float = 0.5,
+    def run(self, q_traj: np.ndarray, rate: float = RATE_HZ, settle: float = 0.5,
             feedforward: np.ndarray | None = None, controller: Any = None,
             pushes: Sequence[Push] = ()) -> SimulationResult:
         """Track q_traj (T, nq) at `rate` [Hz] (linear interpolation at the physics rate) after holding its
@@ -277,12 +280,10 @@ class Simulation:
             raise ValueError(f"feedforward: expected finite torques of shape {q_traj.shape}, got {feedforward.shape}")
         return q_traj, feedforward
 
-    def start(self, q0: np.ndarray, rate: float = 200.0, settle: float = 0.5, feedforward0: np.ndarray | None = None,
+    def start(self, q0: np.ndarray, rate: float = RATE_HZ, settle: float = 0.5, feedforward0: np.ndarray | None = None,
               controller: Any = None, pushes: Sequence[Push] = ()) -> None:
         """Begin a run in pieces (`track`, then `result`): the robot at q0 on the floor, held there for `settle`
         seconds by `controller`, then sampled (row 0). Pushes are timed from the end of the settling."""
-        from latentctl.sim.tracking import PDController
-
         q0s, ff0s = self._checked(np.asarray(q0, dtype=float)[None],
                                   None if feedforward0 is None else np.asarray(feedforward0, dtype=float)[None])
         self.controller = PDController(self.kp, self.kd) if controller is None else controller

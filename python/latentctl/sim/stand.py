@@ -15,10 +15,11 @@ from typing import Any
 import numpy as np
 
 import latentctl
-from latentctl.constants import G_WORLD
+from latentctl.constants import G_WORLD, RATE_HZ
 from latentctl.io import write_json_atomic
 from latentctl.sim.mujoco_sim import Simulation
 from latentctl.sim.terrain import Terrain
+from latentctl.sim.tracking import TrackingConfig
 
 def stand_pose(robot: latentctl.Robot, terrain: Terrain) -> np.ndarray:
     """Joint angles (nq,) [rad] of the robot standing on `terrain`."""
@@ -34,7 +35,7 @@ def stand_pose(robot: latentctl.Robot, terrain: Terrain) -> np.ndarray:
 
 
 def stand_on_terrain(robot: latentctl.Robot, terrain: Terrain, seconds: float = 2.0, friction: float = 0.5,
-                     torque_limit: float = 40.0, kp: float = 300.0, kd: float = 6.0,
+                     torque_limit: float = 40.0, kp: float = TrackingConfig.kp, kd: float = TrackingConfig.kd,
                      out: str | os.PathLike | None = None) -> dict[str, Any]:
     """Hold the standing pose on `terrain` for `seconds` [s] in MuJoCo. Returns the oracle's verdict (label,
     margin [m], depth [N] under the pyramid and label under the exact cone) and the simulation's: fell,
@@ -51,8 +52,8 @@ def stand_on_terrain(robot: latentctl.Robot, terrain: Terrain, seconds: float = 
     exact = latentctl.StabilityOracle(robot, friction=friction, torque_limit=torque_limit, backend="ipopt").check(
         q, g_b, contacts, normals=up)
     sim = Simulation(robot, kp=kp, kd=kd, friction=friction, terrain=terrain)
-    steps = int(round(seconds * 200.0))
-    result = sim.run(np.tile(q, (steps + 1, 1)), rate=200.0, feedforward=np.tile(verdict["torques"], (steps + 1, 1)))
+    steps = int(round(seconds * RATE_HZ))
+    result = sim.run(np.tile(q, (steps + 1, 1)), rate=RATE_HZ, feedforward=np.tile(verdict["torques"], (steps + 1, 1)))
     drift = np.linalg.norm(result.feet_world - result.feet_world[0], axis=2).max(axis=0)
     report = {
         "robot": robot.name, "terrain": str(terrain), "seconds": float(seconds), "friction": float(friction),

@@ -20,6 +20,7 @@ from typing import Any, Sequence
 import numpy as np
 
 import latentctl
+from latentctl.constants import RATE_HZ
 from latentctl.control.judge import SLIP_TOLERANCE  # [m] sliding over a contact phase still counted as held
 from latentctl.control.walk_contacts import contact_phases
 from latentctl.io import atomic_path, write_json_atomic, write_npz_atomic
@@ -126,7 +127,7 @@ class RenderingUnavailable(RuntimeError):
 
 
 def render_gif(sim: Simulation, result: SimulationResult, path: Path, fps: float = 10.0, size=(320, 240),
-               rate: float = 200.0, speedup: float = 2.0, colors: int = 64,
+               rate: float = RATE_HZ, speedup: float = 2.0, colors: int = 64,
                seconds: tuple[float, float] | None = None) -> Path:
     """Replay the simulated states offscreen (MUJOCO_GL=egl by default, set by latentctl.sim) into an
     animated GIF played `speedup` times faster than real time, `fps` frames per second, a palette of

@@ -1,5 +1,6 @@
 """The oracle in the loop: heads trained on the states that activation maximisation visits, labelled by the
-C++ core with the dataset's physics, for rounds (DESIGN.md "Definitions for the next experiments").
+C++ core with the dataset's physics, for rounds ("Oracle in the loop" in
+docs/design.md#stabilisation-protocol-strict-judging).
 
 One round:
 1. run AM (latentctl.control.stabilise.run_am, the run's stabilisation settings) on unstable training-split
@@ -358,3 +359,15 @@ def robustify(run: str | os.PathLike, data: str | os.PathLike | Dataset, out: st
 
 
 __all__ = ["HEADS", "RobustifyConfig", "gradient_cosine", "physical_targets", "robustify", "with_pose_head"]
+
+
+def format_robustify(record: dict[str, Any]) -> str:
+    """The rounds of a `robustify` record as text: what each mined and how often the head was fooled."""
+    lines = [f"{record['seconds']:.1f} s; kept round {record['kept_round']} (fooled {100 * record['fooled']:.1f} % "
+             "of training-split episodes)"]
+    for r in record["rounds"]:
+        lines.append(f"  round {r['round']}: fooled {100 * r['fooled']:.1f} %, strict {100 * r['strict']:.1f} %, "
+                     f"{r['mined']} states mined ({100 * r['mined_stable']:.1f} % stable), head accuracy on them "
+                     f"{100 * r['head_accuracy_on_mined']:.2f} %"
+                     + (f", gradient cosine with physics {r['gradient_cosine']:.3f}" if "gradient_cosine" in r else ""))
+    return "\n".join(lines)

@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 from typing import Any, Sequence
 
+from latentctl.cluster import map_tasks
 from latentctl.data import Dataset
 from latentctl.io import write_json_atomic, write_text_atomic
 from latentctl.runs import run_name
@@ -32,7 +33,8 @@ def _train_and_evaluate(data: str, run: str, cfg: TrainConfig, progress: bool = 
 def sweep(data: str | os.PathLike, out: str | os.PathLike, betas: Sequence[float] = DEFAULT_BETAS,
           forces: Sequence[str] = DEFAULT_FORCES, base: TrainConfig = TrainConfig(), baseline: bool = True,
           progress: bool = True, scheduler: str | None = None, workers: int = 1) -> list[dict[str, Any]]:
-    """Train the grid; with `scheduler` (or workers > 1, a local Dask cluster) every run is a cluster task."""
+    """Train the grid, one task per run (latentctl.cluster.map_tasks: inline, on a local cluster of `workers`
+    processes, or on `scheduler`)."""
     dataset = Dataset(data)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -43,19 +45,12 @@ def sweep(data: str | os.PathLike, out: str | os.PathLike, betas: Sequence[float
                                    oracle_rounds=0) for k, b, f in jobs]
     runs = [out / run_name(k, b, f) for k, b, f in jobs]
     todo = [i for i, run in enumerate(runs) if not (run / "evaluation.json").is_file()]
-    if scheduler is not None or workers > 1:
-        from latentctl.cluster import cluster_client, run_tasks
-
-        with cluster_client(scheduler, workers) as client:
-            failed = run_tasks(client, _train_and_evaluate,
-                               [(str(dataset.path), str(runs[i]), dataclasses.replace(configs[i], threads=1)) for i in todo],
-                               [runs[i].name for i in todo])
-        if failed:
-            raise ValueError(f"{len(failed)} sweep run(s) failed on the cluster after retries: " +
-                             "; ".join(f"{k}: {v}" for k, v in sorted(failed.items())))
-    else:
-        for i in todo:
-            _train_and_evaluate(str(dataset.path), str(runs[i]), configs[i], progress)
+    # cluster tasks train on one thread each (one process per core) and show no progress bar
+    on_cluster = scheduler is not None or workers > 1
+    tasks = [(str(dataset.path), str(runs[i]), dataclasses.replace(configs[i], threads=1) if on_cluster else configs[i],
+              progress and not on_cluster) for i in todo]
+    map_tasks(_train_and_evaluate, tasks,
+              [runs[i].name for i in todo], what="sweep run", workers=workers, scheduler=scheduler)
     rows = [_row(run, k, b, f) for run, (k, b, f) in zip(runs, jobs)]
     table = format_table(rows)
     write_text_atomic(out / "sweep.md", table + "\n")

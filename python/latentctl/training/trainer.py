@@ -37,12 +37,12 @@ class TrainConfig:
     mu1: float = 1.0               #: stability BCE weight
     mu2: float = 1.0               #: stance BCE weight
     lr: float = 1e-3               #: Adam learning rate
-    batch_size: int = 256
+    batch_size: int = 256          #: states per Adam step
     epochs: int = 60               #: at most
     patience: int = 8              #: epochs without validation improvement before stopping
     val_fraction: float = 0.1      #: of the training split
-    seed: int = 0
-    device: str = "cpu"
+    seed: int = 0                  #: of the weights, the batches and the validation split
+    device: str = "cpu"            #: torch device: 'cpu' or 'cuda'
     threads: int = 0               #: torch CPU threads (0 = torch's default)
     max_train_states: int | None = None  #: subsample the training split (quick runs)
     pose_head: bool | None = None  #: fit the pose head after the VAE; None: for latent models without locomotion

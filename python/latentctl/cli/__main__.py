@@ -1,0 +1,7 @@
+"""``python -m latentctl.cli``: the same as the ``latentctl`` command."""
+
+import sys
+
+from latentctl.cli import main
+
+sys.exit(main())

@@ -1,0 +1,140 @@
+"""Commands of walking: ``walk`` (plan in latent space, open loop or closed in MuJoCo) and ``simulate`` (track a
+planned walk in MuJoCo, or hold the standing pose on a terrain)."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from latentctl.flags import add_config_flags, config_from_args, output_dir, span
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from latentctl.control.walk import WalkConfig
+    from latentctl.control.walk_terms import TERMS
+    from latentctl.sim.closed_loop import START_MODES, closed_loop_flags
+
+    p = sub.add_parser("walk", help="optimise a walking trajectory in the latent space of a locomotion model")
+    p.add_argument("run", help="run directory of a latent model trained with --locomotion")
+    p.add_argument("--out", required=True, type=output_dir, help="walk directory (walk.npz, walk.json; resumes finished windows)")
+    p.add_argument("--data", default=None, help="dataset directory (default: the run's; gives the oracle's mu, tau)")
+    weights = {t.weight: t.name for t in TERMS.values()}
+    add_config_flags(p, WalkConfig, help={
+        "cycles": "gait cycles of eight stances", "horizon": "samples per stance transition at 200 Hz",
+        "iterations": "gradient steps per window", "alpha": "step size",
+        "delta_decoding": "x_t = x_stand + dec(z_t) - dec(z_0) (--no-delta-decoding: the paper's decoding)",
+        "contact": "project: contact-consistent decoding inside the optimisation, the held feet fixed by "
+                   "construction; free: the decoded joint angles",
+        "base_motion": "with --contact project, how the base may move against the held feet",
+        "contact_projection": "make the decoded trajectory contact-consistent by IK after the optimisation",
+        "oracle_margin": "m: the feasible-region margin the 'oracle' term keeps every planned pose above",
+        **{w: f"weight of the '{name}' loss term (latentctl.control.walk_terms; 0 switches it off)"
+           for w, name in weights.items()}},
+        choices={"contact": ("free", "project"), "base_motion": ("translate", "yaw", "tilt")}, skip=("seed",))
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    g = p.add_argument_group("closed loop", "plan each window from the simulated robot's measured state and "
+                             "track it in MuJoCo (latentctl.sim.closed_loop); the simulate flags below apply")
+    g.add_argument("--closed-loop", action="store_true", help="plan window by window from the simulated state")
+    g.add_argument("--loop-start", default=START_MODES[0], choices=START_MODES,
+                   help="each window starts at the plan's latents with the decoding re-anchored at the measured "
+                        "state (plan, the default), or at the encoding of the measured state (encode). Without "
+                        f"flags saying otherwise the closed loop uses {closed_loop_flags()} "
+                        "(latentctl.sim.closed_loop.CLOSED_LOOP_DEFAULTS)")
+    _add_simulation_flags(g)
+    p.set_defaults(func=_cmd_walk)
+
+    p = sub.add_parser("simulate", help="track a planned walk in MuJoCo and report how it walks; without a walk, "
+                                          "hold the standing pose on --terrain")
+    p.add_argument("walk", nargs="?", default=None,
+                   help="walk directory of `latentctl walk` (omit it to stand still on --terrain)")
+    _add_simulation_flags(p)
+    p.add_argument("--terrain", default="flat", metavar="flat|ramp:DEG|step:HEIGHT",
+                   help="the ground: a ramp inclined by DEG degrees (the robot faces uphill), or a step HEIGHT [m] "
+                        "high under the front feet (standing only); default flat")
+    p.add_argument("--stand", type=float, default=2.0, metavar="SECONDS",
+                   help="without a walk: how long the pose is held [s] (default 2)")
+    p.add_argument("--robot", default="anymal_b", help="without a walk: the robot (default anymal_b)")
+    p.add_argument("--torque-limit", type=float, default=40.0,
+                   help="without a walk: the oracle's torque limit [N m] (default 40)")
+    p.add_argument("--out", type=output_dir, default=None, help="without a walk: write stand.json here")
+    p.add_argument("--transition-seconds", type=float, default=None, metavar="S",
+                   help="time per stance transition: the plan played at this pace (default: as planned, 2 s)")
+    p.set_defaults(func=_cmd_simulate)
+
+
+def _add_simulation_flags(p: Any) -> None:
+    """The MuJoCo flags of `simulate` and `walk --closed-loop`: tracking controller, ground, disturbances."""
+    from latentctl.sim.tracking import CONTROLLERS, TrackingConfig
+
+    p.add_argument("--friction", type=float, default=None, help="ground friction (default: the oracle's)")
+    add_config_flags(p, TrackingConfig, choices={"controller": CONTROLLERS})
+    p.add_argument("--push", action="append", default=[], metavar="T:NEWTONS:AXIS[:SECONDS]",
+                   help="an external force on the base at T s (axis x, y or z; default 0.1 s); repeatable")
+    p.add_argument("--payload", type=float, default=0.0, metavar="KG", help="extra mass on the base [kg]")
+    p.add_argument("--no-render", action="store_true", help="skip the GIF")
+    p.add_argument("--gif-seconds", type=span, default=None, metavar="T0:T1",
+                   help="the GIF shows only this part of the walk [s] (default: all of it)")
+
+
+def _cmd_walk(args: argparse.Namespace) -> int:
+    from latentctl.control.walk import WalkConfig, walk
+
+    if args.closed_loop:
+        from latentctl.sim.closed_loop import CLOSED_LOOP_DEFAULTS, closed_loop_walk
+        from latentctl.sim.mujoco_sim import Push
+        from latentctl.sim.tracking import TrackingConfig
+        from latentctl.sim.walk_sim import format_walk
+
+        # the closed loop's own defaults, under the flags given
+        config = config_from_args(WalkConfig, args, CLOSED_LOOP_DEFAULTS["walk"])
+        tracking = config_from_args(TrackingConfig, args, CLOSED_LOOP_DEFAULTS["tracking"])
+        report = closed_loop_walk(args.run, config, args.out, data=args.data, tracking=tracking,
+                                  pushes=[Push.parse(p) for p in args.push], payload=args.payload,
+                                  friction=args.friction, start=args.loop_start, render=not args.no_render,
+                                  progress=not args.quiet, gif_seconds=args.gif_seconds)
+        loop = report["closed_loop"]
+        print(f"closed loop: {loop['windows_planned']} of {loop['windows_asked']} windows planned from the measured "
+              f"state ({loop['planning_seconds_total']:.1f} s of planning; per window "
+              + ", ".join(f"{t:.1f}" for t in loop["planning_seconds"]) + " s)")
+        print(format_walk(report))
+        for f in report["files"]:
+            print(f"wrote {f}")
+        return 0
+    config = config_from_args(WalkConfig, args)
+    res = walk(args.run, config, out=args.out, data=args.data, progress=not args.quiet)
+    s = res["meta"]["summary"]
+    print(f"planned {s['seconds']:.1f} s ({config.cycles} cycles, {s['samples']} samples at 200 Hz) into {args.out}")
+    print(f"  oracle: {100 * s['oracle_stable_fraction']:.1f} % of planned poses stable "
+          f"(min margin {1e3 * s['min_oracle_margin_m']:+.1f} mm); stance head agrees with the plan "
+          f"{100 * s['predicted_stance_agreement']:.1f} %")
+    print(f"  max joint speed {s['max_joint_speed_rad_s']:.2f} rad/s (limit {s['speed_limit_rad_s']:.0f}); within "
+          f"joint limits: {s['within_joint_limits']}; self-collisions: {s['self_collisions']}")
+    print(f"next: latentctl simulate {args.out}")
+    return 0
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from latentctl.sim.mujoco_sim import Push
+    from latentctl.sim.terrain import Terrain
+    from latentctl.sim.tracking import TrackingConfig
+    from latentctl.sim.walk_sim import format_walk, simulate_walk
+
+    terrain = Terrain.parse(args.terrain)
+    if args.walk is None:  # a pose held standing still on the terrain, beside the oracle's verdict
+        from latentctl import load_robot
+        from latentctl.sim.stand import format_stand, stand_on_terrain
+
+        report = stand_on_terrain(load_robot(args.robot), terrain, seconds=args.stand,
+                                  friction=0.5 if args.friction is None else args.friction,
+                                  torque_limit=args.torque_limit, out=args.out)
+        print(format_stand(report))
+        return 0
+    report = simulate_walk(args.walk, friction=args.friction, tracking=config_from_args(TrackingConfig, args),
+                           pushes=[Push.parse(p) for p in args.push], payload=args.payload,
+                           transition_seconds=args.transition_seconds, render=not args.no_render,
+                           gif_seconds=args.gif_seconds, terrain=terrain)
+    print(format_walk(report))
+    for f in report["files"]:
+        print(f"wrote {f}")
+    return 0
