@@ -8,12 +8,8 @@ import pytest
 import latentctl
 
 
-def test_available_robots():
-    assert latentctl.available_robots() == ["anymal_b", "anymal_c"]
-
-
 def test_unknown_robot_lists_available():
-    with pytest.raises(ValueError, match=r"unknown robot 'spot'.*anymal_b, anymal_c"):
+    with pytest.raises(ValueError, match=r"unknown robot 'spot'.*a1, anymal_b, anymal_c, go1, hyq, solo12"):
         latentctl.load_robot("spot")
 
 

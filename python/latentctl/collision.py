@@ -1,7 +1,8 @@
 """Self-collision checking with Pinocchio and coal (the C++ core has no geometry).
 
 Uses the URDF's collision geometries (primitives for the ANYmal "simple" descriptions), all pairs minus
-those the SRDF disables. Self-collision does not depend on the base pose, so a fixed-base model is used.
+those the SRDF disables; without an SRDF, minus the pairs of adjacent links (`SelfCollision.exclusions`
+says which). Self-collision does not depend on the base pose, so a fixed-base model is used.
 """
 
 from __future__ import annotations
@@ -30,6 +31,15 @@ class SelfCollision:
         self.geom.addAllCollisionPairs()
         if robot.srdf_path is not None:
             pin.removeCollisionPairs(self.model, self.geom, str(robot.srdf_path))
+            self.exclusions = "the pairs the SRDF disables"
+        else:  # adjacent links always touch at their joint: without an SRDF, leave their pairs out
+            parent = self.model.parents
+            for k in reversed(range(len(self.geom.collisionPairs))):
+                pair = self.geom.collisionPairs[k]
+                a, b = (self.geom.geometryObjects[i].parentJoint for i in (pair.first, pair.second))
+                if a == b or parent[a] == b or parent[b] == a:
+                    self.geom.removeCollisionPair(pair)
+            self.exclusions = "no SRDF: the pairs of adjacent links (and of one link's own geometries)"
         self.data = self.model.createData()
         self.geom_data = pin.GeometryData(self.geom)
         self.nq = robot.nq

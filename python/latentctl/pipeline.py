@@ -37,8 +37,9 @@ PRESETS = {"quick": Preset(n=24_000, epochs=30, episodes=200, oracle_rounds=1, m
 
 
 def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
-              log: Callable[[str], None] = print) -> Path:
-    """Run (or finish) the pipeline in `out`; returns the report's path."""
+              log: Callable[[str], None] = print, robot: str = "anymal_b") -> Path:
+    """Run (or finish) the pipeline of `robot` (a bundled name) in `out`; returns the report's path. The
+    dataset's parameters are the paper's scaled to the robot (latentctl.data.config.SCALED)."""
     import latentctl
     from latentctl.analysis.figures import latent_figures
     from latentctl.analysis.stabilisation import stabilisation_figures
@@ -58,9 +59,12 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     params_path = out / "pipeline.json"
-    params = {"preset": preset, **asdict(p), "latentctl_version": latentctl.__version__}
-    if params_path.is_file() and json.loads(params_path.read_text())["preset"] != preset:
-        raise ValueError(f"'{out}' holds a '{json.loads(params_path.read_text())['preset']}' run; use another directory")
+    params = {"preset": preset, "robot": robot, **asdict(p), "latentctl_version": latentctl.__version__}
+    if params_path.is_file():
+        held = json.loads(params_path.read_text())
+        if (held["preset"], held.get("robot", "anymal_b")) != (preset, robot):
+            raise ValueError(f"'{out}' holds a '{held['preset']}' run of {held.get('robot', 'anymal_b')}; use another "
+                             "directory")
     write_json_atomic(params_path, params)
     # seconds of each stage when it ran, kept across resumed invocations so the report times every result
     timings_path = out / "timings.json"
@@ -79,7 +83,7 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     data_dir = out / "data"
     stage("generate", (data_dir / "summary.json").is_file() and not Dataset(data_dir).missing_shards()
           if (data_dir / "dataset.json").is_file() else False,
-          lambda: generate(make_config(n=p.n, seed=p.seed), data_dir, workers=workers, progress=False))
+          lambda: generate(make_config(robot=robot, n=p.n, seed=p.seed), data_dir, workers=workers, progress=False))
     dataset = Dataset(data_dir)
     # latent: the default (beta 1e-3, pose head, oracle rounds); latent-beta0.3: the previous default's model, for
     # its Table I rows; input: the baseline after the same oracle rounds; locomotion: the walk's model.

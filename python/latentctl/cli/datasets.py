@@ -18,7 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("info", help="print a robot's model facts")
     p.add_argument("--robot", default="anymal_b", help=f"one of {', '.join(available_robots())}, or a URDF path")
     p.add_argument("--friction", type=float, default=0.5, help="friction coefficient for the stability check")
-    p.add_argument("--torque-limit", type=float, default=40.0, help="joint torque limit [N m]")
+    p.add_argument("--torque-limit", type=float, default=None,
+                   help="joint torque limit [N m] (default: half the robot's smallest effort limit, ANYmal B 40)")
     p.set_defaults(func=_cmd_info)
 
     p = sub.add_parser("generate", help="generate a labelled dataset of static states (resumable)")
@@ -41,12 +42,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _cmd_info(args: argparse.Namespace) -> int:
     """Print the model facts of a robot: mass, joints and limits, standing pose, feet, CoM, torques."""
     from latentctl import load_robot
-    from latentctl.robots import describe_robot
+    from latentctl.robots import default_torque_limit, describe_robot
 
     t0 = time.perf_counter()
     robot = load_robot(args.robot)
     print(f"{args.robot}, loaded in {(time.perf_counter() - t0) * 1e3:.1f} ms")
-    print(describe_robot(robot, friction=args.friction, torque_limit=args.torque_limit))
+    tau = default_torque_limit(robot) if args.torque_limit is None else args.torque_limit
+    print(describe_robot(robot, friction=args.friction, torque_limit=tau))
     return 0
 
 

@@ -55,8 +55,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stand", type=float, default=2.0, metavar="SECONDS",
                    help="without a walk: how long the pose is held [s] (default 2)")
     p.add_argument("--robot", default="anymal_b", help="without a walk: the robot (default anymal_b)")
-    p.add_argument("--torque-limit", type=float, default=40.0,
-                   help="without a walk: the oracle's torque limit [N m] (default 40)")
+    p.add_argument("--torque-limit", type=float, default=None,
+                   help="without a walk: the oracle's torque limit [N m] (default: half the robot's smallest "
+                        "effort limit, ANYmal B 40)")
     p.add_argument("--out", type=output_dir, default=None, help="without a walk: write stand.json here")
     p.add_argument("--transition-seconds", type=float, default=None, metavar="S",
                    help="time per stance transition: the plan played at this pace (default: as planned, 2 s)")

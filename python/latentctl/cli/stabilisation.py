@@ -50,6 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("reproduce", help="the whole pipeline with a report (resumes finished stages)")
     p.add_argument("--out", required=True, type=output_dir, help="run directory")
     p.add_argument("--quick", action="store_true", help="small preset: a few minutes on 2 cores")
+    p.add_argument("--robot", default="anymal_b", metavar="NAME",
+                   help="a bundled robot (latentctl info --robot NAME; docs/robots.md); default anymal_b")
     add_cluster_flags(p, "dataset's shards", scheduler=False)
     p.set_defaults(func=_cmd_reproduce)
 
@@ -93,5 +95,5 @@ def _cmd_ablate(args: argparse.Namespace) -> int:
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from latentctl.pipeline import reproduce
 
-    reproduce(args.out, preset="quick" if args.quick else "full", workers=args.workers)
+    reproduce(args.out, preset="quick" if args.quick else "full", workers=args.workers, robot=args.robot)
     return 0

@@ -42,21 +42,24 @@ class _LegIK(torch.autograd.Function):
         c = contacts.cpu().numpy()
         goal = np.where(c[:, :, None], targets.detach().cpu().double().numpy(), feet_seed)
         q, converged, residual = robot.inverse_kinematics(goal, q_seed=seed, tolerance=IK_TOLERANCE)
-        legs = np.repeat(c, 3, axis=1)
+        # the model's joint order need not follow the legs (a Unitree's is FL, FR, RL, RR): perm lists the
+        # joints leg by leg, LF, LH, RF, RH
+        perm = torch.as_tensor(np.concatenate([robot.leg_joints(i) for i in range(4)]))
+        legs = np.zeros(q.shape, dtype=bool)
+        legs[:, perm.numpy()] = np.repeat(c, 3, axis=1)
         q = np.where(legs, q, seed)
-        jac = torch.from_numpy(robot.foot_jacobians(q)).to(targets)   # (N, 4, 3, 12)
-        n = len(q)
-        blocks = torch.stack([jac[:, i, :, 3 * i:3 * i + 3] for i in range(4)], dim=1)  # (N, 4, 3, 3)
-        ctx.save_for_backward(blocks, torch.as_tensor(c))
-        return torch.from_numpy(q).to(targets).reshape(n, 12)
+        jac = torch.from_numpy(robot.foot_jacobians(q)).to(targets)   # (N, 4, 3, nq)
+        blocks = torch.stack([jac[:, i, :, robot.leg_joints(i)] for i in range(4)], dim=1)  # (N, 4, 3, 3)
+        ctx.save_for_backward(blocks, torch.as_tensor(c), torch.as_tensor(legs), perm)
+        return torch.from_numpy(q).to(targets)
 
     @staticmethod
     def backward(ctx, grad_q: torch.Tensor):  # type: ignore[override]
-        blocks, c = ctx.saved_tensors
-        g = grad_q.reshape(-1, 4, 3, 1)
+        blocks, c, legs, perm = ctx.saved_tensors
+        g = grad_q[:, perm].reshape(-1, 4, 3, 1)
         # q_leg = IK(target): dq_leg = J_leg^-1 dtarget, so dL/dtarget = J_leg^-T dL/dq_leg
         grad_t = torch.linalg.solve(blocks.transpose(-1, -2), g).squeeze(-1) * c[..., None].to(g)
-        grad_seed = grad_q * (~c).repeat_interleave(3, dim=1).to(grad_q)  # swing legs pass through
+        grad_seed = grad_q * (~legs).to(grad_q)  # swing legs pass through
         return grad_t, grad_seed, None, None
 
 

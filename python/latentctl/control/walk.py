@@ -136,7 +136,7 @@ class WalkProblem:
         if len(lifted):
             # a foot that lifts off leaves from where it was held, not from its decoded place: its leg carries
             # the held-minus-decoded angles at lift-off, fading out (smoothstep) by the window's end
-            legs = np.concatenate([np.arange(3 * f, 3 * f + 3) for f in lifted])
+            legs = np.concatenate([self.robot.leg_joints(int(f)) for f in lifted])
             u = torch.arange(len(q) - s, dtype=q.dtype) / max(len(q) - s - 1, 1)
             fade = (1 - u * u * (3 - 2 * u))[:, None]
             offset = torch.zeros_like(q1)

@@ -25,14 +25,15 @@ class GenerationConfig:
     seed: int = 0                           #: seeds every random choice (per shard: SeedSequence([seed, shard]))
     test_size: int | None = None            #: test-split size; default round(0.2 n) (17,600 of 88,000)
     shard_size: int = 2_000                 #: states per shard (one unit of work, written atomically)
-    step_length: float = 0.12               #: L [m]
-    com_range_x: float = 0.12               #: CoM offset from the footholds' centroid, uniform +- [m]
-    com_range_y: float = 0.10               #: lateral CoM offset, uniform +- [m]
-    swing_heights: tuple[float, ...] = (0.0, 0.04, 0.08, 0.12)  #: swing-foot heights [m]
-    base_height_range: tuple[float, float] = (-0.03, 0.03)      #: base height around standing [m]
+    # None: the paper's value for ANYmal B scaled to the robot (SCALED, robots.scale_factors)
+    step_length: float | None = None        #: L [m] (ANYmal B: 0.12)
+    com_range_x: float | None = None        #: CoM offset from the footholds' centroid, uniform +- [m] (ANYmal B: 0.12)
+    com_range_y: float | None = None        #: lateral CoM offset, uniform +- [m] (ANYmal B: 0.10)
+    swing_heights: tuple[float, ...] | None = None     #: swing-foot heights [m] (ANYmal B: 0, 0.04, 0.08, 0.12)
+    base_height_range: tuple[float, float] | None = None  #: base height around standing [m] (ANYmal B: +-0.03)
     tilt_range: float = 0.1                 #: roll and pitch uniform +- [rad]
     friction: float = 0.5                   #: mu of the oracle
-    torque_limit: float = 40.0              #: |tau| limit of the oracle [N m]
+    torque_limit: float | None = None       #: |tau| limit of the oracle [N m] (half the smallest URDF effort: ANYmal B 40)
     cone_edges: int = 4                     #: edges of the friction pyramid inscribed in the cone
     com_iterations: int = 3                 #: fixed-point passes placing the CoM (it moves with q)
     preset: str = "paper"                   #: "paper", "actuation" or "terrain" (see PRESETS)
@@ -40,6 +41,10 @@ class GenerationConfig:
     slope: float = 0.0                      #: terrain: each contact's surface tilted by up to this, any direction [rad]
 
     def __post_init__(self) -> None:
+        if isinstance(self.robot, str) and any(getattr(self, k) is None for k in SCALED):
+            for key, value in scaled_to(self.robot, {k: v for k, (v, _) in SCALED.items()
+                                                     if getattr(self, k) is None}).items():
+                object.__setattr__(self, key, value)
         check_field_types(self, "generation parameter")
         checks = [
             (self.n > 0, f"n must be positive, got {self.n}"),
@@ -104,9 +109,36 @@ TERRAIN_FIELDS = ("step_height", "slope")
 MAX_SHARDS = 100_000
 
 
-#: Presets: the paper's setting, and the actuation-bound setting of docs/design.md#dataset (tau_max 20 N m,
-#: near the actuators' continuous rating, and base heights down to -120 mm) under which the torque limits
-#: decide labels.
+#: The parameters that scale with the robot: the paper's value (for ANYmal B) and the size it scales with
+#: (latentctl.robots.size_of): "x" the feet's fore-aft spread, "y" their lateral spread, "z" the standing
+#: height, "effort" the smallest URDF effort limit. ANYmal B's factors are exactly 1: its datasets keep the
+#: paper's numbers to the bit.
+SCALED: dict[str, tuple[Any, str]] = {
+    "step_length": (0.12, "x"),
+    "com_range_x": (0.12, "x"),
+    "com_range_y": (0.10, "y"),
+    "swing_heights": ((0.0, 0.04, 0.08, 0.12), "z"),
+    "base_height_range": ((-0.03, 0.03), "z"),
+    "torque_limit": (40.0, "effort"),
+    "step_height": (0.0, "z"),
+}
+
+
+def scaled_to(robot: str, anymal_b_values: dict[str, Any]) -> dict[str, Any]:
+    """ANYmal B's values of SCALED parameters scaled to `robot` (a bundled name or a URDF path)."""
+    from latentctl.robots import scale_factors
+
+    factors = scale_factors(robot)
+
+    def scale(value: Any, f: float) -> Any:
+        return tuple(v * f for v in value) if isinstance(value, (tuple, list)) else value * f
+
+    return {k: scale(v, factors[SCALED[k][1]]) for k, v in anymal_b_values.items()}
+
+
+#: Presets, as ANYmal B's values (those in SCALED are scaled to the robot): the paper's setting, and the
+#: actuation-bound setting of docs/design.md#dataset (tau_max 20 N m, near the actuators' continuous
+#: rating, and base heights down to -120 mm) under which the torque limits decide labels.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},
     "actuation": {"torque_limit": 20.0, "base_height_range": (-0.12, 0.03)},
@@ -116,10 +148,11 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 
 def make_config(preset: str = "paper", config_file: str | Path | None = None, **overrides: Any) -> GenerationConfig:
-    """Defaults, then the preset, then a JSON/TOML file, then explicit overrides (None values ignored)."""
+    """Defaults (scaled to the robot), then the preset (scaled to the robot), then a JSON/TOML file, then explicit
+    overrides (None values ignored); the file's and the overrides' values are taken as given."""
     if preset not in PRESETS:
         raise ValueError(f"unknown preset '{preset}'; known: {', '.join(PRESETS)}")
-    values: dict[str, Any] = {"preset": preset, **PRESETS[preset]}
+    values: dict[str, Any] = {"preset": preset}
     if config_file is not None:
         path = Path(config_file)
         if not path.is_file():
@@ -132,4 +165,8 @@ def make_config(preset: str = "paper", config_file: str | Path | None = None, **
             raise ValueError(f"config file '{path}' must hold a table of parameters, got a {type(loaded).__name__}")
         values.update(loaded)
     values.update({k: v for k, v in overrides.items() if v is not None})
-    return GenerationConfig.from_dict(values)
+    # the preset under the file and the flags; its values of SCALED parameters are ANYmal B's, scaled
+    preset_values = {k: v for k, v in PRESETS[preset].items() if k not in values}
+    robot = values.get("robot", GenerationConfig.robot)
+    preset_values.update(scaled_to(robot, {k: v for k, v in preset_values.items() if k in SCALED}))
+    return GenerationConfig.from_dict({**preset_values, **values})

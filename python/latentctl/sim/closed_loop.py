@@ -88,6 +88,7 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
         raise ValueError(f"start must be one of {START_MODES}, got '{start}'")
     tracking = TrackingConfig() if tracking is None else tracking
     model, _, dataset, robot, oracle, layout = open_locomotion(run, data)
+    tracking = tracking.for_robot(robot)  # gains left at None: the robot's
     torch.manual_seed(config.seed)
     mu_plan = float(dataset.config["friction"])
     mu = mu_plan if friction is None else float(friction)

@@ -12,6 +12,7 @@ order.
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
+from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -20,13 +21,28 @@ import numpy as np
 import latentctl
 from latentctl.constants import RATE_HZ
 from latentctl.sim.terrain import Terrain
+from latentctl.robots import relative_size
 from latentctl.sim.tracking import PDController, TrackingConfig
 
 
-def _sanitised_urdf(path) -> str:
+def _sanitised_urdf(path, package_dirs: Sequence[str] = ()) -> str:
     """URDF text for MuJoCo: every non-positive-definite inertia replaced by its diagonal (see the module
-    docstring), static links kept as bodies, visuals discarded."""
+    docstring), static links kept as bodies, visuals discarded, package:// mesh URIs resolved against
+    `package_dirs` (MuJoCo reads Solo12's STL collision meshes itself) and COLLADA collision meshes left out
+    (HyQ's trunk, hips and thighs: MuJoCo cannot read them; its shanks and feet are primitives)."""
     tree = ET.parse(path)
+    for link in tree.getroot().iter("link"):  # MuJoCo decodes no COLLADA: HyQ's trunk and thigh meshes go
+        for collision in link.findall("collision"):
+            mesh = collision.find("geometry/mesh")
+            if mesh is not None and mesh.get("filename", "").lower().endswith(".dae"):
+                link.remove(collision)
+    for mesh in tree.getroot().iter("mesh"):
+        uri = mesh.get("filename", "")
+        if uri.startswith("package://"):
+            found = [Path(d) / uri[len("package://"):] for d in package_dirs]
+            found = [f for f in found if f.is_file()]
+            if found:
+                mesh.set("filename", str(found[0]))
     for inertia in tree.getroot().iter("inertia"):
         keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
         v = {k: float(inertia.get(k, 0.0)) for k in keys}
@@ -54,14 +70,13 @@ def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 
     geoms are named 'floor' (and 'step')."""
     import mujoco
 
-    spec = mujoco.MjSpec.from_string(_sanitised_urdf(robot.urdf_path))
+    spec = mujoco.MjSpec.from_string(_sanitised_urdf(robot.urdf_path, robot.package_dirs))
     spec.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
     spec.compiler.discardvisual = False  # the URDF visuals are gone already; keep the floor material below
     spec.option.timestep = timestep
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 100
-    base = spec.body("base")
-    base.add_freejoint()
+    spec.body(robot.base_link).add_freejoint()
     for geom in spec.geoms:
         geom.contype, geom.conaffinity = 1, 2  # robot geoms touch only the floor
         geom.friction = [friction, 0.005, 0.0001]
@@ -186,25 +201,33 @@ def _rpy(quat: np.ndarray) -> np.ndarray:
     return np.array([roll, pitch, yaw])
 
 
+#: [m] ANYmal B's fall height: the base below it counts as a fall (0.52 of its standing height)
+FALL_HEIGHT = 0.25
+
+
 class Simulation:
     """Tracking of joint trajectories on the ground of `terrain` (flat by default) by a controller (`latentctl.sim.tracking`; default: joint PD
     with gains kp, kd), torques clipped to the URDF effort limits.
 
-    A fall: the base lower than `min_height` [m] or |roll|, |pitch| above `max_tilt` [rad]. `payload` [kg]: a
+    A fall: the base lower than `min_height` [m] (default: ANYmal B's FALL_HEIGHT, scaled with the robot's
+    standing height) or |roll|, |pitch| above `max_tilt` [rad]. kp, kd default to the robot's (`pd_gains`). `payload` [kg]: a
     point mass added to the base at its origin (a carried load the plan does not know of)."""
 
-    def __init__(self, robot: latentctl.Robot, kp: float = TrackingConfig.kp, kd: float = TrackingConfig.kd,
-                 friction: float = 1.0, min_height: float = 0.25, max_tilt: float = 0.6, timestep: float = 1e-3,
+    def __init__(self, robot: latentctl.Robot, kp: float | None = None, kd: float | None = None,
+                 friction: float = 1.0, min_height: float | None = None, max_tilt: float = 0.6, timestep: float = 1e-3,
                  payload: float = 0.0, terrain: Terrain = Terrain()) -> None:
         import mujoco
 
         if not (np.isfinite(payload) and payload >= 0):
             raise ValueError(f"payload must be a nonnegative mass [kg], got {payload}")
-        self.robot, self.kp, self.kd, self.friction = robot, kp, kd, float(friction)
+        tracking = TrackingConfig(kp=kp, kd=kd).for_robot(robot)  # None: the robot's gains (pd_gains)
+        if min_height is None:  # ANYmal B's 0.25 m, scaled with the standing height
+            min_height = FALL_HEIGHT * relative_size(robot)["z"]
+        self.robot, self.kp, self.kd, self.friction = robot, tracking.kp, tracking.kd, float(friction)
         self.min_height, self.max_tilt, self.payload = min_height, max_tilt, float(payload)
         self.terrain = terrain
         self.model, self.qadr, self.dadr = load_model(robot, friction, timestep, terrain)
-        self.base = self.model.body("base").id
+        self.base = self.model.body(robot.base_link).id
         if payload > 0:  # a point mass at the base origin: the base's mass grows, its CoM moves towards the origin
             base = self.base
             m0, c0 = self.model.body_mass[base], self.model.body_ipos[base].copy()

@@ -17,9 +17,9 @@ import numpy as np
 import latentctl
 from latentctl.constants import G_WORLD, RATE_HZ
 from latentctl.io import write_json_atomic
+from latentctl.robots import default_torque_limit
 from latentctl.sim.mujoco_sim import Simulation
 from latentctl.sim.terrain import Terrain
-from latentctl.sim.tracking import TrackingConfig
 
 def stand_pose(robot: latentctl.Robot, terrain: Terrain) -> np.ndarray:
     """Joint angles (nq,) [rad] of the robot standing on `terrain`."""
@@ -35,14 +35,17 @@ def stand_pose(robot: latentctl.Robot, terrain: Terrain) -> np.ndarray:
 
 
 def stand_on_terrain(robot: latentctl.Robot, terrain: Terrain, seconds: float = 2.0, friction: float = 0.5,
-                     torque_limit: float = 40.0, kp: float = TrackingConfig.kp, kd: float = TrackingConfig.kd,
+                     torque_limit: float | None = None, kp: float | None = None, kd: float | None = None,
                      out: str | os.PathLike | None = None) -> dict[str, Any]:
     """Hold the standing pose on `terrain` for `seconds` [s] in MuJoCo. Returns the oracle's verdict (label,
     margin [m], depth [N] under the pyramid and label under the exact cone) and the simulation's: fell,
     all four feet in contact throughout, and each foot's largest drift from where it settled [m]; written
-    to OUT/stand.json when `out` is given (its path under the key "files")."""
+    to OUT/stand.json when `out` is given (its path under the key "files"). torque_limit [N m] (None: the
+    robot's default, `robots.default_torque_limit`) and kp, kd (None: the robot's, `tracking.pd_gains`)."""
     if not (np.isfinite(seconds) and seconds > 0):
         raise ValueError(f"seconds must be positive, got {seconds}")
+    if torque_limit is None:
+        torque_limit = default_torque_limit(robot)
     q = stand_pose(robot, terrain)
     g_b = terrain.rotation().T @ G_WORLD
     up = np.tile([0.0, 0.0, 1.0], (4, 1))  # ramp and step surfaces are parallel to the base's xy plane

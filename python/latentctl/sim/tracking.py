@@ -22,7 +22,7 @@ that keeps each held foot where it touched down.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -30,9 +30,23 @@ import numpy as np
 from latentctl.constants import G_WORLD
 
 if TYPE_CHECKING:
+    import latentctl
     from latentctl.sim.mujoco_sim import Simulation
 
 CONTROLLERS = ("pd", "balance")
+
+
+#: ANYmal B's joint PD gains (kp [N m/rad], kd [N m s/rad]); other robots' scale with their effort limits
+PD_GAINS = (300.0, 6.0)
+
+
+def pd_gains(robot: "latentctl.Robot") -> tuple[float, float]:
+    """The default joint PD gains of `robot`: PD_GAINS times its smallest effort limit relative to ANYmal
+    B's (exactly PD_GAINS for ANYmal B)."""
+    from latentctl.robots import relative_size
+
+    f = relative_size(robot)["effort"]
+    return PD_GAINS[0] * f, PD_GAINS[1] * f
 
 
 @dataclass(frozen=True)
@@ -41,8 +55,9 @@ class TrackingConfig:
     torques per radian (attitude)."""
 
     controller: str = "pd"          #: 'pd': joint PD (+ planned static torques); 'balance': contact-force balance
-    kp: float = 300.0               #: [N m/rad] joint PD stiffness (every leg with 'pd', swing legs with 'balance')
-    kd: float = 6.0                 #: [N m s/rad] joint PD damping
+    kp: float | None = None         #: [N m/rad] joint PD stiffness (every leg with 'pd', swing legs with 'balance');
+                                    #: None: ANYmal B's 300, scaled by the robot's efforts (for_robot)
+    kd: float | None = None         #: [N m s/rad] joint PD damping; None: ANYmal B's 6, scaled the same way
     feedforward: bool = True        #: 'pd': add the planned static joint torques (the oracle's force distribution)
     stance_kp: float = 50.0         #: [N m/rad] 'balance': joint PD stiffness of the stance legs
     stance_kd: float = 6.0          #: [N m s/rad] 'balance': joint PD damping of the stance legs
@@ -65,6 +80,11 @@ class TrackingConfig:
                 raise ValueError(f"{f.name} must be finite and nonnegative, got {v}")
         if not 0 < self.friction_fraction <= 1:
             raise ValueError(f"friction_fraction must be in (0, 1], got {self.friction_fraction}")
+
+    def for_robot(self, robot: "latentctl.Robot") -> "TrackingConfig":
+        """This config with the PD gains left at None set to `robot`'s (`pd_gains`)."""
+        kp, kd = pd_gains(robot)
+        return replace(self, kp=kp if self.kp is None else self.kp, kd=kd if self.kd is None else self.kd)
 
 
 def kabsch(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -178,11 +178,10 @@ def walk_figures(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
     paths = []
     fig, axes = plt.subplots(4, 1, figsize=(10, 9), sharex=True)
     for leg, ax in enumerate(axes):
-        for j in range(3):
-            k = 3 * leg + j
+        for k in robot.leg_joints(leg):  # the model's joint order need not follow the legs (Unitree: FL, FR, RL, RR)
             line, = ax.plot(t, plan["q"][:, k], lw=1.2, label=f"{robot.joint_names[k]} planned")
             ax.plot(t, sim.q[:, k], lw=0.8, ls="--", color=line.get_color(), label="simulated")
-        ax.set_ylabel(f"{robot.foot_names[leg].split('_')[0]} [rad]")
+        ax.set_ylabel(f"{latentctl.LEG_NAMES[leg]} ({robot.leg_names[leg]}) [rad]")
         ax.legend(fontsize=6, ncol=6, loc="upper right")
     axes[-1].set_xlabel("time [s]")
     fig.suptitle("joint trajectories: planned (solid) and tracked in MuJoCo (dashed)")
@@ -246,6 +245,7 @@ def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, tr
     tracking = TrackingConfig() if tracking is None else tracking
     plan, meta = load_walk(walk_dir)
     robot = latentctl.load_robot(meta["robot"])
+    tracking = tracking.for_robot(robot)  # gains left at None: the robot's
     mu = float(meta["oracle"]["friction"] if friction is None else friction)
     sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu, payload=payload, terrain=terrain)
     rate, horizon = float(meta["rate_hz"]), int(meta["config"]["horizon"])
