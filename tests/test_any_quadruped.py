@@ -203,3 +203,35 @@ def test_leg_ik_follows_the_legs_not_the_joint_order():
     minus[k] -= eps
     fd = ((leg_ik(plus, seed, contacts, a1) - leg_ik(minus, seed, contacts, a1)) * w).sum() / (2 * eps)
     assert targets.grad[k].item() == pytest.approx(fd.item(), rel=1e-5, abs=1e-7)
+
+
+def test_a_users_urdf_from_info_to_stabilise(tmp_path, capsys):
+    """A generated toy quadruped with Unitree-style leg names and no SRDF runs `info`, `generate`, `train` and
+    `stabilise` from the command line: its standing pose is given once, recorded in the dataset, and used by
+    every later step."""
+    from latentctl.cli import main
+    from latentctl.data import Dataset
+
+    text = TOY_URDF.read_text()
+    for ours, theirs in (("LF", "FL"), ("LH", "RL"), ("RF", "FR"), ("RH", "RR")):
+        text = text.replace(f'"{ours}_', f'"{theirs}_')
+    urdf = tmp_path / "my_dog.urdf"
+    urdf.write_text(text.replace("_FOOT", "_foot"))
+    standing = "--standing=" + ",".join(["0", "0.6", "-1.2"] * 4)
+    assert main(["info", "--robot", str(urdf), standing]) == 0
+    out = capsys.readouterr().out
+    assert "LF <- FL, LH <- RL, RF <- FR, RH <- RR" in out and "adjacent links" in out
+    assert main(["info", "--robot", str(urdf)]) == 2
+    assert "--standing" in capsys.readouterr().err
+    data, run, stab = tmp_path / "data", tmp_path / "run", tmp_path / "stab"
+    assert main(["generate", "--robot", str(urdf), standing, "--n", "480", "--shard-size", "240", "--workers", "1",
+                 "--out", str(data), "--quiet"]) == 0
+    ds = Dataset(data)
+    assert ds.config["robot"] == str(urdf) and ds.config["standing"] == [0.0, 0.6, -1.2] * 4
+    assert ds.robot().leg_names == ("FL", "RL", "FR", "RR")
+    assert 0.3 < ds.columns()["stable"].mean() < 0.95
+    assert main(["train", "--data", str(data), "--out", str(run), "--epochs", "2", "--no-pose-head",
+                 "--oracle-rounds", "0", "--quiet"]) == 0
+    assert main(["stabilise", str(run), "--data", str(data), "--out", str(stab), "--episodes", "6", "--steps", "20",
+                 "--split", "train"]) == 0
+    assert "latent-AM" in capsys.readouterr().out

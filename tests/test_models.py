@@ -222,7 +222,8 @@ def test_cli_train_and_evaluate(tiny_data, tmp_path, capsys):
     from latentctl.cli import main
 
     run = tmp_path / "cli"
-    assert main(["train", "--data", str(tiny_data.path), "--out", str(run), "--epochs", "2", "--quiet"]) == 0
+    assert main(["train", "--data", str(tiny_data.path), "--out", str(run), "--epochs", "2", "--oracle-rounds", "1",
+                 "--mining-episodes", "50", "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "stability: accuracy" in out and "pose head: true pose: accuracy" in out  # fitted by default
     assert main(["evaluate", str(run), "--data", str(tiny_data.path)]) == 0

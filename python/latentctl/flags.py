@@ -84,18 +84,23 @@ def field_comments(config: type) -> dict[str, str]:
 def add_config_flags(parser: argparse.ArgumentParser | argparse._ArgumentGroup, config: type,
                      help: dict[str, str] | None = None, choices: dict[str, tuple[str, ...]] | None = None,
                      skip: Sequence[str] = (), types: dict[str, Any] | None = None) -> None:
-    """One `--field-name` flag per scalar field of the dataclass `config`, typed by its default or, for a None
-    default, by its annotation (bool fields get --x/--no-x), or by `types` (an argparse type per field); every
+    """One `--field-name` flag per scalar or tuple field of the dataclass `config`, typed by its default or, for a
+    None default, by its annotation (bool fields get --x/--no-x, tuples comma-separated values), or by `types`
+    (an argparse type per field); every
     flag defaults to None, so that only the flags given override the config's defaults (`config_from_args`).
-    Fields without a plain scalar default are skipped."""
+    Fields without a plain default (or with a list or dict) are skipped."""
     help, choices, types = {**field_comments(config), **(help or {})}, choices or {}, types or {}
     for f in dataclasses.fields(config):
-        if f.name in skip or f.default is dataclasses.MISSING or isinstance(f.default, (tuple, list, dict)):
+        if f.name in skip or f.default is dataclasses.MISSING or isinstance(f.default, (list, dict)):
             continue
         flag, default = "--" + f.name.replace("_", "-"), f.default
         text = f"{help.get(f.name, f'see {config.__name__}.{f.name}')} (default {default})"
         annotated = str(f.type).split("|")[0].strip()
-        if isinstance(default, bool) or annotated == "bool":
+        if annotated.startswith("tuple["):  # comma-separated values
+            element = str if annotated.startswith("tuple[str") else float
+            parser.add_argument(flag, dest=f.name, type=_comma_list(element), default=None, metavar="V,V,...",
+                                help=text)
+        elif isinstance(default, bool) or annotated == "bool":
             parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=None, help=text)
         else:
             kind = types.get(f.name) or (type(default) if default is not None else
@@ -114,6 +119,16 @@ def add_cluster_flags(parser: argparse.ArgumentParser, tasks: str, scheduler: bo
     if scheduler:
         parser.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                             help=f"run the {tasks} as tasks on this running Dask scheduler (docs/cluster.md)")
+
+
+def _comma_list(element: type):
+    """argparse type: 'a,b,c' -> a tuple of `element` (float or str)."""
+    def parse(text: str) -> tuple:
+        try:
+            return tuple(element(v.strip()) for v in text.split(",") if v.strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got '{text}'") from None
+    return parse
 
 
 def config_from_args(config: type, args: argparse.Namespace, defaults: dict[str, Any] | None = None) -> Any:

@@ -212,7 +212,8 @@ class Robot(_core.RobotModel):
             return self.reference_configuration("standing")
         except ValueError as e:
             raise ValueError(f"{self.urdf_path.name}: {e}; give an SRDF with a 'standing' group_state, or "
-                             "load_robot(..., standing=(nq,) joint angles [rad] or {joint name: angle})") from None
+                             "load_robot(..., standing=(nq,) joint angles [rad] or {joint name: angle}) "
+                             "(--standing=A,B,... on the command line)") from None
 
     @property
     def effort_limits(self) -> np.ndarray:
@@ -307,9 +308,10 @@ def relative_size(robot: Robot) -> dict[str, float]:
 
 
 @functools.lru_cache(maxsize=None)
-def scale_factors(robot: str) -> dict[str, float]:
-    """`relative_size` of the bundled or URDF robot named `robot` (cached by name)."""
-    return relative_size(load_robot(robot))
+def scale_factors(robot: str, srdf_path: str | None = None, feet: tuple[str, ...] | None = None,
+                  standing: tuple[float, ...] | None = None) -> dict[str, float]:
+    """`relative_size` of the robot `load_robot(robot, srdf_path, feet, standing=standing)` (cached)."""
+    return relative_size(load_robot(robot, srdf_path, feet, standing=None if standing is None else np.array(standing)))
 
 
 def describe_robot(robot: Robot, friction: float = 0.5, torque_limit: float = 40.0) -> str:

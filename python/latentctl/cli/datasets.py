@@ -14,9 +14,12 @@ from latentctl.flags import add_cluster_flags, add_config_flags, output_dir
 def register(sub: argparse._SubParsersAction) -> None:
     from latentctl import available_robots
     from latentctl.data import PRESETS, GenerationConfig
+    from latentctl.data.config import ROBOT_FILE_FIELDS
 
     p = sub.add_parser("info", help="print a robot's model facts")
     p.add_argument("--robot", default="anymal_b", help=f"one of {', '.join(available_robots())}, or a URDF path")
+    add_config_flags(p, GenerationConfig, skip=[f.name for f in dataclasses.fields(GenerationConfig)
+                                                 if f.name not in ROBOT_FILE_FIELDS])  # --srdf, --feet, --standing
     p.add_argument("--friction", type=float, default=0.5, help="friction coefficient for the stability check")
     p.add_argument("--torque-limit", type=float, default=None,
                    help="joint torque limit [N m] (default: half the robot's smallest effort limit, ANYmal B 40)")
@@ -45,7 +48,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     from latentctl.robots import default_torque_limit, describe_robot
 
     t0 = time.perf_counter()
-    robot = load_robot(args.robot)
+    robot = load_robot(args.robot, srdf_path=args.srdf, feet=args.feet, standing=args.standing)
     print(f"{args.robot}, loaded in {(time.perf_counter() - t0) * 1e3:.1f} ms")
     tau = default_torque_limit(robot) if args.torque_limit is None else args.torque_limit
     print(describe_robot(robot, friction=args.friction, torque_limit=tau))

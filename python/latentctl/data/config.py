@@ -11,16 +11,19 @@ import json
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from latentctl.fieldtypes import check_field_types
+
+if TYPE_CHECKING:
+    import latentctl
 
 
 @dataclass(frozen=True)
 class GenerationConfig:
     """Dataset generation parameters (units in brackets)."""
 
-    robot: str = "anymal_b"                 #: bundled robot name
+    robot: str = "anymal_b"                 #: a bundled robot's name, or the path of a URDF (stored absolute)
     n: int = 88_000                         #: accepted states in the dataset
     seed: int = 0                           #: seeds every random choice (per shard: SeedSequence([seed, shard]))
     test_size: int | None = None            #: test-split size; default round(0.2 n) (17,600 of 88,000)
@@ -39,11 +42,19 @@ class GenerationConfig:
     preset: str = "paper"                   #: "paper", "actuation" or "terrain" (see PRESETS)
     step_height: float = 0.0                #: terrain: each foot's ground raised by uniform [0, step_height] [m]
     slope: float = 0.0                      #: terrain: each contact's surface tilted by up to this, any direction [rad]
+    # a user's URDF (absent from dataset.json when unset, so bundled robots keep their fingerprints)
+    srdf: str | None = None                 #: a URDF's SRDF (standing pose, disabled collision pairs)
+    feet: tuple[str, ...] | None = None     #: a URDF's foot links, LF, LH, RF, RH (None: found by name)
+    standing: tuple[float, ...] | None = None  #: [rad] a URDF's standing pose without an SRDF, the model's joint order
 
     def __post_init__(self) -> None:
+        if isinstance(self.robot, str) and self.robot.endswith(".urdf"):  # a file: found again from anywhere
+            object.__setattr__(self, "robot", str(Path(self.robot).absolute()))
+            if isinstance(self.srdf, str):
+                object.__setattr__(self, "srdf", str(Path(self.srdf).absolute()))
         if isinstance(self.robot, str) and any(getattr(self, k) is None for k in SCALED):
-            for key, value in scaled_to(self.robot, {k: v for k, (v, _) in SCALED.items()
-                                                     if getattr(self, k) is None}).items():
+            for key, value in scaled_to(self.robot_spec(), {k: v for k, (v, _) in SCALED.items()
+                                                            if getattr(self, k) is None}).items():
                 object.__setattr__(self, key, value)
         check_field_types(self, "generation parameter")
         checks = [
@@ -83,11 +94,16 @@ class GenerationConfig:
         """Feet on uneven ground: the states carry per-contact surface normals and friction."""
         return self.step_height > 0.0 or self.slope > 0.0
 
+    def robot_spec(self) -> dict[str, Any]:
+        """The robot's loading arguments: `load_robot(**spec)` (`robot_from`)."""
+        return robot_spec(dataclasses.asdict(self))
+
     def to_dict(self) -> dict[str, Any]:
-        """The parameters, as dataset.json records them. The terrain fields appear only when set, so a flat
-        dataset keeps the fingerprint it had before they existed."""
+        """The parameters, as dataset.json records them. The terrain and user-URDF fields appear only when set,
+        so a flat dataset of a bundled robot keeps the fingerprint it had before they existed."""
         values = dataclasses.asdict(self)
-        return {k: v for k, v in values.items() if not (k in TERRAIN_FIELDS and v == 0.0)}
+        return {k: v for k, v in values.items() if not (k in TERRAIN_FIELDS and v == 0.0)
+                and not (k in ROBOT_FILE_FIELDS and v is None)}
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "GenerationConfig":
@@ -96,7 +112,7 @@ class GenerationConfig:
         if unknown:
             raise ValueError(f"unknown generation parameter(s) {unknown}; known: {sorted(known)}")
         values = dict(values)
-        for key in ("swing_heights", "base_height_range"):
+        for key in ("swing_heights", "base_height_range", "feet", "standing"):
             if isinstance(values.get(key), list):
                 values[key] = tuple(values[key])
         return cls(**values)
@@ -104,6 +120,23 @@ class GenerationConfig:
 
 #: The fields of uneven ground, absent from dataset.json (and the fingerprint) at their flat default 0
 TERRAIN_FIELDS = ("step_height", "slope")
+
+#: The fields of a user's URDF, absent from dataset.json (and the fingerprint) when unset
+ROBOT_FILE_FIELDS = ("srdf", "feet", "standing")
+
+
+def robot_spec(config: dict[str, Any]) -> dict[str, Any]:
+    """`load_robot` keyword arguments from a generation config (a GenerationConfig's dict or dataset.json's)."""
+    spec = {"robot": config.get("robot", "anymal_b"), "srdf_path": config.get("srdf"), "feet": config.get("feet"),
+            "standing": config.get("standing")}
+    return {k: (tuple(v) if isinstance(v, list) else v) for k, v in spec.items()}
+
+
+def robot_from(config: dict[str, Any]) -> "latentctl.Robot":
+    """The robot of a generation config (a GenerationConfig's dict or dataset.json's): one way to load it."""
+    import latentctl
+
+    return latentctl.load_robot(**robot_spec(config))
 
 #: Shards are named shard-NNNNN.parquet
 MAX_SHARDS = 100_000
@@ -124,11 +157,12 @@ SCALED: dict[str, tuple[Any, str]] = {
 }
 
 
-def scaled_to(robot: str, anymal_b_values: dict[str, Any]) -> dict[str, Any]:
-    """ANYmal B's values of SCALED parameters scaled to `robot` (a bundled name or a URDF path)."""
+def scaled_to(robot: str | dict[str, Any], anymal_b_values: dict[str, Any]) -> dict[str, Any]:
+    """ANYmal B's values of SCALED parameters scaled to `robot` (a bundled name, or `robot_spec`'s arguments)."""
     from latentctl.robots import scale_factors
 
-    factors = scale_factors(robot)
+    spec = robot if isinstance(robot, dict) else {"robot": robot}
+    factors = scale_factors(**{k: v for k, v in spec.items() if v is not None})
 
     def scale(value: Any, f: float) -> Any:
         return tuple(v * f for v in value) if isinstance(value, (tuple, list)) else value * f
@@ -167,6 +201,5 @@ def make_config(preset: str = "paper", config_file: str | Path | None = None, **
     values.update({k: v for k, v in overrides.items() if v is not None})
     # the preset under the file and the flags; its values of SCALED parameters are ANYmal B's, scaled
     preset_values = {k: v for k, v in PRESETS[preset].items() if k not in values}
-    robot = values.get("robot", GenerationConfig.robot)
-    preset_values.update(scaled_to(robot, {k: v for k, v in preset_values.items() if k in SCALED}))
+    preset_values.update(scaled_to(robot_spec(values), {k: v for k, v in preset_values.items() if k in SCALED}))
     return GenerationConfig.from_dict({**preset_values, **values})

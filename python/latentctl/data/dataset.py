@@ -178,9 +178,10 @@ def load_metadata(path: Path) -> dict[str, Any]:
     for key, kind in (("fingerprint", str), ("config", dict), ("robot", dict)):
         if not isinstance(meta.get(key), kind):
             raise ValueError(f"'{meta_path}': '{key}' is missing or not a JSON {'string' if kind is str else 'object'}")
-    from latentctl.data.config import TERRAIN_FIELDS
+    from latentctl.data.config import ROBOT_FILE_FIELDS, TERRAIN_FIELDS
 
-    missing = sorted({f.name for f in dataclasses.fields(GenerationConfig)} - set(meta["config"]) - set(TERRAIN_FIELDS))
+    missing = sorted({f.name for f in dataclasses.fields(GenerationConfig)} - set(meta["config"]) - set(TERRAIN_FIELDS)
+                     - set(ROBOT_FILE_FIELDS))
     if missing:
         raise ValueError(f"'{meta_path}': the config lacks {missing}")
     try:
@@ -210,10 +211,11 @@ class Dataset:
         self._columns: dict[str, np.ndarray] | None = None  # all columns, read once (shards never change)
 
     def robot(self) -> "latentctl.Robot":
-        """The robot that generated the dataset."""
-        import latentctl
+        """The robot that generated the dataset (a bundled one, or a user's URDF with its SRDF, feet and standing
+        pose as recorded)."""
+        from latentctl.data.config import robot_from
 
-        return latentctl.load_robot(self.config["robot"])
+        return robot_from(self.config)
 
     def oracle(self, robot: "latentctl.Robot | None" = None, backend: str = "lp") -> "latentctl.StabilityOracle":
         """The stability oracle with the physical parameters that labelled the dataset (friction, torque limit,

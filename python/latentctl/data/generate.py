@@ -77,7 +77,7 @@ class ShardSampler:
 
     def __init__(self, config: GenerationConfig) -> None:
         self.config = config
-        self.robot = latentctl.load_robot(config.robot)
+        self.robot = latentctl.load_robot(**config.robot_spec())
         self.oracle = latentctl.StabilityOracle(self.robot, friction=config.friction,
                                                 torque_limit=config.torque_limit, cone_edges=config.cone_edges)
         standing_feet = self.robot.foot_positions(self.robot.standing)
@@ -263,7 +263,7 @@ def generate(config: GenerationConfig, out: str | Path, workers: int = 1, progre
 
 def _generate(config: GenerationConfig, out: Path, workers: int, progress: bool, log: Callable[[str], None],
               scheduler: str | None) -> Dataset:
-    robot = latentctl.load_robot(config.robot)
+    robot = latentctl.load_robot(**config.robot_spec())
     robot_meta = robot_description(robot)
     fp = fingerprint(config.to_dict(), robot_meta)
     meta_path = out / "dataset.json"

@@ -24,12 +24,13 @@ from latentctl.constants import RATE_HZ
 from latentctl.control.judge import SLIP_TOLERANCE  # [m] sliding over a contact phase still counted as held
 from latentctl.control.walk_contacts import contact_phases
 from latentctl.io import atomic_path, write_json_atomic, write_npz_atomic
+from latentctl.robots import relative_size
 from latentctl.sim.mujoco_sim import Push, Simulation, SimulationResult
 from latentctl.sim.terrain import Terrain
 from latentctl.sim.tracking import TrackingConfig, describe_tracking, make_controller
 
 #: "walks without falling": bounds on the base over the whole walk (documented in docs/walking.md)
-HEIGHT_TOLERANCE = 0.06   #: [m] |base height - standing height|
+HEIGHT_TOLERANCE = 0.06   #: [m] |base height - standing height| (ANYmal B's; scaled with the standing height)
 TILT_LIMIT = 0.2          #: [rad] |roll|, |pitch|
 
 
@@ -45,8 +46,10 @@ def load_walk(walk_dir: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[
     return dict(np.load(npz)), meta
 
 
-def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], rate: float, cycle_samples: int) -> dict[str, Any]:
-    """Everything `latentctl simulate` reports, from the simulated signals and the plan."""
+def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], rate: float, cycle_samples: int,
+                 height_scale: float = 1.0) -> dict[str, Any]:
+    """Everything `latentctl simulate` reports, from the simulated signals and the plan. height_scale: the
+    robot's standing height relative to ANYmal B's (the base-height bound scales with it)."""
     planned = plan["contacts"].astype(bool)
     contacts = sim.contacts
     # against the height at which the standing pose (the walk's first) just touches the floor, unloaded
@@ -71,7 +74,8 @@ def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], rate: float
     x = sim.base_position[:, 0]
     n_cycles = (len(x) - 1) // cycle_samples
     per_cycle = [float(x[(k + 1) * cycle_samples] - x[k * cycle_samples]) for k in range(n_cycles)]
-    within = bool(np.abs(height_dev).max() <= HEIGHT_TOLERANCE and tilt.max() <= TILT_LIMIT)
+    height_bound = HEIGHT_TOLERANCE * height_scale
+    within = bool(np.abs(height_dev).max() <= height_bound and tilt.max() <= TILT_LIMIT)
     return {
         "fell": bool(sim.fell), "fall_time_s": sim.fall_time,
         "forward_distance_m": sim.forward_distance, "distance_per_cycle_m": per_cycle,
@@ -79,7 +83,7 @@ def walk_metrics(sim: SimulationResult, plan: dict[str, np.ndarray], rate: float
         "yaw_drift_rad": float(sim.base_rpy[-1, 2] - sim.base_rpy[0, 2]),
         "base_height_deviation_m": {"min": float(height_dev.min()), "max": float(height_dev.max())},
         "max_abs_roll_rad": float(tilt[:, 0].max()), "max_abs_pitch_rad": float(tilt[:, 1].max()),
-        "within_bounds": within, "bounds": {"height_m": HEIGHT_TOLERANCE, "tilt_rad": TILT_LIMIT},
+        "within_bounds": within, "bounds": {"height_m": height_bound, "tilt_rad": TILT_LIMIT},
         "walked": bool(not sim.fell and within and per_cycle and min(per_cycle) > 0),
         "contact_agreement_feet": float((contacts == planned).mean()),
         "contact_agreement_all_feet": float((contacts == planned).all(axis=1).mean()),
@@ -269,7 +273,7 @@ def write_simulation(walk_dir: Path, sim: Simulation, result: SimulationResult, 
                      ) -> dict[str, Any]:
     """The report of a simulated walk (metrics against the plan, the disturbances) with its figures and GIF:
     WALK/simulation.json (the report, plus `extra`), WALK/simulation.npz (the signals)."""
-    metrics = walk_metrics(result, plan, rate, 8 * horizon)
+    metrics = walk_metrics(result, plan, rate, 8 * horizon, height_scale=relative_size(sim.robot)["z"])
     # a push is survived when the robot does not fall after it (None: it had fallen before)
     metrics["pushes"] = [{**dataclasses.asdict(p), "survived": None if result.fell and result.fall_time < p.time
                           else not result.fell} for p in pushes]
