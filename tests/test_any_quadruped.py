@@ -235,3 +235,21 @@ def test_a_users_urdf_from_info_to_stabilise(tmp_path, capsys):
     assert main(["stabilise", str(run), "--data", str(data), "--out", str(stab), "--episodes", "6", "--steps", "20",
                  "--split", "train"]) == 0
     assert "latent-AM" in capsys.readouterr().out
+
+
+def test_feet_given_out_of_leg_order_are_refused():
+    with pytest.raises(ValueError, match=r"leg order LF, LH, RF, RH.*reorder them \(\['FL_foot', 'RL_foot', "
+                                         r"'FR_foot', 'RR_foot'\]\)"):
+        latentctl.load_robot("a1", feet=["FL_foot", "FR_foot", "RL_foot", "RR_foot"])  # a Unitree's own order
+    assert latentctl.load_robot("a1", feet=["FL_foot", "RL_foot", "FR_foot", "RR_foot"]).leg_names == EXPECTED["a1"][0]
+
+
+def test_a_users_pose_in_the_dataset_config():
+    from latentctl.data import GenerationConfig
+
+    q = np.tile([0.0, 0.6, -1.2], 4)
+    c = GenerationConfig(robot=str(TOY_URDF), standing=q, n=100, shard_size=100)
+    assert c.standing == tuple(q) and Path(c.robot).is_absolute()
+    assert "standing" in c.to_dict() and "srdf" not in c.to_dict()
+    with pytest.raises(ValueError, match="standing must be"):
+        GenerationConfig(robot=str(TOY_URDF), standing={"LF_HAA": 0.0})

@@ -94,12 +94,13 @@ def add_config_flags(parser: argparse.ArgumentParser | argparse._ArgumentGroup, 
         if f.name in skip or f.default is dataclasses.MISSING or isinstance(f.default, (list, dict)):
             continue
         flag, default = "--" + f.name.replace("_", "-"), f.default
-        text = f"{help.get(f.name, f'see {config.__name__}.{f.name}')} (default {default})"
+        # a None default means what the field's comment says (scaled to the robot, found by name, ...)
+        text = help.get(f.name, f"see {config.__name__}.{f.name}") + ("" if default is None else f" (default {default})")
         annotated = str(f.type).split("|")[0].strip()
         if annotated.startswith("tuple["):  # comma-separated values
-            element = str if annotated.startswith("tuple[str") else float
+            element = {"tuple[str": str, "tuple[int": int}.get(annotated[:9], float)
             parser.add_argument(flag, dest=f.name, type=_comma_list(element), default=None, metavar="V,V,...",
-                                help=text)
+                                help=text + f"; comma-separated (write {flag}=V,... when the first is negative)")
         elif isinstance(default, bool) or annotated == "bool":
             parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=None, help=text)
         else:

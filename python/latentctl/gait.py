@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-LEGS = ("LF", "LH", "RF", "RH")            # foot order of the core (URDF/Pinocchio)
+LEGS = ("LF", "LH", "RF", "RH")            # latentctl's foot order (whatever the robot's own leg names)
 FOOTFALL = (1, 0, 3, 2)                    # LH, LF, RH, RF as indices into LEGS
 NUM_STANCES = 8
 

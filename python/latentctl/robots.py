@@ -179,6 +179,13 @@ class Robot(_core.RobotModel):
         feet = tuple(find_feet(urdf_path).values()) if feet is None else tuple(feet)
         if len(feet) != 4:
             raise ValueError(f"expected 4 foot link names (LF, LH, RF, RH), got {len(feet)}: {feet}")
+        # a foot whose name says its leg must be in that leg's place (FL, FR, RL, RR is a Unitree's own order)
+        named = [leg_of(re.split(r"[_\-.]", f)[0]) for f in feet]
+        if any(leg is not None and leg != ours for leg, ours in zip(named, LEG_NAMES)):
+            by_leg = dict(zip(named, feet))
+            hint = f" ({[by_leg[leg] for leg in LEG_NAMES]})" if set(by_leg) == set(LEG_NAMES) else ""
+            raise ValueError(f"feet must be given in latentctl's leg order LF, LH, RF, RH: {list(feet)} name the "
+                             f"legs {named}; reorder them{hint}")
         super().__init__(str(urdf_path), list(feet), "" if srdf_path is None else str(srdf_path))
         self.urdf_path = urdf_path
         self.srdf_path = None if srdf_path is None else Path(srdf_path)
@@ -314,12 +321,14 @@ def scale_factors(robot: str, srdf_path: str | None = None, feet: tuple[str, ...
     return relative_size(load_robot(robot, srdf_path, feet, standing=None if standing is None else np.array(standing)))
 
 
-def describe_robot(robot: Robot, friction: float = 0.5, torque_limit: float = 40.0) -> str:
+def describe_robot(robot: Robot, friction: float = 0.5, torque_limit: float | None = None) -> str:
     """The model facts of `robot` as text (`latentctl info`): mass, joints with their limits, standing pose and
     gravity torques, feet and CoM at standing [m, base frame], self-collision, and the oracle's verdict at
-    standing with all feet down and with each foot lifted (friction μ, |τ| <= torque_limit [N m])."""
+    standing with all feet down and with each foot lifted (friction μ, |τ| <= torque_limit [N m]; None: the
+    robot's `default_torque_limit`)."""
     from latentctl.constants import G_WORLD
 
+    torque_limit = default_torque_limit(robot) if torque_limit is None else torque_limit
     q = robot.standing
     feet = robot.foot_positions(q)
     com = robot.center_of_mass(q)

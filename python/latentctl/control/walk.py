@@ -55,6 +55,7 @@ from latentctl.control.walk_contacts import (Anchor, anchor_after, phase_slip, p
                                                 project_contacts)
 from latentctl.control.kinematics import feet_and_com
 from latentctl import gait
+from latentctl.data.config import ROBOT_FILE_FIELDS
 from latentctl.data import Dataset, layout_slices, x_layout
 from latentctl.constants import G_WORLD
 from latentctl.control.walk_plan import WalkConfig, WindowPlan, plan_window
@@ -361,7 +362,10 @@ def walk_meta(run: str | os.PathLike, config: WalkConfig, dataset: Dataset, layo
             "run": str(run), "robot": dcfg["robot"], "dataset": str(dataset.path),
             "dataset_fingerprint": dataset.fingerprint,
             "oracle": {"friction": dcfg["friction"], "torque_limit": dcfg["torque_limit"]},
-            "rate_hz": RATE_HZ, "x_layout": [list(b) for b in layout], "summary": summary, **extra}
+            "rate_hz": RATE_HZ, "x_layout": [list(b) for b in layout], "summary": summary,
+            # a user URDF's SRDF, feet and standing pose (absent for a bundled robot)
+            **({"robot_files": files} if (files := {k: dcfg[k] for k in ROBOT_FILE_FIELDS if k in dcfg}) else {}),
+            **extra}
 
 
 def summarise_plan(result: dict[str, np.ndarray], robot: latentctl.Robot) -> dict[str, Any]:

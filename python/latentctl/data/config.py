@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from latentctl.fieldtypes import check_field_types
 
 if TYPE_CHECKING:
@@ -48,15 +50,18 @@ class GenerationConfig:
     standing: tuple[float, ...] | None = None  #: [rad] a URDF's standing pose without an SRDF, the model's joint order
 
     def __post_init__(self) -> None:
-        if isinstance(self.robot, str) and self.robot.endswith(".urdf"):  # a file: found again from anywhere
+        if isinstance(self.standing, np.ndarray):
+            object.__setattr__(self, "standing", tuple(float(v) for v in self.standing))
+        check_field_types(self, "generation parameter")
+        # files found again from anywhere: a user URDF and any SRDF are stored absolute
+        if self.robot not in _bundled():
             object.__setattr__(self, "robot", str(Path(self.robot).absolute()))
-            if isinstance(self.srdf, str):
-                object.__setattr__(self, "srdf", str(Path(self.srdf).absolute()))
-        if isinstance(self.robot, str) and any(getattr(self, k) is None for k in SCALED):
+        if self.srdf is not None:
+            object.__setattr__(self, "srdf", str(Path(self.srdf).absolute()))
+        if any(getattr(self, k) is None for k in SCALED):
             for key, value in scaled_to(self.robot_spec(), {k: v for k, (v, _) in SCALED.items()
                                                             if getattr(self, k) is None}).items():
                 object.__setattr__(self, key, value)
-        check_field_types(self, "generation parameter")
         checks = [
             (self.n > 0, f"n must be positive, got {self.n}"),
             (self.shard_size > 0, f"shard_size must be positive, got {self.shard_size}"),
@@ -125,11 +130,20 @@ TERRAIN_FIELDS = ("step_height", "slope")
 ROBOT_FILE_FIELDS = ("srdf", "feet", "standing")
 
 
+def _bundled() -> dict:
+    from latentctl.robots import ROBOTS
+
+    return ROBOTS
+
+
 def robot_spec(config: dict[str, Any]) -> dict[str, Any]:
-    """`load_robot` keyword arguments from a generation config (a GenerationConfig's dict or dataset.json's)."""
-    spec = {"robot": config.get("robot", "anymal_b"), "srdf_path": config.get("srdf"), "feet": config.get("feet"),
+    """`load_robot` keyword arguments from a generation config (a GenerationConfig's dict or dataset.json's);
+    the paths of a user URDF and an SRDF absolute (one cache key per file, wherever it is named from)."""
+    robot, srdf = config.get("robot", "anymal_b"), config.get("srdf")
+    spec = {"robot": robot if robot in _bundled() else str(Path(robot).absolute()),
+            "srdf_path": None if srdf is None else str(Path(srdf).absolute()), "feet": config.get("feet"),
             "standing": config.get("standing")}
-    return {k: (tuple(v) if isinstance(v, list) else v) for k, v in spec.items()}
+    return {k: (tuple(v) if isinstance(v, (list, np.ndarray)) else v) for k, v in spec.items()}
 
 
 def robot_from(config: dict[str, Any]) -> "latentctl.Robot":

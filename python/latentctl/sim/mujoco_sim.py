@@ -39,10 +39,13 @@ def _sanitised_urdf(path, package_dirs: Sequence[str] = ()) -> str:
     for mesh in tree.getroot().iter("mesh"):
         uri = mesh.get("filename", "")
         if uri.startswith("package://"):
-            found = [Path(d) / uri[len("package://"):] for d in package_dirs]
-            found = [f for f in found if f.is_file()]
-            if found:
-                mesh.set("filename", str(found[0]))
+            found = [f for f in (Path(d) / uri[len("package://"):] for d in package_dirs) if f.is_file()]
+            if not found:
+                raise ValueError(f"{Path(path).name}: mesh '{uri}' not found under the package directories "
+                                 f"{list(package_dirs)}")
+            mesh.set("filename", str(found[0]))
+        elif uri and not Path(uri).is_absolute():  # relative to the URDF's folder, not the working directory
+            mesh.set("filename", str(Path(path).parent / uri.removeprefix("file://")))
     for inertia in tree.getroot().iter("inertia"):
         keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
         v = {k: float(inertia.get(k, 0.0)) for k in keys}

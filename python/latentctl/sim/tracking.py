@@ -59,6 +59,8 @@ class TrackingConfig:
                                     #: None: ANYmal B's 300, scaled by the robot's efforts (for_robot)
     kd: float | None = None         #: [N m s/rad] joint PD damping; None: ANYmal B's 6, scaled the same way
     feedforward: bool = True        #: 'pd': add the planned static joint torques (the oracle's force distribution)
+    # the balance controller's gains are ANYmal B's for every robot: scaled by the effort limits like the joint
+    # PD's, A1's closed loop fell and Solo12's diverged (docs/robots.md)
     stance_kp: float = 50.0         #: [N m/rad] 'balance': joint PD stiffness of the stance legs
     stance_kd: float = 6.0          #: [N m s/rad] 'balance': joint PD damping of the stance legs
     com_kp: float = 50.0            #: [1/s^2] 'balance': CoM position gain
@@ -82,7 +84,7 @@ class TrackingConfig:
             raise ValueError(f"friction_fraction must be in (0, 1], got {self.friction_fraction}")
 
     def for_robot(self, robot: "latentctl.Robot") -> "TrackingConfig":
-        """This config with the PD gains left at None set to `robot`'s (`pd_gains`)."""
+        """This config with the joint PD gains left at None set to `robot`'s (`pd_gains`)."""
         kp, kd = pd_gains(robot)
         return replace(self, kp=kp if self.kp is None else self.kp, kd=kd if self.kd is None else self.kd)
 
@@ -181,9 +183,11 @@ class BalanceController:
                              f"{self.plan_feet.shape}, {self.plan_com.shape} and {self.contacts.shape}")
 
     def reset(self, sim: Simulation) -> None:
-        """Anchor the plan's world motion at the simulated robot's first pose (after `Simulation.reset`)."""
+        """Anchor the plan's world motion at the simulated robot's first pose (after `Simulation.reset`); gains
+        left at None become the robot's (`TrackingConfig.for_robot`)."""
         import mujoco
 
+        self.config = self.config.for_robot(sim.robot)
         d, m = sim.data, sim.model
         base = sim.base
         rot0 = d.xmat[base].reshape(3, 3).copy()
@@ -251,11 +255,12 @@ class BalanceController:
 class PDController:
     """Joint PD towards the plan plus the given feed-forward torques (the planned static ones, or zeros)."""
 
-    def __init__(self, kp: float = 300.0, kd: float = 6.0) -> None:
-        self.kp, self.kd = float(kp), float(kd)
+    def __init__(self, kp: float | None = None, kd: float | None = None) -> None:
+        self.kp, self.kd = kp, kd  # None: the robot's (pd_gains), at reset
 
     def reset(self, sim: Simulation) -> None:
-        pass
+        kp, kd = pd_gains(sim.robot)
+        self.kp, self.kd = float(kp if self.kp is None else self.kp), float(kd if self.kd is None else self.kd)
 
     def torque(self, sim: Simulation, k: int, q_ref: np.ndarray, tau_ff: np.ndarray) -> np.ndarray:
         return self.kp * (q_ref - sim.data.qpos[sim.qadr]) - self.kd * sim.data.qvel[sim.dadr] + tau_ff

@@ -23,6 +23,7 @@ import latentctl
 from latentctl.constants import RATE_HZ
 from latentctl.control.judge import SLIP_TOLERANCE  # [m] sliding over a contact phase still counted as held
 from latentctl.control.walk_contacts import contact_phases
+from latentctl.data.config import robot_from
 from latentctl.io import atomic_path, write_json_atomic, write_npz_atomic
 from latentctl.robots import relative_size
 from latentctl.sim.mujoco_sim import Push, Simulation, SimulationResult
@@ -248,7 +249,7 @@ def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, tr
     walk_dir = Path(walk_dir)
     tracking = TrackingConfig() if tracking is None else tracking
     plan, meta = load_walk(walk_dir)
-    robot = latentctl.load_robot(meta["robot"])
+    robot = robot_from({"robot": meta["robot"], **meta.get("robot_files", {})})
     tracking = tracking.for_robot(robot)  # gains left at None: the robot's
     mu = float(meta["oracle"]["friction"] if friction is None else friction)
     sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu, payload=payload, terrain=terrain)
