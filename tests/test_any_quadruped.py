@@ -58,6 +58,20 @@ def test_leg_prefixes(prefix, leg):
     assert leg_of(prefix) == leg
 
 
+def test_self_collision_without_an_srdf(anymal_b):
+    """ANYmal B's URDF without its SRDF: adjacent links and the pairs touching at standing are left out, so
+    standing is free; the check is stricter than the SRDF's (more pairs), never blind where the SRDF sees."""
+    from helpers import random_configurations
+
+    bare = latentctl.load_robot(anymal_b.urdf_path, standing=anymal_b.standing)
+    assert "adjacent links" in bare.collision.exclusions and "touching at the standing pose" in bare.collision.exclusions
+    assert not bare.self_collision(anymal_b.standing)
+    assert anymal_b.collision.num_pairs < bare.collision.num_pairs < 756  # 756: every pair of the URDF
+    q = random_configurations(anymal_b, 300, seed=1)
+    with_srdf, without = anymal_b.self_collision(q), bare.self_collision(q)
+    assert with_srdf.sum() > 30 and not np.any(with_srdf & ~without)
+
+
 def test_unknown_leg_naming_lists_what_was_found(tmp_path):
     text = TOY_URDF.read_text()
     for old, new in (("LF_FOOT", "paw_1"), ("LH_FOOT", "paw_2"), ("RF_FOOT", "FR_foot"), ("RH_FOOT", "foot_4")):
@@ -83,8 +97,7 @@ def test_a_urdf_without_srdf(tmp_path):
     np.testing.assert_array_equal(by_name.standing, q)
     with pytest.raises(ValueError, match=r"unknown joints \['knee'\], missing joints \['LF_HAA'\]"):
         latentctl.load_robot(TOY_URDF, standing={"knee": 0.0, **dict(zip(robot.joint_names[1:], q[1:]))})
-    assert "adjacent links" in robot.collision.exclusions
-    assert robot.self_collision(q) is False or not robot.self_collision(q)
+    assert "adjacent links" in robot.collision.exclusions and robot.collision.num_pairs == 0  # no collision geometry
     text = latentctl.robots.describe_robot(robot, torque_limit=default_torque_limit(robot))
     assert "LF <- LF" in text and "adjacent links" in text
 

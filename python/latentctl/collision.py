@@ -43,6 +43,16 @@ class SelfCollision:
         self.data = self.model.createData()
         self.geom_data = pin.GeometryData(self.geom)
         self.nq = robot.nq
+        if robot.srdf_path is None and "standing" in robot.reference_configurations:
+            # and, as an SRDF generator would, the pairs already touching at the standing pose (ANYmal's thigh
+            # protectors overlap its base there)
+            touching = self.colliding_pairs(robot.standing)
+            for pair in list(self.geom.collisionPairs):
+                names = (self.geom.geometryObjects[pair.first].name, self.geom.geometryObjects[pair.second].name)
+                if names in touching:
+                    self.geom.removeCollisionPair(pair)
+            self.geom_data = pin.GeometryData(self.geom)
+            self.exclusions += f", and the {len(touching)} pairs touching at the standing pose"
 
     @property
     def num_pairs(self) -> int:

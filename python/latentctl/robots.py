@@ -255,7 +255,8 @@ def load_robot(robot: str | os.PathLike = "anymal_b", srdf_path: str | os.PathLi
     Args:
         robot: a name from :func:`available_robots`, or the path of a ``.urdf`` file.
         srdf_path: SRDF for a user URDF (reference configurations, disabled collision pairs). Without one,
-            give `standing`; self-collision then leaves out the pairs of adjacent links.
+            give `standing`; self-collision then leaves out the pairs of adjacent links and those touching
+            at the standing pose.
         feet: the four foot link names in LF, LH, RF, RH order (default: found by name, `find_feet`).
         limits: ``"profile"`` (ANYmal: :func:`joint_limit_profile`; other robots keep their URDF limits) or
             ``"urdf"`` (the file's limits; always the case for a user URDF).
