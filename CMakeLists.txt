@@ -73,6 +73,20 @@ if(LATENTCTL_BUILD_PYTHON)
   install(TARGETS _core DESTINATION latentctl)
 endif()
 
+# The maintained-solver comparison (cpp/bench/bench_solvers.cpp, run by scripts/solver_bench.py): Clp from
+# Debian (coinor-libclp-dev), eiquadprog and proxsuite from PyPI (their CMake files under the environment's
+# cmeel.prefix, found through CMAKE_PREFIX_PATH). Not part of the package.
+option(LATENTCTL_BUILD_SOLVER_BENCH "Build the benchmark of the dense solvers against Clp, eiquadprog and ProxQP" OFF)
+if(LATENTCTL_BUILD_SOLVER_BENCH)
+  find_package(PkgConfig REQUIRED)
+  pkg_check_modules(CLP REQUIRED IMPORTED_TARGET clp)
+  find_package(eiquadprog CONFIG REQUIRED)
+  find_package(proxsuite CONFIG REQUIRED)
+  add_executable(bench_solvers cpp/bench/bench_solvers.cpp)
+  target_link_libraries(bench_solvers PRIVATE latentctl_core PkgConfig::CLP eiquadprog::eiquadprog proxsuite::proxsuite)
+  target_compile_options(bench_solvers PRIVATE -Wno-maybe-uninitialized)
+endif()
+
 if(LATENTCTL_BUILD_TESTS)
   enable_testing()
   # doctest (Debian: doctest-dev, header-only) is needed only for the tests.

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 
+import numpy as np
+import pytest
+
 import latentctl
 
 from helpers import random_configurations
@@ -30,3 +33,25 @@ def test_random_configurations_often_collide():
     hits = anymal_b.self_collision(q)
     assert hits.shape == (200,) and hits.dtype == bool
     assert 0.5 < hits.mean() < 1.0  # docs/design.md#robots: most collide within the URDF limits (424 of 500)
+
+
+@pytest.mark.parametrize("name", ["anymal_b", "solo12", "a1"])
+def test_batch_check_agrees_with_the_pair_loop(name):
+    """The batch check (Pinocchio's broad phase on the core's threads) against every pair one configuration at
+    a time, on configurations of which a fair share collide; a robot without an SRDF too (the toy's pairs are
+    removed from the geometry model, which the batch must honour)."""
+    robot = latentctl.load_robot(name, limits="urdf")
+    q = random_configurations(robot, 600, seed=11)
+    batch = robot.self_collision(q)
+    loop = np.array([robot.collision.check(qi) for qi in q])
+    assert 0.05 < loop.mean() < 0.95
+    np.testing.assert_array_equal(batch, loop)
+
+
+def test_batch_check_without_an_srdf(anymal_b):
+    """ANYmal B's URDF without its SRDF: the pairs removed at load (adjacent, touching at standing) stay out."""
+    bare = latentctl.load_robot(anymal_b.urdf_path, standing=anymal_b.standing)
+    q = random_configurations(anymal_b, 400, seed=3)
+    loop = np.array([bare.collision.check(qi) for qi in q])
+    assert 0.05 < loop.mean() < 0.95
+    np.testing.assert_array_equal(bare.self_collision(q), loop)

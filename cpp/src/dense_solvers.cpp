@@ -27,7 +27,8 @@ namespace {
 
 /// Standard-form tableau: rows 0..m-1 constraints, row m the reduced costs; last column the right-hand side.
 struct Tableau {
-  Eigen::MatrixXd T;
+  // Row-major: a pivot updates whole rows.
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> T;
   std::vector<int> basis;
   int m, n;  // constraint rows, columns (without rhs)
 
@@ -41,24 +42,23 @@ struct Tableau {
     basis[r] = c;
   }
 
-  /// Minimise the cost whose reduced costs are in row m, over columns with allowed[j]. Returns kOptimal,
-  /// kUnbounded or kIterationLimit.
-  SolverStatus run(const std::vector<char>& allowed, double tol, int max_iterations, int& iterations) {
+  /// Minimise the cost whose reduced costs are in row m, over the columns j < `entering` (the others may be
+  /// basic but never enter). Returns kOptimal, kUnbounded or kIterationLimit.
+  SolverStatus run(int entering, double tol, int max_iterations, int& iterations) {
     int degenerate = 0;
     for (; iterations < max_iterations; ++iterations) {
       const bool bland = degenerate > 20;
       int c = -1;
-      double best = -tol;
-      for (int j = 0; j < n; ++j) {
-        if (!allowed[j] || T(m, j) >= -tol) continue;
-        if (bland) {
-          c = j;
-          break;
-        }
-        if (T(m, j) < best) {
-          best = T(m, j);
-          c = j;
-        }
+      if (bland) {  // the lowest index with a negative reduced cost
+        for (int j = 0; j < entering && c < 0; ++j)
+          if (T(m, j) < -tol) c = j;
+      } else {  // Dantzig: the most negative reduced cost, the first such column. The minimum by a vectorised
+        // reduction, then its index: a scan that tracks the index carries a dependency through every column.
+        const auto costs = T.row(m).head(entering);
+        const double best = costs.minCoeff();
+        if (best < -tol)
+          for (int j = 0; c < 0; ++j)
+            if (costs[j] == best) c = j;
       }
       if (c < 0) return SolverStatus::kOptimal;
       // Harris's two-pass ratio test. Pass 1: the largest step that keeps every basic value above -tol.
@@ -107,8 +107,7 @@ LpResult solveScaled(const Eigen::VectorXd& c, const Eigen::MatrixXd& A, const E
   // Phase 1: minimise the sum of artificials.
   for (int i = 0; i < d; ++i) tab.T.row(d) -= tab.T.row(i);
   for (int i = 0; i < d; ++i) tab.T(d, m + i) = 0.0;
-  std::vector<char> allowed(m + d, 1);
-  SolverStatus s = tab.run(allowed, tol, max_iterations, result.iterations);
+  SolverStatus s = tab.run(m + d, tol, max_iterations, result.iterations);
   if (s == SolverStatus::kIterationLimit) return result;
   if (-tab.T(d, m + d) > tol * std::max(1.0, c.norm())) {
     // The dual is infeasible: the primal is unbounded or infeasible. With c = 0 the dual is always
@@ -125,15 +124,15 @@ LpResult solveScaled(const Eigen::VectorXd& c, const Eigen::MatrixXd& A, const E
         break;
       }
   }
-  // Phase 2: costs b on w, artificials barred from entering (they stay in the tableau to read B^-1).
-  for (int j = m; j < m + d; ++j) allowed[j] = 0;
+  // Phase 2: costs b on w, artificials (the last d columns) barred from entering; they stay in the tableau
+  // to read B^-1.
   tab.T.row(d).setZero();
   tab.T.block(d, 0, 1, m) = b.transpose();
   for (int i = 0; i < d; ++i) {
     const int bj = tab.basis[i];
     if (bj < m) tab.T.row(d) -= b[bj] * tab.T.row(i);
   }
-  s = tab.run(allowed, tol, max_iterations, result.iterations);
+  s = tab.run(m, tol, max_iterations, result.iterations);
   if (s == SolverStatus::kIterationLimit) return result;
   if (s == SolverStatus::kUnbounded) {  // dual unbounded: primal infeasible
     result.status = SolverStatus::kInfeasible;
@@ -179,6 +178,11 @@ LpResult solveLp(const Eigen::VectorXd& c, const Eigen::MatrixXd& A_in, const Ei
   // Rows with a huge right-hand side (a torque limit of 1e9 N m) put costs of that size into the dual's
   // reduced costs, whose rounding then swamps the others: they are held back while the solution satisfies
   // them, which leaves the optimum unchanged, and added where it does not.
+  if (held.empty()) {  // the usual case: every row at once, no copy
+    LpResult r = solveScaled(c, A, b, tol, max_iterations);
+    if (r.status == SolverStatus::kOptimal) r.dual = r.dual.cwiseQuotient(scale);  // undo the scaling
+    return r;
+  }
   int iterations = 0;
   for (;;) {
     Eigen::MatrixXd As(rows.size(), A.cols());
@@ -333,6 +337,122 @@ QpResult solveQp(const Eigen::MatrixXd& H, const Eigen::VectorXd& g, const Eigen
       result.status = result.iterations >= max_iterations ? SolverStatus::kIterationLimit : SolverStatus::kInfeasible;
       return result;
     }
+  }
+  return result;
+}
+
+QpResult solveL1Penalty(const Eigen::MatrixXd& A, const Eigen::VectorXd& b, double weight, double reg,
+                        int max_iterations) {
+  const Eigen::Index d = A.cols(), m = A.rows();
+  enum class Piece : unsigned char { kSatisfied, kViolated, kKink };  // r < 0, r > 0, r = 0 held
+  QpResult result;
+  Eigen::VectorXd y = Eigen::VectorXd::Zero(d);
+  Eigen::VectorXd r = -b;
+  std::vector<Piece> piece(m);
+  for (Eigen::Index i = 0; i < m; ++i) piece[i] = r[i] > 0.0 ? Piece::kViolated : Piece::kSatisfied;
+  std::vector<int> kinks;
+  const double mu_tol = 1e-9 * weight;
+  Eigen::MatrixXd M(d, d), AZ, MinvAZt;
+  Eigen::VectorXd h(d), mu;
+  int skip = -1;  // a row the line search ignores once: just freed, or dependent on the held rows
+  int zero_steps = 0;  // iterations in a row that did not lower the objective
+  double f_last = std::numeric_limits<double>::infinity();
+  const int kMaxZeroSteps = static_cast<int>(2 * d + 4);
+  for (; result.iterations < max_iterations; ++result.iterations) {
+    // The smooth model of the current pieces: y^T M y + h^T y, M = I + reg A_V^T A_V, h = A_V^T (weight - 2 reg b_V).
+    M.setIdentity();
+    h.setZero();
+    for (Eigen::Index i = 0; i < m; ++i) {
+      if (piece[i] != Piece::kViolated) continue;
+      M.selfadjointView<Eigen::Lower>().rankUpdate(A.row(i).transpose(), reg);
+      h += (weight - 2.0 * reg * b[i]) * A.row(i).transpose();
+    }
+    const Eigen::LLT<Eigen::MatrixXd> llt(M.selfadjointView<Eigen::Lower>());
+    const Eigen::VectorXd Minv_h = llt.solve(h);
+    Eigen::VectorXd target = -0.5 * Minv_h;
+    const Eigen::Index z = static_cast<Eigen::Index>(kinks.size());
+    if (z > 0) {  // held rows: A_Z y = b_Z, multipliers mu from (A_Z M^-1 A_Z^T) mu = -2 b_Z - A_Z M^-1 h
+      AZ.resize(z, d);
+      Eigen::VectorXd bZ(z);
+      for (Eigen::Index k = 0; k < z; ++k) {
+        AZ.row(k) = A.row(kinks[k]);
+        bZ[k] = b[kinks[k]];
+      }
+      MinvAZt = llt.solve(AZ.transpose());
+      const Eigen::LDLT<Eigen::MatrixXd> schur(AZ * MinvAZt);
+      if (schur.info() != Eigen::Success) return result;
+      mu = schur.solve(-2.0 * bZ - AZ * Minv_h);
+      if (!mu.allFinite()) return result;
+      target -= 0.5 * MinvAZt * mu;
+    }
+    // Step towards the model's minimiser, stopping where a free row first reaches its kink.
+    const Eigen::VectorXd p = target - y;
+    const int skipped = skip;
+    skip = -1;
+    const Eigen::VectorXd Ap = A * p;
+    double alpha = 1.0;
+    int hit = -1;
+    const double p_norm = p.norm();
+    for (Eigen::Index j = 0; j < m; ++j) {
+      if (piece[j] == Piece::kKink || j == skipped) continue;
+      const double rate = Ap[j];
+      if (std::abs(rate) <= 1e-13 * A.row(j).norm() * p_norm) continue;  // parallel to the kink
+      const bool towards = piece[j] == Piece::kSatisfied ? rate > 0.0 : rate < 0.0;
+      if (!towards) continue;
+      const double a = std::max(0.0, -r[j] / rate);
+      if (a < alpha) {
+        alpha = a;
+        hit = static_cast<int>(j);
+      }
+    }
+    y += alpha * p;
+    r += alpha * Ap;
+    // Degenerate vertices (an unloaded foot: its four pyramid faces at zero at once) can make the held set
+    // cycle without moving; give up after a run of zero steps, for the caller's fallback.
+    const Eigen::VectorXd viol = r.cwiseMax(0.0);
+    const double f = y.squaredNorm() + weight * viol.sum() + reg * viol.squaredNorm();
+    zero_steps = f >= f_last - 1e-13 * std::abs(f_last) ? zero_steps + 1 : 0;
+    f_last = std::min(f, f_last);
+    if (zero_steps > kMaxZeroSteps) return result;
+    if (hit >= 0) {
+      r[hit] = 0.0;
+      // A row in the span of the held ones (the faces of an unloaded foot's pyramid, four rows in 3-D) stays
+      // at its kink with them; holding it too would make the multipliers singular. It stays free, satisfied.
+      bool dependent = false;
+      if (z > 0) {
+        const Eigen::VectorXd a = A.row(hit).transpose();
+        const Eigen::VectorXd coeffs = AZ.transpose().colPivHouseholderQr().solve(a);
+        dependent = (AZ.transpose() * coeffs - a).norm() <= 1e-9 * a.norm();
+      }
+      if (dependent) {
+        piece[hit] = Piece::kSatisfied;
+        skip = hit;
+      } else {
+        piece[hit] = Piece::kKink;
+        kinks.push_back(hit);
+      }
+      continue;
+    }
+    // At the model's minimiser: optimal unless a held row's multiplier leaves the subgradient [0, weight].
+    int release = -1;
+    double worst = mu_tol;
+    for (Eigen::Index k = 0; k < z; ++k) {
+      const double excess = std::max(-mu[k], mu[k] - weight);
+      if (excess > worst) {
+        worst = excess;
+        release = static_cast<int>(k);
+      }
+    }
+    if (release < 0) {
+      result.status = SolverStatus::kOptimal;
+      result.x = y;
+      const Eigen::VectorXd s = r.cwiseMax(0.0);
+      result.objective = y.squaredNorm() + weight * s.sum() + reg * s.squaredNorm();
+      return result;
+    }
+    piece[kinks[release]] = mu[release] < 0.0 ? Piece::kSatisfied : Piece::kViolated;
+    skip = kinks[release];  // not caught again at its kink by the very next step (it leaves it)
+    kinks.erase(kinks.begin() + release);
   }
   return result;
 }

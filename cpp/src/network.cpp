@@ -13,7 +13,7 @@ namespace latentctl {
 
 namespace {
 constexpr char kMagic[8] = {'L', 'C', 'N', 'E', 'T', '0', '0', '1'};
-constexpr long kBlock = 512;  // rows per matrix-matrix block
+constexpr long kBlock = 128;  // rows per matrix-matrix block (a block's activations stay in L2)
 
 /// Reads a network file, checking every declared size against the bytes left before allocating for it.
 class Reader {
@@ -77,14 +77,27 @@ NetworkOracle::NetworkOracle(std::vector<DenseLayer> layers, Eigen::VectorXf mea
 
 void NetworkOracle::forwardBlock(const float* X, long rows, float* out) const {
   using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  auto elu = [](auto& a) { a = (a.array() > 0.0f).select(a.array(), a.array().exp() - 1.0f).matrix(); };
+  if (rows == 1) {  // one state: matrix-vector products (the weights streamed once from cache)
+    Eigen::VectorXf h = (Eigen::Map<const Eigen::VectorXf>(X, mean_.size()) - mean_).cwiseProduct(inv_std_);
+    Eigen::VectorXf next;
+    for (const auto& l : layers_) {
+      next.noalias() = l.weight * h;
+      next += l.bias;
+      if (l.elu) elu(next);
+      h.swap(next);
+    }
+    out[0] = 1.0f / (1.0f + std::exp(-h[0]));
+    return;
+  }
   const Eigen::Map<const RowMat> x(X, rows, mean_.size());
   // Columns are samples: H (width x rows).
-  Eigen::MatrixXf h = (x.rowwise() - mean_.transpose()).array().rowwise() * inv_std_.transpose().array();
-  h.transposeInPlace();
+  Eigen::MatrixXf h = ((x.rowwise() - mean_.transpose()).array().rowwise() * inv_std_.transpose().array()).transpose();
+  Eigen::MatrixXf next;
   for (const auto& l : layers_) {
-    Eigen::MatrixXf next = l.weight * h;
+    next.noalias() = l.weight * h;
     next.colwise() += l.bias;
-    if (l.elu) next = (next.array() > 0.0f).select(next.array(), next.array().exp() - 1.0f).matrix();  // vectorised
+    if (l.elu) elu(next);  // vectorised
     h.swap(next);
   }
   for (long i = 0; i < rows; ++i) out[i] = 1.0f / (1.0f + std::exp(-h(0, i)));

@@ -14,8 +14,13 @@ std::atomic<int> g_num_threads{0};
 int numThreads() {
   const int n = g_num_threads.load();
   if (n > 0) return n;
-  const unsigned hw = std::thread::hardware_concurrency();
-  return hw > 0 ? static_cast<int>(hw) : 1;
+  // Read once: glibc answers hardware_concurrency by reading /sys (an open and a parse, ~6 us), which every
+  // call of the core, single states included, used to pay.
+  static const int hardware = [] {
+    const unsigned hw = std::thread::hardware_concurrency();
+    return hw > 0 ? static_cast<int>(hw) : 1;
+  }();
+  return hardware;
 }
 
 void setNumThreads(int n) { g_num_threads.store(n < 0 ? 0 : n); }

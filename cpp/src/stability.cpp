@@ -18,52 +18,74 @@ StabilityOracle::StabilityOracle(const RobotModel& model, const StaticsParams& p
     throw std::invalid_argument("the lp backend linearises the cone: use cone='pyramid' or backend='ipopt'");
 }
 
-namespace {
-
-/// min |lambda|^2 + w sum s + eps |s|^2 over the balance nullspace with slacks on every inequality row.
-QpResult solveSlackQp(const Eigen::MatrixXd& At, const Eigen::VectorXd& bt) {
-  const Eigen::Index d = At.cols(), m = At.rows();
-  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(d + m, d + m);
-  H.topLeftCorner(d, d).diagonal().setConstant(2.0);
-  H.bottomRightCorner(m, m).diagonal().setConstant(2.0 * kSlackRegularisation);
-  Eigen::VectorXd g = Eigen::VectorXd::Zero(d + m);
-  g.tail(m).setConstant(kViolationWeight);
-  Eigen::MatrixXd CI = Eigen::MatrixXd::Zero(2 * m, d + m);
-  Eigen::VectorXd ci = Eigen::VectorXd::Zero(2 * m);
-  CI.topLeftCorner(m, d) = -At;  // -A y + s >= -b
-  CI.topRightCorner(m, m).setIdentity();
-  ci.head(m) = -bt;
-  CI.bottomRightCorner(m, m).setIdentity();  // s >= 0
-  return solveQp(H, g, Eigen::MatrixXd(0, d + m), Eigen::VectorXd(0), CI, ci);
+NullspaceProblems nullspaceProblems(const StaticsProblem& p, const BalanceNullspace& e) {
+  NullspaceProblems n;
+  const Eigen::Index d = e.N.cols(), m = p.A_in.rows();
+  n.A = p.A_in * e.N;
+  n.b = p.b_in - p.A_in * e.x0;
+  n.depth_A = Eigen::MatrixXd::Zero(m + 1, d + 1);
+  n.depth_b.resize(m + 1);
+  for (Eigen::Index i = 0; i < m; ++i) {
+    const double s = p.A_in.row(i).norm();
+    n.depth_A.row(i).head(d) = n.A.row(i) / s;
+    n.depth_A(i, d) = -1.0;
+    n.depth_b[i] = n.b[i] / s;
+  }
+  n.depth_A(m, d) = -1.0;
+  n.depth_b[m] = kDepthCap;
+  n.depth_c = Eigen::VectorXd::Zero(d + 1);
+  n.depth_c[d] = 1.0;
+  return n;
 }
 
-}  // namespace
+QpProblem minNormQp(const Eigen::MatrixXd& A, const Eigen::VectorXd& b) {
+  const Eigen::Index d = A.cols();
+  return {Eigen::MatrixXd::Identity(d, d), Eigen::VectorXd::Zero(d), Eigen::MatrixXd(0, d), Eigen::VectorXd(0), -A, -b};
+}
+
+QpProblem slackQp(const Eigen::MatrixXd& A, const Eigen::VectorXd& b) {
+  const Eigen::Index d = A.cols(), m = A.rows();
+  QpProblem q;
+  q.H = Eigen::MatrixXd::Zero(d + m, d + m);
+  q.H.topLeftCorner(d, d).diagonal().setConstant(2.0);
+  q.H.bottomRightCorner(m, m).diagonal().setConstant(2.0 * kSlackRegularisation);
+  q.g = Eigen::VectorXd::Zero(d + m);
+  q.g.tail(m).setConstant(kViolationWeight);
+  q.CE = Eigen::MatrixXd(0, d + m);
+  q.ce = Eigen::VectorXd(0);
+  q.CI = Eigen::MatrixXd::Zero(2 * m, d + m);
+  q.ci = Eigen::VectorXd::Zero(2 * m);
+  q.CI.topLeftCorner(m, d) = -A;  // -A y + s >= -b
+  q.CI.topRightCorner(m, m).setIdentity();
+  q.ci.head(m) = -b;
+  q.CI.bottomRightCorner(m, m).setIdentity();  // s >= 0
+  return q;
+}
+
+QpResult solveFallback(const Eigen::MatrixXd& A, const Eigen::VectorXd& b) {
+  // The slack QP with its slacks eliminated (d variables, not d + m); the full QP where that gives up.
+  QpResult qp = solveL1Penalty(A, b, kViolationWeight, kSlackRegularisation);
+  if (qp.status == SolverStatus::kOptimal) return qp;
+  const int iterations = qp.iterations;
+  qp = solveQp(slackQp(A, b));
+  qp.iterations += iterations;
+  if (qp.status == SolverStatus::kOptimal) qp.x.conservativeResize(A.cols());
+  return qp;
+}
 
 StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces, DepthSolution* depth_solution) {
   StabilityResult r;
   const BalanceNullspace e = eliminateBalance(p);
   const Eigen::Index d = e.N.cols(), m = p.A_in.rows();
-  const Eigen::MatrixXd At = p.A_in * e.N;
-  const Eigen::VectorXd bt = p.b_in - p.A_in * e.x0;
+  const NullspaceProblems n = nullspaceProblems(p, e);
+  const Eigen::MatrixXd& At = n.A;
+  const Eigen::VectorXd& bt = n.b;
   const bool balance_possible = p.num_contacts > 0 && e.residual <= 1e-9 * std::max(1.0, p.b_eq.norm());
 
-  // Depth LP over (y, t): min t s.t. (A_i y - b_i) / |A_i| <= t, t >= -cap.
-  Eigen::MatrixXd L = Eigen::MatrixXd::Zero(m + 1, d + 1);
-  Eigen::VectorXd lb(m + 1);
-  for (Eigen::Index i = 0; i < m; ++i) {
-    const double s = p.A_in.row(i).norm();
-    L.row(i).head(d) = At.row(i) / s;
-    L(i, d) = -1.0;
-    lb[i] = bt[i] / s;
-  }
-  L(m, d) = -1.0;
-  lb[m] = kDepthCap;
-  Eigen::VectorXd cost = Eigen::VectorXd::Zero(d + 1);
-  cost[d] = 1.0;
   bool troubled = false;
   Eigen::VectorXd depth_y;
   if (balance_possible) {
-    const LpResult lp = solveLp(cost, L, lb, 1e-9, 500, kHeldRhs);
+    const LpResult lp = solveLp(n.depth_c, n.depth_A, n.depth_b, 1e-9, 500, kHeldRhs);
     r.iterations += lp.iterations;
     if (lp.status == SolverStatus::kOptimal) {
       r.depth = -lp.objective;
@@ -94,8 +116,7 @@ StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces, Depth
   Eigen::VectorXd y = Eigen::VectorXd::Zero(d);
   bool have_forces = false;
   if (feasible) {  // lambda* = argmin |lambda|^2 = |x0|^2 + |y|^2 (x0 orthogonal to N)
-    const QpResult qp = solveQp(Eigen::MatrixXd::Identity(d, d), Eigen::VectorXd::Zero(d), Eigen::MatrixXd(0, d),
-                                Eigen::VectorXd(0), -At, -bt);
+    const QpResult qp = solveQp(minNormQp(At, bt));
     r.iterations += qp.iterations;
     r.status = qp.status;
     if (qp.status == SolverStatus::kOptimal) {
@@ -111,7 +132,7 @@ StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces, Depth
       const Eigen::VectorXd s = (At * yy - bt).cwiseMax(0.0);
       return yy.squaredNorm() + kViolationWeight * s.sum() + kSlackRegularisation * s.squaredNorm();
     };
-    const QpResult qp = solveSlackQp(At, bt);
+    const QpResult qp = solveFallback(At, bt);
     r.iterations += qp.iterations;
     r.status = qp.status;
     const double bound = objective(Eigen::VectorXd::Zero(d));

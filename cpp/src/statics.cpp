@@ -3,6 +3,7 @@
 
 #include "latentctl/statics.hpp"
 
+#include <Eigen/QR>
 #include <Eigen/SVD>
 #include <cmath>
 #include <sstream>
@@ -11,18 +12,29 @@
 namespace latentctl {
 
 namespace {
+/// The QR path of eliminateBalance is taken when every |R_ii| exceeds this times the largest: far from rank
+/// deficiency, where the non-pivoted QR and the SVD span the same spaces to rounding.
+constexpr double kQrRankTolerance = 1e-6;
+
 Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
   Eigen::Matrix3d S;
   S << 0, -v.z(), v.y(), v.z(), 0, -v.x(), -v.y(), v.x(), 0;
   return S;
 }
 
-void appendRows(Eigen::MatrixXd& A, Eigen::VectorXd& b, const Eigen::MatrixXd& rows, const Eigen::VectorXd& rhs) {
-  const Eigen::Index m = A.rows();
-  A.conservativeResize(m + rows.rows(), rows.cols());
-  b.conservativeResize(m + rows.rows());
-  A.bottomRows(rows.rows()) = rows;
-  b.tail(rows.rows()) = rhs;
+/// The next `count` rows of A (and b) after the `used` ones, zeroed: buildStaticsProblem sizes the matrices
+/// once, up front; a piece added on its own grows them.
+Eigen::Block<Eigen::MatrixXd> appendRows(Eigen::MatrixXd& A, Eigen::VectorXd& b, Eigen::Index& used, Eigen::Index count,
+                                         const Eigen::VectorXd& rhs, Eigen::Index cols) {
+  if (used + count > A.rows()) {
+    A.conservativeResize(used + count, cols);
+    b.conservativeResize(used + count);
+  }
+  b.segment(used, count) = rhs;
+  auto block = A.middleRows(used, count);
+  block.setZero();
+  used += count;
+  return block;
 }
 }  // namespace
 
@@ -96,59 +108,63 @@ Matrix43 StaticsProblem::forces(const Eigen::VectorXd& x) const {
 }
 
 void addForceBalance(StaticsProblem& p, double mass, const Eigen::Vector3d& g_b) {
-  Eigen::MatrixXd rows = Eigen::MatrixXd::Zero(3, p.nx);
+  auto rows = appendRows(p.A_eq, p.b_eq, p.eq_rows, 3, -mass * g_b, p.nx);
   for (int b = 0; b < p.num_contacts; ++b) rows.block<3, 3>(0, 3 * b).setIdentity();
-  appendRows(p.A_eq, p.b_eq, rows, -mass * g_b);
 }
 
 void addMomentBalance(StaticsProblem& p, const Matrix43& feet, const Eigen::Vector3d& com, double mass,
                       const Eigen::Vector3d& g_b) {
-  Eigen::MatrixXd rows = Eigen::MatrixXd::Zero(3, p.nx);
+  const Eigen::Vector3d mg = mass * g_b;
+  auto rows = appendRows(p.A_eq, p.b_eq, p.eq_rows, 3, -com.cross(mg), p.nx);
   for (int i = 0; i < kNumLegs; ++i)
     if (p.block[i] >= 0) rows.block<3, 3>(0, 3 * p.block[i]) = skew(feet.row(i).transpose());
-  const Eigen::Vector3d mg = mass * g_b;
   if (p.com_free) {  // c = com + a t1 + b t2
     rows.col(p.nx - 2) = p.frame.t1.cross(mg);
     rows.col(p.nx - 1) = p.frame.t2.cross(mg);
   }
-  appendRows(p.A_eq, p.b_eq, rows, -com.cross(mg));
 }
 
 void addFrictionPyramid(StaticsProblem& p, int edges) {
-  Eigen::MatrixXd rows = Eigen::MatrixXd::Zero(edges * p.num_contacts, p.nx);
+  const Eigen::Index count = edges * p.num_contacts;
+  auto rows = appendRows(p.A_in, p.b_in, p.in_rows, count, Eigen::VectorXd::Zero(count), p.nx);
   for (int b = 0; b < p.num_contacts; ++b)  // -F lambda <= 0
     rows.block(edges * b, 3 * b, edges, 3) = -pyramidFaces(p.contact_frames[b], p.contact_friction[b], edges);
-  appendRows(p.A_in, p.b_in, rows, Eigen::VectorXd::Zero(rows.rows()));
-  p.kinds.insert(p.kinds.end(), rows.rows(), RowKind::kFriction);
+  p.kinds.insert(p.kinds.end(), count, RowKind::kFriction);
   p.cone_edges = edges;
 }
+
+namespace {
+/// The joints whose torque rows enter the LP: a finite limit and some contact force acting on them.
+std::vector<int> limitedJoints(const Eigen::MatrixXd& JT, const Eigen::VectorXd& tau_max) {
+  std::vector<int> joints;
+  for (Eigen::Index k = 0; k < JT.rows(); ++k)
+    if (!std::isinf(tau_max[k]) && !JT.row(k).isZero(0.0)) joints.push_back(static_cast<int>(k));
+  return joints;
+}
+}  // namespace
 
 void addTorqueLimits(StaticsProblem& p, const Eigen::VectorXd& tau_max) {
   // -tau_max <= G - JT lambda <= tau_max. Joints no contact force acts on give constant rows: their excess
   // is recorded instead of adding rows an LP could not satisfy anyway. An infinite limit adds nothing; a
   // large finite one gives rows with a large right-hand side, which solveLp holds back while they are slack.
-  const Eigen::Index nq = p.G.size();
-  std::vector<Eigen::Index> free_rows;
-  for (Eigen::Index k = 0; k < nq; ++k) {
-    if (std::isinf(tau_max[k])) continue;  // no limit: no rows
-    if (p.JT.row(k).isZero(0.0))
+  const std::vector<int> free_rows = limitedJoints(p.JT, tau_max);
+  for (Eigen::Index k = 0; k < p.G.size(); ++k)
+    if (!std::isinf(tau_max[k]) && p.JT.row(k).isZero(0.0))
       p.constant_violation += std::max(0.0, std::abs(p.G[k]) - tau_max[k]);
-    else
-      free_rows.push_back(k);
-  }
   const Eigen::Index r = static_cast<Eigen::Index>(free_rows.size());
-  Eigen::MatrixXd rows = Eigen::MatrixXd::Zero(2 * r, p.nx);
   Eigen::VectorXd rhs(2 * r);
   for (Eigen::Index i = 0; i < r; ++i) {
-    const Eigen::Index k = free_rows[i];
-    rows.row(2 * i).head(3 * p.num_contacts) = -p.JT.row(k);
+    const int k = free_rows[i];
     rhs[2 * i] = tau_max[k] - p.G[k];
-    rows.row(2 * i + 1).head(3 * p.num_contacts) = p.JT.row(k);
     rhs[2 * i + 1] = tau_max[k] + p.G[k];
   }
-  appendRows(p.A_in, p.b_in, rows, rhs);
-  p.kinds.insert(p.kinds.end(), rows.rows(), RowKind::kTorque);
-  p.torque_joints.assign(free_rows.begin(), free_rows.end());
+  auto rows = appendRows(p.A_in, p.b_in, p.in_rows, 2 * r, rhs, p.nx);
+  for (Eigen::Index i = 0; i < r; ++i) {
+    rows.row(2 * i).head(3 * p.num_contacts) = -p.JT.row(free_rows[i]);
+    rows.row(2 * i + 1).head(3 * p.num_contacts) = p.JT.row(free_rows[i]);
+  }
+  p.kinds.insert(p.kinds.end(), 2 * r, RowKind::kTorque);
+  p.torque_joints = free_rows;
 }
 
 StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData& data, const Eigen::Vector3d& g_b,
@@ -158,8 +174,6 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
   for (int i = 0; i < kNumLegs; ++i) p.block[i] = contacts[i] ? p.num_contacts++ : -1;
   p.com_free = com_free;
   p.nx = 3 * p.num_contacts + (com_free ? 2 : 0);
-  p.A_eq.resize(0, p.nx);
-  p.A_in.resize(0, p.nx);
   p.frame = groundFrame(g_b);
   p.friction = params.friction;
   p.custom_surfaces = surfaces != nullptr;
@@ -174,6 +188,14 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
   for (int i = 0; i < kNumLegs; ++i)
     if (p.block[i] >= 0) p.JT.block(0, 3 * p.block[i], model.nq(), 3) = footJacobian(model, data, i).transpose();
 
+  // Every row's matrix allocated once, at its final size (the pieces fill it).
+  const int friction_rows = p.exact_cone ? 0 : params.cone_edges * p.num_contacts;
+  const auto torque_rows = static_cast<Eigen::Index>(2 * limitedJoints(p.JT, params.torque_limits).size());
+  p.A_eq.resize(6, p.nx);
+  p.b_eq.resize(6);
+  p.A_in.resize(friction_rows + torque_rows, p.nx);
+  p.b_in.resize(friction_rows + torque_rows);
+  p.kinds.reserve(friction_rows + torque_rows);
   addForceBalance(p, model.totalMass(), g_b);
   addMomentBalance(p, data.feet, data.com, model.totalMass(), g_b);
   if (!p.exact_cone) addFrictionPyramid(p, params.cone_edges);
@@ -189,6 +211,24 @@ BalanceNullspace eliminateBalance(const StaticsProblem& p) {
     e.residual = p.b_eq.norm();
     return e;
   }
+  // Full row rank (three or more contacts, not collinear: nearly every state): the QR factorisation of
+  // A_eq^T = Q R gives both pieces at a fraction of the SVD's cost. N = the trailing columns of Q (orthonormal,
+  // orthogonal to the rows of A_eq) and x0 = Q_1 R^-T b_eq, the least-norm solution.
+  const Eigen::Index me = p.A_eq.rows();
+  if (p.nx > me) {
+    const Eigen::HouseholderQR<Eigen::MatrixXd> qr(p.A_eq.transpose());
+    const auto R = qr.matrixQR().topLeftCorner(me, me);
+    const Eigen::VectorXd diag = R.diagonal().cwiseAbs();
+    if (diag.minCoeff() > kQrRankTolerance * diag.maxCoeff()) {
+      const Eigen::MatrixXd Q = qr.householderQ();
+      const Eigen::VectorXd w = R.transpose().triangularView<Eigen::Lower>().solve(p.b_eq);
+      e.x0 = Q.leftCols(me) * w;
+      e.N = Q.rightCols(p.nx - me);
+      e.residual = (p.A_eq * e.x0 - p.b_eq).norm();
+      return e;
+    }
+  }
+  // Rank-deficient (two contacts, collinear feet): the rank-revealing SVD.
   const Eigen::JacobiSVD<Eigen::MatrixXd> svd(p.A_eq, Eigen::ComputeFullU | Eigen::ComputeFullV);
   const Eigen::VectorXd& s = svd.singularValues();
   const double tol = 1e-10 * std::max(1.0, s.size() ? s[0] : 1.0);

@@ -400,3 +400,72 @@ TEST_CASE("QP: infeasible constraints and an indefinite H are not reported optim
   const MatrixXd Hn = (VectorXd(2) << 1, -1).finished().asDiagonal();
   CHECK(name(solveQp(Hn, g, MatrixXd(0, 2), VectorXd(0), MatrixXd(0, 2), VectorXd(0)).status) != "optimal");
 }
+
+/// The L1-penalised least-norm point by brute force over its slack QP: solveQp on (y, s).
+VectorXd l1ByTheSlackQp(const MatrixXd& A, const VectorXd& b, double w, double reg) {
+  const int d = static_cast<int>(A.cols()), m = static_cast<int>(A.rows());
+  MatrixXd H = MatrixXd::Zero(d + m, d + m);
+  H.topLeftCorner(d, d).diagonal().setConstant(2.0);
+  H.bottomRightCorner(m, m).diagonal().setConstant(2.0 * reg);
+  VectorXd g = VectorXd::Zero(d + m);
+  g.tail(m).setConstant(w);
+  MatrixXd CI = MatrixXd::Zero(2 * m, d + m);
+  VectorXd ci = VectorXd::Zero(2 * m);
+  CI.topLeftCorner(m, d) = -A;
+  CI.topRightCorner(m, m).setIdentity();
+  ci.head(m) = -b;
+  CI.bottomRightCorner(m, m).setIdentity();
+  const QpResult r = solveQp(H, g, MatrixXd(0, d + m), VectorXd(0), CI, ci);
+  REQUIRE(name(r.status) == "optimal");
+  return r.x.head(d);
+}
+
+TEST_CASE("L1 penalty: one variable, closed form") {
+  // min y^2 + phi(1 - y) with phi(r) = w r + reg r^2 (r > 0): the row y >= 1 violated below y = 1. For w > 2
+  // the kink holds, y = 1 (multiplier 2 in [0, w]); for w < 2 the optimum is inside: 2 y = w + 2 reg (1 - y).
+  const MatrixXd A = MatrixXd::Constant(1, 1, -1.0);
+  const VectorXd b = VectorXd::Constant(1, -1.0);
+  const QpResult held = solveL1Penalty(A, b, 10.0, 0.01);
+  REQUIRE(name(held.status) == "optimal");
+  CHECK(held.x[0] == doctest::Approx(1.0).epsilon(1e-14));
+  const QpResult inside = solveL1Penalty(A, b, 1.0, 0.5);
+  REQUIRE(name(inside.status) == "optimal");
+  CHECK(inside.x[0] == doctest::Approx((1.0 + 2.0 * 0.5) / (2.0 + 2.0 * 0.5)).epsilon(1e-14));
+  CHECK(inside.objective == doctest::Approx(inside.x[0] * inside.x[0] + 1.0 * (1 - inside.x[0]) +
+                                            0.5 * (1 - inside.x[0]) * (1 - inside.x[0])).epsilon(1e-14));
+}
+
+TEST_CASE("L1 penalty: random problems against the slack QP, infeasible systems included") {
+  // Rows A y <= b with b of both signs: a few hundred systems of which most cannot all hold, in the sizes of
+  // the oracle's (d up to 6, m up to 40) and with the oracle's weights (1e4, 1e-2).
+  std::mt19937 rng(21);
+  int solved = 0;
+  for (int trial = 0; trial < 300; ++trial) {
+    CAPTURE(trial);
+    const int d = 1 + trial % 6, m = 2 + (7 * trial) % 39;
+    const MatrixXd A = randomMatrix(rng, m, d);
+    const VectorXd b = randomVector(rng, m) - 0.3 * VectorXd::Ones(m);
+    const QpResult r = solveL1Penalty(A, b, 1e4, 1e-2);
+    if (name(r.status) != "optimal") continue;  // gave up at a degenerate vertex: the oracle falls back
+    ++solved;
+    const VectorXd ref = l1ByTheSlackQp(A, b, 1e4, 1e-2);
+    CHECK((r.x - ref).cwiseAbs().maxCoeff() < 1e-7 * std::max(1.0, ref.cwiseAbs().maxCoeff()));
+  }
+  CHECK(solved >= 290);
+}
+
+TEST_CASE("L1 penalty: a degenerate vertex (four rows through one point in 3-D) is solved or given up") {
+  // The pyramid of an unloaded foot: four faces f_j . y <= 0 meet at y = 0, and a pull c . y <= -1 away
+  // from them that cannot hold with them. Whatever the solver does, it must not return a wrong optimum.
+  MatrixXd A(5, 3);
+  A << -0.7, 0.0, -0.7, 0.0, -0.7, -0.7, 0.7, 0.0, -0.7, 0.0, 0.7, -0.7, 0.0, 0.0, 1.0;
+  VectorXd b(5);
+  b << 0.0, 0.0, 0.0, 0.0, -1.0;
+  const QpResult r = solveL1Penalty(A, b, 1e4, 1e-2);
+  if (name(r.status) == "optimal") {
+    const VectorXd ref = l1ByTheSlackQp(A, b, 1e4, 1e-2);
+    CHECK((r.x - ref).cwiseAbs().maxCoeff() < 1e-9);
+  } else {
+    CHECK(name(r.status) == "iteration_limit");
+  }
+}

@@ -15,6 +15,9 @@ if TYPE_CHECKING:
     from latentctl.robots import Robot
 
 
+BATCH_MIN = 64  # configurations from which a check runs in C++ on the core's threads (fewer: one by one)
+
+
 class SelfCollision:
     """Checks joint configurations of ``robot`` for self-collision."""
 
@@ -40,6 +43,8 @@ class SelfCollision:
                 if a == b or parent[a] == b or parent[b] == a:
                     self.geom.removeCollisionPair(pair)
             self.exclusions = "no SRDF: the pairs of adjacent links (and of one link's own geometries)"
+        self._pool = None  # the batch checker's, built on first use (it copies the pairs as they are then)
+        self._pool_threads = 0
         self.data = self.model.createData()
         self.geom_data = pin.GeometryData(self.geom)
         self.nq = robot.nq
@@ -77,7 +82,22 @@ class SelfCollision:
             raise ValueError("q: contains NaN or infinite values")
         if q.ndim == 1:
             return self._compute(q, stop_at_first=True)
-        return np.array([self._compute(qi, stop_at_first=True) for qi in q], dtype=bool)
+        if len(q) < BATCH_MIN:
+            return np.array([self._compute(qi, stop_at_first=True) for qi in q], dtype=bool)
+        return self._batch(q)
+
+    def _batch(self, q: np.ndarray) -> np.ndarray:
+        """The configurations (N, nq) checked in C++ on latentctl's threads, through Pinocchio's broad phase
+        (a dynamic AABB tree: only the pairs whose bounding boxes overlap reach the narrow phase). The same
+        pairs as `_compute` (the geometry model's pairs); tests/test_collision.py holds the two equal."""
+        import latentctl
+
+        threads = latentctl.num_threads()
+        if self._pool is None or self._pool_threads != threads:
+            self._pool = self._pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(self.model, self.geom, threads)
+            self._pool_threads = threads
+        hits = self._pin.computeCollisionsInParallel(threads, self._pool, np.asfortranarray(q.T), True)
+        return np.asarray(hits, dtype=bool)
 
     def _compute(self, q: np.ndarray, stop_at_first: bool) -> bool:
         return bool(self._pin.computeCollisions(self.model, self.data, self.geom, self.geom_data, q, stop_at_first))

@@ -8,6 +8,8 @@
 ///   tableau has only dim(y) rows, so pivots are cheap. y is read from the dual's simplex multipliers.
 /// - solveQp: min 1/2 x^T H x + g^T x  s.t.  CE x = ce, CI x >= ci, H positive definite: the dual active-set
 ///   method of Goldfarb and Idnani (1983), which detects infeasibility directly.
+/// - solveL1Penalty: the L1-penalised least-norm point of A y <= b (the unstable states' force distribution),
+///   by a primal active-set method in y alone.
 
 #include <Eigen/Core>
 #include <limits>
@@ -49,8 +51,30 @@ struct QpResult {
   int iterations = 0;
 };
 
+/// min_y |y|^2 + sum_i phi(a_i^T y - b_i), phi(r) = weight r + reg r^2 for r > 0 and 0 otherwise (reg > 0):
+/// the L1-penalised least-norm point, which is the slack QP min |y|^2 + weight sum s + reg |s|^2 s.t.
+/// s >= A y - b, s >= 0 with the slacks eliminated. A primal active-set method on y alone (d variables, not
+/// d + m): each iteration solves the smooth model of the current pieces with the rows at their kink held at
+/// zero, steps to it or to the first row that reaches its kink, and frees a held row whose multiplier leaves
+/// [0, weight]. x is y; kIterationLimit when it did not converge (the caller falls back to solveQp).
+QpResult solveL1Penalty(const Eigen::MatrixXd& A, const Eigen::VectorXd& b, double weight, double reg,
+                        int max_iterations = 500);
+
+/// A QP in the form solveQp takes.
+struct QpProblem {
+  Eigen::MatrixXd H;
+  Eigen::VectorXd g;
+  Eigen::MatrixXd CE;
+  Eigen::VectorXd ce;
+  Eigen::MatrixXd CI;
+  Eigen::VectorXd ci;
+};
+
 /// min 1/2 x^T H x + g^T x s.t. CE x = ce, CI x >= ci (H symmetric positive definite).
 QpResult solveQp(const Eigen::MatrixXd& H, const Eigen::VectorXd& g, const Eigen::MatrixXd& CE, const Eigen::VectorXd& ce,
                  const Eigen::MatrixXd& CI, const Eigen::VectorXd& ci, double tol = 1e-9, int max_iterations = 500);
+inline QpResult solveQp(const QpProblem& p, double tol = 1e-9, int max_iterations = 500) {
+  return solveQp(p.H, p.g, p.CE, p.ce, p.CI, p.ci, tol, max_iterations);
+}
 
 }  // namespace latentctl

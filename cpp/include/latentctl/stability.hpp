@@ -102,6 +102,27 @@ class StabilityOracle {
   Backend backend_;
 };
 
+/// The solves of the LP backend as problems (cpp/bench/bench_solvers.cpp gives them to other solvers too),
+/// in the balance nullspace x = x0 + N y:
+/// - the depth LP: min t over (y, t) s.t. (A_i y - b_i) / |A_i| <= t and t >= -kDepthCap;
+/// - lambda* of a stable state: min |y|^2 s.t. A y <= b;
+/// - the fallback of an unstable one: min |y|^2 + kViolationWeight sum s + kSlackRegularisation |s|^2 over
+///   (y, s) s.t. s >= A y - b, s >= 0.
+/// Here A = A_in N and b = b_in - A_in x0 (the inequality rows of `problem` in the nullspace).
+struct NullspaceProblems {
+  Eigen::MatrixXd A;
+  Eigen::VectorXd b;
+  Eigen::VectorXd depth_c;  ///< (d + 1): the cost of t
+  Eigen::MatrixXd depth_A;  ///< (m + 1) x (d + 1)
+  Eigen::VectorXd depth_b;
+};
+NullspaceProblems nullspaceProblems(const StaticsProblem& problem, const BalanceNullspace& e);
+QpProblem minNormQp(const Eigen::MatrixXd& A, const Eigen::VectorXd& b);
+QpProblem slackQp(const Eigen::MatrixXd& A, const Eigen::VectorXd& b);
+/// The fallback's solve as the oracle does it: solveL1Penalty, and solveQp(slackQp) where that gives up (at
+/// degenerate vertices, about 0.5 % of unstable states); x holds y alone (d).
+QpResult solveFallback(const Eigen::MatrixXd& A, const Eigen::VectorXd& b);
+
 /// Solve the problem with the LP backend (label, depth and, with `with_forces`, lambda*); the depth LP's
 /// optimum is copied to `depth_solution` when given (for its gradient).
 StabilityResult solveLinearised(const StaticsProblem& problem, bool with_forces = true,

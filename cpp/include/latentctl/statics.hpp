@@ -83,6 +83,7 @@ struct StaticsProblem {
   Eigen::VectorXd b_eq;
   Eigen::MatrixXd A_in;
   Eigen::VectorXd b_in;
+  Eigen::Index eq_rows = 0, in_rows = 0;  ///< rows the pieces have filled (all of them once built)
   std::vector<RowKind> kinds;         ///< one per row of A_in
   int cone_edges = 0;                 ///< friction rows per contact (block b, face j at row b * cone_edges + j)
   std::vector<int> torque_joints;     ///< joint of each pair of torque rows (-tau_max <= tau, tau <= tau_max)
@@ -109,7 +110,7 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
                                    const std::array<bool, kNumLegs>& contacts, const StaticsParams& params,
                                    bool com_free = false, const ContactSurfaces* surfaces = nullptr);
 
-// The pieces (each appends its rows).
+// The pieces (each fills the next rows, growing the matrices if needed).
 void addForceBalance(StaticsProblem& p, double mass, const Eigen::Vector3d& g_b);
 void addMomentBalance(StaticsProblem& p, const Matrix43& feet, const Eigen::Vector3d& com, double mass,
                       const Eigen::Vector3d& g_b);

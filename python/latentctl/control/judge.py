@@ -61,10 +61,17 @@ def wilson_interval(successes: int, n: int) -> tuple[float, float]:
 
 def plane_residual_and_normal(points: np.ndarray) -> tuple[float, np.ndarray]:
     """Largest distance of points (k, 3) to their least-squares plane, and its unit normal."""
-    centred = points - points.mean(axis=0)
+    residual, normal = plane_residuals_and_normals(points[None])
+    return float(residual[0]), normal[0]
+
+
+def plane_residuals_and_normals(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each set of points (T, k, 3): the largest distance to its least-squares plane (T,) and the plane's
+    unit normal (T, 3)."""
+    centred = points - points.mean(axis=1, keepdims=True)
     _, _, vt = np.linalg.svd(centred)
-    normal = vt[-1]
-    return float(np.abs(centred @ normal).max()), normal
+    normals = vt[:, -1]
+    return np.abs(np.einsum("tki,ti->tk", centred, normals)).max(axis=1), normals
 
 
 def judge(traj: Trajectories, robot: latentctl.Robot, oracle: latentctl.StabilityOracle | None = None,
@@ -114,13 +121,11 @@ def judge(traj: Trajectories, robot: latentctl.Robot, oracle: latentctl.Stabilit
             drift = np.abs(d - d[0]).max() if d.size else 0.0
             planar = 0.0
             if c.sum() >= 3:
-                angles = []
-                for t in range(T1):
-                    res, normal = plane_residual_and_normal(f[t])
-                    planar = max(planar, res)
-                    gn = g[e, t] / max(np.linalg.norm(g[e, t]), 1e-12)
-                    angles.append(np.degrees(np.arccos(min(1.0, abs(float(gn @ normal))))))
-                gravity_ok[e] = max(angles) <= GRAVITY_TOLERANCE_DEG
+                residuals, normals = plane_residuals_and_normals(f)
+                planar = float(residuals.max())
+                gn = g[e] / np.maximum(np.linalg.norm(g[e], axis=1, keepdims=True), 1e-12)
+                cosines = np.minimum(1.0, np.abs(np.einsum("ti,ti->t", gn, normals)))
+                gravity_ok[e] = np.degrees(np.arccos(cosines)).max() <= GRAVITY_TOLERANCE_DEG
             max_slip[e] = max(drift, planar)
             slip_ok[e] = drift <= SLIP_TOLERANCE and planar <= SLIP_TOLERANCE
         out["no_slip"] = slip_ok

@@ -1,0 +1,166 @@
+"""The oracles' speed figures (docs/performance.md), measured on the same states in one run, optionally beside
+another build of latentctl (`--baseline DIR`: a folder holding an older installed `latentctl` package), so that
+before and after come from the same machine at the same time.
+
+    python scripts/perf_table.py [--baseline DIR] [--n 88000] [--out perf.json]
+
+Rows: the lp label (batch and single calls from Python), the C++ network oracle against torch, the force QP on
+unstable states, Ipopt's exact cone on unstable states, dataset generation, and strict judging of 1000 x 300
+poses. Each timed figure is the best of three repeats; generation is timed once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+ROWS = [  # key, label, unit, goal
+    ("lp_label_batch", "lp label, batch, per state (dataset test states)", "µs", "≤ 3"),
+    ("lp_label_batch_random", "lp label, batch, per state (random tilted states, 3-4 contacts)", "µs", "≤ 3"),
+    ("lp_label_single", "lp label, single call from Python", "µs", "≤ 3"),
+    ("network_single", "network oracle, C++, single call", "µs", "≤ 3"),
+    ("network_batch", "network oracle, C++, batch of 1000, per state", "µs", "≤ torch batch"),
+    ("torch_batch", "network oracle, torch, batch of 1000, per state", "µs", "-"),
+    ("force_qp_unstable", "label + force QP, unstable states, batch, per state", "µs", "≤ 50"),
+    ("ipopt_unstable", "Ipopt exact cone, unstable states, median per state", "ms", "≤ 20"),
+    ("generation", "dataset generation, 88,000 states, 2 workers", "s", "≤ 10"),
+    ("judging", "strict judging of 1000 x 300 poses, self-collision included", "s", "≤ 5"),
+]
+
+
+def best_of(fn: Callable[[], Any], repeats: int = 3, min_seconds: float = 0.2) -> float:
+    """Best-of-`repeats` seconds per call of fn (each repeat runs fn for at least min_seconds)."""
+    fn()
+    best = float("inf")
+    for _ in range(repeats):
+        calls, t0 = 0, time.perf_counter()
+        while True:
+            fn()
+            calls += 1
+            elapsed = time.perf_counter() - t0
+            if elapsed >= min_seconds:
+                break
+        best = min(best, elapsed / calls)
+    return best
+
+
+def measure(n: int, workers: int) -> dict[str, float]:
+    """Every row's figure with the latentctl on sys.path."""
+    import torch
+
+    import latentctl
+    from latentctl.control.judge import Trajectories, judge
+    from latentctl.data import GenerationConfig, generate
+    from latentctl.export import export_network
+    from latentctl.models import LatentModel, ModelConfig
+    from latentctl.training import save_checkpoint
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from helpers import random_static_states
+
+    out: dict[str, float] = {"version": latentctl.__version__}
+    tmp = Path(tempfile.mkdtemp(prefix="perf_"))
+    t0 = time.perf_counter()
+    data = generate(GenerationConfig(n=n, seed=0), tmp / "data", workers=workers, progress=False, log=lambda s: None)
+    out["generation"] = time.perf_counter() - t0
+    robot = data.robot()
+    lp = data.oracle(robot)
+    cols = data.columns("test")
+    q, g, c = cols["q"][:1000], cols["g_b"][:1000], cols["contacts"][:1000]
+    out["lp_label_batch"] = 1e6 * best_of(lambda: lp.check_batch(q, g, c, False, False)) / len(q)
+    qr, gr, cr = random_static_states(robot, 1000, seed=0)
+    out["lp_label_batch_random"] = 1e6 * best_of(lambda: lp.check_batch(qr, gr, cr, False, False)) / len(qr)
+    label = getattr(lp, "label", None)
+    if label is not None:
+        single = lambda: [label(q[i], g[i], c[i]) for i in range(200)]  # noqa: E731
+    else:
+        single = lambda: [lp.check_batch(q[i], g[i], c[i], False, False) for i in range(200)]  # noqa: E731
+    out["lp_label_single"] = 1e6 * best_of(single) / 200
+
+    unstable = ~lp.check_batch(qr, gr, cr, False, False)["stable"]
+    qu, gu, cu = qr[unstable], gr[unstable], cr[unstable]
+    out["unstable_states"] = int(unstable.sum())
+    out["force_qp_unstable"] = 1e6 * best_of(lambda: lp.check_batch(qu, gu, cu)) / len(qu)
+    ipopt = data.oracle(robot, backend="ipopt")
+    times = []
+    for i in range(20):
+        t = time.perf_counter()
+        ipopt.check(qu[i], gu[i], cu[i])
+        times.append(time.perf_counter() - t)
+    out["ipopt_unstable"] = 1e3 * float(np.median(times))
+
+    torch.manual_seed(0)
+    model = LatentModel(ModelConfig(kind="latent")).eval()
+    x = np.hstack([q, robot.foot_positions(q).reshape(len(q), 12), np.zeros((len(q), 24)), g]).astype(np.float32)
+    xt = torch.as_tensor(x)
+    model.standardizer.set(xt.mean(0), xt.std(0) + 1e-3)
+    run = tmp / "run"
+    save_checkpoint(run, model, {"dataset": {}, "train": {}})
+    net = export_network(run)
+    out["network_single"] = 1e6 * best_of(lambda: [net.probabilities(x[i]) for i in range(200)]) / 200
+    out["network_batch"] = 1e6 * best_of(lambda: net.probabilities(x)) / len(x)
+
+    def torch_batch():
+        with torch.no_grad():
+            model.stability_probability(xt)
+
+    out["torch_batch"] = 1e6 * best_of(torch_batch) / len(x)
+
+    # 1000 episodes of 301 poses: each unstable test state moved smoothly towards standing (a stabilisation's
+    # trajectory without the model), its gravity and contacts kept.
+    tq, tg, tc = cols["q"], cols["g_b"], cols["contacts"]
+    pick = np.flatnonzero(~cols["stable"])[:1000]
+    s = np.linspace(0.0, 1.0, 301)[None, :, None]
+    q0 = tq[pick][:, None]
+    traj = Trajectories(q=np.ascontiguousarray(q0 + s * 0.3 * (robot.standing - q0)),
+                        g_b=np.ascontiguousarray(np.repeat(tg[pick][:, None], 301, axis=1)), contacts=tc[pick])
+    robot.self_collision(robot.standing)  # build the collision model outside the timing
+    t0 = time.perf_counter()
+    judge(traj, robot, lp, "strict")
+    out["judging"] = time.perf_counter() - t0
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--baseline", help="folder holding an older installed latentctl package, measured first")
+    ap.add_argument("--n", type=int, default=88_000, help="states generated (and timed)")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", help="JSON of the figures")
+    ap.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.measure:
+        print(json.dumps(measure(args.n, args.workers)))
+        return
+    results: dict[str, dict[str, float]] = {}
+    for name, path in ([("before", args.baseline)] if args.baseline else []) + [("after", None)]:
+        env = dict(os.environ)
+        if path:
+            env["PYTHONPATH"] = os.pathsep.join([str(Path(path).resolve())] + env.get("PYTHONPATH", "").split(os.pathsep))
+        proc = subprocess.run([sys.executable, __file__, "--measure", "--n", str(args.n), "--workers", str(args.workers)],
+                              env=env, capture_output=True, text=True, check=True)
+        results[name] = json.loads(proc.stdout.strip().splitlines()[-1])
+    names = list(results)
+    head = "| figure | unit | " + " | ".join(names) + (" | speed-up" if len(names) == 2 else "") + " | goal |"
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for key, label, unit, goal in ROWS:
+        vals = [results[k][key] for k in names]
+        cells = [f"{v:.3g}" if v < 100 else f"{v:.0f}" for v in vals]
+        ratio = [f"{vals[0] / vals[1]:.1f}x"] if len(vals) == 2 else []
+        lines.append("| " + " | ".join([label, unit, *cells, *ratio, goal]) + " |")
+    print("\n".join(lines))
+    if args.out:
+        Path(args.out).write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    main()
