@@ -1,6 +1,8 @@
 /// \file expose_stability.cpp
 /// Bindings of stability.hpp, feasible_region.hpp and the dense solvers (the latter for tests).
 
+#include <memory>
+
 #include <pybind11/eigen.h>
 #include <pybind11/stl.h>
 
@@ -74,6 +76,14 @@ void checkGravity(const Batch& g) {
       throw py::value_error("g_b: gravity magnitude must be at most " + std::to_string(kMaxGravity) +
                             " m/s^2 (a physical acceleration), got " + std::to_string(norm));
   }
+}
+
+/// This thread's kinematics scratch space sized for `model` (single-state calls: no allocation per call). Its
+/// contents are overwritten by every call; only its sizes depend on the model, and they are checked.
+KinematicsData& scratch(const RobotModel& model) {
+  thread_local std::unique_ptr<KinematicsData> data;
+  if (!data || data->oMi.size() != static_cast<size_t>(model.nq())) data = std::make_unique<KinematicsData>(model);
+  return *data;
 }
 
 /// The inputs of one stability call, checked and broadcast.
@@ -212,7 +222,7 @@ StateRows stateRows(const StateBatch& s, int nq, const SurfaceBatch* surfaces = 
 
 py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, const py::handle& g_obj,
                     const py::handle& c_obj, bool margin, bool with_forces, bool gradient, const py::handle& normals,
-                    const py::handle& friction) {
+                    const py::handle& friction, bool with_depth) {
   const int nq = oracle.model().nq();
   const StateBatch s = asStates(oracle.model(), q_obj, g_obj, c_obj);
   const SurfaceBatch surfaces = asSurfaces(normals, friction, s);
@@ -233,7 +243,8 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
   out.torques = torques.mutable_data();
   out.depth_gradient = depth_grad.rows();
   out.margin_gradient = margin_grad.rows();
-  const CheckOptions options = checkOptions(oracle, margin, with_forces, gradient);
+  CheckOptions options = checkOptions(oracle, margin, with_forces, gradient);
+  options.depth = with_depth;
   {
     py::gil_scoped_release release;
     latentctl::checkBatch(oracle, stateRows(s, nq, &surfaces), options, out);
@@ -323,10 +334,22 @@ Args:
       .def_property_readonly("cone_edges", [](const StabilityOracle& o) { return o.params().cone_edges; })
       .def_property_readonly("backend", [](const StabilityOracle& o) { return o.backend() == Backend::kLp ? "lp" : "ipopt"; })
       .def_property_readonly("cone", [](const StabilityOracle& o) { return o.params().cone == ConeModel::kExact ? "exact" : "pyramid"; })
-      .def("check", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c, bool margin,
-                       const py::handle& com, bool gradient, const py::handle& normals, const py::handle& friction) {
+      .def("label", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c) {
              const StateBatch s = asStates(o.model(), q, g, c);
-             CheckOptions options = checkOptions(o, margin, true, gradient);
+             if (s.batched) throw py::value_error("label takes one state: q (nq,), g_b (3,), contacts (4,); use check_batch for N");
+             CheckOptions options;
+             options.forces = o.backend() != Backend::kLp;  // the lp backend decides by one LP, or none
+             options.depth = false;
+             return o.check(scratch(o.model()), Map<const VectorXd>(s.q.data(), o.model().nq()), gravityAt(s.g, 0),
+                            s.contacts.at(0), options).stable;
+           }, py::arg("q"), py::arg("g_b"), py::arg("contacts"),
+           "One state's label alone (the fastest single call): q (nq,) [rad], g_b (3,) [m/s^2], contacts (4,) -> bool, "
+           "check(...)['stable'].")
+      .def("check", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c, bool margin,
+                       const py::handle& com, bool gradient, const py::handle& normals, const py::handle& friction,
+                       bool forces) {
+             const StateBatch s = asStates(o.model(), q, g, c);
+             CheckOptions options = checkOptions(o, margin, forces, gradient);
              if (s.batched) throw py::value_error("check takes one state: q (nq,), g_b (3,), contacts (4,); use check_batch for N");
              const SurfaceBatch surfaces = asSurfaces(normals, friction, s);
              const ContactSurfaces surface = surfacesAt(stateRows(s, o.model().nq(), &surfaces), 0, o.params().friction);
@@ -337,10 +360,9 @@ Args:
                if (cb.batched) throw py::value_error("com: expected shape (3,)");
                com_value = Map<const Eigen::Vector3d>(cb.data());
              }
-             KinematicsData data(o.model());
              if (!com.is_none()) options.com = &com_value;
-             const StabilityResult r = o.check(data, Map<const VectorXd>(s.q.data(), o.model().nq()), gravityAt(s.g, 0),
-                                               s.contacts.at(0), options);
+             const StabilityResult r = o.check(scratch(o.model()), Map<const VectorXd>(s.q.data(), o.model().nq()),
+                                               gravityAt(s.g, 0), s.contacts.at(0), options);
              py::dict d = resultDict(r);
              if (gradient) {
                addGradient(d, "depth", r.depth_gradient);
@@ -349,6 +371,7 @@ Args:
              return d;
            }, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("margin") = false, py::arg("com") = py::none(),
            py::arg("gradient") = false, py::arg("normals") = py::none(), py::arg("friction") = py::none(),
+           py::arg("forces") = true,
            "One state: q (nq,) [rad], g_b (3,) [m/s^2], contacts (4,) bool; optionally the surface under each foot: "
            "normals (4, 3) unit vectors in the base frame (default -g_b/|g_b|), friction (4,) (0 or in [1e-6, 1e6]; "
            "default the oracle's). Returns a dict: stable (bool), margin "
@@ -357,10 +380,12 @@ Args:
            "`com` (3,) [m] overrides the CoM computed from q. gradient=True (lp backend) adds the exact gradients of the "
            "depth: depth_grad_q (nq,) [N/rad], depth_grad_g (3,) [N per m/s^2], depth_grad_com (3,) [N/m] (the CoM of the "
            "balance moved alone) and depth_degenerate (bool: not differentiable here, see docs/oracle.md); with "
-           "margin=True also margin_grad_q, margin_grad_g, margin_grad_com [m per unit] and margin_degenerate.")
+           "margin=True also margin_grad_q, margin_grad_g, margin_grad_com [m per unit] and margin_degenerate. "
+           "forces=False (lp backend): as check_batch's, the label and depth by one LP (forces zero, torques G, violation "
+           "NaN where unstable).")
       .def("check_batch", &checkBatch, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("margin") = false,
            py::arg("forces") = true, py::arg("gradient") = false, py::arg("normals") = py::none(),
-           py::arg("friction") = py::none(),
+           py::arg("friction") = py::none(), py::arg("depth") = true,
            "N states (GIL released, threads): q (N, nq), g_b (3,) or (N, 3), contacts (4,) or (N, 4), normals (4, 3) "
            "or (N, 4, 3) and friction (4,) or (N, 4) as in check. Returns a dict "
            "of arrays: stable (N,), margin (N,), forces (N, 4, 3), torques (N, nq), depth (N,), violation (N,), "
@@ -368,7 +393,9 @@ Args:
            "iterations (N,) int: check's keys and types with a leading batch axis. forces=False (lp backend): label "
            "and depth only, one LP per state; forces zero, torques G, violation NaN where unstable. gradient=True adds "
            "the keys of check's gradient with a leading batch axis: depth_grad_q (N, nq), depth_grad_g (N, 3), "
-           "depth_grad_com (N, 3), depth_degenerate (N,) (and margin_* with margin=True).")
+           "depth_grad_com (N, 3), depth_degenerate (N,) (and margin_* with margin=True). depth=False with forces=False: "
+           "the labels alone; a state whose balance-only forces already hold every row is stable without the LP (its "
+           "depth NaN).")
       .def("balance_forces", &balanceForcesBatch, py::arg("q"), py::arg("g_b"), py::arg("contacts"),
            "Balance-only minimum-norm forces (pseudo-inverse of the balance equations, no cones or limits) and their "
            "torques: ((4, 3) [N], (nq,) [N m]) for one state, ((N, 4, 3), (N, nq)) for a batch.")

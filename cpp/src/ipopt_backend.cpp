@@ -216,6 +216,19 @@ Ipopt::SmartPtr<Ipopt::IpoptApplication> threadApplication() {
   return app;
 }
 
+/// Edges of the outer pyramid: its faces touch the cone, and it exceeds the cone by 1/cos(pi/16) - 1 = 2 %.
+constexpr int kOuterEdges = 16;
+
+/// Whether the state is unstable for the linearised cone that circumscribes each contact's exact cone (the
+/// inscribed pyramid of mu / cos(pi/k)): then it is unstable for the exact cone too.
+bool unstableForOuterPyramid(const StaticsProblem& p) {
+  StaticsProblem outer = p;
+  outer.exact_cone = false;
+  for (double& mu : outer.contact_friction) mu /= std::cos(M_PI / kOuterEdges);
+  addFrictionPyramid(outer, kOuterEdges);
+  return !solveLinearised(outer, /*with_forces=*/false).stable;
+}
+
 }  // namespace
 
 StabilityResult solveIpopt(const StaticsProblem& p) {
@@ -236,7 +249,10 @@ StabilityResult solveIpopt(const StaticsProblem& p) {
     return status;
   };
   Ipopt::SmartPtr<StaticsNlp> nlp;
-  const Ipopt::ApplicationReturnStatus first = solve(false, nlp);
+  // Stage 1 on a state that is unstable even for the pyramid circumscribing every cone (an outer bound) would
+  // only end in Ipopt's infeasibility detection, its slowest outcome: such states go to stage 2 directly.
+  const bool outer_unstable = p.exact_cone && unstableForOuterPyramid(p);
+  const Ipopt::ApplicationReturnStatus first = outer_unstable ? Ipopt::Infeasible_Problem_Detected : solve(false, nlp);
   const bool solved = first == Ipopt::Solve_Succeeded || first == Ipopt::Solved_To_Acceptable_Level;
   if (solved && p.constant_violation == 0.0) {
     r.stable = true;

@@ -73,9 +73,21 @@ QpResult solveFallback(const Eigen::MatrixXd& A, const Eigen::VectorXd& b) {
   return qp;
 }
 
-StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces, DepthSolution* depth_solution) {
+StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces, DepthSolution* depth_solution,
+                                bool with_depth) {
   StabilityResult r;
   const BalanceNullspace e = eliminateBalance(p);
+  if (!with_forces && !with_depth && depth_solution == nullptr && p.num_contacts > 0 &&
+      p.constant_violation == 0.0 && e.residual <= 1e-9 * std::max(1.0, p.b_eq.norm()) &&
+      (p.A_in * e.x0 - p.b_in).maxCoeff() <= 0.0) {
+    // The balance-only forces hold every row: a feasible point, so the depth is >= 0 and the LP's verdict is
+    // stable (about half the stable states).
+    r.stable = true;
+    r.depth = std::numeric_limits<double>::quiet_NaN();
+    r.violation = 0.0;
+    r.torques = p.G;
+    return r;
+  }
   const Eigen::Index d = e.N.cols(), m = p.A_in.rows();
   const NullspaceProblems n = nullspaceProblems(p, e);
   const Eigen::MatrixXd& At = n.A;
@@ -168,7 +180,7 @@ StabilityResult StabilityOracle::check(KinematicsData& data, const Eigen::Vector
   StabilityResult r;
   if (backend_ == Backend::kLp) {
     DepthSolution depth;
-    r = solveLinearised(problem, options.forces, options.gradient ? &depth : nullptr);
+    r = solveLinearised(problem, options.forces, options.gradient ? &depth : nullptr, options.depth || options.gradient);
     if (options.gradient) r.depth_gradient = depthGradient(model_, data, problem, g_b, depth, com_from_q);
   } else {
     r = solveIpopt(problem);

@@ -78,20 +78,23 @@ class StabilityOracle:
     def backend(self) -> str: ...
     @property
     def cone(self) -> str: ...
+    def label(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike) -> bool:
+        """One state's label alone, check(...)['stable'] (the lp backend: one LP; the fastest single call)."""
     def check(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, margin: bool = False,
               com: ArrayLike | None = None, gradient: bool = False, normals: ArrayLike | None = None,
-              friction: ArrayLike | None = None) -> dict:
+              friction: ArrayLike | None = None, forces: bool = True) -> dict:
         """One state -> dict(stable, margin [m], forces (4, 3) [N], torques (nq,) [N m], depth [N], violation,
         status (int, named by SOLVER_STATUSES), iterations); gradient=True adds depth_grad_q (nq,),
         depth_grad_g (3,), depth_grad_com (3,), depth_degenerate (and margin_* with margin=True). normals
         (4, 3) unit surface normals in the base frame and friction (4,) per foot (default: -g_b/|g_b|, the
-        oracle's mu)."""
+        oracle's mu). forces=False (lp backend): label and depth by one LP, as check_batch's."""
     def check_batch(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, margin: bool = False,
                     forces: bool = True, gradient: bool = False, normals: ArrayLike | None = None,
-                    friction: ArrayLike | None = None) -> dict:
+                    friction: ArrayLike | None = None, depth: bool = True) -> dict:
         """N states -> check's keys and types with a leading batch axis (stable (N,), margin (N,), forces
         (N, 4, 3), torques (N, nq), depth, violation, status, iterations); normals (4, 3) or (N, 4, 3),
-        friction (4,) or (N, 4)."""
+        friction (4,) or (N, 4). forces=False and depth=False: the labels alone (depth NaN where the balance-only
+        forces already hold)."""
     def balance_forces(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike) -> tuple[NDArray, NDArray]:
         """Balance-only minimum-norm forces ((4, 3) or (N, 4, 3) [N]) and their torques ((nq,) or (N, nq))."""
     def feasible_region(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, tolerance: float = 1e-4,

@@ -53,6 +53,9 @@ struct StabilityResult {
 struct CheckOptions {
   bool margin = false;    ///< the feasible region and its margin
   bool forces = true;     ///< lambda*, torques and violation (lp: without them, one LP decides)
+  /// The depth too (lp, without forces). Without it, a state whose balance-only forces (x0, the least-norm
+  /// balance) already satisfy every row is stable without the LP, and its depth is NaN.
+  bool depth = true;
   bool gradient = false;  ///< exact gradients of the depth (and of the margin, with `margin`); lp backend
   /// The CoM of the balance (base frame) [m], in place of the one computed from q (a payload, a what-if
   /// query); gradients are then with respect to this CoM, and d/dq leaves it fixed.
@@ -126,7 +129,7 @@ QpResult solveFallback(const Eigen::MatrixXd& A, const Eigen::VectorXd& b);
 /// Solve the problem with the LP backend (label, depth and, with `with_forces`, lambda*); the depth LP's
 /// optimum is copied to `depth_solution` when given (for its gradient).
 StabilityResult solveLinearised(const StaticsProblem& problem, bool with_forces = true,
-                                DepthSolution* depth_solution = nullptr);
+                                DepthSolution* depth_solution = nullptr, bool with_depth = true);
 
 /// Solve the problem with Ipopt (exact cone if problem.exact_cone). Defined in ipopt_backend.cpp.
 StabilityResult solveIpopt(const StaticsProblem& problem);
