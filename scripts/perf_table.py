@@ -24,8 +24,9 @@ from typing import Any, Callable
 import numpy as np
 
 ROWS = [  # key, label, unit, goal
-    ("lp_label_batch", "lp label, batch, per state (dataset test states)", "µs", "≤ 3"),
-    ("lp_label_batch_random", "lp label, batch, per state (random tilted states, 3-4 contacts)", "µs", "≤ 3"),
+    ("lp_label_batch", "lp label + depth, batch, per state (dataset test states)", "µs", "≤ 3"),
+    ("lp_label_only_batch", "lp label alone (depth=False), batch, per state (dataset test states)", "µs", "≤ 3"),
+    ("lp_label_batch_random", "lp label + depth, batch, per state (random tilted states, 3-4 contacts)", "µs", "≤ 3"),
     ("lp_label_single", "lp label, single call from Python", "µs", "≤ 3"),
     ("network_single", "network oracle, C++, single call", "µs", "≤ 3"),
     ("network_batch", "network oracle, C++, batch of 1000, per state", "µs", "≤ torch batch"),
@@ -77,6 +78,11 @@ def measure(n: int, workers: int) -> dict[str, float]:
     cols = data.columns("test")
     q, g, c = cols["q"][:1000], cols["g_b"][:1000], cols["contacts"][:1000]
     out["lp_label_batch"] = 1e6 * best_of(lambda: lp.check_batch(q, g, c, False, False)) / len(q)
+    try:  # the label alone, where this build has it
+        lp.check_batch(q[:1], g[:1], c[:1], False, False, depth=False)
+        out["lp_label_only_batch"] = 1e6 * best_of(lambda: lp.check_batch(q, g, c, False, False, depth=False)) / len(q)
+    except TypeError:
+        out["lp_label_only_batch"] = out["lp_label_batch"]
     qr, gr, cr = random_static_states(robot, 1000, seed=0)
     out["lp_label_batch_random"] = 1e6 * best_of(lambda: lp.check_batch(qr, gr, cr, False, False)) / len(qr)
     label = getattr(lp, "label", None)

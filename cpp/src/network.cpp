@@ -13,7 +13,7 @@ namespace latentctl {
 
 namespace {
 constexpr char kMagic[8] = {'L', 'C', 'N', 'E', 'T', '0', '0', '1'};
-constexpr long kBlock = 128;  // rows per matrix-matrix block (a block's activations stay in L2)
+constexpr long kBlock = 64;  // rows per matrix-matrix block: its activations stay in L1/L2 (measured: 64 beats 128-512)
 
 /// Reads a network file, checking every declared size against the bytes left before allocating for it.
 class Reader {
@@ -111,7 +111,7 @@ void NetworkOracle::probabilities(const float* X, long n, float* out) const {
       const long start = b * kBlock, rows = std::min(kBlock, n - start);
       forwardBlock(X + start * d, rows, out + start);
     }
-  }, /*min_chunk=*/4);
+  }, /*min_chunk=*/2);  // from 128 rows on, both threads
 }
 
 float NetworkOracle::probability(const Eigen::VectorXf& x) const {

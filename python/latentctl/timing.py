@@ -51,6 +51,8 @@ def oracle_timings(run: str, x: np.ndarray, q: np.ndarray, g: np.ndarray, contac
     robot = dataset.robot()
     lp, ipopt = dataset.oracle(robot), dataset.oracle(robot, backend="ipopt")
     kind = info["model"]["kind"]
+    unstable = ~lp.check_batch(q, g, contacts, False, False, depth=False)["stable"]
+    unstable_q, unstable_g, unstable_c = q[unstable], g[unstable], contacts[unstable]
 
     def torch_single():
         with torch.no_grad():
@@ -67,8 +69,12 @@ def oracle_timings(run: str, x: np.ndarray, q: np.ndarray, g: np.ndarray, contac
         (f"network ({kind}), C++ (Eigen), single state", "network", lambda: [net.probabilities(x32[i]) for i in range(single)], single),
         (f"network ({kind}), C++ (Eigen), batch of {n}", "network", lambda: net.probabilities(x32), n),
         ("analytical lp (label), single state", "analytical",
-         lambda: [lp.check_batch(q[i], g[i], contacts[i], False, False) for i in range(single)], single),
-        (f"analytical lp (label), batch of {n}", "analytical", lambda: lp.check_batch(q, g, contacts, False, False), n),
+         lambda: [lp.label(q[i], g[i], contacts[i]) for i in range(single)], single),
+        (f"analytical lp (label), batch of {n}", "analytical",
+         lambda: lp.check_batch(q, g, contacts, False, False, depth=False), n),
+        (f"analytical lp (label + depth), batch of {n}", "analytical", lambda: lp.check_batch(q, g, contacts, False, False), n),
+        *([(f"analytical lp (label + forces), the {len(unstable_q)} unstable states, batch", "analytical",
+            lambda: lp.check_batch(unstable_q, unstable_g, unstable_c), len(unstable_q))] if len(unstable_q) else []),
         ("analytical lp (label + forces), single state", "analytical",
          lambda: [lp.check(q[i], g[i], contacts[i]) for i in range(single)], single),
         ("analytical lp feasible-region polygon + margin, single state", "analytical",
