@@ -444,6 +444,63 @@ def test_label_only_path_gives_the_same_labels(oracle, robot):
     assert np.all(fast["forces"] == 0) and np.isnan(fast["violation"][~fast["stable"]]).all()
 
 
+def test_label_alone_single_and_batch(oracle, robot):
+    """label(), check(forces=False) and check_batch(depth=False) give the full check's labels; the label alone
+    skips the LP where the balance-only forces already hold (depth NaN there, never for an unstable state)."""
+    q, g, contacts = random_static_states(robot, 400, seed=23)
+    full = oracle.check_batch(q, g, contacts)
+    alone = oracle.check_batch(q, g, contacts, forces=False, depth=False)
+    np.testing.assert_array_equal(alone["stable"], full["stable"])
+    skipped = np.isnan(alone["depth"])
+    assert 0 < skipped.sum() < full["stable"].sum() and alone["stable"][skipped].all()
+    np.testing.assert_array_equal(alone["depth"][~skipped], full["depth"][~skipped])
+    singles = [oracle.label(q[i], g[i], contacts[i]) for i in range(len(q))]
+    assert all(type(v) is bool for v in singles)
+    np.testing.assert_array_equal(singles, full["stable"])
+    for i in range(0, len(q), 40):
+        one = oracle.check(q[i], g[i], contacts[i], forces=False)
+        assert one["stable"] == full["stable"][i] and one["depth"] == full["depth"][i]
+    with pytest.raises(ValueError, match="label takes one state"):
+        oracle.label(q[:2], g[:2], contacts[:2])
+
+
+def test_unstable_forces_solve_the_l1_slack_qp(anymal_b):
+    """The unstable states' forces (the slack QP with its slacks eliminated, solved by an active-set method on
+    the nullspace coordinates) against the full slack QP over (lambda, s) solved by SciPy's trust-constr, on
+    states of three and four contacts: the objective may not be beaten, and the forces agree."""
+    from scipy.optimize import LinearConstraint, minimize
+
+    pin = PinocchioReference(anymal_b.urdf_path, tuple(anymal_b.foot_names))
+    oracle = latentctl.StabilityOracle(anymal_b)
+    q, g, contacts = random_static_states(anymal_b, 120, seed=31)
+    got = oracle.check_batch(q, g, contacts)
+    w, eps = latentctl._core.VIOLATION_WEIGHT, latentctl._core.SLACK_REGULARISATION
+    checked = 0
+    for i in np.flatnonzero(~got["stable"])[:12]:
+        feet, com, mass, J, G = reference_inputs(pin, q[i], g[i])
+        lp = ref.build_lp(feet, contacts[i], com, mass, g[i], J, G, unilateral=False)
+        A, b, Aeq, beq = lp["A_ub"], lp["b_ub"], lp["A_eq"], lp["b_eq"]
+        nl, m = A.shape[1], A.shape[0]
+
+        def f(z):
+            return z[:nl] @ z[:nl] + w * z[nl:].sum() + eps * z[nl:] @ z[nl:]
+
+        def grad(z):
+            return np.r_[2 * z[:nl], w + 2 * eps * z[nl:]]
+
+        x = got["forces"][i][contacts[i]].ravel()
+        z0 = np.r_[x, np.maximum(0.0, A @ x - b)]
+        cons = [LinearConstraint(np.hstack([Aeq, np.zeros((len(beq), m))]), beq, beq),
+                LinearConstraint(np.hstack([A, -np.eye(m)]), -np.inf, b),
+                LinearConstraint(np.hstack([np.zeros((m, nl)), np.eye(m)]), 0.0, np.inf)]
+        res = minimize(f, z0 + 0.5, jac=grad, hess=lambda z: np.diag(np.r_[np.full(nl, 2.0), np.full(m, 2 * eps)]),
+                       constraints=cons, method="trust-constr", options={"gtol": 1e-12, "xtol": 1e-14, "maxiter": 5000})
+        assert f(z0) <= res.fun + 1e-7 * abs(res.fun)  # ours is optimal: SciPy finds nothing lower
+        np.testing.assert_allclose(x, res.x[:nl], atol=1e-3)  # SciPy's interior point stops within ~1e-4 N
+        checked += 1
+    assert checked >= 8
+
+
 def test_regression_state_that_crashed_the_qp(anymal_b):
     # A crouched actuation-preset state on which a numerically zero step length once corrupted the
     # active set (double free). It must be decided, with finite forces.
