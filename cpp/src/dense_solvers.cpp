@@ -157,18 +157,17 @@ LpResult solveScaled(const Eigen::VectorXd& c, const Eigen::MatrixXd& A, const E
 LpResult solveLp(const Eigen::VectorXd& c, const Eigen::MatrixXd& A_in, const Eigen::VectorXd& b_in, double tol,
                  int max_iterations, double held_rhs) {
   const int m = static_cast<int>(A_in.rows());
-  // Scale rows to unit norm so that tolerances mean the same on every row.
-  Eigen::MatrixXd A = A_in;
-  Eigen::VectorXd b = b_in;
-  Eigen::VectorXd scale = Eigen::VectorXd::Zero(m);
+  // Scale rows to unit norm so that tolerances mean the same on every row (vectorised over the column-major
+  // matrix: a row at a time was a strided loop).
+  const Eigen::VectorXd scale = A_in.rowwise().norm();
+  const Eigen::VectorXd inv = (scale.array() > 0.0).select(scale.cwiseInverse(), 1.0);
+  const Eigen::MatrixXd A = inv.asDiagonal() * A_in;
+  const Eigen::VectorXd b = b_in.cwiseProduct(inv);
   std::vector<int> rows, held;
+  rows.reserve(m);
   for (int i = 0; i < m; ++i) {
-    const double s = A.row(i).norm();
-    scale[i] = s;
-    if (s > 0.0) {
-      A.row(i) /= s;
-      b[i] /= s;
-    } else if (b[i] < -tol) {  // 0 <= b with b < 0: a constant row that can never hold
+    const double s = scale[i];
+    if (s == 0.0 && b[i] < -tol) {  // 0 <= b with b < 0: a constant row that can never hold
       LpResult infeasible;
       infeasible.status = SolverStatus::kInfeasible;
       return infeasible;

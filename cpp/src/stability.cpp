@@ -23,15 +23,14 @@ NullspaceProblems nullspaceProblems(const StaticsProblem& p, const BalanceNullsp
   const Eigen::Index d = e.N.cols(), m = p.A_in.rows();
   n.A = p.A_in * e.N;
   n.b = p.b_in - p.A_in * e.x0;
-  n.depth_A = Eigen::MatrixXd::Zero(m + 1, d + 1);
+  // Each row scaled by its norm in force space (so t is in newtons whatever the basis N).
+  const Eigen::VectorXd inv_norm = p.A_in.rowwise().norm().cwiseInverse();
+  n.depth_A.resize(m + 1, d + 1);
+  n.depth_A.topLeftCorner(m, d) = inv_norm.asDiagonal() * n.A;
+  n.depth_A.row(m).head(d).setZero();
+  n.depth_A.col(d).setConstant(-1.0);
   n.depth_b.resize(m + 1);
-  for (Eigen::Index i = 0; i < m; ++i) {
-    const double s = p.A_in.row(i).norm();
-    n.depth_A.row(i).head(d) = n.A.row(i) / s;
-    n.depth_A(i, d) = -1.0;
-    n.depth_b[i] = n.b[i] / s;
-  }
-  n.depth_A(m, d) = -1.0;
+  n.depth_b.head(m) = n.b.cwiseProduct(inv_norm);
   n.depth_b[m] = kDepthCap;
   n.depth_c = Eigen::VectorXd::Zero(d + 1);
   n.depth_c[d] = 1.0;

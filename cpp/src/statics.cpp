@@ -15,6 +15,8 @@ namespace {
 /// The QR path of eliminateBalance is taken when every |R_ii| exceeds this times the largest: far from rank
 /// deficiency, where the non-pivoted QR and the SVD span the same spaces to rounding.
 constexpr double kQrRankTolerance = 1e-6;
+/// Variables of the statics problems: three per contact, and the two CoM offsets of the feasible region.
+constexpr int kMaxVariables = 3 * kNumLegs + 2;
 
 Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
   Eigen::Matrix3d S;
@@ -215,13 +217,16 @@ BalanceNullspace eliminateBalance(const StaticsProblem& p) {
   // A_eq^T = Q R gives both pieces at a fraction of the SVD's cost. N = the trailing columns of Q (orthonormal,
   // orthogonal to the rows of A_eq) and x0 = Q_1 R^-T b_eq, the least-norm solution.
   const Eigen::Index me = p.A_eq.rows();
-  if (p.nx > me) {
-    const Eigen::HouseholderQR<Eigen::MatrixXd> qr(p.A_eq.transpose());
+  if (p.nx > me && p.nx <= kMaxVariables && me == 6) {
+    // Fixed-capacity storage: no heap allocation in the factorisation.
+    using Tall = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, kMaxVariables, 6>;
+    using Square = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, kMaxVariables, kMaxVariables>;
+    const Eigen::HouseholderQR<Tall> qr(Tall(p.A_eq.transpose()));
     const auto R = qr.matrixQR().topLeftCorner(me, me);
-    const Eigen::VectorXd diag = R.diagonal().cwiseAbs();
+    const Eigen::Matrix<double, 6, 1> diag = R.diagonal().cwiseAbs();
     if (diag.minCoeff() > kQrRankTolerance * diag.maxCoeff()) {
-      const Eigen::MatrixXd Q = qr.householderQ();
-      const Eigen::VectorXd w = R.transpose().triangularView<Eigen::Lower>().solve(p.b_eq);
+      const Square Q = qr.householderQ();
+      const Eigen::Matrix<double, 6, 1> w = R.transpose().triangularView<Eigen::Lower>().solve(p.b_eq);
       e.x0 = Q.leftCols(me) * w;
       e.N = Q.rightCols(p.nx - me);
       e.residual = (p.A_eq * e.x0 - p.b_eq).norm();
