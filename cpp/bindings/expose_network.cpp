@@ -53,13 +53,17 @@ logit, sigmoid. Build it from a trained run with `latentctl.export_network(run)`
              const float* xp = xf.data();
              for (py::ssize_t i = 0; i < xf.size(); ++i)
                if (!std::isfinite(xp[i])) throw py::value_error("x: contains NaN or infinite values");
+             if (!batched) {  // one state: no output array, and the GIL kept (the call is a few microseconds)
+               float p = 0.0f;
+               o.probabilities(xp, 1, &p);
+               return py::object(py::float_(p));
+             }
              FArray out(std::vector<py::ssize_t>{n});
              float* op = out.mutable_data();
              {
                py::gil_scoped_release release;
                o.probabilities(xp, n, op);
              }
-             if (!batched) return py::object(py::float_(op[0]));
              return py::object(out);
            }, py::arg("x"),
            "Stability probability: x (d,) -> float, x (N, d) -> (N,) float32 (GIL released, threads).");

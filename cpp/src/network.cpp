@@ -68,6 +68,8 @@ NetworkOracle::NetworkOracle(std::vector<DenseLayer> layers, Eigen::VectorXf mea
     width = l.weight.rows();
   }
   if (width != 1) throw std::invalid_argument("the last layer must give one logit");
+  max_width_ = mean_.size();
+  for (const auto& l : layers_) max_width_ = std::max(max_width_, l.weight.rows());
   // NaN or infinite parameters would make every probability NaN (or a constant) without a word.
   if (!mean_.allFinite() || !std.allFinite()) throw std::invalid_argument("mean and std must be finite");
   for (size_t k = 0; k < layers_.size(); ++k)
@@ -78,16 +80,21 @@ NetworkOracle::NetworkOracle(std::vector<DenseLayer> layers, Eigen::VectorXf mea
 void NetworkOracle::forwardBlock(const float* X, long rows, float* out) const {
   using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   auto elu = [](auto& a) { a = (a.array() > 0.0f).select(a.array(), a.array().exp() - 1.0f).matrix(); };
-  if (rows == 1) {  // one state: matrix-vector products (the weights streamed once from cache)
-    Eigen::VectorXf h = (Eigen::Map<const Eigen::VectorXf>(X, mean_.size()) - mean_).cwiseProduct(inv_std_);
-    Eigen::VectorXf next;
+  if (rows == 1) {  // one state: matrix-vector products (the weights streamed once from cache) into two
+    // buffers of the widest layer, allocated once per call
+    Eigen::VectorXf a(max_width_), b(max_width_);
+    Eigen::Index width = mean_.size();
+    a.head(width) = (Eigen::Map<const Eigen::VectorXf>(X, width) - mean_).cwiseProduct(inv_std_);
     for (const auto& l : layers_) {
-      next.noalias() = l.weight * h;
+      const Eigen::Index out_width = l.weight.rows();
+      auto next = b.head(out_width);
+      next.noalias() = l.weight * a.head(width);
       next += l.bias;
-      if (l.elu) elu(next);
-      h.swap(next);
+      if (l.elu) next = (next.array() > 0.0f).select(next.array(), next.array().exp() - 1.0f).matrix();
+      a.swap(b);
+      width = out_width;
     }
-    out[0] = 1.0f / (1.0f + std::exp(-h[0]));
+    out[0] = 1.0f / (1.0f + std::exp(-a[0]));
     return;
   }
   const Eigen::Map<const RowMat> x(X, rows, mean_.size());

@@ -41,6 +41,7 @@ class NetworkOracle {
 
   std::vector<DenseLayer> layers_;
   Eigen::VectorXf mean_, inv_std_;
+  Eigen::Index max_width_ = 0;  // the widest layer (or input): the single-state buffers
 };
 
 }  // namespace latentctl
