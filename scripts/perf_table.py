@@ -2,11 +2,12 @@
 another build of latentctl (`--baseline DIR`: a folder holding an older installed `latentctl` package), so that
 before and after come from the same machine at the same time.
 
-    python scripts/perf_table.py [--baseline DIR] [--n 88000] [--out perf.json]
+    python scripts/perf_table.py [--baseline DIR] [--n 88000] [--rounds 2] [--out perf.json]
 
 Rows: the lp label (batch and single calls from Python), the C++ network oracle against torch, the force QP on
 unstable states, Ipopt's exact cone on unstable states, dataset generation, and strict judging of 1000 x 300
-poses. Each timed figure is the best of three repeats; generation is timed once.
+poses. Each timed figure is the best of three repeats in a process, and of `--rounds` processes per build
+(alternating); generation is timed once per process.
 """
 
 from __future__ import annotations
@@ -141,6 +142,7 @@ def main() -> None:
     ap.add_argument("--baseline", help="folder holding an older installed latentctl package, measured first")
     ap.add_argument("--n", type=int, default=88_000, help="states generated (and timed)")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=2, help="alternating runs of each build; each figure's best is kept")
     ap.add_argument("--out", help="JSON of the figures")
     ap.add_argument("--measure", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -148,13 +150,18 @@ def main() -> None:
         print(json.dumps(measure(args.n, args.workers)))
         return
     results: dict[str, dict[str, float]] = {}
-    for name, path in ([("before", args.baseline)] if args.baseline else []) + [("after", None)]:
-        env = dict(os.environ)
-        if path:
-            env["PYTHONPATH"] = os.pathsep.join([str(Path(path).resolve())] + env.get("PYTHONPATH", "").split(os.pathsep))
-        proc = subprocess.run([sys.executable, __file__, "--measure", "--n", str(args.n), "--workers", str(args.workers)],
-                              env=env, capture_output=True, text=True, check=True)
-        results[name] = json.loads(proc.stdout.strip().splitlines()[-1])
+    # Rounds alternate the builds, and each figure keeps its best: on a shared machine a whole process can land
+    # in a slow spell, which one round would charge to one build.
+    for _ in range(args.rounds):
+        for name, path in ([("before", args.baseline)] if args.baseline else []) + [("after", None)]:
+            env = dict(os.environ)
+            if path:
+                env["PYTHONPATH"] = os.pathsep.join([str(Path(path).resolve())] + env.get("PYTHONPATH", "").split(os.pathsep))
+            proc = subprocess.run([sys.executable, __file__, "--measure", "--n", str(args.n), "--workers",
+                                   str(args.workers)], env=env, capture_output=True, text=True, check=True)
+            got = json.loads(proc.stdout.strip().splitlines()[-1])
+            results[name] = {k: min(v, results[name][k]) if isinstance(v, float) and name in results else v
+                             for k, v in got.items()}
     names = list(results)
     head = "| figure | unit | " + " | ".join(names) + (" | speed-up" if len(names) == 2 else "") + " | goal |"
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
