@@ -469,6 +469,29 @@ Args:
           const QpResult r = solveQp(H, g, CE, ce, CI, ci);
           return py::make_tuple(std::string(toString(r.status)), r.x, r.objective);
         }, "Test hook: min 1/2 x'Hx + g'x s.t. CE x = ce, CI x >= ci.");
+  m.def("_solve_l1_penalty", [](const Eigen::MatrixXd& A, const VectorXd& b) {
+          const QpResult r = solveL1Penalty(A, b, kViolationWeight, kSlackRegularisation);
+          return py::make_tuple(std::string(toString(r.status)), r.x, r.objective);
+        }, py::arg("A"), py::arg("b"),
+        "Bench hook: min_y |y|^2 + sum phi(A y - b) with the oracle's weights (the unstable states' force solve).");
+  m.def("_nullspace_problems", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c) {
+          const StateBatch s = asStates(o.model(), q, g, c);
+          if (s.batched) throw py::value_error("_nullspace_problems takes one state");
+          KinematicsData& data = scratch(o.model());
+          forwardKinematics(o.model(), data, Map<const VectorXd>(s.q.data(), o.model().nq()));
+          centerOfMass(o.model(), data);
+          const StaticsProblem p = buildStaticsProblem(o.model(), data, gravityAt(s.g, 0), s.contacts.at(0), o.params());
+          const NullspaceProblems n = nullspaceProblems(p, eliminateBalance(p));
+          py::dict d;
+          d["A"] = n.A;
+          d["b"] = n.b;
+          d["depth_c"] = n.depth_c;
+          d["depth_A"] = n.depth_A;
+          d["depth_b"] = n.depth_b;
+          return d;
+        }, py::arg("oracle"), py::arg("q"), py::arg("g_b"), py::arg("contacts"),
+        "Bench hook: the LP backend's problems of one state in the balance nullspace (stability.hpp's "
+        "NullspaceProblems): A y <= b, and the depth LP min depth_c.(y, t) s.t. depth_A (y, t) <= depth_b.");
 }
 
 }  // namespace latentctl::bind
