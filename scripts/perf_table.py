@@ -40,19 +40,11 @@ ROWS = [  # key, label, unit, goal
 
 
 def best_of(fn: Callable[[], Any], repeats: int = 3, min_seconds: float = 0.2) -> float:
-    """Best-of-`repeats` seconds per call of fn (each repeat runs fn for at least min_seconds)."""
-    fn()
-    best = float("inf")
-    for _ in range(repeats):
-        calls, t0 = 0, time.perf_counter()
-        while True:
-            fn()
-            calls += 1
-            elapsed = time.perf_counter() - t0
-            if elapsed >= min_seconds:
-                break
-        best = min(best, elapsed / calls)
-    return best
+    """Best-of-`repeats` seconds per call of fn, each repeat at least min_seconds: latentctl bench's timer
+    (the one of the build under test)."""
+    from latentctl.timing import _time
+
+    return _time(fn, states=1, min_seconds=repeats * min_seconds, repeats=repeats)
 
 
 def measure(n: int, workers: int) -> dict[str, float]:

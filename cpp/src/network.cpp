@@ -79,7 +79,10 @@ NetworkOracle::NetworkOracle(std::vector<DenseLayer> layers, Eigen::VectorXf mea
 
 void NetworkOracle::forwardBlock(const float* X, long rows, float* out) const {
   using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  auto elu = [](auto& a) { a = (a.array() > 0.0f).select(a.array(), a.array().exp() - 1.0f).matrix(); };
+  // ELU(x) = max(x, 0) + (exp(min(x, 0)) - 1): exactly x above zero and exp(x) - 1 below, branch-free and
+  // vectorised. (Eigen 3.4's select is a scalar loop with a branch per element, whose mispredictions made a
+  // state's cost depend on its values: 4.3 us repeated, 7.3 us over varying states.)
+  auto elu = [](auto&& a) { a = a.cwiseMax(0.0f) + ((a.cwiseMin(0.0f).array().exp() - 1.0f).matrix()); };
   if (rows == 1) {  // one state: matrix-vector products (the weights streamed once from cache) into two
     // buffers of the widest layer, allocated once per call
     Eigen::VectorXf a(max_width_), b(max_width_);
@@ -90,7 +93,7 @@ void NetworkOracle::forwardBlock(const float* X, long rows, float* out) const {
       auto next = b.head(out_width);
       next.noalias() = l.weight * a.head(width);
       next += l.bias;
-      if (l.elu) next = (next.array() > 0.0f).select(next.array(), next.array().exp() - 1.0f).matrix();
+      if (l.elu) elu(next);
       a.swap(b);
       width = out_width;
     }

@@ -179,6 +179,8 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
   p.frame = groundFrame(g_b);
   p.friction = params.friction;
   p.custom_surfaces = surfaces != nullptr;
+  p.contact_frames.reserve(p.num_contacts);
+  p.contact_friction.reserve(p.num_contacts);
   for (int i = 0; i < kNumLegs; ++i) {
     if (p.block[i] < 0) continue;
     p.contact_frames.push_back(surfaces ? surfaceFrame(surfaces->normals.row(i).transpose().normalized()) : p.frame);
@@ -186,9 +188,15 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
   }
   p.exact_cone = params.cone == ConeModel::kExact;
   p.G = gravityTorques(model, data, g_b);
+  // J^T of each contact foot, written in place: row j of foot i's block is (axis_j x (p_i - o_j))^T along
+  // the joints of its chain (footJacobian's columns), zero elsewhere.
   p.JT = Eigen::MatrixXd::Zero(model.nq(), 3 * p.num_contacts);
-  for (int i = 0; i < kNumLegs; ++i)
-    if (p.block[i] >= 0) p.JT.block(0, 3 * p.block[i], model.nq(), 3) = footJacobian(model, data, i).transpose();
+  for (int i = 0; i < kNumLegs; ++i) {
+    if (p.block[i] < 0) continue;
+    const Eigen::Vector3d foot = data.feet.row(i).transpose();
+    for (int j = model.feet()[i].parent; j >= 0; j = model.joints()[j].parent)
+      p.JT.block<1, 3>(j, 3 * p.block[i]) = data.axis_b[j].cross(foot - data.oMi[j].translation()).transpose();
+  }
 
   // Every row's matrix allocated once, at its final size (the pieces fill it).
   const int friction_rows = p.exact_cone ? 0 : params.cone_edges * p.num_contacts;
