@@ -51,7 +51,7 @@ def test_polygon_distances_match_the_core_support_margin(anymal_b):
 def test_plan_follows_the_cycle_of_eight_stances():
     cfg = WalkConfig(horizon=40)
     for start in range(gait.NUM_STANCES):
-        p = plan_window(start, 40, cfg)
+        p = plan_window(start, 40, cfg, 0.12)
         end = (start + 1) % 8
         assert p.end == end
         np.testing.assert_allclose(p.target[-1], gait.stance_label(end))

@@ -57,7 +57,10 @@ class _LegIK(torch.autograd.Function):
     def backward(ctx, grad_q: torch.Tensor):  # type: ignore[override]
         blocks, c, legs, perm = ctx.saved_tensors
         g = grad_q[:, perm].reshape(-1, 4, 3, 1)
-        # q_leg = IK(target): dq_leg = J_leg^-1 dtarget, so dL/dtarget = J_leg^-T dL/dq_leg
+        # q_leg = IK(target): dq_leg = J_leg^-1 dtarget, so dL/dtarget = J_leg^-T dL/dq_leg; only the IK legs'
+        # blocks are solved (a leg left at its seed may sit at a singular configuration, straight or folded)
+        held = c[..., None, None]
+        blocks = torch.where(held, blocks, torch.eye(3, dtype=blocks.dtype))
         grad_t = torch.linalg.solve(blocks.transpose(-1, -2), g).squeeze(-1) * c[..., None].to(g)
         grad_seed = grad_q * (~legs).to(grad_q)  # swing legs pass through
         return grad_t, grad_seed, None, None
@@ -93,14 +96,23 @@ class ContactProjection:
         self._anchor(robot, robot.foot_positions(q0), g0, contacts)
 
     @classmethod
-    def from_feet(cls, robot: latentctl.Robot, feet0: np.ndarray, g0: np.ndarray,
-                  contacts: np.ndarray) -> "ContactProjection":
-        """The projection that holds given contact feet (E, 4, 3) [m, base frame] under gravity g0 (E, 3)."""
+    def from_feet(cls, robot: latentctl.Robot, feet0: np.ndarray, g0: np.ndarray, contacts: np.ndarray,
+                  fit_weights: np.ndarray | None = None) -> "ContactProjection":
+        """The projection that holds given contact feet (E, 4, 3) [m, base frame] under gravity g0 (E, 3).
+        fit_weights (E, 4) in [0, 1], zero off the contact feet, weigh the held feet in the base's rigid fit
+        (default: the contacts); a foot fading in or out of the fit moves the base smoothly."""
         feet0 = np.asarray(feet0, float)
         if feet0.ndim != 3 or feet0.shape[1:] != (4, 3):
             raise ValueError(f"feet0: expected shape (E, 4, 3), got {feet0.shape}")
         self = cls.__new__(cls)
         self._anchor(robot, feet0, g0, contacts)
+        if fit_weights is not None:
+            fit_weights = np.asarray(fit_weights, float)
+            if fit_weights.shape != feet0.shape[:2] or not np.all((fit_weights >= 0) & (fit_weights <= 1)):
+                raise ValueError(f"fit_weights: expected values in [0, 1] of shape {feet0.shape[:2]}")
+            if np.any(fit_weights[~np.asarray(contacts, bool)] > 0) or np.any(fit_weights.sum(1) <= 0):
+                raise ValueError("fit_weights: only contact feet may be weighed, and each row needs a positive weight")
+            self.fit_weights = torch.as_tensor(fit_weights)
         return self
 
     def _anchor(self, robot: latentctl.Robot, feet0: np.ndarray, g0: np.ndarray, contacts: np.ndarray) -> None:
@@ -114,6 +126,7 @@ class ContactProjection:
             raise ValueError("every episode needs at least one contact foot")
         self.robot = robot
         self.contacts = torch.as_tensor(contacts)
+        self.fit_weights = self.contacts.double()
         self.feet0 = torch.as_tensor(feet0)                                    # (E, 4, 3)
         self.g_norm = torch.as_tensor(np.linalg.norm(g0, axis=1))              # (E,)
         self.g0_hat = torch.as_tensor(g0) / self.g_norm[:, None]
@@ -130,7 +143,7 @@ class ContactProjection:
             g_hat = g_b / torch.linalg.norm(g_b, dim=1, keepdim=True)
             r_tilt = rotation_between(self.g0_hat.to(g_b), g_hat)
         a = torch.einsum("eij,efj->efi", r_tilt, self.feet0.to(feet))          # rotated initial feet
-        w = self.contacts.to(feet)[..., None]                                   # (E, 4, 1)
+        w = self.fit_weights.to(feet)[..., None]                                # (E, 4, 1)
         n = w.sum(1)
         a_mean, b_mean = (a * w).sum(1) / n, (feet * w).sum(1) / n
         ac, bc = (a - a_mean[:, None]) * w, (feet - b_mean[:, None]) * w
@@ -143,17 +156,27 @@ class ContactProjection:
         t = b_mean - torch.einsum("eij,ej->ei", r_yaw, a_mean)
         return r_yaw @ r_tilt, t
 
-    def project(self, q: torch.Tensor, g_b: torch.Tensor | None, yaw: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+    def project(self, q: torch.Tensor, g_b: torch.Tensor | None, yaw: bool = True,
+                paths: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Contact-consistent joint angles (E, 12) [rad] and gravity (E, 3) [m/s^2] of decoded ones; g_b None
-        keeps the base level (gravity g0), yaw False keeps its heading (see rigid_motion)."""
+        keeps the base level (gravity g0), yaw False keeps its heading (see rigid_motion). `paths`, points
+        (E, 4, 3) [m] in the anchor's base frame and flags (E, 4) bool: those feet (not in contact) are put
+        there as the base moves, like the held ones (a swing foot on a planned path through the world)."""
         if q.shape != (len(self.contacts), self.robot.nq) or (g_b is not None and g_b.shape != (len(self.contacts), 3)):
             raise ValueError(f"q and g_b: expected shapes ({len(self.contacts)}, {self.robot.nq}) and "
                              f"({len(self.contacts)}, 3), got {tuple(q.shape)} and "
                              f"{None if g_b is None else tuple(g_b.shape)}")
         feet, _ = feet_and_com(self.robot, q)
         rot, t = self.rigid_motion(feet, g_b, yaw)
-        targets = torch.einsum("eij,efj->efi", rot, self.feet0.to(q)) + t[:, None]
-        q_c = leg_ik(targets, q, self.contacts, self.robot)
+        legs, points = self.contacts, self.feet0
+        if paths is not None:
+            on_path = torch.as_tensor(np.asarray(paths[1], bool))
+            if on_path.shape != legs.shape or bool((on_path & legs).any()):
+                raise ValueError(f"paths: flags of shape {tuple(legs.shape)}, on feet not in contact")
+            legs = legs | on_path
+            points = torch.where(on_path[..., None], torch.as_tensor(np.asarray(paths[0], float)), points)
+        targets = torch.einsum("eij,efj->efi", rot, points.to(q)) + t[:, None]
+        q_c = leg_ik(targets, q, legs, self.robot)
         g_c = torch.einsum("eij,ej->ei", rot, self.g0_hat.to(q)) * self.g_norm.to(q)[:, None]
         return q_c, g_c
 

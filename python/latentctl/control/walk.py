@@ -95,6 +95,7 @@ class WalkProblem:
         self.slices = layout_slices(x_layout(model.config.forces, model.config.locomotion))
         with torch.no_grad():
             self.dec0 = model.decode(z0[None])[0]
+        self.standing_feet = robot.foot_positions(robot.standing)
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
         """Physical x (N, d) of latents z (N, 64)."""
@@ -109,6 +110,8 @@ class WalkProblem:
         landing foot put onto the plane of the held feet (detached: the anchor is data, not a variable)."""
         s = plan.segments[1]
         tilt, yaw = self.config.base_motion == "tilt", self.config.base_motion != "translate"
+        if self.config.swing_path == "step":
+            return self._project_stepped(q, g_b if tilt else None, yaw, plan, anchor)
         first = ContactProjection.from_feet(self.robot, np.repeat(anchor.feet[None], s, 0),
                                             np.repeat(anchor.g_b[None], s, 0), plan.contacts[:s])
         q0, g0 = first.project(q[:s], g_b[:s] if tilt else None, yaw)
@@ -143,6 +146,44 @@ class WalkProblem:
             offset = torch.zeros_like(q1)
             offset[:, legs] = (q0[-1, legs] - q[s - 1, legs]) * fade
             q1 = q1 + offset
+        return torch.cat([q0, q1]), torch.cat([g0, g1])
+
+    def _project_stepped(self, q: torch.Tensor, g_b: torch.Tensor | None, yaw: bool, plan: WindowPlan,
+                         anchor: "Anchor") -> tuple[torch.Tensor, torch.Tensor]:
+        """project_window with swing_path 'step': the swing foot follows the gait's step through the world
+        (step_path) instead of its decoded angles, and a foot fades out of the base's rigid fit before it
+        lifts and into it after it lands (smoothstep over the half window), so the base moves smoothly while
+        the stepped feet differ from the decoded ones. The decoded held feet still move the base."""
+        H, s, f = len(q), plan.segments[1], plan.swing_foot
+        r = np.arange(1, H + 1) / H
+        lift_off = gait.is_swing_stance(plan.end)
+        weights = plan.contacts.astype(float)
+        ramp_first, ramp_second = _smoothstep(np.linspace(0, 1, s)), _smoothstep(np.linspace(0, 1, H - s))
+        on_path = ~plan.contacts
+        if lift_off:
+            weights[:s, f] = 1 - ramp_first
+        else:
+            weights[s:, f] = ramp_second
+            path0 = step_path(anchor.feet, anchor.g_b, f, r[:s] + 0.5, 0.5, plan.step_length,
+                              self.config.clearance, self.standing_feet)
+        first = ContactProjection.from_feet(self.robot, np.repeat(anchor.feet[None], s, 0),
+                                            np.repeat(anchor.g_b[None], s, 0), plan.contacts[:s], weights[:s])
+        paths = None if lift_off else (np.repeat(anchor.feet[None], s, 0), on_path[:s])
+        if paths is not None:
+            paths[0][:, f] = path0
+        q0, g0 = first.project(q[:s], None if g_b is None else g_b[:s], yaw, paths)
+        with torch.no_grad():
+            feet_s = feet_and_com(self.robot, q0[-1:])[0][0].double().numpy()
+        switch = anchor_after(feet_s, g0[-1].detach().double().numpy(), plan.contacts[s - 1], plan.contacts[s])
+        second = ContactProjection.from_feet(self.robot, np.repeat(switch.feet[None], H - s, 0),
+                                             np.repeat(switch.g_b[None], H - s, 0), plan.contacts[s:], weights[s:])
+        paths = None
+        if lift_off:
+            points = np.repeat(switch.feet[None], H - s, 0)
+            points[:, f] = step_path(switch.feet, switch.g_b, f, r[s:] - 0.5, 0.0, plan.step_length,
+                                     self.config.clearance, self.standing_feet)
+            paths = (points, on_path[s:])
+        q1, g1 = second.project(q[s:], None if g_b is None else g_b[s:], yaw, paths)
         return torch.cat([q0, q1]), torch.cat([g0, g1])
 
     def window_terms(self, plan: WindowPlan, context: torch.Tensor, anchor: Anchor | None = None
@@ -184,6 +225,30 @@ class WalkProblem:
         return terms, forward
 
 
+def _smoothstep(u: np.ndarray) -> np.ndarray:
+    return u * u * (3 - 2 * u)
+
+
+def step_path(feet0: np.ndarray, g_b: np.ndarray, foot: int, phase: np.ndarray, phase0: float, step_length: float,
+              clearance: float, standing_feet: np.ndarray) -> np.ndarray:
+    """(len(phase), 3) [m] the swing foot's path in the base frame of a pose with feet (4, 3) and gravity g_b
+    (3,), at swing phases (0: lift-off, 1: touch-down) from `phase0`, where the foot is at feet0[foot].
+
+    The step ends where the gait puts a foot that has just landed: L/2 ahead of the other three feet's mean,
+    along the base's heading on the ground, each foot counted from its standing place (docs/design.md#gait).
+    The foot moves there by a smoothstep in time (at rest at both ends) and rises clearance * sin(pi phase)
+    along -g_b, so a step from a short or long previous one restores the nominal spacing."""
+    up = -np.asarray(g_b, float) / np.linalg.norm(g_b)
+    fwd = np.array([1.0, 0.0, 0.0]) - up[0] * up
+    fwd /= np.linalg.norm(fwd)
+    ahead = (feet0 - standing_feet) @ fwd                                  # (4,) each foot from its standing place
+    others = [i for i in range(4) if i != foot]
+    remaining = step_length / 2 - (ahead[foot] - ahead[others].mean())
+    ground = feet0[foot] - up * clearance * np.sin(np.pi * phase0)
+    frac = (_smoothstep(phase) - _smoothstep(phase0)) / (1 - _smoothstep(phase0))
+    return ground + np.outer(frac * remaining, fwd) + np.outer(clearance * np.sin(np.pi * phase), up)
+
+
 def config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentctl.StabilityOracle) -> str:
     """Fingerprint of what the optimised latents depend on: the model's weights, the dataset and the oracle
     (they give the standing state's x and so z_0) and the optimisation's settings; not the settings applied
@@ -192,6 +257,9 @@ def config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentct
     fields.pop("contact_projection")
     if config.clearance_weight == 0:
         fields.pop("clearance")
+    if config.swing_path == "decoded":  # plans made before the stepped swing keep their fingerprint
+        fields.pop("swing_path")
+        fields.pop("step_length")
     h = hashlib.sha256(json.dumps(fields, sort_keys=True).encode())
     h.update(json.dumps([dataset.fingerprint, oracle.friction, oracle.torque_limits.tolist()]).encode())
     weights = Path(run) / "weights.pt"
@@ -250,7 +318,8 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
         z0 = model.encode(x_stand[None])[0][0]
     problem = WalkProblem(model, robot, x_stand, z0, config, oracle)
     H = config.horizon
-    plans = [plan_window(w % gait.NUM_STANCES, H, config) for w in range(config.windows)]
+    plans = [plan_window(w % gait.NUM_STANCES, H, config, dataset.config["step_length"])
+             for w in range(config.windows)]
 
     out_dir = Path(out) if out is not None else None
     key = config_hash(str(run), config, dataset, oracle)

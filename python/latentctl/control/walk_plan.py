@@ -39,6 +39,8 @@ class WalkConfig:
     clearance: float = 0.06          #: [m] peak swing-foot height (clearance term; the least in the projection)
     oracle_weight: float = 0.0       #: [1/m^2] the oracle's feasible-region margin of every planned pose kept above
     oracle_margin: float = 0.02      #: [m] ... this, with the core's exact gradient (control/oracle_grad.py)
+    swing_path: str = "decoded"      #: with 'project': 'decoded' swing legs, or 'step': the gait's step (below)
+    step_length: float | None = None  #: [m] the step of swing_path 'step'; None: the dataset's L
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -58,6 +60,12 @@ class WalkConfig:
             raise ValueError(f"contact must be 'project' or 'free', got '{self.contact}'")
         if self.base_motion not in ("translate", "yaw", "tilt"):
             raise ValueError(f"base_motion must be 'translate', 'yaw' or 'tilt', got '{self.base_motion}'")
+        if self.step_length is not None and not (np.isfinite(self.step_length) and self.step_length > 0):
+            raise ValueError(f"step_length must be positive [m] (or None: the dataset's), got {self.step_length}")
+        if self.swing_path not in ("decoded", "step"):
+            raise ValueError(f"swing_path must be 'decoded' or 'step', got '{self.swing_path}'")
+        if self.swing_path == "step" and self.contact != "project":
+            raise ValueError("swing_path 'step' needs contact 'project' (the step is laid out on the held feet)")
         if self.contact == "project" and self.contact_projection:
             raise ValueError("contact 'project' already keeps the feet in place; drop contact_projection")
 
@@ -70,7 +78,8 @@ class WalkConfig:
 class WindowPlan:
     """What one window asks for, per new sample (horizon,): stance target (H, 4), planned stance index and
     contacts (H, 4), the support polygon's feet (H, 4) and weight, the swing foot (-1: none) and its
-    clearance [m], and the constant-contact segments' first samples (window-relative)."""
+    clearance [m], the constant-contact segments' first samples (window-relative), and the step length L [m]
+    (the config's, else the dataset's)."""
 
     start: int
     end: int
@@ -82,10 +91,12 @@ class WindowPlan:
     swing_foot: int
     clearance: np.ndarray
     segments: list[int]
+    step_length: float
 
 
-def plan_window(start: int, horizon: int, config: WalkConfig) -> WindowPlan:
-    """The plan of the window from stance `start` to the next one (mod 8)."""
+def plan_window(start: int, horizon: int, config: WalkConfig, step_length: float) -> WindowPlan:
+    """The plan of the window from stance `start` to the next one (mod 8); `step_length` [m] is L of the
+    nominal footholds (config.step_length when given, else the dataset's)."""
     end = (start + 1) % gait.NUM_STANCES
     r = np.arange(1, horizon + 1) / horizon                  # ramp over the new samples, 1/H .. 1
     target = (1 - r)[:, None] * gait.stance_label(start) + r[:, None] * gait.stance_label(end)
@@ -105,7 +116,9 @@ def plan_window(start: int, horizon: int, config: WalkConfig) -> WindowPlan:
         support_feet[second] = True
         clearance = np.where(second, 0.0, config.clearance * np.sin(np.pi * (r + 0.5)))
     segments = [0, int(np.argmax(second))]
-    return WindowPlan(start, end, target, stance, contacts, support_feet, weight, foot, clearance, segments)
+    L = config.step_length if config.step_length is not None else float(step_length)
+    return WindowPlan(start, end, target, stance, contacts, support_feet, weight, foot, clearance, segments, L)
+
 
 
 __all__ = ["WalkConfig", "WindowPlan", "plan_window"]

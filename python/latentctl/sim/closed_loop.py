@@ -93,7 +93,8 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     mu_plan = float(dataset.config["friction"])
     mu = mu_plan if friction is None else float(friction)
     H, rate = config.horizon, float(RATE_HZ)
-    plans = [plan_window(w % gait.NUM_STANCES, H, config) for w in range(config.windows)]
+    plans = [plan_window(w % gait.NUM_STANCES, H, config, dataset.config["step_length"])
+             for w in range(config.windows)]
     project = config.contact == "project"
 
     out_dir = Path(out)
