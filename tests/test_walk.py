@@ -273,6 +273,61 @@ def test_contact_consistent_walk_holds_the_feet_by_construction(loco_run, tmp_pa
         WalkConfig(contact="project", contact_projection=True)
 
 
+def test_step_path_lands_half_a_step_ahead_and_joins_across_windows(anymal_b):
+    """The stepped swing ends L/2 ahead of the other feet's mean (each foot from its standing place), peaks
+    at the clearance mid-swing, and the touch-down window's path, started from where the lift-off window left
+    the foot, is the same path."""
+    from latentctl.control.walk import step_path
+
+    stand = anymal_b.foot_positions(anymal_b.standing)
+    feet = stand + np.array([[0.02, 0, 0], [-0.05, 0, 0], [0.01, 0, 0], [0.03, 0, 0]])   # LH (1) swings
+    g = np.array([0.0, 0.0, -9.81])
+    L, h = 0.12, 0.06
+    whole = step_path(feet, g, 1, np.linspace(0, 1, 11), 0.0, L, h, stand)
+    np.testing.assert_allclose(whole[0], feet[1], atol=1e-15)
+    ahead = whole[-1] - stand[1] - (feet[[0, 2, 3]] - stand[[0, 2, 3]]).mean(0)
+    np.testing.assert_allclose(ahead, [L / 2, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(whole[5, 2] - feet[1, 2], h, atol=1e-12)       # the peak, mid-swing
+    mid = feet.copy()
+    mid[1] = whole[5]
+    np.testing.assert_allclose(step_path(mid, g, 1, np.linspace(0.5, 1, 6), 0.5, L, h, stand), whole[5:], atol=1e-12)
+
+
+def test_stepped_swing_walk_holds_the_feet_and_steps_the_gait_length(loco_run):
+    """swing_path 'step': held feet still, every landed foot L/2 ahead of the other three (each from its
+    standing place), the swing foot as high as the clearance, and no joint jump where feet enter and leave
+    the base's fit."""
+    from latentctl.control.walk_contacts import contact_phases, planned_slip
+
+    _, root = loco_run
+    L = 0.1
+    cfg = WalkConfig(**SMALL, contact="project", support_weight=3e4, swing_path="step", step_length=L)
+    res = walk(root / "loco", cfg, progress=False)
+    feet, contacts = res["feet"], res["contacts"]
+    robot = latentctl.load_robot("anymal_b")
+    stand = robot.foot_positions(robot.standing)
+    assert planned_slip(feet, contacts).max() < 1e-7
+    landed = 0
+    for f, a, b in contact_phases(contacts, value=False):
+        others = [i for i in range(4) if i != f]
+        if b < len(feet):        # touch-down at b: the gait's spacing, restored whatever the previous step was
+            rel = (feet[b, f] - stand[f])[0] - (feet[b, others] - stand[others])[:, 0].mean()
+            assert rel == pytest.approx(L / 2, abs=1e-6)
+            landed += 1
+        lift = feet[a:b, f, 2] - feet[a:b, others, 2].mean(1)
+        assert lift.max() == pytest.approx(cfg.clearance, abs=1e-6)
+    assert landed >= 3
+    step = np.abs(np.diff(res["q"], axis=0)).max(1)
+    decoded_step = np.abs(np.diff(res["q_decoded"], axis=0)).max(1)
+    assert step.max() < 3 * decoded_step.max() + 0.05
+    with pytest.raises(ValueError, match="needs contact 'project'"):
+        WalkConfig(swing_path="step")
+    with pytest.raises(ValueError, match="swing_path must be"):
+        WalkConfig(contact="project", swing_path="hop")
+    with pytest.raises(ValueError, match="step_length must be positive"):
+        WalkConfig(contact="project", swing_path="step", step_length=-0.1)
+
+
 @pytest.mark.parametrize("start", ["encode", "plan"])
 def test_closed_loop_walk_plans_from_the_measured_state_and_resumes(loco_run, tmp_path, start):
     """The first window is the open-loop walk's own (both start standing); later windows start from the
@@ -363,6 +418,7 @@ def test_walk_closed_loop_from_the_command_line(loco_run, tmp_path, capsys):
     walk_meta = json.loads((out / "walk.json").read_text())
     # the closed loop's defaults: contact-consistent decoding with the support term, the balance controller
     assert walk_meta["config"]["contact"] == "project" and walk_meta["config"]["support_weight"] == 3e4
+    assert walk_meta["config"]["swing_path"] == "step" and walk_meta["config"]["iterations"] == 5   # flag over default
     assert report["tracking"]["controller"] == "balance" and report["closed_loop"]["start"] == "plan"
     for bad in ("0.3:40", "x:40:y", "0.3:40:w", "0.3:40:y:-1"):
         assert main(base + ["--push", bad]) == 2

@@ -112,7 +112,8 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
           lambda: walk(out / "locomotion", walk_cfg, out=out / "walk", data=data_dir, progress=False))
     stage("simulate walk", (out / "walk" / "simulation.json").is_file(), lambda: simulate_walk(out / "walk"))
     # the closed loop with its defaults (the best measured combination, docs/walking.md)
-    loop_cfg = replace(walk_cfg, **CLOSED_LOOP_DEFAULTS["walk"])
+    loop_walk = CLOSED_LOOP_DEFAULTS["walk"]
+    loop_cfg = replace(walk_cfg, **{**loop_walk, "iterations": min(walk_cfg.iterations, loop_walk["iterations"])})
     stage("closed-loop walk", (out / "walk-closed-loop" / "simulation.json").is_file(),
           lambda: closed_loop_walk(out / "locomotion", loop_cfg, out / "walk-closed-loop", data=data_dir,
                                    tracking=TrackingConfig(**CLOSED_LOOP_DEFAULTS["tracking"]),

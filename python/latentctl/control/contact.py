@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 import latentctl
-from latentctl.control.kinematics import feet_and_com
+from latentctl.control.kinematics import feet as feet_of
 from latentctl.models.pose_head import rotation_between, skew
 
 IK_TOLERANCE = 1e-9      #: m, foot position residual of the core's IK
@@ -36,9 +36,9 @@ class _LegIK(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, targets: torch.Tensor, q_seed: torch.Tensor, contacts: torch.Tensor,  # type: ignore[override]
-                robot: latentctl.Robot):
+                robot: latentctl.Robot, feet_seed: torch.Tensor | None):
         seed = q_seed.detach().cpu().double().numpy()
-        feet_seed = robot.foot_positions(seed)
+        feet_seed = robot.foot_positions(seed) if feet_seed is None else feet_seed.cpu().double().numpy()
         c = contacts.cpu().numpy()
         goal = np.where(c[:, :, None], targets.detach().cpu().double().numpy(), feet_seed)
         q, converged, residual = robot.inverse_kinematics(goal, q_seed=seed, tolerance=IK_TOLERANCE)
@@ -63,13 +63,15 @@ class _LegIK(torch.autograd.Function):
         blocks = torch.where(held, blocks, torch.eye(3, dtype=blocks.dtype))
         grad_t = torch.linalg.solve(blocks.transpose(-1, -2), g).squeeze(-1) * c[..., None].to(g)
         grad_seed = grad_q * (~legs).to(grad_q)  # swing legs pass through
-        return grad_t, grad_seed, None, None
+        return grad_t, grad_seed, None, None, None
 
 
-def leg_ik(targets: torch.Tensor, q_seed: torch.Tensor, legs: torch.Tensor, robot: latentctl.Robot) -> torch.Tensor:
+def leg_ik(targets: torch.Tensor, q_seed: torch.Tensor, legs: torch.Tensor, robot: latentctl.Robot,
+           feet_seed: torch.Tensor | None = None) -> torch.Tensor:
     """Joint angles (N, 12) [rad] that put the feet selected by legs (N, 4) bool at targets (N, 4, 3) [m, base
-    frame], the other legs at q_seed (N, 12); differentiable in targets and q_seed (the foot Jacobian's inverse)."""
-    return _LegIK.apply(targets, q_seed, legs, robot)
+    frame], the other legs at q_seed (N, 12); differentiable in targets and q_seed (the foot Jacobian's inverse).
+    feet_seed (N, 4, 3): q_seed's feet, when the caller has them (saves their forward kinematics)."""
+    return _LegIK.apply(targets, q_seed, legs, robot, feet_seed)
 
 
 def _rotation_about(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
@@ -166,7 +168,7 @@ class ContactProjection:
             raise ValueError(f"q and g_b: expected shapes ({len(self.contacts)}, {self.robot.nq}) and "
                              f"({len(self.contacts)}, 3), got {tuple(q.shape)} and "
                              f"{None if g_b is None else tuple(g_b.shape)}")
-        feet, _ = feet_and_com(self.robot, q)
+        feet = feet_of(self.robot, q)
         rot, t = self.rigid_motion(feet, g_b, yaw)
         legs, points = self.contacts, self.feet0
         if paths is not None:
@@ -176,7 +178,7 @@ class ContactProjection:
             legs = legs | on_path
             points = torch.where(on_path[..., None], torch.as_tensor(np.asarray(paths[0], float)), points)
         targets = torch.einsum("eij,efj->efi", rot, points.to(q)) + t[:, None]
-        q_c = leg_ik(targets, q, legs, self.robot)
+        q_c = leg_ik(targets, q, legs, self.robot, feet.detach())
         g_c = torch.einsum("eij,ej->ei", rot, self.g0_hat.to(q)) * self.g_norm.to(q)[:, None]
         return q_c, g_c
 

@@ -12,6 +12,19 @@ import torch
 import latentctl
 
 
+class _Feet(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, q: torch.Tensor, robot: latentctl.Robot):  # type: ignore[override]
+        qn = q.detach().cpu().double().numpy()
+        ctx.save_for_backward(torch.from_numpy(robot.foot_jacobians(qn)).to(q))   # (N, 4, 3, nq)
+        return torch.from_numpy(robot.foot_positions(qn)).to(q)
+
+    @staticmethod
+    def backward(ctx, grad_feet: torch.Tensor):  # type: ignore[override]
+        (jf,) = ctx.saved_tensors
+        return torch.einsum("nfk,nfkj->nj", grad_feet, jf), None
+
+
 class _FeetAndCoM(torch.autograd.Function):
     @staticmethod
     def forward(ctx, q: torch.Tensor, robot: latentctl.Robot):  # type: ignore[override]
@@ -37,4 +50,12 @@ def feet_and_com(robot: latentctl.Robot, q: torch.Tensor) -> tuple[torch.Tensor,
     return _FeetAndCoM.apply(q, robot)
 
 
-__all__ = ["feet_and_com"]
+def feet(robot: latentctl.Robot, q: torch.Tensor) -> torch.Tensor:
+    """Base-frame foot positions (N, 4, 3) [m] of joint angles q (N, nq) [rad], differentiable (feet_and_com
+    without the CoM, whose kinematics cost as much again)."""
+    if q.ndim != 2 or q.shape[1] != robot.nq:
+        raise ValueError(f"q: expected shape (N, {robot.nq}), got {tuple(q.shape)}")
+    return _Feet.apply(q, robot)
+
+
+__all__ = ["feet", "feet_and_com"]

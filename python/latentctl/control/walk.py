@@ -155,7 +155,9 @@ class WalkProblem:
         lifts and into it after it lands (smoothstep over the half window), so the base moves smoothly while
         the stepped feet differ from the decoded ones. The decoded held feet still move the base."""
         H, s, f = len(q), plan.segments[1], plan.swing_foot
-        r = np.arange(1, H + 1) / H
+        # swing phases: the lift-off window's swing samples end at mid-swing (0.5), the touch-down window's at
+        # touch-down (1), so the foot lands on the step's end
+        phase_up, phase_down = 0.5 * np.arange(1, H - s + 1) / (H - s), 0.5 + 0.5 * np.arange(1, s + 1) / s
         lift_off = gait.is_swing_stance(plan.end)
         weights = plan.contacts.astype(float)
         ramp_first, ramp_second = _smoothstep(np.linspace(0, 1, s)), _smoothstep(np.linspace(0, 1, H - s))
@@ -164,7 +166,7 @@ class WalkProblem:
             weights[:s, f] = 1 - ramp_first
         else:
             weights[s:, f] = ramp_second
-            path0 = step_path(anchor.feet, anchor.g_b, f, r[:s] + 0.5, 0.5, plan.step_length,
+            path0 = step_path(anchor.feet, anchor.g_b, f, phase_down, 0.5, plan.step_length,
                               self.config.clearance, self.standing_feet)
         first = ContactProjection.from_feet(self.robot, np.repeat(anchor.feet[None], s, 0),
                                             np.repeat(anchor.g_b[None], s, 0), plan.contacts[:s], weights[:s])
@@ -180,7 +182,7 @@ class WalkProblem:
         paths = None
         if lift_off:
             points = np.repeat(switch.feet[None], H - s, 0)
-            points[:, f] = step_path(switch.feet, switch.g_b, f, r[s:] - 0.5, 0.0, plan.step_length,
+            points[:, f] = step_path(switch.feet, switch.g_b, f, phase_up, 0.0, plan.step_length,
                                      self.config.clearance, self.standing_feet)
             paths = (points, on_path[s:])
         q1, g1 = second.project(q[s:], None if g_b is None else g_b[s:], yaw, paths)

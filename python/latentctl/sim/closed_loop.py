@@ -54,7 +54,7 @@ START_MODES = ("plan", "encode")  #: where a window's latents start; the first i
 #: What `latentctl walk --closed-loop` uses unless its flags say otherwise: the combination that walked best
 #: (docs/walking.md, "Closed-loop walking"). The open-loop walk's defaults are not changed by it.
 CLOSED_LOOP_DEFAULTS: dict[str, dict[str, Any]] = {
-    "walk": {"contact": "project", "support_weight": 3e4},
+    "walk": {"contact": "project", "support_weight": 3e4, "swing_path": "step", "iterations": 90},
     "tracking": {"controller": "balance"},
 }
 
