@@ -81,7 +81,8 @@ def test_html_report_is_self_contained_and_renders_in_chromium(tiny_pipeline):
     sources = re.findall(r'<img [^>]*src="([^"]+)"', page)
     figures = [m for m in re.findall(r"^!\[[^\]]*\]\(([^)]+)\)$", report.read_text(), flags=re.M) if (out / m).is_file()]
     assert len(sources) == len(figures) >= 8 and all(s.startswith("data:image/") for s in sources)
-    assert "<table>" in page and "<pre>" in page and "http" not in "".join(re.findall(r'(?:src|href)="([^"]*)"', page))
+    links = [u for u in re.findall(r'(?:src|href)="([^"]*)"', page) if not u.startswith("data:")]  # base64 may spell "http"
+    assert "<table>" in page and "<pre>" in page and not any("http" in u for u in links)
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if browser is None:
         pytest.skip("no Chromium on this machine (scripts/test.sh installs Debian's)")

@@ -103,7 +103,7 @@ def test_oracle_term_raises_the_oracle_margin(loco_run, contact):
     """The optional term on the core's feasible-region margin of every planned pose (exact gradient): its loss
     falls in every window, and the planned poses end with a larger worst-case margin than without it."""
     _, root = loco_run
-    base = dict(SMALL, contact=contact, lambda_stability=0.0)
+    base = dict(SMALL, contact=contact, lambda_stability=0.0, support_weight=0.0, swing_path="decoded")
     plain = walk(root / "loco", WalkConfig(**base), progress=False)
     held = walk(root / "loco", WalkConfig(**base, oracle_weight=3e4, oracle_margin=0.05), progress=False)
     for h in held["histories"]:
@@ -165,11 +165,13 @@ def test_walk_and_simulate_from_the_command_line(loco_run, tmp_path, capsys):
     assert 0.0 <= m["contact_agreement_all_feet"] <= 1.0 and report["friction"] == 0.5
     for name in ("joints.png", "stances.png", "base.png"):
         assert (out / name).stat().st_size > 1000
-    assert report["tracking"]["controller"] == "pd" and report["tracking"]["kp"] == 300.0
-    assert main(["simulate", str(out), "--no-render", "--controller", "balance", "--com-kp", "40"]) == 0
+    assert report["tracking"]["controller"] == "balance" and report["tracking"]["kp"] == 300.0   # the default
+    assert main(["simulate", str(out), "--no-render", "--com-kp", "40"]) == 0
     assert "balance controller (CoM 40/10" in capsys.readouterr().out
     report = json.loads((out / "simulation.json").read_text())
     assert report["tracking"]["controller"] == "balance" and report["tracking"]["com_kp"] == 40.0
+    assert main(["simulate", str(out), "--no-render", "--controller", "pd"]) == 0
+    assert json.loads((out / "simulation.json").read_text())["tracking"]["controller"] == "pd"
     with pytest.raises(SystemExit) as bad:
         main(["simulate", str(out), "--controller", "mpc"])
     assert bad.value.code == 2 and "invalid choice" in capsys.readouterr().err
@@ -219,7 +221,7 @@ def test_contact_projection_holds_the_feet_and_keeps_the_swing(loco_run):
     from latentctl.control.walk_contacts import contact_phases, planned_slip, project_contacts
 
     _, root = loco_run
-    res = walk(root / "loco", WalkConfig(**SMALL), progress=False)
+    res = walk(root / "loco", WalkConfig(**SMALL, contact="free"), progress=False)
     robot = latentctl.load_robot("anymal_b")
     q, contacts = res["q_decoded"], res["contacts"]
     q_proj, info = project_contacts(robot, q, contacts, clearance=0.04)
@@ -234,7 +236,7 @@ def test_contact_projection_holds_the_feet_and_keeps_the_swing(loco_run):
         ground = feet[a:b][:, contacts[a]][:, :, 2].mean(1)
         u = (np.arange(a, b) - a + 1) / (b - a + 1)
         assert np.all(feet[a:b, f, 2] - ground >= 0.04 * np.sin(np.pi * u) - 1e-8)
-    projected = walk(root / "loco", WalkConfig(**SMALL, contact_projection=True, clearance=0.04), progress=False)
+    projected = walk(root / "loco", WalkConfig(**SMALL, contact="free", contact_projection=True, clearance=0.04), progress=False)
     np.testing.assert_allclose(projected["q"], q_proj, atol=1e-12)
     assert projected["meta"]["summary"]["planned_slip_per_contact_phase_m"]["max"] < 1e-6
 
@@ -245,7 +247,7 @@ def test_contact_consistent_walk_holds_the_feet_by_construction(loco_run, tmp_pa
     from latentctl.control.walk_contacts import contact_phases, planned_slip
 
     _, root = loco_run
-    cfg = WalkConfig(**SMALL, contact="project", support_weight=3e4, swing_weight=3e4)
+    cfg = WalkConfig(**SMALL, contact="project", swing_path="decoded", support_weight=3e4, swing_weight=3e4)
     res = walk(root / "loco", cfg, out=tmp_path / "a", progress=False)
     feet, contacts = res["feet"], res["contacts"]
     robot = latentctl.load_robot("anymal_b")
@@ -320,8 +322,6 @@ def test_stepped_swing_walk_holds_the_feet_and_steps_the_gait_length(loco_run):
     step = np.abs(np.diff(res["q"], axis=0)).max(1)
     decoded_step = np.abs(np.diff(res["q_decoded"], axis=0)).max(1)
     assert step.max() < 3 * decoded_step.max() + 0.05
-    with pytest.raises(ValueError, match="needs contact 'project'"):
-        WalkConfig(swing_path="step")
     with pytest.raises(ValueError, match="swing_path must be"):
         WalkConfig(contact="project", swing_path="hop")
     with pytest.raises(ValueError, match="step_length must be positive"):

@@ -259,7 +259,7 @@ def config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentct
     fields.pop("contact_projection")
     if config.clearance_weight == 0:
         fields.pop("clearance")
-    if config.swing_path == "decoded":  # plans made before the stepped swing keep their fingerprint
+    if config.swing_path == "decoded" or config.contact == "free":  # as before the stepped swing: the same key
         fields.pop("swing_path")
         fields.pop("step_length")
     h = hashlib.sha256(json.dumps(fields, sort_keys=True).encode())

@@ -28,10 +28,10 @@ class WalkConfig:
     max_speed: float = 3.0           #: [rad/s] well below the judge's 12 rad/s: no lurch at window starts
     delta_decoding: bool = True      #: x_t = x_standing + dec(z_t) - dec(z_0): the walk starts exactly at standing
     contact_projection: bool = False  #: make the decoded trajectory contact-consistent by IK (project_contacts)
-    contact: str = "free"            #: 'project': contact-consistent decoding inside the optimisation; 'free'
+    contact: str = "project"         #: 'project': contact-consistent decoding inside the optimisation; 'free'
     base_motion: str = "translate"   #: with 'project': 'translate', 'yaw' (and translate) or 'tilt' (yaw, tilt by g_b)
     swing_weight: float = 0.0        #: [1/m^2] swing-foot height tracks clearance * sin(pi u), both ways ('project')
-    support_weight: float = 0.0      #: [1/m^2] CoM inside the shrunk support polygon (ablation: 3e4)
+    support_weight: float = 3e4      #: [1/m^2] CoM inside the shrunk support polygon (0: off)
     support_margin: float = 0.03     #: [m] distance the CoM keeps from the support polygon's edges
     shift_fraction: float = 0.4      #: of a lift-off window, to move the CoM over the coming support triangle
     contact_weight: float = 0.0      #: [1/m^2] contact feet rigid and level (ablation: 3e5)
@@ -39,7 +39,7 @@ class WalkConfig:
     clearance: float = 0.06          #: [m] peak swing-foot height (clearance term; the least in the projection)
     oracle_weight: float = 0.0       #: [1/m^2] the oracle's feasible-region margin of every planned pose kept above
     oracle_margin: float = 0.02      #: [m] ... this, with the core's exact gradient (control/oracle_grad.py)
-    swing_path: str = "decoded"      #: with 'project': 'decoded' swing legs, or 'step': the gait's step (below)
+    swing_path: str = "step"         #: with 'project': 'step', the gait's step through the world, or 'decoded' legs
     step_length: float | None = None  #: [m] the step of swing_path 'step'; None: the dataset's L
     seed: int = 0
 
@@ -64,10 +64,9 @@ class WalkConfig:
             raise ValueError(f"step_length must be positive [m] (or None: the dataset's), got {self.step_length}")
         if self.swing_path not in ("decoded", "step"):
             raise ValueError(f"swing_path must be 'decoded' or 'step', got '{self.swing_path}'")
-        if self.swing_path == "step" and self.contact != "project":
-            raise ValueError("swing_path 'step' needs contact 'project' (the step is laid out on the held feet)")
         if self.contact == "project" and self.contact_projection:
-            raise ValueError("contact 'project' already keeps the feet in place; drop contact_projection")
+            raise ValueError("contact 'project' (the default) already keeps the feet in place; drop contact_projection, "
+                             "or use it with contact 'free'")
 
     @property
     def windows(self) -> int:

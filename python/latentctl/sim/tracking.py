@@ -54,7 +54,7 @@ class TrackingConfig:
     """How MuJoCo tracks a plan. Gains are per joint; the balance gains are accelerations per metre (CoM) and
     torques per radian (attitude)."""
 
-    controller: str = "pd"          #: 'pd': joint PD (+ planned static torques); 'balance': contact-force balance
+    controller: str = "balance"     #: 'balance': contact-force balance; 'pd': joint PD (+ planned static torques)
     kp: float | None = None         #: [N m/rad] joint PD stiffness (every leg with 'pd', swing legs with 'balance');
                                     #: None: ANYmal B's 300, scaled by the robot's efforts (for_robot)
     kd: float | None = None         #: [N m s/rad] joint PD damping; None: ANYmal B's 6, scaled the same way
