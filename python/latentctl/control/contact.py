@@ -36,9 +36,9 @@ class _LegIK(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, targets: torch.Tensor, q_seed: torch.Tensor, contacts: torch.Tensor,  # type: ignore[override]
-                robot: latentctl.Robot, feet_seed: torch.Tensor | None):
+                robot: latentctl.Robot):
         seed = q_seed.detach().cpu().double().numpy()
-        feet_seed = robot.foot_positions(seed) if feet_seed is None else feet_seed.cpu().double().numpy()
+        feet_seed = robot.foot_positions(seed)   # in double: the legs left at their seed start converged
         c = contacts.cpu().numpy()
         goal = np.where(c[:, :, None], targets.detach().cpu().double().numpy(), feet_seed)
         q, converged, residual = robot.inverse_kinematics(goal, q_seed=seed, tolerance=IK_TOLERANCE)
@@ -63,15 +63,13 @@ class _LegIK(torch.autograd.Function):
         blocks = torch.where(held, blocks, torch.eye(3, dtype=blocks.dtype))
         grad_t = torch.linalg.solve(blocks.transpose(-1, -2), g).squeeze(-1) * c[..., None].to(g)
         grad_seed = grad_q * (~legs).to(grad_q)  # swing legs pass through
-        return grad_t, grad_seed, None, None, None
+        return grad_t, grad_seed, None, None
 
 
-def leg_ik(targets: torch.Tensor, q_seed: torch.Tensor, legs: torch.Tensor, robot: latentctl.Robot,
-           feet_seed: torch.Tensor | None = None) -> torch.Tensor:
+def leg_ik(targets: torch.Tensor, q_seed: torch.Tensor, legs: torch.Tensor, robot: latentctl.Robot) -> torch.Tensor:
     """Joint angles (N, 12) [rad] that put the feet selected by legs (N, 4) bool at targets (N, 4, 3) [m, base
-    frame], the other legs at q_seed (N, 12); differentiable in targets and q_seed (the foot Jacobian's inverse).
-    feet_seed (N, 4, 3): q_seed's feet, when the caller has them (saves their forward kinematics)."""
-    return _LegIK.apply(targets, q_seed, legs, robot, feet_seed)
+    frame], the other legs at q_seed (N, 12); differentiable in targets and q_seed (the foot Jacobian's inverse)."""
+    return _LegIK.apply(targets, q_seed, legs, robot)
 
 
 def _rotation_about(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
@@ -178,7 +176,7 @@ class ContactProjection:
             legs = legs | on_path
             points = torch.where(on_path[..., None], torch.as_tensor(np.asarray(paths[0], float)), points)
         targets = torch.einsum("eij,efj->efi", rot, points.to(q)) + t[:, None]
-        q_c = leg_ik(targets, q, legs, self.robot, feet.detach())
+        q_c = leg_ik(targets, q, legs, self.robot)
         g_c = torch.einsum("eij,ej->ei", rot, self.g0_hat.to(q)) * self.g_norm.to(q)[:, None]
         return q_c, g_c
 
