@@ -279,7 +279,7 @@ def test_step_path_lands_half_a_step_ahead_and_joins_across_windows(anymal_b):
     """The stepped swing ends L/2 ahead of the other feet's mean (each foot from its standing place), peaks
     at the clearance mid-swing, and the touch-down window's path, started from where the lift-off window left
     the foot, is the same path."""
-    from latentctl.control.walk import step_path
+    from latentctl.control.walk_projection import step_path
 
     stand = anymal_b.foot_positions(anymal_b.standing)
     feet = stand + np.array([[0.02, 0, 0], [-0.05, 0, 0], [0.01, 0, 0], [0.03, 0, 0]])   # LH (1) swings

@@ -26,7 +26,8 @@ With `contact='project'` the decoding itself is contact-consistent (control/cont
 optimisation): in each constant-contact segment the held feet move rigidly with the segment's anchor (where
 the previous segment ended), the base only translating by default (`base_motion`); a foot that lifts off
 leaves from where it was held, a foot that lands arrives on the plane of the held feet. The planned drift
-of held feet is then zero by construction.
+of held feet is then zero by construction. With `swing_path='step'` (the default) the swing foot takes the
+gait's step through the world instead of its decoded angles (control/walk_projection.py).
 
 Every planned pose is then checked by the C++ oracle with the planned contacts and gravity normal to the
 plane of the planned contact feet (the ground the robot would stand on).
@@ -47,11 +48,10 @@ import torch
 
 import latentctl
 from latentctl.control.am import AMTerm, activation_maximisation
-from latentctl.control.contact import ContactProjection, leg_ik
 from latentctl.control.judge import SPEED_LIMIT
 from latentctl.constants import RATE_HZ
 from latentctl.control.walk_terms import TERMS, Window
-from latentctl.control.walk_contacts import (Anchor, anchor_after, phase_slip, planned_gravity,
+from latentctl.control.walk_contacts import (Anchor, phase_slip, planned_gravity,
                                                 project_contacts)
 from latentctl.control.kinematics import feet_and_com
 from latentctl import gait
@@ -59,6 +59,7 @@ from latentctl.data.config import ROBOT_FILE_FIELDS
 from latentctl.data import Dataset, layout_slices, x_layout
 from latentctl.constants import G_WORLD
 from latentctl.control.walk_plan import WalkConfig, WindowPlan, plan_window
+from latentctl.control.walk_projection import project_window
 from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.models import LatentModel
 from latentctl.models.latent import stance_from_logits
@@ -103,90 +104,9 @@ class WalkProblem:
         return self.x_stand + x - self.dec0 if self.config.delta_decoding else x
 
     def project_window(self, q: torch.Tensor, g_b: torch.Tensor, plan: WindowPlan,
-                       anchor: "Anchor") -> tuple[torch.Tensor, torch.Tensor]:
-        """Contact-consistent q (H, nq) and g_b (H, 3) of a window's decoded ones: the feet held in each
-        constant-contact segment move rigidly with the anchor of that segment. The first segment's anchor is
-        where the previous window ended; the second's is the window's pose just before the switch, with a
-        landing foot put onto the plane of the held feet (detached: the anchor is data, not a variable)."""
-        s = plan.segments[1]
-        tilt, yaw = self.config.base_motion == "tilt", self.config.base_motion != "translate"
-        if self.config.swing_path == "step":
-            return self._project_stepped(q, g_b if tilt else None, yaw, plan, anchor)
-        first = ContactProjection.from_feet(self.robot, np.repeat(anchor.feet[None], s, 0),
-                                            np.repeat(anchor.g_b[None], s, 0), plan.contacts[:s])
-        q0, g0 = first.project(q[:s], g_b[:s] if tilt else None, yaw)
-        landing = np.flatnonzero(plan.contacts[s] & ~plan.contacts[s - 1])
-        if len(landing):
-            # a foot that lands arrives on the ground: its leg's angles move (smoothstep, from the window's start)
-            # to those that put its decoded foothold at the switch onto the plane of the held feet
-            feet, _ = feet_and_com(self.robot, q0[-1:])
-            up = -g0[-1] / torch.linalg.norm(g0[-1])
-            ground = feet[0, torch.as_tensor(plan.contacts[s - 1])].mean(0)
-            target = feet.clone()
-            for f in landing:
-                target[0, f] = feet[0, f] - up * ((feet[0, f] - ground) @ up)
-            legs = torch.zeros(1, 4, dtype=torch.bool)
-            legs[0, torch.as_tensor(landing)] = True
-            q_land = leg_ik(target, q0[-1:], legs, self.robot)[0]
-            u = torch.arange(s, dtype=q.dtype) / max(s - 1, 1)
-            q0 = q0 + (q_land - q0[-1])[None] * (u * u * (3 - 2 * u))[:, None]
-        with torch.no_grad():
-            feet_s = feet_and_com(self.robot, q0[-1:])[0][0].double().numpy()
-        switch = anchor_after(feet_s, g0[-1].detach().double().numpy(), plan.contacts[s - 1], plan.contacts[s])
-        second = ContactProjection.from_feet(self.robot, np.repeat(switch.feet[None], len(q) - s, 0),
-                                             np.repeat(switch.g_b[None], len(q) - s, 0), plan.contacts[s:])
-        q1, g1 = second.project(q[s:], g_b[s:] if tilt else None, yaw)
-        lifted = np.flatnonzero(plan.contacts[s - 1] & ~plan.contacts[s])
-        if len(lifted):
-            # a foot that lifts off leaves from where it was held, not from its decoded place: its leg carries
-            # the held-minus-decoded angles at lift-off, fading out (smoothstep) by the window's end
-            legs = np.concatenate([self.robot.leg_joints(int(f)) for f in lifted])
-            u = torch.arange(len(q) - s, dtype=q.dtype) / max(len(q) - s - 1, 1)
-            fade = (1 - u * u * (3 - 2 * u))[:, None]
-            offset = torch.zeros_like(q1)
-            offset[:, legs] = (q0[-1, legs] - q[s - 1, legs]) * fade
-            q1 = q1 + offset
-        return torch.cat([q0, q1]), torch.cat([g0, g1])
-
-    def _project_stepped(self, q: torch.Tensor, g_b: torch.Tensor | None, yaw: bool, plan: WindowPlan,
-                         anchor: "Anchor") -> tuple[torch.Tensor, torch.Tensor]:
-        """project_window with swing_path 'step': the swing foot follows the gait's step through the world
-        (step_path) instead of its decoded angles, and a foot fades out of the base's rigid fit before it
-        lifts and into it after it lands (smoothstep over the half window), so the base moves smoothly while
-        the stepped feet differ from the decoded ones. The decoded held feet still move the base."""
-        H, s, f = len(q), plan.segments[1], plan.swing_foot
-        # swing phases: the lift-off window's swing samples end at mid-swing (0.5), the touch-down window's at
-        # touch-down (1), so the foot lands on the step's end
-        phase_up, phase_down = 0.5 * np.arange(1, H - s + 1) / (H - s), 0.5 + 0.5 * np.arange(1, s + 1) / s
-        lift_off = gait.is_swing_stance(plan.end)
-        weights = plan.contacts.astype(float)
-        ramp_first, ramp_second = _smoothstep(np.linspace(0, 1, s)), _smoothstep(np.linspace(0, 1, H - s))
-        on_path = ~plan.contacts
-        if lift_off:
-            weights[:s, f] = 1 - ramp_first
-        else:
-            weights[s:, f] = ramp_second
-            path0 = step_path(anchor.feet, anchor.g_b, f, phase_down, 0.5, plan.step_length,
-                              self.config.clearance, self.standing_feet)
-        first = ContactProjection.from_feet(self.robot, np.repeat(anchor.feet[None], s, 0),
-                                            np.repeat(anchor.g_b[None], s, 0), plan.contacts[:s], weights[:s])
-        paths = None if lift_off else (np.repeat(anchor.feet[None], s, 0), on_path[:s])
-        if paths is not None:
-            paths[0][:, f] = path0
-        q0, g0 = first.project(q[:s], None if g_b is None else g_b[:s], yaw, paths)
-        with torch.no_grad():
-            feet_s = feet_and_com(self.robot, q0[-1:])[0][0].double().numpy()
-        switch = anchor_after(feet_s, g0[-1].detach().double().numpy(), plan.contacts[s - 1], plan.contacts[s])
-        second = ContactProjection.from_feet(self.robot, np.repeat(switch.feet[None], H - s, 0),
-                                             np.repeat(switch.g_b[None], H - s, 0), plan.contacts[s:], weights[s:])
-        paths = None
-        if lift_off:
-            points = np.repeat(switch.feet[None], H - s, 0)
-            points[:, f] = step_path(switch.feet, switch.g_b, f, phase_up, 0.0, plan.step_length,
-                                     self.config.clearance, self.standing_feet)
-            paths = (points, on_path[s:])
-        q1, g1 = second.project(q[s:], None if g_b is None else g_b[s:], yaw, paths)
-        return torch.cat([q0, q1]), torch.cat([g0, g1])
+                       anchor: Anchor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Contact-consistent q (H, nq) and g_b (H, 3) of a window's decoded ones (walk_projection)."""
+        return project_window(self.robot, self.config, self.standing_feet, q, g_b, plan, anchor)
 
     def window_terms(self, plan: WindowPlan, context: torch.Tensor, anchor: Anchor | None = None
                      ) -> tuple[list[AMTerm], Any]:
@@ -225,30 +145,6 @@ class WalkProblem:
         terms = [AMTerm(t.name, lambda _v, out, fn=t.fn: fn(window, out), cfg.alpha * getattr(cfg, t.weight))
                  for t in active]
         return terms, forward
-
-
-def _smoothstep(u: np.ndarray) -> np.ndarray:
-    return u * u * (3 - 2 * u)
-
-
-def step_path(feet0: np.ndarray, g_b: np.ndarray, foot: int, phase: np.ndarray, phase0: float, step_length: float,
-              clearance: float, standing_feet: np.ndarray) -> np.ndarray:
-    """(len(phase), 3) [m] the swing foot's path in the base frame of a pose with feet (4, 3) and gravity g_b
-    (3,), at swing phases (0: lift-off, 1: touch-down) from `phase0`, where the foot is at feet0[foot].
-
-    The step ends where the gait puts a foot that has just landed: L/2 ahead of the other three feet's mean,
-    along the base's heading on the ground, each foot counted from its standing place (docs/design.md#gait).
-    The foot moves there by a smoothstep in time (at rest at both ends) and rises clearance * sin(pi phase)
-    along -g_b, so a step from a short or long previous one restores the nominal spacing."""
-    up = -np.asarray(g_b, float) / np.linalg.norm(g_b)
-    fwd = np.array([1.0, 0.0, 0.0]) - up[0] * up
-    fwd /= np.linalg.norm(fwd)
-    ahead = (feet0 - standing_feet) @ fwd                                  # (4,) each foot from its standing place
-    others = [i for i in range(4) if i != foot]
-    remaining = step_length / 2 - (ahead[foot] - ahead[others].mean())
-    ground = feet0[foot] - up * clearance * np.sin(np.pi * phase0)
-    frac = (_smoothstep(phase) - _smoothstep(phase0)) / (1 - _smoothstep(phase0))
-    return ground + np.outer(frac * remaining, fwd) + np.outer(clearance * np.sin(np.pi * phase), up)
 
 
 def config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentctl.StabilityOracle) -> str:

@@ -14,6 +14,11 @@ import latentctl
 from latentctl.control.judge import plane_residual_and_normal
 
 
+def smoothstep(u: Any) -> Any:
+    """3u^2 - 2u^3 of u in [0, 1] (arrays or tensors): from 0 to 1 with zero slope at both ends."""
+    return u * u * (3 - 2 * u)
+
+
 @dataclass
 class Anchor:
     """Where a window starts with contact 'project': the held feet (4, 3) [m] and gravity (3,) [m/s^2] in the
@@ -104,7 +109,7 @@ def project_contacts(robot: latentctl.Robot, q: np.ndarray, contacts: np.ndarray
     for (f, a), b in swing.items():
         last = min(b, T - 1)
         u = (np.arange(a, b) - a + 1) / (b - a + 1)                            # swing phase, 0 < u < 1
-        ease = u * u * (3 - 2 * u)                                              # zero velocity at both ends
+        ease = smoothstep(u)                                                    # zero velocity at both ends
         # x, y: from where the foot was held to the decoder's foothold (both seen from the base), leaving and
         # landing at rest so that the touch-down does not slide
         held_xy = targets[a - 1, f, :2] + base[a - 1, :2] if a > 0 else base[a, :2] + feet[a, f, :2]

@@ -119,5 +119,4 @@ def plan_window(start: int, horizon: int, config: WalkConfig, step_length: float
     return WindowPlan(start, end, target, stance, contacts, support_feet, weight, foot, clearance, segments, L)
 
 
-
 __all__ = ["WalkConfig", "WindowPlan", "plan_window"]
