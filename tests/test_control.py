@@ -40,6 +40,27 @@ def test_am_descends_each_episode_separately():
     np.testing.assert_allclose(one["variables"][-1, 0].numpy(), activation_maximisation(torch.zeros(2, 2), lambda v: {}, terms, 5)["variables"][-1, 0].numpy())
 
 
+def test_am_stops_at_its_deadline_with_the_steps_it_took(monkeypatch):
+    """A deadline already passed: the first forward is recorded and the variables stay at v0. One reached
+    mid-descent (a clock that ticks once per step) stops after the step under way, with a history as long
+    as the steps taken + 1 and the variables those steps reached."""
+    import time
+
+    from latentctl.control import am
+
+    terms = [AMTerm("bowl", lambda v, out: (v ** 2).sum(1), 0.1)]   # one step: v <- 0.8 v
+    v0 = torch.ones(1, 3)
+    res = activation_maximisation(v0, lambda v: {}, terms, steps=50, history="sums", deadline=time.perf_counter())
+    assert res["loss_bowl"].shape == (1,) and torch.equal(res["variables"][0], v0)
+    ticks = iter(range(1, 1000))
+    monkeypatch.setattr(am.time, "perf_counter", lambda: float(next(ticks)))
+    res = activation_maximisation(v0, lambda v: {}, terms, steps=50, history="sums", deadline=3.0)
+    assert res["loss_bowl"].shape == (3,)   # checks at t = 0, 1, 2 read 1, 2, 3: stopped after two steps
+    np.testing.assert_allclose(res["variables"][0].numpy(), 0.8 ** 2 * np.ones((1, 3)), rtol=1e-6)
+    untimed = activation_maximisation(v0, lambda v: {}, terms, steps=2, history="sums")
+    torch.testing.assert_close(untimed["variables"], res["variables"])
+
+
 @pytest.fixture(scope="module")
 def standing_episode(anymal_b):
     """A trajectory that stays at a stable three-contact pose (RF lifted, CoM shifted into the triangle)."""

@@ -3,6 +3,7 @@ bench and export commands work on its run."""
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
@@ -46,6 +47,15 @@ def test_report_builds(tiny_pipeline):
         assert (out / png).is_file() and png in text
     assert not any("already complete" in m for m in messages)
     assert "closed loop (re-planned from the measured state each window, balance controller)" in text
+    # the same push, open loop and closed, in one table with both GIFs; it lands mid-swing of the walk
+    assert "### A sideways push mid-swing" in text and "![closed loop, pushed](walk-closed-loop-push/walk.gif)" in text
+    for name in ("walk-push", "walk-closed-loop-push"):
+        push = json.loads((out / name / "simulation.json").read_text())["metrics"]["pushes"]
+        assert len(push) == 1 and push[0]["axis"] == "y" and push[0]["time"] == pytest.approx(5 * 16 / 200)
+    # simulate_walk(..., out=) left the unpushed simulation of the same plan where it was
+    unpushed = json.loads((out / "walk" / "simulation.json").read_text())
+    assert unpushed["metrics"]["pushes"] == [] and not (out / "walk-push" / "walk.npz").exists()
+    assert json.loads((out / "walk-push" / "simulation.json").read_text())["walk"] == str(out / "walk")
 
 
 def test_reproduce_resumes_without_redoing(tiny_pipeline):
@@ -55,7 +65,7 @@ def test_reproduce_resumes_without_redoing(tiny_pipeline):
                                                 out / "walk" / "walk.npz", out / "walk" / "simulation.json")}
     messages: list[str] = []
     reproduce(out, preset="tiny", log=messages.append)
-    assert sum("already complete" in m for m in messages) == 16  # every stage
+    assert sum("already complete" in m for m in messages) == 18  # every stage
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
     with pytest.raises(ValueError, match="holds a 'tiny' run"):
         reproduce(out, preset="quick")

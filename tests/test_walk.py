@@ -339,11 +339,13 @@ def test_closed_loop_walk_plans_from_the_measured_state_and_resumes(loco_run, tm
 
     _, root = loco_run
     cfg = WalkConfig(**{**SMALL, "iterations": 10})
-    kw = dict(tracking=TrackingConfig(controller="balance"), start=start, render=False, figures=False, progress=False)
+    kw = dict(tracking=TrackingConfig(controller="balance"), start=start, render=False, figures=False, progress=False,
+              planning_budget=0.0)   # no time limit: every window takes its 10 steps, on any machine
     report = closed_loop_walk(root / "loco", cfg, tmp_path / "cl", **kw)
     loop = report["closed_loop"]
     n = loop["windows_planned"]
     assert n >= 2 and len(loop["planning_seconds"]) == n and report["tracking"]["controller"] == "balance"
+    assert loop["descent_steps"] == [10] * n and loop["planning_budget_s"] is None
     assert loop["start"] == start
     plan, sim = np.load(tmp_path / "cl" / "walk.npz"), np.load(tmp_path / "cl" / "simulation.npz")
     assert plan["q"].shape == (1 + 16 * n, 12) and sim["q"].shape == plan["q"].shape
@@ -357,6 +359,23 @@ def test_closed_loop_walk_plans_from_the_measured_state_and_resumes(loco_run, tm
     again = closed_loop_walk(root / "loco", cfg, tmp_path / "cl", **kw)
     assert again["closed_loop"]["planning_seconds"] == loop["planning_seconds"]   # loaded, not re-planned
     np.testing.assert_array_equal(np.load(tmp_path / "cl" / "simulation.npz")["q"], sim["q"])
+
+
+def test_closed_loop_planning_stops_at_its_budget(loco_run, tmp_path):
+    """A budget too small for one step: every window's descent stops at its first step (the latents it
+    starts from), and the report says so. A negative budget is refused."""
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
+    from latentctl.sim.closed_loop import closed_loop_walk
+
+    _, root = loco_run
+    cfg = WalkConfig(**{**SMALL, "cycles": 1, "iterations": 10})
+    kw = dict(render=False, figures=False, progress=False)
+    loop = closed_loop_walk(root / "loco", cfg, tmp_path / "cl", planning_budget=1e-9, **kw)["closed_loop"]
+    n = loop["windows_planned"]
+    assert n >= 1 and loop["descent_steps"] == [0] * n
+    assert loop["planning_budget_s"] == pytest.approx(1e-9 * 16 / 200) and loop["window_seconds"] == 16 / 200
+    with pytest.raises(ValueError, match="planning_budget"):
+        closed_loop_walk(root / "loco", cfg, tmp_path / "bad", planning_budget=-1.0, **kw)
 
 
 def test_measured_gravity_is_the_imu_reading(anymal_b):

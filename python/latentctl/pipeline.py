@@ -118,9 +118,37 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
           lambda: closed_loop_walk(out / "locomotion", loop_cfg, out / "walk-closed-loop", data=data_dir,
                                    tracking=TrackingConfig(**CLOSED_LOOP_DEFAULTS["tracking"]),
                                    gif_seconds=(0.0, 12.0), progress=False))
+    # the same push mid-swing, open loop and closed (docs/walking.md, "Push recovery")
+    push, shown = report_push(latentctl.load_robot(robot), walk_cfg)
+    stage("push, open loop", (out / "walk-push" / "simulation.json").is_file(),
+          lambda: simulate_walk(out / "walk", tracking=TrackingConfig(**CLOSED_LOOP_DEFAULTS["tracking"]),
+                                pushes=[push], out=out / "walk-push", gif_seconds=shown, figures=False))
+    stage("push, closed loop", (out / "walk-closed-loop-push" / "simulation.json").is_file(),
+          lambda: closed_loop_walk(out / "locomotion", loop_cfg, out / "walk-closed-loop-push", data=data_dir,
+                                   tracking=TrackingConfig(**CLOSED_LOOP_DEFAULTS["tracking"]), pushes=[push],
+                                   gif_seconds=shown, figures=False, progress=False))
     report = write_report(out, dataset, params, timings)
     log(f"[reproduce] report: {report}")
     return report
+
+
+#: The report's push: sideways (+y), this share of the robot's weight, for PUSH_SECONDS, at the start of the
+#: sixth window, when the right hind foot is at mid-swing (ANYmal B: 120 N, 24 N s, which both loops survive;
+#: the table of docs/walking.md goes up to where they fall)
+PUSH_WEIGHT_SHARE = 0.4
+PUSH_SECONDS = 0.2
+
+
+def report_push(robot: Any, config: Any) -> tuple[Any, tuple[float, float]]:
+    """(the report's Push for `robot` (latentctl.Robot) on a walk of WalkConfig `config`, the seconds its
+    GIFs show: 2 s before the push to 4 s after, within the walk)."""
+    from latentctl.constants import RATE_HZ
+    from latentctl.sim.mujoco_sim import Push
+
+    window = config.horizon / RATE_HZ
+    t = 5 * window
+    force = round(PUSH_WEIGHT_SHARE * robot.total_mass * 9.81, -1)
+    return Push(t, force, "y", PUSH_SECONDS), (max(0.0, t - 2.0), min(config.windows * window, t + 4.0))
 
 
 #: Table I's rows: result directory -> (run, StabiliseConfig overrides). The default; the same model climbing
@@ -184,6 +212,24 @@ def _summary(params: dict[str, Any], files: dict[str, Any], timings: dict[str, f
     ]
 
 
+def _push_section(files: dict[str, Any]) -> list[str]:
+    """The report's lines on the push: open loop beside closed, a table and the two GIFs."""
+    runs = {"open loop (`latentctl simulate walk --controller balance --push ...`)": files["walk-push"],
+            "closed loop (`latentctl walk --closed-loop --push ...`)": files["walk-closed-loop-push"]}
+    p = files["walk-push"]["metrics"]["pushes"][0]
+    lines = [f"### A sideways push mid-swing: {p['force']:g} N along {p['axis']} for {p['duration']:g} s at "
+             f"{p['time']:g} s ({p['force'] * p['duration']:g} N s), open loop and closed", "",
+             "| | survived | max abs roll rad | forward cm | contacts as planned % | slip median mm |", "|---|---|---|---|---|---|"]
+    for name, r in runs.items():
+        m = r["metrics"]
+        lines.append(f"| {name} | {m['pushes'][0]['survived']} | {m['max_abs_roll_rad']:.3f} | "
+                     f"{100 * m['forward_distance_m']:.1f} | {100 * m['contact_agreement_feet']:.1f} | "
+                     f"{1e3 * m['slip_per_contact_phase_m']['median']:.1f} |")
+    return lines + ["", "![open loop, pushed](walk-push/walk.gif) ![closed loop, pushed](walk-closed-loop-push/walk.gif)",
+                    "", "Where both fall, and why neither survives twice the other's impulse: docs/walking.md, "
+                    "\"Push recovery\"."]
+
+
 def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, float]) -> Path:
     """Write OUT/report.md and its self-contained copy OUT/report.html (figures embedded)."""
     import latentctl
@@ -202,7 +248,8 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
     files: dict[str, Any] = {n: load(out / n / "results.json") for n in EXPERIMENTS}
     files.update({kind: load(out / kind / "evaluation.json") for kind in ("latent", "input", "locomotion")},
                  walk=load(out / "walk" / "simulation.json"), bench=load(out / "bench.json"),
-                 **{"walk-closed-loop": load(out / "walk-closed-loop" / "simulation.json")})
+                 **{k: load(out / k / "simulation.json") for k in ("walk-closed-loop", "walk-push",
+                                                                   "walk-closed-loop-push")})
     results = [files[n] for n in EXPERIMENTS]
     lines = [
         "# latentctl: reproduction of *First Steps: Latent-Space Control with Semantic Constraints for Quadruped "
@@ -242,6 +289,7 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         format_walk(files["walk-closed-loop"]), "",
         "![closed-loop walk, the first 12 s](walk-closed-loop/walk.gif)", "",
         "![stances and contacts](walk-closed-loop/stances.png)", "",
+        *_push_section(files), "",
         "## Oracle timing (same states, this machine)", "", format_timings(files["bench"]), "",
         "The paper: 0.72 ms (network) vs 6.56 ms (analytical) per state.", "",
         "## Dataset", "", "```", format_summary(summarise(dataset)), "```", "",

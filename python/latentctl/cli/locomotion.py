@@ -12,7 +12,7 @@ from latentctl.flags import add_config_flags, config_from_args, output_dir, span
 def register(sub: argparse._SubParsersAction) -> None:
     from latentctl.control.walk import WalkConfig
     from latentctl.control.walk_terms import TERMS
-    from latentctl.sim.closed_loop import START_MODES, closed_loop_flags
+    from latentctl.sim.closed_loop import PLANNING_BUDGET, START_MODES, closed_loop_flags
 
     p = sub.add_parser("walk", help="optimise a walking trajectory in the latent space of a locomotion model")
     p.add_argument("run", help="run directory of a latent model trained with --locomotion")
@@ -41,6 +41,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "state (plan, the default), or at the encoding of the measured state (encode). Without "
                         f"flags saying otherwise the closed loop uses {closed_loop_flags()} "
                         "(latentctl.sim.closed_loop.CLOSED_LOOP_DEFAULTS)")
+    g.add_argument("--planning-budget", type=float, default=PLANNING_BUDGET, metavar="FRACTION",
+                   help="the share of a window's duration its planning may take: the descent stops early when "
+                        f"it is spent, so the loop runs in real time (default {PLANNING_BUDGET:g}; 0: no limit, "
+                        "every window takes --iterations steps)")
     _add_simulation_flags(g)
     p.set_defaults(func=_cmd_walk)
 
@@ -58,7 +62,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--torque-limit", type=float, default=None,
                    help="without a walk: the oracle's torque limit [N m] (default: half the robot's smallest "
                         "effort limit, ANYmal B 40)")
-    p.add_argument("--out", type=output_dir, default=None, help="without a walk: write stand.json here")
+    p.add_argument("--out", type=output_dir, default=None,
+                   help="where the results go: with a walk, simulation.json, .npz, the figures and walk.gif "
+                        "(default: the walk directory); without one, stand.json")
     p.add_argument("--transition-seconds", type=float, default=None, metavar="S",
                    help="time per stance transition: the plan played at this pace (default: as planned, 2 s)")
     p.set_defaults(func=_cmd_simulate)
@@ -93,11 +99,14 @@ def _cmd_walk(args: argparse.Namespace) -> int:
         report = closed_loop_walk(args.run, config, args.out, data=args.data, tracking=tracking,
                                   pushes=[Push.parse(p) for p in args.push], payload=args.payload,
                                   friction=args.friction, start=args.loop_start, render=not args.no_render,
-                                  progress=not args.quiet, gif_seconds=args.gif_seconds)
+                                  progress=not args.quiet, gif_seconds=args.gif_seconds,
+                                  planning_budget=args.planning_budget)
         loop = report["closed_loop"]
         print(f"closed loop: {loop['windows_planned']} of {loop['windows_asked']} windows planned from the measured "
-              f"state ({loop['planning_seconds_total']:.1f} s of planning; per window "
-              + ", ".join(f"{t:.1f}" for t in loop["planning_seconds"]) + " s)")
+              f"state ({loop['planning_seconds_total']:.1f} s of planning for "
+              f"{loop['windows_planned'] * loop['window_seconds']:.0f} s of walk; per window "
+              + ", ".join(f"{t:.1f}" for t in loop["planning_seconds"]) + " s; descent steps "
+              + ", ".join(str(k) for k in loop["descent_steps"]) + ")")
         print(format_walk(report))
         for f in report["files"]:
             print(f"wrote {f}")
@@ -134,7 +143,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     report = simulate_walk(args.walk, friction=args.friction, tracking=config_from_args(TrackingConfig, args),
                            pushes=[Push.parse(p) for p in args.push], payload=args.payload,
                            transition_seconds=args.transition_seconds, render=not args.no_render,
-                           gif_seconds=args.gif_seconds, terrain=terrain)
+                           gif_seconds=args.gif_seconds, terrain=terrain, out=args.out)
     print(format_walk(report))
     for f in report["files"]:
         print(f"wrote {f}")

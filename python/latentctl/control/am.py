@@ -7,6 +7,7 @@ its own gradient and the step sizes act per trajectory. Every step is recorded.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from typing import Callable
 
@@ -28,7 +29,7 @@ class AMTerm:
 def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], dict[str, torch.Tensor]],
                             terms: list[AMTerm], steps: int,
                             record: Callable[[int, torch.Tensor, dict[str, torch.Tensor]], torch.Tensor | None] | None = None,
-                            history: str = "full") -> dict[str, torch.Tensor]:
+                            history: str = "full", deadline: float | None = None) -> dict[str, torch.Tensor]:
     """Run `steps` AM steps from v0 (B, D): v <- v - sum_k alpha_k grad L_k(v).
 
     history 'full' returns the trajectory of the variables (steps + 1, B, D) and of each term's per-episode
@@ -63,7 +64,7 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
             stop = record(t, v.detach(), {k: o.detach() for k, o in out.items()})
             if stop is not None:
                 stopped |= stop
-        if t == steps:
+        if t == steps or (deadline is not None and time.perf_counter() >= deadline):
             break
         (g,) = torch.autograd.grad(weighted, v)
         v = (v.detach() - scale * g * (~stopped).to(g.dtype).reshape(-1, *([1] * (g.ndim - 1)))).detach()

@@ -13,6 +13,11 @@ Per window (a receding horizon of one stance transition):
 3. Track the window in MuJoCo with the chosen controller (`--controller pd | balance`), from the state the
    previous window left, under the disturbances asked for (pushes, payload, friction).
 
+Planning is held to real time: a window's planning (measuring, encoding, the descent, decoding) may take
+`planning_budget` of the window's duration (default 90 %); a descent that reaches the budget stops early,
+with the latents it has (the number of steps each window took is reported). The budget is what makes the
+loop real time on any machine; on the 2-core CPU the default 90 steps usually finish well within it.
+
 The first window starts from the encoding of the true standing state, like the open-loop walk. A fall
 ends the walk. Windows are saved as they finish (W/windows.npz); an interrupted walk resumes by replaying the
 saved windows' latents through MuJoCo (deterministic: the same states, bit for bit) and planning on.
@@ -50,6 +55,7 @@ from latentctl.sim.walk_sim import write_simulation
 
 
 START_MODES = ("plan", "encode")  #: where a window's latents start; the first is the default
+PLANNING_BUDGET = 0.9  #: the share of a window's duration that planning it may take (0: no limit)
 
 #: What `latentctl walk --closed-loop` uses unless its flags say otherwise: the combination that walked best
 #: (docs/walking.md, "Closed-loop walking"). The open-loop walk's defaults are not changed by it.
@@ -76,16 +82,22 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
                      data: str | os.PathLike | None = None, tracking: TrackingConfig | None = None,
                      pushes: Sequence[Push] = (), payload: float = 0.0, friction: float | None = None,
                      start: str = "plan", render: bool = True, figures: bool = True,
-                     progress: bool = True, gif_seconds: tuple[float, float] | None = None) -> dict[str, Any]:
+                     progress: bool = True, gif_seconds: tuple[float, float] | None = None,
+                     planning_budget: float = PLANNING_BUDGET) -> dict[str, Any]:
     """Plan and track a walk window by window from the simulated robot's measured state (module docstring).
     friction: the ground's μ (default: the dataset's, which the planner and controller always assume).
     start: where each window's latents start: 'plan' (the default), the
     previous window's last planned latents, the decoding re-anchored at the measured state (x(z) = x_m +
     dec(z) − dec(z_last)), so that the heads read the plan's own latents and the measured state enters
     through the decoded poses and the held feet; 'encode', the encoding of the measured state.
-    Returns the simulation report (also in out/simulation.json)."""
+    planning_budget: the share of a window's duration its planning may take, the descent stopping early when
+    it is spent (0: no limit, every window takes config.iterations steps; results then do not depend on the
+    machine's speed). Returns the simulation report (also in out/simulation.json)."""
     if start not in START_MODES:
         raise ValueError(f"start must be one of {START_MODES}, got '{start}'")
+    if not (np.isfinite(planning_budget) and planning_budget >= 0):
+        raise ValueError(f"planning_budget: a nonnegative share of the window's duration expected (0: no limit), "
+                         f"got {planning_budget}")
     tracking = TrackingConfig() if tracking is None else tracking
     model, _, dataset, robot, oracle, layout = open_locomotion(run, data)
     tracking = tracking.for_robot(robot)  # gains left at None: the robot's
@@ -101,16 +113,18 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     out_dir.mkdir(parents=True, exist_ok=True)
     # the latents depend on the simulation too: its controller, disturbances and ground
     fields = [start, config_hash(str(run), config, dataset, oracle), dataclasses.asdict(tracking),
-              [dataclasses.asdict(p) for p in pushes], payload, mu]
+              [dataclasses.asdict(p) for p in pushes], payload, mu, planning_budget]
     key = hashlib.sha256(json.dumps(fields).encode()).hexdigest()[:16]
     saved: list[np.ndarray] = []
     saved_seconds: list[float] = []
+    saved_steps: list[int] = []
     partial = out_dir / "windows.npz"
     if partial.exists():
         old = np.load(partial)
         if str(old["key"]) == key:
             saved = [old[f"z{w}"] for w in range(int(old["done"]))]
             saved_seconds = [float(t) for t in old["planning_seconds"]]
+            saved_steps = [int(k) for k in old["descent_steps"]]
 
     sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu, payload=payload)
     x_stand = standing_state(robot, oracle, layout)
@@ -128,12 +142,15 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     rows: dict[str, list[np.ndarray]] = {k: [] for k in ("z", "q", "x", "g_b", "contacts", "stable", "margin",
                                                           "torques")}
     planning: list[float] = []
+    steps: list[int] = []
+    budget = planning_budget * H / rate if planning_budget > 0 else None   # [s] per window
     from tqdm import tqdm
 
     bar = tqdm(total=config.windows, desc="closed-loop walk", unit="window", disable=not progress, file=sys.stderr)
     for w in range(config.windows):
         if sim.fell:
             break
+        t0 = time.perf_counter()   # planning starts at the measurement
         q_m = sim.data.qpos[sim.qadr].copy() if w else robot.standing.copy()
         g_m = measured_gravity(sim) if w else G_WORLD.copy()
         c_m = plans[w - 1].contacts[-1] if w else contacts0
@@ -147,14 +164,14 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
             context = z_m[None].repeat(2, 1)
         problem = WalkProblem(model, robot, x_t, context[-1], config, oracle)
         anchor = Anchor(robot.foot_positions(q_m), g_m, np.repeat(q_m[None], 2, 0))
-        t0 = time.perf_counter()
         if w < len(saved):
             v = torch.as_tensor(saved[w])
             forward = problem.window_terms(plans[w], context, anchor if project else None)[1]
-            seconds = saved_seconds[w]
+            n_steps = saved_steps[w]
         else:
-            v, forward, _ = optimise_window(problem, plans[w], context, anchor)
-            seconds = time.perf_counter() - t0
+            v, forward, history = optimise_window(problem, plans[w], context, anchor,
+                                                  deadline=None if budget is None else t0 + budget)
+            n_steps = len(next(iter(history.values()))) - 1
         with torch.no_grad():
             x_w = problem.decode(torch.cat([context, v]))[2:].double().numpy()
             if project:
@@ -164,6 +181,7 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
                 q_w = x_w[:, : robot.nq]
                 g_w = planned_gravity(robot.foot_positions(q_w), plans[w].contacts)
         verdict = oracle.check_batch(q_w, g_w, plans[w].contacts, margin=True)
+        seconds = saved_seconds[w] if w < len(saved) else time.perf_counter() - t0   # the window is ready
         piece = {"feet": robot.foot_positions(np.vstack([q_m[None], q_w])),
                  "com": robot.center_of_mass(np.vstack([q_m[None], q_w])),
                  "contacts": np.vstack([c_m[None], plans[w].contacts])}
@@ -173,10 +191,12 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
                        ("stable", verdict["stable"]), ("margin", verdict["margin"]), ("torques", verdict["torques"])):
             rows[k].append(val)
         planning.append(round(seconds, 3))
+        steps.append(n_steps)
         write_npz_atomic(partial, key=np.array(key), done=np.array(w + 1), planning_seconds=np.array(planning),
+                         descent_steps=np.array(steps),
                          **{f"z{i}": z for i, z in enumerate(rows["z"])})
         bar.update(1)
-        bar.set_postfix(planned=f"{seconds:.1f}s", x=f"{sim.data.qpos[0]:+.3f}m")
+        bar.set_postfix(planned=f"{seconds:.1f}s", steps=n_steps, x=f"{sim.data.qpos[0]:+.3f}m")
     bar.close()
 
     n = len(rows["q"])
@@ -198,7 +218,9 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     plan["feet"], plan["com"] = robot.foot_positions(plan["q"]), robot.center_of_mass(plan["q"])
     plan["support_margin"] = latentctl.support_margin(robot, plan["q"], plan["g_b"], plan["contacts"])
     loop = {"start": start, "windows_planned": n, "windows_asked": config.windows, "planning_seconds": planning,
-            "planning_seconds_total": float(sum(planning)), "stopped_by_fall": bool(n < config.windows)}
+            "planning_seconds_total": float(sum(planning)), "window_seconds": H / rate,
+            "planning_budget_s": budget, "descent_steps": steps, "iterations": config.iterations,
+            "real_time": bool(max(planning, default=0.0) <= H / rate), "stopped_by_fall": bool(n < config.windows)}
     meta = walk_meta(run, config, dataset, layout, summarise_plan(plan, robot), closed_loop=loop,
                      tracking=dataclasses.asdict(tracking))
     write_npz_atomic(out_dir / "walk.npz", **plan)

@@ -235,8 +235,9 @@ def walk_figures(sim: SimulationResult, plan: dict[str, np.ndarray], robot: late
 def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, tracking: TrackingConfig | None = None,
                   pushes: Sequence[Push] = (), payload: float = 0.0, transition_seconds: float | None = None,
                   render: bool = True, figures: bool = True, gif_seconds: tuple[float, float] | None = None,
-                  terrain: Terrain = Terrain()) -> dict[str, Any]:
-    """Simulate WALK/walk.npz; writes WALK/simulation.json, WALK/simulation.npz, the figures and walk.gif.
+                  terrain: Terrain = Terrain(), out: str | os.PathLike | None = None) -> dict[str, Any]:
+    """Simulate WALK/walk.npz; writes simulation.json, simulation.npz, the figures and walk.gif into `out`
+    (default: the walk directory itself; another directory keeps several simulations of one plan apart).
     friction: the ground's (default: the oracle's, from walk.json); tracking: the controller and its gains
     (default: joint PD with the planned static torques); pushes: forces on the base; payload [kg]: a mass
     on the base that the plan does not know of; transition_seconds: the time per stance transition, the plan
@@ -263,38 +264,41 @@ def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, tr
     # the controller assumes the plan's friction, not the ground's: it is not told of a slippery floor
     controller = make_controller(tracking, plan, rate, friction=float(meta["oracle"]["friction"]))
     result = sim.run(plan["q"], rate=rate, feedforward=tau_ff, controller=controller, pushes=pushes)
-    return write_simulation(walk_dir, sim, result, plan, meta, tracking, pushes, payload, horizon, rate,
-                            render=render, figures=figures, gif_seconds=gif_seconds)
+    out_dir = walk_dir if out is None else Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return write_simulation(out_dir, sim, result, plan, meta, tracking, pushes, payload, horizon, rate,
+                            render=render, figures=figures, gif_seconds=gif_seconds, walk_dir=walk_dir)
 
 
-def write_simulation(walk_dir: Path, sim: Simulation, result: SimulationResult, plan: dict[str, np.ndarray],
+def write_simulation(out_dir: Path, sim: Simulation, result: SimulationResult, plan: dict[str, np.ndarray],
                      meta: dict[str, Any], tracking: TrackingConfig, pushes: Sequence[Push], payload: float,
                      horizon: int, rate: float, render: bool = True, figures: bool = True,
-                     extra: dict[str, Any] | None = None, gif_seconds: tuple[float, float] | None = None
-                     ) -> dict[str, Any]:
-    """The report of a simulated walk (metrics against the plan, the disturbances) with its figures and GIF:
-    WALK/simulation.json (the report, plus `extra`), WALK/simulation.npz (the signals)."""
+                     extra: dict[str, Any] | None = None, gif_seconds: tuple[float, float] | None = None,
+                     walk_dir: Path | None = None) -> dict[str, Any]:
+    """The report of a simulated walk (metrics against the plan, the disturbances) with its figures and GIF,
+    written into out_dir: simulation.json (the report, plus `extra`), simulation.npz (the signals). walk_dir:
+    the plan's directory, named in the report (default: out_dir)."""
     metrics = walk_metrics(result, plan, rate, 8 * horizon, height_scale=relative_size(sim.robot)["z"])
     # a push is survived when the robot does not fall after it (None: it had fallen before)
     metrics["pushes"] = [{**dataclasses.asdict(p), "survived": None if result.fell and result.fall_time < p.time
                           else not result.fell} for p in pushes]
     metrics["payload_kg"] = float(payload)
     metrics["transition_seconds"] = horizon / rate
-    report = {"walk": str(walk_dir), "robot": meta["robot"], "friction": sim.friction, "terrain": str(sim.terrain),
+    report = {"walk": str(out_dir if walk_dir is None else walk_dir), "robot": meta["robot"], "friction": sim.friction, "terrain": str(sim.terrain),
               "tracking": dataclasses.asdict(tracking), "latentctl_version": latentctl.__version__,
               "metrics": metrics, "plan": meta["summary"], **(extra or {})}
     files = []
     if figures:
-        files += [str(p) for p in walk_figures(result, plan, sim.robot, walk_dir)]
+        files += [str(p) for p in walk_figures(result, plan, sim.robot, out_dir)]
     if render:
         try:
-            files.append(str(render_gif(sim, result, walk_dir / "walk.gif", rate=rate, seconds=gif_seconds)))
+            files.append(str(render_gif(sim, result, out_dir / "walk.gif", rate=rate, seconds=gif_seconds)))
         except RenderingUnavailable as exc:  # keep the metrics and figures; say why there is no GIF
             print(f"warning: no GIF rendered: {exc}", file=sys.stderr)
     report["files"] = files
-    write_npz_atomic(walk_dir / "simulation.npz", time=result.time, base_position=result.base_position,
+    write_npz_atomic(out_dir / "simulation.npz", time=result.time, base_position=result.base_position,
                      base_rpy=result.base_rpy, q=result.q, contacts=result.contacts, feet_world=result.feet_world)
-    write_json_atomic(walk_dir / "simulation.json", report)
+    write_json_atomic(out_dir / "simulation.json", report)
     return report
 
 
