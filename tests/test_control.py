@@ -42,8 +42,8 @@ def test_am_descends_each_episode_separately():
 
 def test_am_stops_at_its_deadline_with_the_steps_it_took(monkeypatch):
     """A deadline already passed: the first forward is recorded and the variables stay at v0. One reached
-    mid-descent (a clock that ticks once per step) stops after the step under way, with a history as long
-    as the steps taken + 1 and the variables those steps reached."""
+    mid-descent (a clock that ticks once per reading, so each step takes 1 s) stops before the step that
+    would end past it, with a history as long as the steps taken + 1 and the variables those steps reached."""
     import time
 
     from latentctl.control import am
@@ -54,8 +54,9 @@ def test_am_stops_at_its_deadline_with_the_steps_it_took(monkeypatch):
     assert res["loss_bowl"].shape == (1,) and torch.equal(res["variables"][0], v0)
     ticks = iter(range(1, 1000))
     monkeypatch.setattr(am.time, "perf_counter", lambda: float(next(ticks)))
-    res = activation_maximisation(v0, lambda v: {}, terms, steps=50, history="sums", deadline=3.0)
-    assert res["loss_bowl"].shape == (3,)   # checks at t = 0, 1, 2 read 1, 2, 3: stopped after two steps
+    res = activation_maximisation(v0, lambda v: {}, terms, steps=50, history="sums", deadline=5.0)
+    # the clock reads 1 at the start, then 2, 3, 4 at t = 0, 1, 2: at t = 2 the next step would end at 5
+    assert res["loss_bowl"].shape == (3,)
     np.testing.assert_allclose(res["variables"][0].numpy(), 0.8 ** 2 * np.ones((1, 3)), rtol=1e-6)
     untimed = activation_maximisation(v0, lambda v: {}, terms, steps=2, history="sums")
     torch.testing.assert_close(untimed["variables"], res["variables"])

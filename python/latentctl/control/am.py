@@ -37,7 +37,9 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
     only the final variables (1, B, D) and each term's loss summed over the batch (steps + 1,).
     `record(t, v_t, outputs_t)` is called at every step t = 0..steps (outputs without gradient); it may
     return a (B,) bool mask of episodes that stop there (certified stopping): their variables stay fixed from
-    then on.
+    then on. `deadline`: a `time.perf_counter()` value [s] (an anytime optimiser for a real-time budget): the
+    descent takes no step that would end past it, judged by the last step's duration, and every history is
+    as long as the steps taken + 1.
     """
     if steps < 0:
         raise ValueError("steps must be nonnegative")
@@ -52,6 +54,7 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
     # term this is exactly alpha_0 * grad L_0.
     scale = terms[0].alpha or 1.0
     stopped = torch.zeros(len(v), dtype=torch.bool)
+    checked = time.perf_counter() if deadline is not None else 0.0
     for t in range(steps + 1):
         v.requires_grad_(True)
         out = forward(v)
@@ -64,8 +67,13 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
             stop = record(t, v.detach(), {k: o.detach() for k, o in out.items()})
             if stop is not None:
                 stopped |= stop
-        if t == steps or (deadline is not None and time.perf_counter() >= deadline):
+        if t == steps:
             break
+        if deadline is not None:   # the next step would take about as long as the last one
+            now = time.perf_counter()
+            if now + (now - checked if t else 0.0) >= deadline:
+                break
+            checked = now
         (g,) = torch.autograd.grad(weighted, v)
         v = (v.detach() - scale * g * (~stopped).to(g.dtype).reshape(-1, *([1] * (g.ndim - 1)))).detach()
         if history == "full":

@@ -14,8 +14,9 @@ Per window (a receding horizon of one stance transition):
    previous window left, under the disturbances asked for (pushes, payload, friction).
 
 Planning is held to real time: a window's planning (measuring, encoding, the descent, decoding) may take
-`planning_budget` of the window's duration (default 90 %); a descent that reaches the budget stops early,
-with the latents it has (the number of steps each window took is reported). The budget is what makes the
+`planning_budget` of the window's duration (default 90 %); the descent stops early, with the latents it
+has, when what is left of the budget is only the longest time a window has taken after its descent (the
+number of steps each window took is reported). The budget is what makes the
 loop real time on any machine; on the 2-core CPU the default 90 steps usually finish well within it.
 
 The first window starts from the encoding of the true standing state, like the open-loop walk. A fall
@@ -144,6 +145,9 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     planning: list[float] = []
     steps: list[int] = []
     budget = planning_budget * H / rate if planning_budget > 0 else None   # [s] per window
+    # [s] the longest time a window has taken from the end of its descent to the ready plan (before the
+    # first: a tenth of a window), kept free at the end of the budget
+    finishing = 0.1 * H / rate
     from tqdm import tqdm
 
     bar = tqdm(total=config.windows, desc="closed-loop walk", unit="window", disable=not progress, file=sys.stderr)
@@ -169,9 +173,11 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
             forward = problem.window_terms(plans[w], context, anchor if project else None)[1]
             n_steps = saved_steps[w]
         else:
+            # the descent ends early enough to leave the time that finishing a window has taken
             v, forward, history = optimise_window(problem, plans[w], context, anchor,
-                                                  deadline=None if budget is None else t0 + budget)
+                                                  deadline=None if budget is None else t0 + budget - finishing)
             n_steps = len(next(iter(history.values()))) - 1
+        descended = time.perf_counter()
         with torch.no_grad():
             x_w = problem.decode(torch.cat([context, v]))[2:].double().numpy()
             if project:
@@ -181,7 +187,9 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
                 q_w = x_w[:, : robot.nq]
                 g_w = planned_gravity(robot.foot_positions(q_w), plans[w].contacts)
         verdict = oracle.check_batch(q_w, g_w, plans[w].contacts, margin=True)
-        seconds = saved_seconds[w] if w < len(saved) else time.perf_counter() - t0   # the window is ready
+        ready = time.perf_counter()
+        seconds = saved_seconds[w] if w < len(saved) else ready - t0
+        finishing = max(finishing, ready - descended)
         piece = {"feet": robot.foot_positions(np.vstack([q_m[None], q_w])),
                  "com": robot.center_of_mass(np.vstack([q_m[None], q_w])),
                  "contacts": np.vstack([c_m[None], plans[w].contacts])}
