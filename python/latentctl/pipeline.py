@@ -214,12 +214,15 @@ def _summary(params: dict[str, Any], files: dict[str, Any], timings: dict[str, f
 
 def _push_section(files: dict[str, Any]) -> list[str]:
     """The report's lines on the push: open loop beside closed, a table and the two GIFs."""
-    runs = {"open loop (`latentctl simulate walk --controller balance --push ...`)": files["walk-push"],
-            "closed loop (`latentctl walk --closed-loop --push ...`)": files["walk-closed-loop-push"]}
     p = files["walk-push"]["metrics"]["pushes"][0]
+    flag = f"--push {p['time']:g}:{p['force']:g}:{p['axis']}:{p['duration']:g}"
+    runs = {f"open loop (`latentctl simulate walk {flag} --out walk-push`)": files["walk-push"],
+            f"closed loop (`latentctl walk locomotion --closed-loop {flag} --out walk-closed-loop-push`)":
+                files["walk-closed-loop-push"]}
     lines = [f"### A sideways push mid-swing: {p['force']:g} N along {p['axis']} for {p['duration']:g} s at "
              f"{p['time']:g} s ({p['force'] * p['duration']:g} N s), open loop and closed", "",
-             "| | survived | max abs roll rad | forward cm | contacts as planned % | slip median mm |", "|---|---|---|---|---|---|"]
+             "| | survived | max abs roll rad | forward cm | contacts as planned, per foot % | slip median mm |",
+             "|---|---|---|---|---|---|"]
     for name, r in runs.items():
         m = r["metrics"]
         lines.append(f"| {name} | {m['pushes'][0]['survived']} | {m['max_abs_roll_rad']:.3f} | "
