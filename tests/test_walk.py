@@ -48,8 +48,32 @@ def test_polygon_distances_match_the_core_support_margin(anymal_b):
     assert np.all(ours[~inside] < 0) and np.all(ours[~inside] >= ref[~inside] - 1e-9)
 
 
-def test_plan_follows_the_cycle_of_eight_stances():
-    cfg = WalkConfig(horizon=40)
+def test_walk_defaults_scale_to_the_robot(anymal_b):
+    """The robot-scaled fields left at None: exactly ANYmal B's values on ANYmal B; on A1 the margin scales with
+    the support polygon's smaller extent, the clearance with the standing height and the support weight as the
+    fourth inverse power of that extent. Values given are kept; an unresolved config is refused by the plan."""
+    from latentctl.control.walk_plan import ROBOT_SCALED
+    from latentctl.robots import relative_size
+
+    assert WalkConfig().support_margin is None and not WalkConfig().resolved
+    b = WalkConfig().for_robot(anymal_b)
+    assert (b.support_margin, b.support_weight, b.clearance) == (0.03, 3e4, 0.06) and b.resolved
+    a1 = latentctl.load_robot("a1")
+    size = relative_size(a1)
+    s = min(size["x"], size["y"])
+    a = WalkConfig().for_robot(a1)
+    assert 0.4 < s < 0.6   # A1 is about half ANYmal B's size
+    assert a.support_margin == pytest.approx(ROBOT_SCALED["support_margin"] * s, rel=1e-12)
+    assert a.support_weight == pytest.approx(ROBOT_SCALED["support_weight"] / s ** 4, rel=1e-12)
+    assert a.clearance == pytest.approx(ROBOT_SCALED["clearance"] * size["z"], rel=1e-12)
+    assert WalkConfig(support_weight=1e5, clearance=0.05).for_robot(a1).support_weight == 1e5
+    assert WalkConfig(clearance=0.05).for_robot(a1).clearance == 0.05
+    with pytest.raises(ValueError, match="for_robot"):
+        plan_window(0, 40, WalkConfig(horizon=40), 0.12)
+
+
+def test_plan_follows_the_cycle_of_eight_stances(anymal_b):
+    cfg = WalkConfig(horizon=40).for_robot(anymal_b)
     for start in range(gait.NUM_STANCES):
         p = plan_window(start, 40, cfg, 0.12)
         end = (start + 1) % 8
@@ -317,7 +341,7 @@ def test_stepped_swing_walk_holds_the_feet_and_steps_the_gait_length(loco_run):
             assert rel == pytest.approx(L / 2, abs=1e-6)
             landed += 1
         lift = feet[a:b, f, 2] - feet[a:b, others, 2].mean(1)
-        assert lift.max() == pytest.approx(cfg.clearance, abs=1e-6)
+        assert lift.max() == pytest.approx(cfg.for_robot(robot).clearance, abs=1e-6)
     assert landed >= 3
     step = np.abs(np.diff(res["q"], axis=0)).max(1)
     decoded_step = np.abs(np.diff(res["q_decoded"], axis=0)).max(1)

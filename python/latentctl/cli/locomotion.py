@@ -11,6 +11,7 @@ from latentctl.flags import add_config_flags, config_from_args, output_dir, span
 
 def register(sub: argparse._SubParsersAction) -> None:
     from latentctl.control.walk import WalkConfig
+    from latentctl.control.walk_plan import ROBOT_SCALED
     from latentctl.control.walk_terms import TERMS
     from latentctl.sim.closed_loop import PLANNING_BUDGET, START_MODES, closed_loop_flags
 
@@ -29,6 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "contact_projection": "make the decoded trajectory contact-consistent by IK after the optimisation",
         "oracle_margin": "m: the feasible-region margin the 'oracle' term keeps every planned pose above",
         **{w: f"weight of the '{name}' loss term (latentctl.control.walk_terms; 0 switches it off)"
+              + (f"; default ANYmal B's {ROBOT_SCALED[w]:g} scaled to the robot" if w in ROBOT_SCALED else "")
            for w, name in weights.items()}},
         choices={"contact": ("free", "project"), "base_motion": ("translate", "yaw", "tilt")}, skip=("seed",))
     p.add_argument("--seed", type=int, default=None)

@@ -91,7 +91,7 @@ class WalkProblem:
 
     def __init__(self, model: LatentModel, robot: latentctl.Robot, x_stand: torch.Tensor, z0: torch.Tensor,
                  config: WalkConfig, oracle: latentctl.StabilityOracle | None = None) -> None:
-        self.model, self.robot, self.config, self.oracle = model, robot, config, oracle
+        self.model, self.robot, self.config, self.oracle = model, robot, config.for_robot(robot), oracle
         self.x_stand, self.z0 = x_stand, z0
         self.slices = layout_slices(x_layout(model.config.forces, model.config.locomotion))
         with torch.no_grad():
@@ -210,6 +210,7 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
 
     The oracle uses the friction and torque limits of the run's dataset (`data` overrides its path)."""
     model, info, dataset, robot, oracle, layout = open_locomotion(run, data)
+    config = config.for_robot(robot)   # the robot-scaled defaults get their values (recorded in walk.json)
     torch.manual_seed(config.seed)
 
     x_stand = torch.as_tensor(standing_state(robot, oracle, layout), dtype=torch.float32)

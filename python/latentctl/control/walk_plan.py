@@ -5,10 +5,14 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from latentctl import gait
+
+if TYPE_CHECKING:
+    import latentctl
 
 
 @dataclass(frozen=True)
@@ -31,12 +35,15 @@ class WalkConfig:
     contact: str = "project"         #: 'project': contact-consistent decoding inside the optimisation; 'free'
     base_motion: str = "translate"   #: with 'project': 'translate', 'yaw' (and translate) or 'tilt' (yaw, tilt by g_b)
     swing_weight: float = 0.0        #: [1/m^2] swing-foot height tracks clearance * sin(pi u), both ways ('project')
-    support_weight: float = 3e4      #: [1/m^2] CoM inside the shrunk support polygon (0: off)
-    support_margin: float = 0.03     #: [m] distance the CoM keeps from the support polygon's edges
+    support_weight: float | None = None  #: [1/m^2] CoM inside the shrunk support polygon (0: off); None:
+                                         #: ANYmal B's 3e4 scaled to the robot (for_robot)
+    support_margin: float | None = None  #: [m] distance the CoM keeps from the support polygon's edges; None:
+                                         #: ANYmal B's 0.03 scaled to the robot (for_robot)
     shift_fraction: float = 0.4      #: of a lift-off window, to move the CoM over the coming support triangle
     contact_weight: float = 0.0      #: [1/m^2] contact feet rigid and level (ablation: 3e5)
     clearance_weight: float = 0.0    #: [1/m^2] swing-foot clearance (ablation: 3e4)
-    clearance: float = 0.06          #: [m] peak swing-foot height (clearance term; the least in the projection)
+    clearance: float | None = None   #: [m] peak swing-foot height (clearance term; the least in the projection);
+                                     #: None: ANYmal B's 0.06 scaled to the robot (for_robot)
     oracle_weight: float = 0.0       #: [1/m^2] the oracle's feasible-region margin of every planned pose kept above
     oracle_margin: float = 0.02      #: [m] ... this, with the core's exact gradient (control/oracle_grad.py)
     swing_path: str = "step"         #: with 'project': 'step', the gait's step through the world, or 'decoded' legs
@@ -52,7 +59,8 @@ class WalkConfig:
         weights = [f.name for f in dataclasses.fields(self) if f.name.endswith("_weight")]
         for name in weights + ["max_speed", "lambda_stability", "lambda_stance", "support_margin", "clearance",
                                "oracle_margin"]:
-            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+            value = getattr(self, name)
+            if value is not None and not (np.isfinite(value) and value >= 0):   # None: scaled (for_robot)
                 raise ValueError(f"{name} must be finite and nonnegative")
         if not 0 < self.shift_fraction <= 0.5:
             raise ValueError("shift_fraction must lie in (0, 0.5]")
@@ -71,6 +79,30 @@ class WalkConfig:
     @property
     def windows(self) -> int:
         return gait.NUM_STANCES * self.cycles
+
+    @property
+    def resolved(self) -> bool:
+        """Whether every robot-scaled field has its value (for_robot)."""
+        return all(getattr(self, name) is not None for name in ROBOT_SCALED)
+
+    def for_robot(self, robot: "latentctl.Robot") -> "WalkConfig":
+        """This config with the fields left at None set to ANYmal B's values scaled to `robot` (ROBOT_SCALED):
+        exactly ANYmal B's for ANYmal B."""
+        from latentctl.robots import relative_size
+
+        size = relative_size(robot)
+        planar = min(size["x"], size["y"])   # the support polygon's smaller extent, relative to ANYmal B's
+        factors = {"support_margin": planar, "support_weight": planar ** -4, "clearance": size["z"]}
+        return dataclasses.replace(self, **{name: value * factors[name] for name, value in ROBOT_SCALED.items()
+                                            if getattr(self, name) is None})
+
+
+#: ANYmal B's values of the walk's robot-scaled fields. The margin scales with the support polygon's size
+#: and the clearance with the standing height. The support weight scales as size^-4: measured on A1 (size 0.49),
+#: size^-2, which keeps the term's gradient against the unitless heads', left the CoM 1.5 mm outside the
+#: support triangle after a lift-off and the closed loop fell; size^-4 kept it inside and A1 walked
+#: (docs/robots.md).
+ROBOT_SCALED: dict[str, float] = {"support_margin": 0.03, "support_weight": 3e4, "clearance": 0.06}
 
 
 @dataclass
@@ -95,7 +127,10 @@ class WindowPlan:
 
 def plan_window(start: int, horizon: int, config: WalkConfig, step_length: float) -> WindowPlan:
     """The plan of the window from stance `start` to the next one (mod 8); `step_length` [m] is L of the
-    nominal footholds (config.step_length when given, else the dataset's)."""
+    nominal footholds (config.step_length when given, else the dataset's). `config` must be resolved
+    (WalkConfig.for_robot)."""
+    if not config.resolved:
+        raise ValueError("plan_window: the config's robot-scaled fields are unset; use WalkConfig.for_robot(robot)")
     end = (start + 1) % gait.NUM_STANCES
     r = np.arange(1, horizon + 1) / horizon                  # ramp over the new samples, 1/H .. 1
     target = (1 - r)[:, None] * gait.stance_label(start) + r[:, None] * gait.stance_label(end)
@@ -119,4 +154,4 @@ def plan_window(start: int, horizon: int, config: WalkConfig, step_length: float
     return WindowPlan(start, end, target, stance, contacts, support_feet, weight, foot, clearance, segments, L)
 
 
-__all__ = ["WalkConfig", "WindowPlan", "plan_window"]
+__all__ = ["ROBOT_SCALED", "WalkConfig", "WindowPlan", "plan_window"]

@@ -61,7 +61,7 @@ PLANNING_BUDGET = 0.9  #: the share of a window's duration that planning it may 
 #: What `latentctl walk --closed-loop` uses unless its flags say otherwise: the combination that walked best
 #: (docs/walking.md, "Closed-loop walking"). The open-loop walk's defaults are not changed by it.
 CLOSED_LOOP_DEFAULTS: dict[str, dict[str, Any]] = {
-    "walk": {"contact": "project", "support_weight": 3e4, "swing_path": "step", "iterations": 90},
+    "walk": {"contact": "project", "swing_path": "step", "iterations": 90},
     "tracking": {"controller": "balance"},
 }
 
@@ -101,6 +101,7 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
                          f"got {planning_budget}")
     tracking = TrackingConfig() if tracking is None else tracking
     model, _, dataset, robot, oracle, layout = open_locomotion(run, data)
+    config = config.for_robot(robot)      # the robot-scaled walk defaults get their values
     tracking = tracking.for_robot(robot)  # gains left at None: the robot's
     torch.manual_seed(config.seed)
     mu_plan = float(dataset.config["friction"])
