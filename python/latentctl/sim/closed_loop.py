@@ -16,8 +16,8 @@ Per window (a receding horizon of one stance transition):
 Planning is held to real time: a window's planning (measuring, encoding, the descent, decoding) may take
 `planning_budget` of the window's duration (default 90 %); the descent stops early, with the latents it
 has, when what is left of the budget is only the longest time a window has taken after its descent (the
-number of steps each window took is reported). The budget is what makes the
-loop real time on any machine; on the 2-core CPU the default 90 steps usually finish well within it.
+number of steps each window took is reported). The budget is what makes the loop real time on any machine;
+on the 2-core CPU, at an ordinary hour, the default 90 steps finish within it (docs/walking.md).
 
 The first window starts from the encoding of the true standing state, like the open-loop walk. A fall
 ends the walk. Windows are saved as they finish (W/windows.npz); an interrupted walk resumes by replaying the
