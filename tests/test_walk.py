@@ -48,6 +48,38 @@ def test_polygon_distances_match_the_core_support_margin(anymal_b):
     assert np.all(ours[~inside] < 0) and np.all(ours[~inside] >= ref[~inside] - 1e-9)
 
 
+@pytest.mark.parametrize("start", [0, 1])   # a lift-off window and a touch-down window
+def test_height_hold_brings_the_base_back_to_the_standing_height(anymal_b, start):
+    """A window that starts with the base 1 cm low over its feet (the closed loop's measured robot, decoded as
+    such throughout): with hold_height the contact-consistent plan starts there and ends at the standing
+    height, smoothly across the contact switch; without it the base stays low."""
+    from latentctl.control.walk_contacts import Anchor
+    from latentctl.control.walk_projection import project_window
+
+    standing = anymal_b.foot_positions(anymal_b.standing)
+    reference = -standing[:, 2].mean()
+    low = standing + [0.0, 0.0, 0.01]                  # feet 1 cm higher in the base frame: the base 1 cm low
+    q_low, ok, _ = anymal_b.inverse_kinematics(low, anymal_b.standing)
+    assert ok.all()
+    H = 40
+    q = torch.as_tensor(q_low)[None].repeat(H, 1)
+    g = torch.tensor([[0.0, 0.0, -9.81]] * H, dtype=q.dtype)
+    anchor = Anchor(low, np.array([0.0, 0.0, -9.81]), np.repeat(q_low[None], 2, 0))
+    heights = {}
+    for hold in (True, False):
+        cfg = WalkConfig(horizon=H, hold_height=hold).for_robot(anymal_b)
+        plan = plan_window(start, H, cfg, 0.12)
+        q_c, _ = project_window(anymal_b, cfg, standing, q, g, plan, anchor)
+        feet = anymal_b.foot_positions(q_c.double().numpy())
+        heights[hold] = np.array([-feet[k, plan.contacts[k], 2].mean() for k in range(H)])
+    np.testing.assert_allclose(heights[False], reference - 0.01, atol=1e-9)
+    assert heights[True][-1] == pytest.approx(reference, abs=1e-9)
+    assert heights[True][0] == pytest.approx(reference - 0.01, abs=1e-4)    # starts where the robot is
+    assert np.all(np.diff(heights[True]) >= -1e-12) and np.diff(heights[True]).max() < 2 * 0.01 / H
+    with pytest.raises(ValueError, match="hold_height needs"):
+        WalkConfig(hold_height=True, swing_path="decoded")
+
+
 def test_walk_defaults_scale_to_the_robot(anymal_b):
     """The robot-scaled fields left at None: exactly ANYmal B's values on ANYmal B; on A1 the margin scales with
     the support polygon's smaller extent, the clearance with the standing height and the support weight as the

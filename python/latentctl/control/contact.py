@@ -157,11 +157,14 @@ class ContactProjection:
         return r_yaw @ r_tilt, t
 
     def project(self, q: torch.Tensor, g_b: torch.Tensor | None, yaw: bool = True,
-                paths: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+                paths: tuple[np.ndarray, np.ndarray] | None = None,
+                rise: np.ndarray | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Contact-consistent joint angles (E, 12) [rad] and gravity (E, 3) [m/s^2] of decoded ones; g_b None
         keeps the base level (gravity g0), yaw False keeps its heading (see rigid_motion). `paths`, points
         (E, 4, 3) [m] in the anchor's base frame and flags (E, 4) bool: those feet (not in contact) are put
-        there as the base moves, like the held ones (a swing foot on a planned path through the world)."""
+        there as the base moves, like the held ones (a swing foot on a planned path through the world).
+        `rise` (E,) [m]: the base raised by this much against gravity over where the fit puts it (every
+        foot target lowered along the projected gravity)."""
         if q.shape != (len(self.contacts), self.robot.nq) or (g_b is not None and g_b.shape != (len(self.contacts), 3)):
             raise ValueError(f"q and g_b: expected shapes ({len(self.contacts)}, {self.robot.nq}) and "
                              f"({len(self.contacts)}, 3), got {tuple(q.shape)} and "
@@ -176,9 +179,11 @@ class ContactProjection:
             legs = legs | on_path
             points = torch.where(on_path[..., None], torch.as_tensor(np.asarray(paths[0], float)), points)
         targets = torch.einsum("eij,efj->efi", rot, points.to(q)) + t[:, None]
+        g_hat = torch.einsum("eij,ej->ei", rot, self.g0_hat.to(q))
+        if rise is not None:
+            targets = targets + torch.as_tensor(np.asarray(rise, float)).to(q)[:, None, None] * g_hat[:, None]
         q_c = leg_ik(targets, q, legs, self.robot)
-        g_c = torch.einsum("eij,ej->ei", rot, self.g0_hat.to(q)) * self.g_norm.to(q)[:, None]
-        return q_c, g_c
+        return q_c, g_hat * self.g_norm.to(q)[:, None]
 
 
 __all__ = ["ContactProjection", "leg_ik"]

@@ -153,11 +153,14 @@ def config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentct
     after it (the contact projection, and the clearance when only the projection uses it)."""
     fields = dataclasses.asdict(config)
     fields.pop("contact_projection")
-    if config.clearance_weight == 0:
+    stepped = config.swing_path == "step" and config.contact == "project"
+    if config.clearance_weight == 0 and not stepped:   # the stepped swing's path rises to the clearance
         fields.pop("clearance")
-    if config.swing_path == "decoded" or config.contact == "free":  # as before the stepped swing: the same key
+    if not stepped:  # as before the stepped swing: the same key
         fields.pop("swing_path")
         fields.pop("step_length")
+    if not config.hold_height:   # as before the height hold: the same key
+        fields.pop("hold_height")
     h = hashlib.sha256(json.dumps(fields, sort_keys=True).encode())
     h.update(json.dumps([dataset.fingerprint, oracle.friction, oracle.torque_limits.tolist()]).encode())
     weights = Path(run) / "weights.pt"

@@ -47,6 +47,8 @@ class WalkConfig:
     oracle_weight: float = 0.0       #: [1/m^2] the oracle's feasible-region margin of every planned pose kept above
     oracle_margin: float = 0.02      #: [m] ... this, with the core's exact gradient (control/oracle_grad.py)
     swing_path: str = "step"         #: with 'project': 'step', the gait's step through the world, or 'decoded' legs
+    hold_height: bool = False        #: with swing_path 'step': each window brings the base's height over the held
+                                     #: feet back to the standing pose's (the closed loop's default)
     step_length: float | None = None  #: [m] the step of swing_path 'step'; None: the dataset's L
     seed: int = 0
 
@@ -72,6 +74,8 @@ class WalkConfig:
             raise ValueError(f"step_length must be positive [m] (or None: the dataset's), got {self.step_length}")
         if self.swing_path not in ("decoded", "step"):
             raise ValueError(f"swing_path must be 'decoded' or 'step', got '{self.swing_path}'")
+        if self.hold_height and not (self.contact == "project" and self.swing_path == "step"):
+            raise ValueError("hold_height needs contact 'project' and swing_path 'step'")
         if self.contact == "project" and self.contact_projection:
             raise ValueError("contact 'project' (the default) already keeps the feet in place; drop contact_projection, "
                              "or use it with contact 'free'")

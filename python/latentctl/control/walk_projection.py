@@ -89,6 +89,7 @@ def _project_stepped(robot: latentctl.Robot, config: WalkConfig, standing_feet: 
     the base moves smoothly while the stepped feet differ from the decoded ones. The decoded held feet still
     move the base."""
     H, s, f = len(q), plan.segments[1], plan.swing_foot
+    rise = _height_hold(config, standing_feet, anchor, plan.contacts[0])
     lift_off = gait.is_swing_stance(plan.end)      # the foot lifts at the switch; else it lands there
     weights = plan.contacts.astype(float)
     if lift_off:
@@ -108,12 +109,26 @@ def _project_stepped(robot: latentctl.Robot, config: WalkConfig, standing_feet: 
     first_rows, second_rows = slice(0, s), slice(s, H)
     paths = None if lift_off else on_step(anchor, first_rows, 0.5 + 0.5 * np.arange(1, s + 1) / s, 0.5)
     q0, g0 = _held(robot, anchor, plan.contacts[first_rows], weights[first_rows]).project(
-        q[first_rows], None if g_b is None else g_b[first_rows], yaw, paths)
+        q[first_rows], None if g_b is None else g_b[first_rows], yaw, paths, None if rise is None else rise[first_rows])
     switch = _switch_anchor(robot, q0, g0, plan)
     paths = on_step(switch, second_rows, 0.5 * np.arange(1, H - s + 1) / (H - s), 0.0) if lift_off else None
     q1, g1 = _held(robot, switch, plan.contacts[second_rows], weights[second_rows]).project(
-        q[second_rows], None if g_b is None else g_b[second_rows], yaw, paths)
+        q[second_rows], None if g_b is None else g_b[second_rows], yaw, paths, None if rise is None else rise[second_rows])
     return torch.cat([q0, q1]), torch.cat([g0, g1])
+
+
+def _height_hold(config: WalkConfig, standing_feet: np.ndarray, anchor: Anchor, held: np.ndarray
+                 ) -> np.ndarray | None:
+    """With config.hold_height, the rise (H,) [m] of the base over the rigid fit that takes its height over the
+    held feet from the window's start (the anchor, held feet `held` (4,)) to the standing pose's by the window's
+    end, by a smoothstep over the window; else None. The fit follows the decoded feet, so the base's height
+    over the held feet is the decoded one plus this rise: the decoding's own changes stay, the start's offset
+    from the standing height is taken back once (a closed-loop window starts at the measured robot)."""
+    if not config.hold_height:
+        return None
+    up = -anchor.g_b / np.linalg.norm(anchor.g_b)
+    offset = -float(standing_feet[:, 2].mean()) + float((anchor.feet[held] @ up).mean())   # standing - start [m]
+    return offset * smoothstep(np.arange(1, config.horizon + 1) / config.horizon)
 
 
 def step_path(feet0: np.ndarray, g_b: np.ndarray, foot: int, phase: np.ndarray, phase0: float, step_length: float,

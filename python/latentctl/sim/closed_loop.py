@@ -61,7 +61,7 @@ PLANNING_BUDGET = 0.9  #: the share of a window's duration that planning it may 
 #: What `latentctl walk --closed-loop` uses unless its flags say otherwise: the combination that walked best
 #: (docs/walking.md, "Closed-loop walking"). The open-loop walk's defaults are not changed by it.
 CLOSED_LOOP_DEFAULTS: dict[str, dict[str, Any]] = {
-    "walk": {"contact": "project", "swing_path": "step", "iterations": 90},
+    "walk": {"contact": "project", "swing_path": "step", "iterations": 90, "hold_height": True},
     "tracking": {"controller": "balance"},
 }
 
