@@ -494,6 +494,7 @@ def test_walk_closed_loop_from_the_command_line(loco_run, tmp_path, capsys):
     # the closed loop's defaults: contact-consistent decoding with the support term, the balance controller
     assert walk_meta["config"]["contact"] == "project" and walk_meta["config"]["support_weight"] == 3e4
     assert walk_meta["config"]["swing_path"] == "step" and walk_meta["config"]["iterations"] == 5   # flag over default
+    assert walk_meta["config"]["hold_height"] is True
     assert report["tracking"]["controller"] == "balance" and report["closed_loop"]["start"] == "plan"
     for bad in ("0.3:40", "x:40:y", "0.3:40:w", "0.3:40:y:-1"):
         assert main(base + ["--push", bad]) == 2

@@ -69,8 +69,14 @@ CLOSED_LOOP_DEFAULTS: dict[str, dict[str, Any]] = {
 def closed_loop_flags() -> str:
     """CLOSED_LOOP_DEFAULTS as the command-line flags that give them (for help texts and reports)."""
     values = {**CLOSED_LOOP_DEFAULTS["walk"], **CLOSED_LOOP_DEFAULTS["tracking"]}
-    return " ".join(f"--{k.replace('_', '-')} {v:g}" if isinstance(v, float) else f"--{k.replace('_', '-')} {v}"
-                    for k, v in values.items())
+
+    def flag(k: str, v: Any) -> str:
+        name = k.replace("_", "-")
+        if isinstance(v, bool):
+            return f"--{name}" if v else f"--no-{name}"
+        return f"--{name} {v:g}" if isinstance(v, float) else f"--{name} {v}"
+
+    return " ".join(flag(k, v) for k, v in values.items())
 
 
 def measured_gravity(sim: Simulation) -> np.ndarray:
