@@ -47,10 +47,9 @@ def tipping_impulse(robot, q: np.ndarray, contacts: np.ndarray, direction: float
     return {"height_m": h, "edge_distance_m": d, "impulse_Ns": float(np.sqrt(2 * m * r * r * m * 9.81 * (r - h)) / h)}
 
 
-def run(walk: str, force: float, reflex: str, at: float, duration: float, delay: float, out_step: float,
-        crouch: float, seconds_after: float) -> dict:
-    plan, meta = load_walk(walk)
-    robot = robot_from({"robot": meta["robot"], **meta.get("robot_files", {})})
+def run(plan: dict, meta: dict, robot, force: float, reflex: str, at: float, duration: float, delay: float,
+        out_step: float, crouch: float, seconds_after: float) -> dict:
+    """One pushed simulation of the walk (plan, meta: `load_walk`'s) with `reflex` ('none' or 'down')."""
     rate = float(meta.get("rate_hz", RATE_HZ))
     mu = float(meta["oracle"]["friction"])
     tracking = TrackingConfig(controller="balance").for_robot(robot)
@@ -96,16 +95,16 @@ def main() -> None:
     ap.add_argument("--seconds-after", type=float, default=4.0, help="[s] simulated after the push")
     ap.add_argument("--bound", action="store_true", help="also print the tipping-impulse estimate at the push")
     a = ap.parse_args()
+    plan, meta = load_walk(a.walk)
+    robot = robot_from({"robot": meta["robot"], **meta.get("robot_files", {})})
     if a.bound:
-        plan, meta = load_walk(a.walk)
-        robot = robot_from({"robot": meta["robot"], **meta.get("robot_files", {})})
         k = int(round(a.at * float(meta.get("rate_hz", RATE_HZ))))
         for direction in (1.0, -1.0):
             print(json.dumps({"direction": f"{direction:+g}y",
                               **tipping_impulse(robot, plan["q"][k], plan["contacts"][k].astype(bool), direction)}))
     for force in a.forces:
         for reflex in a.reflex:
-            print(json.dumps(run(a.walk, force, reflex, a.at, a.duration, a.delay, a.out_step, a.crouch,
+            print(json.dumps(run(plan, meta, robot, force, reflex, a.at, a.duration, a.delay, a.out_step, a.crouch,
                                  a.seconds_after)), flush=True)
 
 

@@ -142,12 +142,12 @@ PUSH_SECONDS = 0.2
 def report_push(robot: Any, config: Any) -> tuple[Any, tuple[float, float]]:
     """(the report's Push for `robot` (latentctl.Robot) on a walk of WalkConfig `config`, the seconds its
     GIFs show: 2 s before the push to 4 s after, within the walk)."""
-    from latentctl.constants import RATE_HZ
+    from latentctl.constants import G_WORLD, RATE_HZ
     from latentctl.sim.mujoco_sim import Push
 
     window = config.horizon / RATE_HZ
     t = 5 * window
-    force = round(PUSH_WEIGHT_SHARE * robot.total_mass * 9.81, -1)
+    force = round(PUSH_WEIGHT_SHARE * robot.total_mass * -float(G_WORLD[2]), -1)   # weight [N]
     return Push(t, force, "y", PUSH_SECONDS), (max(0.0, t - 2.0), min(config.windows * window, t + 4.0))
 
 

@@ -150,13 +150,12 @@ class WalkProblem:
 def config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentctl.StabilityOracle) -> str:
     """Fingerprint of what the optimised latents depend on: the model's weights, the dataset and the oracle
     (they give the standing state's x and so z_0) and the optimisation's settings; not the settings applied
-    after it (the contact projection, and the clearance when only the projection uses it)."""
+    after it (the contact projection, and the clearance when only the post-hoc projection uses it)."""
     fields = dataclasses.asdict(config)
     fields.pop("contact_projection")
-    stepped = config.swing_path == "step" and config.contact == "project"
-    if config.clearance_weight == 0 and not stepped:   # the stepped swing's path rises to the clearance
+    if config.clearance_weight == 0 and not config.stepped:   # the stepped swing's path rises to the clearance
         fields.pop("clearance")
-    if not stepped:  # as before the stepped swing: the same key
+    if not config.stepped:  # as before the stepped swing: the same key
         fields.pop("swing_path")
         fields.pop("step_length")
     if not config.hold_height:   # as before the height hold: the same key

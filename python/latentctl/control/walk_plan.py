@@ -74,7 +74,7 @@ class WalkConfig:
             raise ValueError(f"step_length must be positive [m] (or None: the dataset's), got {self.step_length}")
         if self.swing_path not in ("decoded", "step"):
             raise ValueError(f"swing_path must be 'decoded' or 'step', got '{self.swing_path}'")
-        if self.hold_height and not (self.contact == "project" and self.swing_path == "step"):
+        if self.hold_height and not self.stepped:
             raise ValueError("hold_height needs contact 'project' and swing_path 'step'")
         if self.contact == "project" and self.contact_projection:
             raise ValueError("contact 'project' (the default) already keeps the feet in place; drop contact_projection, "
@@ -83,6 +83,11 @@ class WalkConfig:
     @property
     def windows(self) -> int:
         return gait.NUM_STANCES * self.cycles
+
+    @property
+    def stepped(self) -> bool:
+        """Whether the swing foot takes the gait's step: swing_path 'step' with contact-consistent decoding."""
+        return self.swing_path == "step" and self.contact == "project"
 
     @property
     def resolved(self) -> bool:

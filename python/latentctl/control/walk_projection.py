@@ -3,8 +3,9 @@
 In each constant-contact segment of a window the held feet move rigidly with the segment's anchor, through the
 core's leg IK (control/contact.py). The swing foot either keeps its decoded angles (`swing_path='decoded'`:
 it leaves from where it was held and lands on the plane of the held feet) or takes the gait's step through the
-world (`swing_path='step'`, step_path). The anchors are data, not variables: the first segment's is where the
-previous window ended, the second's the window's pose just before the switch.
+world (`swing_path='step'`, step_path), and then, with `hold_height`, the base's height over the held feet
+returns to the standing pose's over the window (_height_hold). The anchors are data, not variables: the first
+segment's is where the previous window ended, the second's the window's pose just before the switch.
 """
 
 from __future__ import annotations
@@ -89,7 +90,7 @@ def _project_stepped(robot: latentctl.Robot, config: WalkConfig, standing_feet: 
     the base moves smoothly while the stepped feet differ from the decoded ones. The decoded held feet still
     move the base."""
     H, s, f = len(q), plan.segments[1], plan.swing_foot
-    rise = _height_hold(config, standing_feet, anchor, plan.contacts[0])
+    rise = _height_hold(config, standing_feet, anchor, plan.contacts[0], H)
     lift_off = gait.is_swing_stance(plan.end)      # the foot lifts at the switch; else it lands there
     weights = plan.contacts.astype(float)
     if lift_off:
@@ -117,7 +118,7 @@ def _project_stepped(robot: latentctl.Robot, config: WalkConfig, standing_feet: 
     return torch.cat([q0, q1]), torch.cat([g0, g1])
 
 
-def _height_hold(config: WalkConfig, standing_feet: np.ndarray, anchor: Anchor, held: np.ndarray
+def _height_hold(config: WalkConfig, standing_feet: np.ndarray, anchor: Anchor, held: np.ndarray, H: int
                  ) -> np.ndarray | None:
     """With config.hold_height, the rise (H,) [m] of the base over the rigid fit that takes its height over the
     held feet from the window's start (the anchor, held feet `held` (4,)) to the standing pose's by the window's
@@ -128,7 +129,7 @@ def _height_hold(config: WalkConfig, standing_feet: np.ndarray, anchor: Anchor, 
         return None
     up = -anchor.g_b / np.linalg.norm(anchor.g_b)
     offset = -float(standing_feet[:, 2].mean()) + float((anchor.feet[held] @ up).mean())   # standing - start [m]
-    return offset * smoothstep(np.arange(1, config.horizon + 1) / config.horizon)
+    return offset * smoothstep(np.arange(1, H + 1) / H)
 
 
 def step_path(feet0: np.ndarray, g_b: np.ndarray, foot: int, phase: np.ndarray, phase0: float, step_length: float,

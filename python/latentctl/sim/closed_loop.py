@@ -9,7 +9,8 @@ Per window (a receding horizon of one stance transition):
 2. Encode it (the posterior mean z_m) and plan the window by the open-loop walk's optimisation
    (`control.walk.optimise_window`), from z_m: with delta decoding, x(z) = x_m + dec(z) − dec(z_m), so the
    window starts exactly at the measured state; with `--contact project`, the held feet are anchored where
-   the robot's feet are.
+   the robot's feet are, and with `--hold-height` (the default here) the window ends with the base at the
+   standing height over them, so that re-anchoring at the measured robot cannot ratchet the height down.
 3. Track the window in MuJoCo with the chosen controller (`--controller pd | balance`), from the state the
    previous window left, under the disturbances asked for (pushes, payload, friction).
 
