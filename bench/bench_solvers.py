@@ -7,10 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.optimize import linprog
-
 import latentctl
 from latentctl import _core
+from latentctl.solver_compare import depth_highs, solve_qp_core, solve_qp_proxqp, load_proxqp, slack_qp
 from helpers import random_static_states
 
 N = 200
@@ -30,8 +29,7 @@ def _depth_ours(probs):
 
 
 def _depth_highs(probs):
-    return [linprog(p["depth_c"], A_ub=p["depth_A"], b_ub=p["depth_b"], bounds=(None, None), method="highs").fun
-            for p in probs]
+    return [depth_highs(p) for p in probs]
 
 
 def test_depth_lps_agree(problems):
@@ -56,15 +54,6 @@ def _unstable(problems):
     return [p for p, s in zip(probs, stable) if not s]
 
 
-def _slack_qp(p):
-    A, b = p["A"], p["b"]
-    m, d = A.shape
-    H = np.diag(np.r_[np.full(d, 2.0), np.full(m, 2.0 * _core.SLACK_REGULARISATION)])
-    g = np.r_[np.zeros(d), np.full(m, _core.VIOLATION_WEIGHT)]
-    CI = np.block([[-A, np.eye(m)], [np.zeros((m, d)), np.eye(m)]])
-    return H, g, CI, np.r_[-b, np.zeros(m)]
-
-
 @pytest.mark.benchmark(group="unstable states' force QP (solver only)")
 def test_fallback_l1_active_set(benchmark, problems):
     unstable = _unstable(problems)
@@ -75,32 +64,26 @@ def test_fallback_l1_active_set(benchmark, problems):
 @pytest.mark.benchmark(group="unstable states' force QP (solver only)")
 def test_fallback_goldfarb_idnani(benchmark, problems):
     unstable = _unstable(problems)
-    qps = [_slack_qp(p) for p in unstable]
+    qps = [(slack_qp(p["A"], p["b"]), p["A"].shape[1]) for p in unstable]  # y: the first A.shape[1] of (y, s)
     benchmark.extra_info.update(states=len(unstable))
-    d = unstable[0]["A"].shape[1]
 
     def run():
-        return [_core._solve_qp(H, g, np.zeros((0, len(g))), np.zeros(0), CI, ci)[1][:d] for H, g, CI, ci in qps]
+        return [solve_qp_core(qp)[:d] for qp, d in qps]
 
     benchmark.pedantic(run, rounds=2, iterations=1)
 
 
 @pytest.mark.benchmark(group="unstable states' force QP (solver only)")
 def test_fallback_proxqp(benchmark, problems):
-    proxqp = pytest.importorskip("proxsuite").proxqp
+    proxqp = load_proxqp()
+    if proxqp is None:
+        pytest.skip("proxsuite is the optional [solvers] extra")
     unstable = _unstable(problems)
-    qps = [_slack_qp(p) for p in unstable]
+    qps = [slack_qp(p["A"], p["b"]) for p in unstable]
     benchmark.extra_info.update(states=len(unstable))
 
     def run():
-        out = []
-        for H, g, CI, ci in qps:
-            qp = proxqp.dense.QP(len(g), 0, len(ci))
-            qp.settings.eps_abs, qp.settings.eps_rel, qp.settings.verbose = 1e-9, 0.0, False
-            qp.init(H, g, None, None, CI, ci, np.full(len(ci), 1e20))
-            qp.solve()
-            out.append(qp.results.x)
-        return out
+        return [solve_qp_proxqp(proxqp, qp) for qp in qps]
 
     benchmark.pedantic(run, rounds=2, iterations=1)
 
@@ -110,6 +93,6 @@ def test_fallback_solvers_agree(problems):
         status, y, _ = _core._solve_l1_penalty(p["A"], p["b"])
         if status != "optimal":
             continue
-        H, g, CI, ci = _slack_qp(p)
-        _, x, _ = _core._solve_qp(H, g, np.zeros((0, len(g))), np.zeros(0), CI, ci)
+        H, g, CI, ci = slack_qp(p["A"], p["b"])
+        x = solve_qp_core((H, g, CI, ci))
         np.testing.assert_allclose(y, x[:len(y)], atol=1e-6)

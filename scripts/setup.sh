@@ -22,5 +22,5 @@ PY=${PYTHON:-python3}
 # Build requirements in the venv so the package builds without isolation (faster, offline-friendly rebuilds).
 .venv/bin/python -m pip install -q "scikit-build-core>=0.10" "pybind11>=2.12"
 echo "[setup] building and installing latentctl"
-.venv/bin/python -m pip install -q --no-build-isolation ".[test,learn,cluster,sim,peers]"
+.venv/bin/python -m pip install -q --no-build-isolation ".[test,learn,cluster,sim,peers,solvers]"
 echo "[setup] done: $(.venv/bin/python -c 'import latentctl; print("latentctl", latentctl.__version__)')"

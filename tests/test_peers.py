@@ -7,73 +7,64 @@ verdict under hpp's orientation, and with 16 generators (both within 2 % of the 
 
 from __future__ import annotations
 
-import importlib.util
-import os
 import subprocess
 import sys
-import sysconfig
-import textwrap
-from pathlib import Path
 
+import numpy as np
 import pytest
 
-CMEEL_LIB = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "lib"
-HPP = (CMEEL_LIB / "python3.11" / "site-packages" / "hpp_centroidal_dynamics.so").exists() or \
-    importlib.util.find_spec("hpp_centroidal_dynamics") is not None
+import latentctl
+from latentctl.solver_compare import hpp_labels, load_hpp, peer_timings, world_axes
+from reference import statics as ref
+from reference.pinocchio_ref import PinocchioReference
+from test_terrain import random_terrain
 
-pytestmark = pytest.mark.skipif(not HPP, reason="hpp-centroidal-dynamics is the optional [peers] extra")
+HPP = load_hpp()
+pytestmark = pytest.mark.skipif(HPP is None, reason="hpp-centroidal-dynamics is the optional [peers] extra")
 
 N_STATES = 2000
 
 
-def test_labels_agree_with_hpp_centroidal_dynamics():
-    code = textwrap.dedent(f"""
-        import numpy as np, latentctl
-        import hpp_centroidal_dynamics as hcd
-        from reference import statics as ref
-        from reference.pinocchio_ref import PinocchioReference
-        from test_terrain import random_terrain
+@pytest.fixture(scope="module")
+def pin_b(anymal_b) -> PinocchioReference:
+    return PinocchioReference(anymal_b.urdf_path, tuple(anymal_b.foot_names))
 
-        robot = latentctl.load_robot("anymal_b")
-        pin = PinocchioReference(robot.urdf_path, tuple(robot.foot_names))
-        n, mu = {N_STATES}, 0.5
-        q, g, contacts, normals, _ = random_terrain(robot, n, seed=75)
-        feet, com = robot.foot_positions(q), robot.center_of_mass(q)
 
-        def world(g_b):  # rows: world axes in base coordinates, world z against gravity (hpp's convention)
-            z = -g_b / np.linalg.norm(g_b)
-            x = np.array([1.0, 0.0, 0.0]) - z[0] * z
-            x /= np.linalg.norm(x)
-            return np.vstack([x, np.cross(z, x), z])
+@pytest.mark.parametrize("edges", [4, 16])
+def test_labels_agree_with_hpp_centroidal_dynamics(anymal_b, pin_b, edges):
+    n, mu = N_STATES, 0.5
+    q, g, contacts, normals, _ = random_terrain(anymal_b, n, seed=75)
+    ours = latentctl.StabilityOracle(anymal_b, friction=mu, torque_limit=np.inf, cone_edges=edges).check_batch(
+        q, g, contacts, normals=normals)["stable"]
+    theirs, solved = hpp_labels(HPP, anymal_b, q, g, contacts, normals, mu, edges)
+    assert solved.mean() > 0.99
+    differ = np.flatnonzero((ours != theirs) & solved)
+    explained = 0
+    for i in differ:  # the reference, with hpp's orientation of the pyramid (t1 along n x y_world)
+        axes = np.cross(normals[i], world_axes(g[i])[1])
+        args = (pin_b.foot_positions(q[i]), contacts[i], pin_b.center_of_mass(q[i]), pin_b.total_mass(), g[i],
+                pin_b.foot_jacobians(q[i]), pin_b.gravity_torques(q[i], g[i]))
+        verdict = ref.feasibility_lp(*args, mu=mu, tau_max=np.inf, cone_edges=edges, normals=normals[i],
+                                     tangent_axes=axes)["stable"]
+        explained += verdict == theirs[i]
+    assert explained == len(differ) and (edges == 4 or len(differ) == 0)
+    assert len(differ) < 0.02 * n and 0.3 < ours.mean() < 0.9
 
-        for k in (4, 16):
-            ours = latentctl.StabilityOracle(robot, friction=mu, torque_limit=np.inf, cone_edges=k).check_batch(
-                q, g, contacts, normals=normals)["stable"]
-            eq = hcd.Equilibrium("anymal", robot.total_mass, k, hcd.SOLVER_LP_QPOASES, True, 10, False)
-            theirs = np.empty(n, dtype=bool)
-            for i in range(n):
-                R, idx = world(g[i]), np.flatnonzero(contacts[i])
-                eq.setNewContacts(np.ascontiguousarray(feet[i, idx] @ R.T), np.ascontiguousarray(normals[i, idx] @ R.T),
-                                  mu, hcd.EquilibriumAlgorithm.EQUILIBRIUM_ALGORITHM_LP)
-                status, robustness = eq.computeEquilibriumRobustness(R @ com[i])
-                theirs[i] = status == hcd.LP_STATUS_OPTIMAL and robustness >= 0.0
-            differ = np.flatnonzero(ours != theirs)
-            explained = 0
-            for i in differ:  # the reference, with hpp's orientation of the pyramid (t1 along n x y_world)
-                axes = np.cross(normals[i], world(g[i])[1])
-                args = (pin.foot_positions(q[i]), contacts[i], pin.center_of_mass(q[i]), pin.total_mass(), g[i],
-                        pin.foot_jacobians(q[i]), pin.gravity_torques(q[i], g[i]))
-                verdict = ref.feasibility_lp(*args, mu=mu, tau_max=np.inf, cone_edges=k, normals=normals[i],
-                                             tangent_axes=axes)["stable"]
-                explained += verdict == theirs[i]
-            print(f"edges {{k}}: agree {{n - len(differ)}} of {{n}}, explained by orientation {{explained}} of "
-                  f"{{len(differ)}}, stable {{int(ours.sum())}}")
-            assert explained == len(differ) and (k == 4 or len(differ) == 0)
-            assert 0.3 < ours.mean() < 0.9
-    """)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path),
-           "LD_LIBRARY_PATH": os.pathsep.join(filter(None, [str(CMEEL_LIB), os.environ.get("LD_LIBRARY_PATH")]))}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900, env=env)
-    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-3000:]
-    print(out.stdout)
-    assert out.stdout.count("edges") == 2
+
+def test_peer_rows_on_flat_ground(anymal_b):
+    """The bench's peer rows (flat ground, normals against gravity): every label agrees at 16 edges."""
+    from helpers import random_static_states
+
+    q, g, c = random_static_states(anymal_b, 100, seed=3)
+    rows = peer_timings(anymal_b, q, g, c, 0.5, edges=(16,), repeats=1)
+    assert [r["edges"] for r in rows] == [16] and rows[0]["states"] == 100 and rows[0]["solved"] >= 97
+    assert rows[0]["agree"] >= rows[0]["solved"] - 3  # the rest: the pyramids' orientation (the test above)
+    assert 0 < rows[0]["stable"] < 100 and rows[0]["seconds_hpp"] > 0 and rows[0]["seconds_ours"] > 0
+
+
+def test_hpp_loads_without_the_loaders_path():
+    """cmeel keeps hpp's libraries off the loader's path: load_hpp preloads them in a fresh interpreter."""
+    code = "from latentctl.solver_compare import load_hpp; assert load_hpp() is not None"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         env={"PATH": "/usr/bin:/bin"})
+    assert out.returncode == 0, out.stderr[-2000:]

@@ -30,6 +30,7 @@ def test_report_builds(tiny_pipeline):
     out, report, messages = tiny_pipeline
     text = report.read_text()
     for section in ("## Dataset", "## Models (test split)", "## Table I: stabilisation", "## Oracle timing",
+                    "Maintained solvers, on the problems the lp oracle solves", "| depth LP |",
                     "| latent-AM (beta 0.001, pose head, delta decoding, contact-consistent, margin alpha 0.003) | strict |",
                     "| latent-AM (beta 0.001, oracle head, delta decoding, contact-consistent, margin alpha 0.003) | strict |",
                     "| latent-AM (beta 0.3, latent head, delta decoding, free contacts, bce alpha 0.01) | strict |",
@@ -65,7 +66,7 @@ def test_reproduce_resumes_without_redoing(tiny_pipeline):
                                                 out / "walk" / "walk.npz", out / "walk" / "simulation.json")}
     messages: list[str] = []
     reproduce(out, preset="tiny", log=messages.append)
-    assert sum("already complete" in m for m in messages) == 18  # every stage
+    assert sum("already complete" in m for m in messages) == 19  # every stage
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
     with pytest.raises(ValueError, match="holds a 'tiny' run"):
         reproduce(out, preset="quick")
@@ -78,7 +79,8 @@ def test_export_and_bench_cli(tiny_pipeline, tmp_path, capsys):
     net = _core.NetworkOracle.load(str(path))
     assert net.input_dim == 51 and 0.0 <= net.probabilities(np.zeros(51)) <= 1.0
     assert main(["bench", str(out / "input"), "--data", str(out / "data"), "--states", "50"]) == 0
-    assert "analytical ipopt (exact cone)" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "analytical ipopt (exact cone)" in printed and "| depth LP | 50 | HiGHS dual simplex (SciPy) |" in printed
 
 
 #: where the browser's screenshot of the report is kept (a test artefact, not committed)

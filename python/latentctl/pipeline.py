@@ -50,6 +50,7 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     from latentctl.sim.closed_loop import CLOSED_LOOP_DEFAULTS, closed_loop_walk
     from latentctl.sim.tracking import TrackingConfig
     from latentctl.sim.walk_sim import simulate_walk
+    from latentctl.solver_compare import solver_comparison
     from latentctl.training import TrainConfig, train
     from latentctl.training.evaluate import evaluate_run
 
@@ -107,6 +108,8 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     stage("stabilisation figures", (out / "figures" / "joint_velocity_acceleration.png").is_file(),
           lambda: stabilisation_figures([out / n for n in experiments], out / "figures"))
     stage("benchmark", (out / "bench.json").is_file(), lambda: _bench(out, dataset))
+    stage("solvers and peer", (out / "solvers.json").is_file(),
+          lambda: write_json_atomic(out / "solvers.json", solver_comparison(dataset)))
     walk_cfg = WalkConfig(cycles=p.walk_cycles, horizon=p.walk_horizon, iterations=p.walk_iterations, seed=p.seed)
     stage("walk", (out / "walk" / "walk.json").is_file(),
           lambda: walk(out / "locomotion", walk_cfg, out=out / "walk", data=data_dir, progress=False))
@@ -241,6 +244,7 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
     from latentctl.data import format_summary, summarise
     from latentctl.sim.closed_loop import closed_loop_flags
     from latentctl.sim.walk_sim import format_walk
+    from latentctl.solver_compare import format_comparison
     from latentctl.timing import format_timings
     from latentctl.training.evaluate import format_evaluation
 
@@ -251,6 +255,7 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
     files: dict[str, Any] = {n: load(out / n / "results.json") for n in EXPERIMENTS}
     files.update({kind: load(out / kind / "evaluation.json") for kind in ("latent", "input", "locomotion")},
                  walk=load(out / "walk" / "simulation.json"), bench=load(out / "bench.json"),
+                 solvers=load(out / "solvers.json"),
                  **{k: load(out / k / "simulation.json") for k in ("walk-closed-loop", "walk-push",
                                                                    "walk-closed-loop-push")})
     results = [files[n] for n in EXPERIMENTS]
@@ -295,6 +300,7 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         *_push_section(files), "",
         "## Oracle timing (same states, this machine)", "", format_timings(files["bench"]), "",
         "The paper: 0.72 ms (network) vs 6.56 ms (analytical) per state.", "",
+        format_comparison(files["solvers"]), "",
         "## Dataset", "", "```", format_summary(summarise(dataset)), "```", "",
         "## Stage times (s, each when it ran)", "", " | ".join(f"{k} {v:g}" for k, v in timings.items()) or "(none)", "",
         "## Appendix: Table I, every column", "", format_table(results), "",

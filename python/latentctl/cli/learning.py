@@ -68,6 +68,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("run", help="run directory of a trained model")
     p.add_argument("--data", required=True, help="dataset directory (its test states are timed)")
     p.add_argument("--states", type=positive_int, default=1000)
+    p.add_argument("--solvers", action=argparse.BooleanOptionalAction, default=True,
+                   help="also time the core's solvers beside maintained ones (HiGHS; ProxQP with the [solvers] "
+                        "extra) and the oracle beside hpp-centroidal-dynamics (the [peers] extra), on up to 300 "
+                        "of the states")
     p.set_defaults(func=_cmd_bench)
 
 
@@ -128,4 +132,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     print(format_timings(bench_run(args.run, args.data, states=args.states)))
     print(f"The paper: {PAPER_MS['network']} ms (network) vs {PAPER_MS['analytical']} ms (analytical) per state.")
+    if args.solvers:
+        from latentctl.solver_compare import format_comparison, solver_comparison
+
+        print()
+        print(format_comparison(solver_comparison(args.data, states=min(args.states, 300))))
     return 0
