@@ -22,7 +22,7 @@ LAYERS = [
     {"data"},
     {"models"},
     {"runs", "export"},
-    {"control", "timing"},
+    {"control", "timing", "solver_compare"},
     {"training"},
     {"analysis"},
     {"sim"},
