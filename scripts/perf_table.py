@@ -1,8 +1,8 @@
 """The oracles' speed figures (docs/performance.md), measured on the same states in one run, optionally beside
-another build of latentctl (`--baseline DIR`: a folder holding an older installed `latentctl` package), so that
-before and after come from the same machine at the same time.
+other builds of latentctl (`--baseline [LABEL=]DIR`, repeatable: a folder holding an older installed `latentctl`
+package), so that before and after come from the same machine at the same time.
 
-    python scripts/perf_table.py [--baseline DIR] [--n 88000] [--rounds 2] [--out perf.json]
+    python scripts/perf_table.py [--baseline [LABEL=]DIR ...] [--n 88000] [--rounds 2] [--out perf.json]
 
 Rows: the lp label (batch and single calls from Python), the C++ network oracle against torch, the force QP on
 unstable states, Ipopt's exact cone on unstable states, dataset generation, and strict judging of 1000 x 300
@@ -131,7 +131,9 @@ def measure(n: int, workers: int) -> dict[str, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--baseline", help="folder holding an older installed latentctl package, measured first")
+    ap.add_argument("--baseline", action="append", default=[], metavar="[LABEL=]DIR",
+                    help="folder holding an older installed latentctl package, measured first (repeatable: one "
+                         "column each, in order; LABEL names the column, default 'before')")
     ap.add_argument("--n", type=int, default=88_000, help="states generated (and timed)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--rounds", type=int, default=2, help="alternating runs of each build; each figure's best is kept")
@@ -144,8 +146,11 @@ def main() -> None:
     results: dict[str, dict[str, float]] = {}
     # Rounds alternate the builds, and each figure keeps its best: on a shared machine a whole process can land
     # in a slow spell, which one round would charge to one build.
+    builds = [tuple(b.split("=", 1)) if "=" in b else ("before", b) for b in args.baseline] + [("after", None)]
+    if len({name for name, _ in builds}) != len(builds):
+        ap.error("--baseline: give each column its own LABEL=DIR")
     for _ in range(args.rounds):
-        for name, path in ([("before", args.baseline)] if args.baseline else []) + [("after", None)]:
+        for name, path in builds:
             env = dict(os.environ)
             if path:
                 env["PYTHONPATH"] = os.pathsep.join([str(Path(path).resolve())] + env.get("PYTHONPATH", "").split(os.pathsep))
@@ -155,12 +160,13 @@ def main() -> None:
             results[name] = {k: min(v, results[name][k]) if isinstance(v, float) and name in results else v
                              for k, v in got.items()}
     names = list(results)
-    head = "| figure | unit | " + " | ".join(names) + (" | speed-up" if len(names) == 2 else "") + " | goal |"
+    # the speed-up: the first column's figure over the last's
+    head = "| figure | unit | " + " | ".join(names) + (" | speed-up" if len(names) >= 2 else "") + " | goal |"
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for key, label, unit, goal in ROWS:
         vals = [results[k][key] for k in names]
         cells = [f"{v:.3g}" if v < 100 else f"{v:.0f}" for v in vals]
-        ratio = [f"{vals[0] / vals[1]:.1f}x"] if len(vals) == 2 else []
+        ratio = [f"{vals[0] / vals[-1]:.1f}x"] if len(vals) >= 2 else []
         lines.append("| " + " | ".join([label, unit, *cells, *ratio, goal]) + " |")
     print("\n".join(lines))
     if args.out:

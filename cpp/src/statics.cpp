@@ -187,12 +187,10 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
   p.frame = groundFrame(g_b);
   p.friction = params.friction;
   p.custom_surfaces = surfaces != nullptr;
-  p.contact_frames.reserve(p.num_contacts);
-  p.contact_friction.reserve(p.num_contacts);
   for (int i = 0; i < kNumLegs; ++i) {
     if (p.block[i] < 0) continue;
-    p.contact_frames.push_back(surfaces ? surfaceFrame(surfaces->normals.row(i).transpose().normalized()) : p.frame);
-    p.contact_friction.push_back(surfaces ? surfaces->friction[i] : params.friction);
+    p.contact_frames[p.block[i]] = surfaces ? surfaceFrame(surfaces->normals.row(i).transpose().normalized()) : p.frame;
+    p.contact_friction[p.block[i]] = surfaces ? surfaces->friction[i] : params.friction;
   }
   p.exact_cone = params.cone == ConeModel::kExact;
   p.G = gravityTorques(model, data, g_b);

@@ -94,8 +94,8 @@ struct StaticsProblem {
   double friction = 0.0;              ///< the oracle's mu
   /// Per contact block: the frame of its surface (n, and t1 = base x projected on its tangent plane) and its
   /// mu; `frame` and `friction` unless ContactSurfaces were given (`custom_surfaces`).
-  std::vector<GroundFrame> contact_frames;
-  std::vector<double> contact_friction;
+  std::array<GroundFrame, kNumLegs> contact_frames{};  ///< entries [0, num_contacts) are used
+  std::array<double, kNumLegs> contact_friction{};
   bool custom_surfaces = false;
   bool exact_cone = false;            ///< friction rows omitted; impose ||lambda_t|| <= mu lambda_n instead
   Eigen::VectorXd G;                  ///< gravity torques [N m]
