@@ -51,3 +51,27 @@ def test_collision_input(anymal_b):
 
 def test_integer_input_is_accepted(anymal_b):
     np.testing.assert_allclose(anymal_b.foot_positions(np.zeros(12, dtype=int)), anymal_b.foot_positions(np.zeros(12)))
+
+
+def test_every_array_layout_gives_the_same_answer(anymal_b):
+    """An argument that already is a C-contiguous array of the right dtype is borrowed, any other is converted:
+    lists, strided views, Fortran order, integer or float contact flags all give the contiguous answer."""
+    import latentctl
+    from helpers import random_static_states
+
+    q, g, c = random_static_states(anymal_b, 40, seed=21)
+    oracle = latentctl.StabilityOracle(anymal_b)
+    want = oracle.check_batch(q, g, c, False, False)
+    labels = [oracle.label(q[i], g[i], c[i]) for i in range(len(q))]
+    assert labels == list(want["stable"]) and 0 < sum(labels) < len(q)
+    wide = np.zeros((len(q), 24))
+    wide[:, ::2] = q                                                  # a strided view of the same values
+    for qq, gg, cc in [(wide[:, ::2], g, c), (np.asfortranarray(q), np.asfortranarray(g), c.astype(int)),
+                       (q.tolist(), g.tolist(), c.astype(float))]:
+        got = oracle.check_batch(qq, gg, cc, False, False)
+        np.testing.assert_array_equal(got["stable"], want["stable"])
+        np.testing.assert_array_equal(got["depth"], want["depth"])
+    for i in range(len(q)):
+        assert oracle.label(wide[i, ::2], list(g[i]), c[i].astype(np.int8)) == labels[i]
+        assert oracle.label(q[i].tolist(), g[i].tolist(), c[i].tolist()) == labels[i]
+    np.testing.assert_array_equal(anymal_b.foot_positions(wide[:, ::2]), anymal_b.foot_positions(q))
