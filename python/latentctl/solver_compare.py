@@ -33,7 +33,7 @@ _MISSING = re.compile(r"(lib[^\s:/]+\.so[.\d]*): cannot open shared object file"
 def _preload(name: str, depth: int = 0) -> None:
     """Load cmeel's `name` and, first, each library it needs that the loader cannot find: cmeel wheels keep
     them in cmeel.prefix/lib, which is not on the loader's path unless LD_LIBRARY_PATH was set at start."""
-    while True:
+    for _ in range(32):  # each pass loads one more missing dependency first
         try:
             ctypes.CDLL(str(CMEEL_LIB / name), mode=ctypes.RTLD_LOCAL)
             return
@@ -42,6 +42,7 @@ def _preload(name: str, depth: int = 0) -> None:
             if need is None or need.group(1) == name or depth > 32 or not (CMEEL_LIB / need.group(1)).exists():
                 raise
             _preload(need.group(1), depth + 1)
+    raise OSError(f"{name}: its dependencies in {CMEEL_LIB} did not resolve")
 
 
 def load_hpp() -> ModuleType | None:
