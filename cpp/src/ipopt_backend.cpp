@@ -224,7 +224,7 @@ constexpr int kOuterEdges = 16;
 bool unstableForOuterPyramid(const StaticsProblem& p) {
   StaticsProblem outer = p;
   outer.exact_cone = false;
-  for (int c = 0; c < outer.num_contacts; ++c) outer.contact_friction[c] /= std::cos(M_PI / kOuterEdges);
+  for (double& mu : outer.contact_friction) mu /= std::cos(M_PI / kOuterEdges);
   addFrictionPyramid(outer, kOuterEdges);
   return !solveLinearised(outer, /*with_forces=*/false).stable;
 }
