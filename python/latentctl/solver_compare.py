@@ -70,13 +70,14 @@ def load_proxqp() -> ModuleType | None:
         return None
 
 
-def _best_seconds(fn: Callable[[], Any], repeats: int) -> float:
-    best = float("inf")
+def _best_seconds(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
+    """(the best of `repeats` calls' seconds, the last call's result)."""
+    best, result = float("inf"), None
     for _ in range(repeats):
         t0 = time.perf_counter()
-        fn()
+        result = fn()
         best = min(best, time.perf_counter() - t0)
-    return best
+    return best, result
 
 
 def min_norm_qp(A: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -142,8 +143,7 @@ def solver_timings(oracle: Any, q: np.ndarray, g_b: np.ndarray, contacts: np.nda
         """Time each solver over `items`, the first being the core's: its rows' reference."""
         core: list = []
         for solver, fn, reps in solvers:
-            out: list = []
-            seconds = _best_seconds(lambda: out.__setitem__(slice(None), [fn(it) for it in items]), reps)
+            seconds, out = _best_seconds(lambda: [fn(it) for it in items], reps)
             if not core:
                 core, core_seconds = out, seconds
             rows.append(dict(problem=problem, problems=len(items), solver=solver,
@@ -237,17 +237,13 @@ def peer_timings(robot: Any, q: np.ndarray, g_b: np.ndarray, contacts: np.ndarra
     rows = []
     for k in edges:
         oracle = latentctl.StabilityOracle(robot, friction=friction, torque_limit=np.inf, cone_edges=k)
-        ours: list = []
-        theirs: list = []
-        t_ours = _best_seconds(lambda: ours.__setitem__(slice(None), [
+        t_ours, ours = _best_seconds(lambda: np.array([
             oracle.check(q[i], g_b[i], contacts[i], normals=normals[i], forces=False)["stable"]
             for i in range(len(q))]), repeats)
-        t_hpp = _best_seconds(lambda: theirs.__setitem__(
-            slice(None), hpp_labels(hpp, robot, q, g_b, contacts, normals, friction, k)), 1)
-        stable, solved = theirs
-        ours_a = np.asarray(ours)
+        t_hpp, (stable, solved) = _best_seconds(
+            lambda: hpp_labels(hpp, robot, q, g_b, contacts, normals, friction, k), 1)
         rows.append(dict(edges=k, states=len(q), solved=int(solved.sum()),
-                         agree=int((ours_a == stable)[solved].sum()), stable=int(ours_a.sum()),
+                         agree=int((ours == stable)[solved].sum()), stable=int(ours.sum()),
                          seconds_ours=t_ours / len(q), seconds_hpp=t_hpp / len(q), hpp_over_ours=t_hpp / t_ours))
     return rows
 
