@@ -7,6 +7,7 @@
 #include <pybind11/pybind11.h>
 
 #include <cmath>
+#include <initializer_list>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -40,41 +41,53 @@ inline std::string expectedShapes(const std::vector<py::ssize_t>& item) {
   return shapeString(item) + " or (N" + b.substr(b.find(','));
 }
 
+/// An array handle that holds nothing yet. A default-constructed py::array_t is a new empty NumPy array: two
+/// heap allocations and a Python object, a sizeable share of a single call that then replaces it.
+template <typename A>
+A unset() {
+  return py::reinterpret_steal<A>(py::handle());
+}
+
 /// A C-contiguous float64 view of an argument that is either one item of shape `item` or a batch of
 /// shape (N, *item). `batched` tells which, `n` is N (1 for a single item).
 struct Batch {
-  Array array;
+  Array array = unset<Array>();
   bool batched = false;
   py::ssize_t n = 1;
   const double* data() const { return array.data(); }
 };
 
 /// Convert `obj` to a Batch, checking shape and finiteness. \throws py::value_error
-inline Batch asBatch(const py::handle& obj, const char* name, const std::vector<py::ssize_t>& item) {
-  // Complex values would be cast to their real part with only NumPy's warning.
-  if (const py::array raw = py::array::ensure(obj); raw && raw.dtype().kind() == 'c')
-    throw py::value_error(std::string(name) + ": expected real values, got the complex dtype '" +
-                          std::string(py::str(raw.dtype())) + "'");
-  Array a;
-  try {
-    a = py::cast<Array>(obj);
-  } catch (const py::cast_error&) {
-    throw py::value_error(std::string(name) + ": expected an array of floats with shape " + expectedShapes(item));
-  } catch (const py::error_already_set&) {
-    throw py::value_error(std::string(name) + ": expected an array of floats with shape " + expectedShapes(item));
+inline Batch asBatch(const py::handle& obj, const char* name, std::initializer_list<py::ssize_t> item_shape) {
+  const auto item = [&] { return std::vector<py::ssize_t>(item_shape); };  // made for an error message only
+  Array a = unset<Array>();
+  if (Array::check_(obj)) {  // already a C-contiguous float64 array (the common case): borrowed, not converted
+    a = py::reinterpret_borrow<Array>(obj);
+  } else {
+    // Complex values would be cast to their real part with only NumPy's warning.
+    if (const py::array raw = py::array::ensure(obj); raw && raw.dtype().kind() == 'c')
+      throw py::value_error(std::string(name) + ": expected real values, got the complex dtype '" +
+                            std::string(py::str(raw.dtype())) + "'");
+    try {
+      a = py::cast<Array>(obj);
+    } catch (const py::cast_error&) {
+      throw py::value_error(std::string(name) + ": expected an array of floats with shape " + expectedShapes(item()));
+    } catch (const py::error_already_set&) {
+      throw py::value_error(std::string(name) + ": expected an array of floats with shape " + expectedShapes(item()));
+    }
   }
   Batch b;
-  const auto nd = static_cast<py::ssize_t>(item.size());
+  const auto nd = static_cast<py::ssize_t>(item_shape.size());
   if (a.ndim() == nd) {
     b.batched = false;
   } else if (a.ndim() == nd + 1) {
     b.batched = true;
   } else {
-    throw py::value_error(std::string(name) + ": expected shape " + expectedShapes(item) + ", got " + shapeString(a));
+    throw py::value_error(std::string(name) + ": expected shape " + expectedShapes(item()) + ", got " + shapeString(a));
   }
   for (py::ssize_t k = 0; k < nd; ++k) {
-    if (a.shape(k + (b.batched ? 1 : 0)) != item[k]) {
-      throw py::value_error(std::string(name) + ": expected shape " + expectedShapes(item) + ", got " + shapeString(a));
+    if (a.shape(k + (b.batched ? 1 : 0)) != item_shape.begin()[k]) {
+      throw py::value_error(std::string(name) + ": expected shape " + expectedShapes(item()) + ", got " + shapeString(a));
     }
   }
   b.n = b.batched ? a.shape(0) : 1;

@@ -40,9 +40,9 @@ logit, sigmoid. Build it from a trained run with `latentctl.export_network(run)`
       .def_property_readonly("num_layers", [](const NetworkOracle& o) { return o.layers().size(); })
       .def("probabilities", [](const NetworkOracle& o, const py::handle& x_obj) {
              // float32 end to end (torch's precision): one cast of the input, no float64 detour.
-             FArray xf;
-             try {
-               xf = py::cast<FArray>(x_obj);
+             FArray xf = unset<FArray>();
+             try {  // a C-contiguous float32 array (the common case) is borrowed, not converted
+               xf = FArray::check_(x_obj) ? py::reinterpret_borrow<FArray>(x_obj) : py::cast<FArray>(x_obj);
              } catch (const std::exception&) {
                throw py::value_error("x: expected an array of floats with shape " + expectedShapes({o.inputDim()}));
              }

@@ -15,11 +15,16 @@ namespace {
 using Eigen::Map;
 using Eigen::VectorXd;
 
-/// The core's forEachState, without the GIL.
+/// States per thread below which a batch of kinematics stays on one thread: a state's forward kinematics
+/// costs about 0.5 us and starting a thread tens of microseconds on the 2-core machines (200 states took 308 us
+/// on two threads against 109 us on one).
+constexpr long kKinematicsChunk = 512;
+
+/// The core's forEachState, without the GIL; `min_chunk` states at least per thread.
 template <class F>
-void releasedForEachState(const RobotModel& model, py::ssize_t n, F&& f) {
+void releasedForEachState(const RobotModel& model, py::ssize_t n, F&& f, long min_chunk = kKinematicsChunk) {
   py::gil_scoped_release release;
-  latentctl::forEachState(model, n, std::forward<F>(f));
+  latentctl::forEachState(model, n, std::forward<F>(f), min_chunk);
 }
 
 Array footPositions(const RobotModel& model, const py::handle& q_obj) {
@@ -133,7 +138,7 @@ py::tuple inverseKinematics(const RobotModel& model, const py::handle& feet_obj,
       ro[i * kNumLegs + f] = r.residual[f];
       oo[i * kNumLegs + f] = r.converged[f];
     }
-  });
+  }, /*min_chunk=*/64);  // a few microseconds a state: threads pay from a hundred states on
   return py::make_tuple(q_out, ok_out, res_out);
 }
 

@@ -18,7 +18,8 @@ using Contacts = std::array<bool, kNumLegs>;
 
 /// Contact flags: (4,) or (N, 4) of bools (or 0/1), each state with at least one foot down.
 struct ContactBatch {
-  py::array_t<bool, py::array::c_style | py::array::forcecast> array;
+  using Flags = py::array_t<bool, py::array::c_style | py::array::forcecast>;
+  Flags array = unset<Flags>();
   bool batched = false;
   py::ssize_t n = 1;
   Contacts at(py::ssize_t i) const {
@@ -28,21 +29,26 @@ struct ContactBatch {
 };
 
 ContactBatch asContacts(const py::handle& obj) {
+  using Flags = ContactBatch::Flags;
   ContactBatch c;
-  py::array raw = py::array::ensure(obj);
-  if (!raw) throw py::value_error("contacts: expected booleans of shape (4,) or (N, 4)");
-  // booleans, or integers and floats that are exactly 0 or 1; never truthiness ('0', -1 and None are errors)
-  const char kind = raw.dtype().kind();
-  if (kind == 'f' || kind == 'i' || kind == 'u') {
-    const auto values = py::cast<py::array_t<double, py::array::c_style | py::array::forcecast>>(raw);
-    for (py::ssize_t i = 0; i < values.size(); ++i)
-      if (values.data()[i] != 0.0 && values.data()[i] != 1.0)
-        throw py::value_error("contacts: expected booleans (or 0/1), got the value " + std::to_string(values.data()[i]));
-  } else if (kind != 'b') {
-    throw py::value_error("contacts: expected booleans (or 0/1), got an array of dtype '" +
-                          std::string(py::str(raw.dtype())) + "'");
+  if (Flags::check_(obj)) {  // already a C-contiguous bool array (the common case): borrowed, not converted
+    c.array = py::reinterpret_borrow<Flags>(obj);
+  } else {
+    py::array raw = py::array::ensure(obj);
+    if (!raw) throw py::value_error("contacts: expected booleans of shape (4,) or (N, 4)");
+    // booleans, or integers and floats that are exactly 0 or 1; never truthiness ('0', -1 and None are errors)
+    const char kind = raw.dtype().kind();
+    if (kind == 'f' || kind == 'i' || kind == 'u') {
+      const auto values = py::cast<py::array_t<double, py::array::c_style | py::array::forcecast>>(raw);
+      for (py::ssize_t i = 0; i < values.size(); ++i)
+        if (values.data()[i] != 0.0 && values.data()[i] != 1.0)
+          throw py::value_error("contacts: expected booleans (or 0/1), got the value " + std::to_string(values.data()[i]));
+    } else if (kind != 'b') {
+      throw py::value_error("contacts: expected booleans (or 0/1), got an array of dtype '" +
+                            std::string(py::str(raw.dtype())) + "'");
+    }
+    c.array = py::cast<Flags>(raw);
   }
-  c.array = py::cast<py::array_t<bool, py::array::c_style | py::array::forcecast>>(raw);
   if (c.array.ndim() == 1 && c.array.shape(0) == kNumLegs) {
     c.batched = false;
   } else if (c.array.ndim() == 2 && c.array.shape(1) == kNumLegs) {

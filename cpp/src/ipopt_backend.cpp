@@ -200,9 +200,22 @@ class StaticsNlp : public Ipopt::TNLP {
 /// any two threads, corrupt each other (crashes, allocation errors). Every solve holds this lock.
 std::mutex g_mumps_mutex;
 
-/// One Ipopt application per thread, configured once (creating one costs more than a solve).
+/// A thread's Ipopt application, released under the lock: the application keeps its last algorithm, whose
+/// MUMPS instance ends (MUMPS's JOB_END, global Fortran state again) when the thread exits, while another
+/// thread may be solving. A thread exits without the GIL, so only this lock orders the two.
+struct ThreadApplication {
+  Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
+  ~ThreadApplication() {
+    const std::lock_guard<std::mutex> lock(g_mumps_mutex);
+    app = nullptr;
+  }
+};
+
+/// One Ipopt application per thread, configured once (creating one costs more than a solve). Call with
+/// g_mumps_mutex held.
 Ipopt::SmartPtr<Ipopt::IpoptApplication> threadApplication() {
-  thread_local Ipopt::SmartPtr<Ipopt::IpoptApplication> app;
+  thread_local ThreadApplication holder;
+  Ipopt::SmartPtr<Ipopt::IpoptApplication>& app = holder.app;
   if (Ipopt::IsNull(app)) {
     app = IpoptApplicationFactory();
     app->Options()->SetIntegerValue("print_level", 0);
@@ -224,7 +237,7 @@ constexpr int kOuterEdges = 16;
 bool unstableForOuterPyramid(const StaticsProblem& p) {
   StaticsProblem outer = p;
   outer.exact_cone = false;
-  for (double& mu : outer.contact_friction) mu /= std::cos(M_PI / kOuterEdges);
+  for (int c = 0; c < outer.num_contacts; ++c) outer.contact_friction[c] /= std::cos(M_PI / kOuterEdges);
   addFrictionPyramid(outer, kOuterEdges);
   return !solveLinearised(outer, /*with_forces=*/false).stable;
 }

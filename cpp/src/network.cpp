@@ -84,8 +84,10 @@ void NetworkOracle::forwardBlock(const float* X, long rows, float* out) const {
   // state's cost depend on its values: 4.3 us repeated, 7.3 us over varying states.)
   auto elu = [](auto&& a) { a = a.cwiseMax(0.0f) + ((a.cwiseMin(0.0f).array().exp() - 1.0f).matrix()); };
   if (rows == 1) {  // one state: matrix-vector products (the weights streamed once from cache) into two
-    // buffers of the widest layer, allocated once per call
-    Eigen::VectorXf a(max_width_), b(max_width_);
+    // buffers of the widest layer, kept per thread (no allocation once a thread has seen this width)
+    thread_local Eigen::VectorXf a, b;
+    if (a.size() < max_width_) a.resize(max_width_);
+    if (b.size() < max_width_) b.resize(max_width_);
     Eigen::Index width = mean_.size();
     a.head(width) = (Eigen::Map<const Eigen::VectorXf>(X, width) - mean_).cwiseProduct(inv_std_);
     for (const auto& l : layers_) {

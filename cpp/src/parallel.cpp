@@ -44,8 +44,9 @@ void parallelFor(long n, const std::function<void(long, long)>& body, long min_c
       if (!error) error = std::current_exception();
     }
   };
+  // The last chunk runs on the calling thread: one thread fewer to start (tens of microseconds each here).
   long t = 0;
-  for (; t < threads; ++t) {
+  for (; t < threads - 1; ++t) {
     const long begin = t * chunk, end = std::min(n, begin + chunk);
     if (begin >= end) break;
     try {
@@ -54,7 +55,7 @@ void parallelFor(long n, const std::function<void(long, long)>& body, long min_c
       break;  // no more threads (memory or pid limits): this thread does the rest below
     }
   }
-  // the chunks no thread could be started for run here, one after another
+  // the last chunk, and any no thread could be started for, run here, one after another
   for (; t < threads; ++t) {
     const long begin = t * chunk, end = std::min(n, begin + chunk);
     if (begin >= end) break;

@@ -72,21 +72,31 @@ QpResult solveFallback(const Eigen::MatrixXd& A, const Eigen::VectorXd& b) {
   return qp;
 }
 
+namespace {
+/// A_in x <= b_in, row by row (no temporary; stops at the first row broken).
+bool holdsEveryRow(const StaticsProblem& p, const Eigen::VectorXd& x) {
+  for (Eigen::Index i = 0; i < p.A_in.rows(); ++i)
+    if (p.A_in.row(i).dot(x) > p.b_in[i]) return false;
+  return true;
+}
+}  // namespace
+
 StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces, DepthSolution* depth_solution,
                                 bool with_depth) {
   StabilityResult r;
-  const BalanceNullspace e = eliminateBalance(p);
-  if (!with_forces && !with_depth && depth_solution == nullptr && p.num_contacts > 0 &&
-      p.constant_violation == 0.0 && e.residual <= 1e-9 * std::max(1.0, p.b_eq.norm()) &&
-      (p.A_in * e.x0 - p.b_in).maxCoeff() <= 0.0) {
+  const bool label_only = !with_forces && !with_depth && depth_solution == nullptr;
+  BalanceNullspace e = eliminateBalance(p, /*nullspace=*/!label_only);
+  if (label_only && p.num_contacts > 0 && p.constant_violation == 0.0 &&
+      e.residual <= 1e-9 * std::max(1.0, p.b_eq.norm()) && holdsEveryRow(p, e.x0)) {
     // The balance-only forces hold every row: a feasible point, so the depth is >= 0 and the LP's verdict is
-    // stable (about half the stable states).
+    // stable (every stable state of the paper's datasets, half of random ones), and the nullspace is not needed.
     r.stable = true;
     r.depth = std::numeric_limits<double>::quiet_NaN();
     r.violation = 0.0;
     r.torques = p.G;
     return r;
   }
+  if (label_only) e = eliminateBalance(p);
   const Eigen::Index d = e.N.cols(), m = p.A_in.rows();
   const NullspaceProblems n = nullspaceProblems(p, e);
   const Eigen::MatrixXd& At = n.A;
@@ -166,7 +176,8 @@ StabilityResult solveLinearised(const StaticsProblem& p, bool with_forces, Depth
   return r;
 }
 
-StabilityResult StabilityOracle::check(KinematicsData& data, const Eigen::VectorXd& q, const Eigen::Vector3d& g_b,
+StabilityResult StabilityOracle::check(KinematicsData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
+                                       const Eigen::Vector3d& g_b,
                                        const std::array<bool, kNumLegs>& contacts, const CheckOptions& options) const {
   if (options.gradient && backend_ != Backend::kLp)
     throw std::invalid_argument("gradients are those of the lp backend's depth and margin: use backend='lp'");

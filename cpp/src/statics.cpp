@@ -3,11 +3,13 @@
 
 #include "latentctl/statics.hpp"
 
+#include <Eigen/Cholesky>
 #include <Eigen/QR>
 #include <Eigen/SVD>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
+#include <type_traits>
 
 namespace latentctl {
 
@@ -26,13 +28,18 @@ Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
 
 /// The next `count` rows of A (and b) after the `used` ones, zeroed: buildStaticsProblem sizes the matrices
 /// once, up front; a piece added on its own grows them.
+/// `rhs`: any Eigen expression of `count` entries, or a scalar for all of them (no temporary vector).
+template <typename Rhs>
 Eigen::Block<Eigen::MatrixXd> appendRows(Eigen::MatrixXd& A, Eigen::VectorXd& b, Eigen::Index& used, Eigen::Index count,
-                                         const Eigen::VectorXd& rhs, Eigen::Index cols) {
+                                         const Rhs& rhs, Eigen::Index cols) {
   if (used + count > A.rows()) {
     A.conservativeResize(used + count, cols);
     b.conservativeResize(used + count);
   }
-  b.segment(used, count) = rhs;
+  if constexpr (std::is_arithmetic_v<Rhs>)
+    b.segment(used, count).setConstant(rhs);
+  else
+    b.segment(used, count) = rhs;
   auto block = A.middleRows(used, count);
   block.setZero();
   used += count;
@@ -87,12 +94,12 @@ GroundFrame surfaceFrame(const Eigen::Vector3d& n) {
   return f;
 }
 
-Eigen::Matrix<double, Eigen::Dynamic, 3> pyramidFaces(const GroundFrame& frame, double mu, int k) {
+PyramidFaces pyramidFaces(const GroundFrame& frame, double mu, int k) {
   // The face between edges j and j+1 faces the mid direction w = cos(a) t1 + sin(a) t2, a = a_j + pi/k; both
   // edges project onto w by mu cos(pi/k), so f = (mu cos(pi/k) n - w) / |.| is orthogonal to both and points
   // inward. In closed form, not as a cross product of edges: for mu -> 0 the edges become parallel and the
   // cross product loses the normal component (at mu = 1e-9 entirely), for mu -> inf the normal itself.
-  Eigen::Matrix<double, Eigen::Dynamic, 3> faces(k, 3);
+  PyramidFaces faces(k, 3);
   const double a_n = mu * std::cos(M_PI / k), scale = 1.0 / std::hypot(1.0, a_n);
   for (int j = 0; j < k; ++j) {
     const double a = M_PI / 4.0 + M_PI * (2 * j + 1) / k;
@@ -128,7 +135,7 @@ void addMomentBalance(StaticsProblem& p, const Matrix43& feet, const Eigen::Vect
 
 void addFrictionPyramid(StaticsProblem& p, int edges) {
   const Eigen::Index count = edges * p.num_contacts;
-  auto rows = appendRows(p.A_in, p.b_in, p.in_rows, count, Eigen::VectorXd::Zero(count), p.nx);
+  auto rows = appendRows(p.A_in, p.b_in, p.in_rows, count, 0.0, p.nx);
   for (int b = 0; b < p.num_contacts; ++b)  // -F lambda <= 0
     rows.block(edges * b, 3 * b, edges, 3) = -pyramidFaces(p.contact_frames[b], p.contact_friction[b], edges);
   p.kinds.insert(p.kinds.end(), count, RowKind::kFriction);
@@ -139,9 +146,27 @@ namespace {
 /// The joints whose torque rows enter the LP: a finite limit and some contact force acting on them.
 std::vector<int> limitedJoints(const Eigen::MatrixXd& JT, const Eigen::VectorXd& tau_max) {
   std::vector<int> joints;
+  joints.reserve(JT.rows());
   for (Eigen::Index k = 0; k < JT.rows(); ++k)
     if (!std::isinf(tau_max[k]) && !JT.row(k).isZero(0.0)) joints.push_back(static_cast<int>(k));
   return joints;
+}
+
+void addTorqueRows(StaticsProblem& p, const Eigen::VectorXd& tau_max, std::vector<int> free_rows) {
+  for (Eigen::Index k = 0; k < p.G.size(); ++k)
+    if (!std::isinf(tau_max[k]) && p.JT.row(k).isZero(0.0))
+      p.constant_violation += std::max(0.0, std::abs(p.G[k]) - tau_max[k]);
+  const Eigen::Index r = static_cast<Eigen::Index>(free_rows.size()), first = p.in_rows;
+  auto rows = appendRows(p.A_in, p.b_in, p.in_rows, 2 * r, 0.0, p.nx);
+  for (Eigen::Index i = 0; i < r; ++i) {
+    const int k = free_rows[i];
+    p.b_in[first + 2 * i] = tau_max[k] - p.G[k];
+    p.b_in[first + 2 * i + 1] = tau_max[k] + p.G[k];
+    rows.row(2 * i).head(3 * p.num_contacts) = -p.JT.row(k);
+    rows.row(2 * i + 1).head(3 * p.num_contacts) = p.JT.row(k);
+  }
+  p.kinds.insert(p.kinds.end(), 2 * r, RowKind::kTorque);
+  p.torque_joints = std::move(free_rows);
 }
 }  // namespace
 
@@ -149,24 +174,7 @@ void addTorqueLimits(StaticsProblem& p, const Eigen::VectorXd& tau_max) {
   // -tau_max <= G - JT lambda <= tau_max. Joints no contact force acts on give constant rows: their excess
   // is recorded instead of adding rows an LP could not satisfy anyway. An infinite limit adds nothing; a
   // large finite one gives rows with a large right-hand side, which solveLp holds back while they are slack.
-  const std::vector<int> free_rows = limitedJoints(p.JT, tau_max);
-  for (Eigen::Index k = 0; k < p.G.size(); ++k)
-    if (!std::isinf(tau_max[k]) && p.JT.row(k).isZero(0.0))
-      p.constant_violation += std::max(0.0, std::abs(p.G[k]) - tau_max[k]);
-  const Eigen::Index r = static_cast<Eigen::Index>(free_rows.size());
-  Eigen::VectorXd rhs(2 * r);
-  for (Eigen::Index i = 0; i < r; ++i) {
-    const int k = free_rows[i];
-    rhs[2 * i] = tau_max[k] - p.G[k];
-    rhs[2 * i + 1] = tau_max[k] + p.G[k];
-  }
-  auto rows = appendRows(p.A_in, p.b_in, p.in_rows, 2 * r, rhs, p.nx);
-  for (Eigen::Index i = 0; i < r; ++i) {
-    rows.row(2 * i).head(3 * p.num_contacts) = -p.JT.row(free_rows[i]);
-    rows.row(2 * i + 1).head(3 * p.num_contacts) = p.JT.row(free_rows[i]);
-  }
-  p.kinds.insert(p.kinds.end(), 2 * r, RowKind::kTorque);
-  p.torque_joints = free_rows;
+  addTorqueRows(p, tau_max, limitedJoints(p.JT, tau_max));
 }
 
 StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData& data, const Eigen::Vector3d& g_b,
@@ -179,12 +187,10 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
   p.frame = groundFrame(g_b);
   p.friction = params.friction;
   p.custom_surfaces = surfaces != nullptr;
-  p.contact_frames.reserve(p.num_contacts);
-  p.contact_friction.reserve(p.num_contacts);
   for (int i = 0; i < kNumLegs; ++i) {
     if (p.block[i] < 0) continue;
-    p.contact_frames.push_back(surfaces ? surfaceFrame(surfaces->normals.row(i).transpose().normalized()) : p.frame);
-    p.contact_friction.push_back(surfaces ? surfaces->friction[i] : params.friction);
+    p.contact_frames[p.block[i]] = surfaces ? surfaceFrame(surfaces->normals.row(i).transpose().normalized()) : p.frame;
+    p.contact_friction[p.block[i]] = surfaces ? surfaces->friction[i] : params.friction;
   }
   p.exact_cone = params.cone == ConeModel::kExact;
   p.G = gravityTorques(model, data, g_b);
@@ -200,7 +206,8 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
 
   // Every row's matrix allocated once, at its final size (the pieces fill it).
   const int friction_rows = p.exact_cone ? 0 : params.cone_edges * p.num_contacts;
-  const auto torque_rows = static_cast<Eigen::Index>(2 * limitedJoints(p.JT, params.torque_limits).size());
+  std::vector<int> limited = limitedJoints(p.JT, params.torque_limits);
+  const auto torque_rows = static_cast<Eigen::Index>(2 * limited.size());
   p.A_eq.resize(6, p.nx);
   p.b_eq.resize(6);
   p.A_in.resize(friction_rows + torque_rows, p.nx);
@@ -209,11 +216,20 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
   addForceBalance(p, model.totalMass(), g_b);
   addMomentBalance(p, data.feet, data.com, model.totalMass(), g_b);
   if (!p.exact_cone) addFrictionPyramid(p, params.cone_edges);
-  addTorqueLimits(p, params.torque_limits);
+  addTorqueRows(p, params.torque_limits, std::move(limited));  // addTorqueLimits, its joints found once
   return p;
 }
 
-BalanceNullspace eliminateBalance(const StaticsProblem& p) {
+namespace {
+/// |A_eq x - b_eq| of the six balance rows, without a heap temporary [N, N m].
+double balanceResidual(const StaticsProblem& p, const Eigen::VectorXd& x) {
+  Eigen::Matrix<double, 6, 1> r;
+  r.noalias() = p.A_eq * x;
+  return (r - p.b_eq).norm();
+}
+}  // namespace
+
+BalanceNullspace eliminateBalance(const StaticsProblem& p, bool nullspace) {
   BalanceNullspace e;
   if (p.nx == 0) {  // no foot in contact: nothing to solve for (Eigen's SVD of a 6 x 0 matrix is undefined)
     e.x0 = Eigen::VectorXd::Zero(0);
@@ -223,21 +239,40 @@ BalanceNullspace eliminateBalance(const StaticsProblem& p) {
   }
   // Full row rank (three or more contacts, not collinear: nearly every state): the QR factorisation of
   // A_eq^T = Q R gives both pieces at a fraction of the SVD's cost. N = the trailing columns of Q (orthonormal,
-  // orthogonal to the rows of A_eq) and x0 = Q_1 R^-T b_eq, the least-norm solution.
+  // orthogonal to the rows of A_eq) and x0 = Q_1 R^-T b_eq, the least-norm solution. Q is never formed: its
+  // six reflectors are applied to (w, 0) and to the trailing columns of the identity only, which costs about
+  // half as much, and nothing where the nullspace is not asked for.
   const Eigen::Index me = p.A_eq.rows();
+  if (!nullspace && p.nx > me && me == 6) {
+    // x0 alone: x0 = A^T (A A^T)^-1 b by the Cholesky factor L of A A^T, which is R^T of the QR below (the
+    // same rank test on its diagonal), fixed-size and unrolled. Squaring the condition number costs digits
+    // far below the tolerances of the rows x0 is checked against.
+    const Eigen::Matrix<double, 6, 6> M = p.A_eq.lazyProduct(p.A_eq.transpose());
+    const Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(M);
+    const Eigen::Matrix<double, 6, 1> diag = llt.matrixLLT().diagonal().cwiseAbs();
+    if (llt.info() == Eigen::Success && diag.minCoeff() > kQrRankTolerance * diag.maxCoeff()) {
+      e.x0.noalias() = p.A_eq.transpose() * llt.solve(p.b_eq);
+      e.residual = balanceResidual(p, e.x0);
+      return e;
+    }
+  }
   if (p.nx > me && p.nx <= kMaxVariables && me == 6) {
     // Fixed-capacity storage: no heap allocation in the factorisation.
     using Tall = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, kMaxVariables, 6>;
-    using Square = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::ColMajor, kMaxVariables, kMaxVariables>;
     const Eigen::HouseholderQR<Tall> qr(Tall(p.A_eq.transpose()));
     const auto R = qr.matrixQR().topLeftCorner(me, me);
     const Eigen::Matrix<double, 6, 1> diag = R.diagonal().cwiseAbs();
     if (diag.minCoeff() > kQrRankTolerance * diag.maxCoeff()) {
-      const Square Q = qr.householderQ();
-      const Eigen::Matrix<double, 6, 1> w = R.transpose().triangularView<Eigen::Lower>().solve(p.b_eq);
-      e.x0 = Q.leftCols(me) * w;
-      e.N = Q.rightCols(p.nx - me);
-      e.residual = (p.A_eq * e.x0 - p.b_eq).norm();
+      e.x0 = Eigen::VectorXd::Zero(p.nx);
+      e.x0.head(me) = R.transpose().triangularView<Eigen::Lower>().solve(p.b_eq);
+      e.x0.applyOnTheLeft(qr.householderQ());
+      if (nullspace) {
+        const Eigen::Index d = p.nx - me;
+        e.N = Eigen::MatrixXd::Zero(p.nx, d);
+        e.N.bottomRows(d).setIdentity();
+        e.N.applyOnTheLeft(qr.householderQ());
+      }
+      e.residual = balanceResidual(p, e.x0);
       return e;
     }
   }

@@ -572,6 +572,34 @@ TEST_CASE("toy: the batch call on threads gives the single calls' answers") {
   }
 }
 
+TEST_CASE("toy: the balance elimination, x0 alone (Cholesky) and with its nullspace (QR reflectors)") {
+  // On every reference state: x0 alone equals the one computed beside N, both solve the balance rows, and N
+  // is orthonormal and spans the balance rows' nullspace.
+  KinematicsData data(toy());
+  const StaticsParams p = params(toy(), 0.6, 20.0);
+  int full_rank = 0;
+  for (const ReferenceState& s : referenceStates("toy")) {
+    forwardKinematics(toy(), data, s.q);
+    centerOfMass(toy(), data);
+    const StaticsProblem problem = buildStaticsProblem(toy(), data, s.g, s.contacts, p);
+    const BalanceNullspace alone = eliminateBalance(problem, /*nullspace=*/false);
+    const BalanceNullspace both = eliminateBalance(problem);
+    REQUIRE(alone.x0.size() == problem.nx);
+    CHECK((alone.x0 - both.x0).cwiseAbs().maxCoeff() <= 1e-9 * std::max(1.0, both.x0.norm()));
+    CHECK(alone.residual == doctest::Approx(both.residual).epsilon(1e-6).scale(1.0));
+    const Eigen::Index d = both.N.cols();
+    CHECK((both.N.transpose() * both.N - Eigen::MatrixXd::Identity(d, d)).cwiseAbs().maxCoeff() <= 1e-12);
+    CHECK((problem.A_eq * both.N).cwiseAbs().maxCoeff() <= 1e-9 * std::max(1.0, problem.A_eq.norm()));
+    if (both.residual <= 1e-9 * std::max(1.0, problem.b_eq.norm())) {
+      ++full_rank;
+      if (problem.nx > 6) CHECK(d == problem.nx - 6);
+      // x0 is the least-norm solution: orthogonal to the nullspace
+      CHECK((both.N.transpose() * both.x0).cwiseAbs().maxCoeff() <= 1e-9 * std::max(1.0, both.x0.norm()));
+    }
+  }
+  CHECK(full_rank > 10);
+}
+
 TEST_CASE("ANYmal C: reference states (Pinocchio + SciPy/HiGHS), LP and Ipopt-pyramid backends" *
           doctest::skip(kNoRobots)) {
   checkReferenceLp(anymalC(), "anymal_c");

@@ -80,7 +80,7 @@ class StabilityOracle {
   /// `data` is scratch space (one per thread). Without `options.forces` the lp backend decides the label
   /// and depth only (one LP): forces stay zero, torques are G and `violation` is NaN for unstable states.
   /// \throws std::invalid_argument for gradients from the ipopt backend.
-  StabilityResult check(KinematicsData& data, const Eigen::VectorXd& q, const Eigen::Vector3d& g_b,
+  StabilityResult check(KinematicsData& data, const Eigen::Ref<const Eigen::VectorXd>& q, const Eigen::Vector3d& g_b,
                         const std::array<bool, kNumLegs>& contacts, const CheckOptions& options = {}) const;
 
   /// The feasible region of the CoM projection (linearised cone, Jacobians frozen at q) and the margin of

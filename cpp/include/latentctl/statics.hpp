@@ -69,7 +69,9 @@ GroundFrame surfaceFrame(const Eigen::Vector3d& n);
 
 /// Unit inward normals (k x 3) of the pyramid with k edges inscribed in the cone (edges at pi/4 + 2 pi j/k
 /// from t1): lambda is inside iff faces * lambda >= 0.
-Eigen::Matrix<double, Eigen::Dynamic, 3> pyramidFaces(const GroundFrame& frame, double mu, int k);
+/// At most kMaxConeEdges rows, in fixed-capacity storage (no heap allocation).
+using PyramidFaces = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::ColMajor, kMaxConeEdges, 3>;
+PyramidFaces pyramidFaces(const GroundFrame& frame, double mu, int k);
 
 enum class RowKind : unsigned char { kFriction, kTorque };
 
@@ -92,8 +94,8 @@ struct StaticsProblem {
   double friction = 0.0;              ///< the oracle's mu
   /// Per contact block: the frame of its surface (n, and t1 = base x projected on its tangent plane) and its
   /// mu; `frame` and `friction` unless ContactSurfaces were given (`custom_surfaces`).
-  std::vector<GroundFrame> contact_frames;
-  std::vector<double> contact_friction;
+  std::array<GroundFrame, kNumLegs> contact_frames{};  ///< entries [0, num_contacts) are used
+  std::array<double, kNumLegs> contact_friction{};
   bool custom_surfaces = false;
   bool exact_cone = false;            ///< friction rows omitted; impose ||lambda_t|| <= mu lambda_n instead
   Eigen::VectorXd G;                  ///< gravity torques [N m]
@@ -125,6 +127,8 @@ struct BalanceNullspace {
   Eigen::MatrixXd N;
   double residual = 0.0;
 };
-BalanceNullspace eliminateBalance(const StaticsProblem& p);
+/// With `nullspace` false, x0 and the residual only (N may be left empty): the label's test of the
+/// balance-only forces needs no more.
+BalanceNullspace eliminateBalance(const StaticsProblem& p, bool nullspace = true);
 
 }  // namespace latentctl
