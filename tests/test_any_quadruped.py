@@ -218,6 +218,33 @@ def test_leg_ik_follows_the_legs_not_the_joint_order():
     assert targets.grad[k].item() == pytest.approx(fd.item(), rel=1e-5, abs=1e-7)
 
 
+def test_the_leg_ik_gradient_survives_a_straight_held_leg():
+    """J^-T g of the leg IK's backward pass: the exact solve where a leg's Jacobian is regular; where it is
+    singular (a straight leg, whose hip and knee columns are parallel), the damped inverse, finite and free of
+    the lost direction, instead of torch's error that ended a walk."""
+    import torch
+
+    from latentctl.control.contact import LEG_IK_DAMPING, inverse_transpose_times
+
+    rng = np.random.default_rng(3)
+    J = torch.as_tensor(rng.standard_normal((2, 4, 3, 3)))
+    J[1, 2, :, 2] = 2.0 * J[1, 2, :, 1]   # the knee's column parallel to the hip's: singular
+    g = torch.as_tensor(rng.standard_normal((2, 4, 3, 1)))
+    x = inverse_transpose_times(J, g)
+    assert torch.isfinite(x).all()
+    regular = torch.ones(2, 4, dtype=torch.bool)
+    regular[1, 2] = False
+    torch.testing.assert_close(x[regular], torch.linalg.solve(J[regular].transpose(-1, -2), g[regular]),
+                               rtol=0, atol=0)
+    Js, gs, xs = J[1, 2], g[1, 2], x[1, 2]
+    u, s, vh = torch.linalg.svd(Js)
+    assert s[-1] < 1e-12
+    # the damped solution's components along U: s_i / (s_i^2 + d^2) (V^T g)_i, none along the lost direction
+    expected = u @ ((s / (s**2 + LEG_IK_DAMPING**2))[:, None] * (vh @ gs))
+    torch.testing.assert_close(xs, expected, rtol=1e-9, atol=1e-12)
+    assert abs((u[:, -1] @ xs).item()) < 1e-9
+
+
 def test_a_users_urdf_from_info_to_stabilise(tmp_path, capsys):
     """A generated toy quadruped with Unitree-style leg names and no SRDF runs `info`, `generate`, `train` and
     `stabilise` from the command line: its standing pose is given once, recorded in the dataset, and used by

@@ -396,7 +396,8 @@ def test_closed_loop_walk_plans_from_the_measured_state_and_resumes(loco_run, tm
     _, root = loco_run
     cfg = WalkConfig(**{**SMALL, "iterations": 10})
     kw = dict(tracking=TrackingConfig(controller="balance"), start=start, render=False, figures=False, progress=False,
-              planning_budget=0.0)   # no time limit: every window takes its 10 steps, on any machine
+              planning_budget=0.0,   # no time limit: every window takes its 10 steps, on any machine
+              warm_start="none")     # each window's descent from its context, as the open-loop walk's
     report = closed_loop_walk(root / "loco", cfg, tmp_path / "cl", **kw)
     loop = report["closed_loop"]
     n = loop["windows_planned"]
@@ -419,7 +420,9 @@ def test_closed_loop_walk_plans_from_the_measured_state_and_resumes(loco_run, tm
 
 def test_closed_loop_planning_stops_at_its_budget(loco_run, tmp_path):
     """A budget too small for one step: every window's descent stops at its first step (the latents it
-    starts from), and the report says so. A negative budget is refused."""
+    starts from), and the report says so. Those are the nominal plan's (the default warm start): window 0
+    starts where the nominal one does, and each later one moved by the difference of its context from the
+    nominal's, which is zero when no window took a step. A negative budget is refused."""
     pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
     from latentctl.sim.closed_loop import closed_loop_walk
 
@@ -430,6 +433,10 @@ def test_closed_loop_planning_stops_at_its_budget(loco_run, tmp_path):
     n = loop["windows_planned"]
     assert n >= 1 and loop["descent_steps"] == [0] * n
     assert loop["planning_budget_s"] == pytest.approx(1e-9 * 16 / 200) and loop["window_seconds"] == 16 / 200
+    assert loop["warm_start"] == "nominal" and loop["nominal_seconds"] > 0
+    nominal = np.load(tmp_path / "cl" / "nominal" / "walk.npz")["z"]
+    np.testing.assert_array_equal(np.load(tmp_path / "cl" / "walk.npz")["z"], nominal[: 1 + 16 * n])
+    assert np.abs(nominal[1:17] - nominal[0]).max() > 1e-3    # a plan, not the standing latent repeated
     with pytest.raises(ValueError, match="planning_budget"):
         closed_loop_walk(root / "loco", cfg, tmp_path / "bad", planning_budget=-1.0, **kw)
 

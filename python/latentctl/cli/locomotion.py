@@ -4,6 +4,7 @@ planned walk in MuJoCo, or hold the standing pose on a terrain)."""
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from latentctl.flags import add_config_flags, config_from_args, output_dir, span
@@ -13,7 +14,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     from latentctl.control.walk import WalkConfig
     from latentctl.control.walk_plan import ROBOT_SCALED
     from latentctl.control.walk_terms import TERMS
-    from latentctl.sim.closed_loop import PLANNING_BUDGET, START_MODES, closed_loop_flags
+    from latentctl.sim.closed_loop import PLANNING_BUDGET, START_MODES, WARM_STARTS, closed_loop_flags
 
     p = sub.add_parser("walk", help="optimise a walking trajectory in the latent space of a locomotion model")
     p.add_argument("run", help="run directory of a latent model trained with --locomotion")
@@ -47,6 +48,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the share of a window's duration its planning may take: the descent stops early when "
                         f"it is spent, so the loop runs in real time (default {PLANNING_BUDGET:g}; 0: no limit, "
                         "every window takes --iterations steps)")
+    g.add_argument("--warm-start", default=WARM_STARTS[0], choices=WARM_STARTS,
+                   help="where each window's descent starts: the same window of a nominal open-loop plan, made "
+                        "before the walk (in OUT/nominal) and moved to this window's start (nominal, the "
+                        "default), or the last planned latent repeated (none)")
     _add_simulation_flags(g)
     p.set_defaults(func=_cmd_walk)
 
@@ -102,13 +107,16 @@ def _cmd_walk(args: argparse.Namespace) -> int:
                                   pushes=[Push.parse(p) for p in args.push], payload=args.payload,
                                   friction=args.friction, start=args.loop_start, render=not args.no_render,
                                   progress=not args.quiet, gif_seconds=args.gif_seconds,
-                                  planning_budget=args.planning_budget)
+                                  planning_budget=args.planning_budget, warm_start=args.warm_start)
         loop = report["closed_loop"]
         print(f"closed loop: {loop['windows_planned']} of {loop['windows_asked']} windows planned from the measured "
               f"state ({loop['planning_seconds_total']:.1f} s of planning for "
               f"{loop['windows_planned'] * loop['window_seconds']:.0f} s of walk; per window "
               + ", ".join(f"{t:.1f}" for t in loop["planning_seconds"]) + " s; descent steps "
               + ", ".join(str(k) for k in loop["descent_steps"]) + ")")
+        if loop["nominal_seconds"] is not None:
+            print(f"warm start: the nominal plan in {Path(args.out) / 'nominal'}, made before the walk in "
+                  f"{loop['nominal_seconds']:.1f} s")
         print(format_walk(report))
         for f in report["files"]:
             print(f"wrote {f}")

@@ -29,6 +29,7 @@ from latentctl.control.kinematics import feet as feet_of
 from latentctl.models.pose_head import rotation_between, skew
 
 IK_TOLERANCE = 1e-9      #: m, foot position residual of the core's IK
+LEG_IK_DAMPING = 0.01    #: m, the damping of a singular held leg's inverse Jacobian in the IK's gradient
 
 
 class _LegIK(torch.autograd.Function):
@@ -61,9 +62,22 @@ class _LegIK(torch.autograd.Function):
         # blocks are solved (a leg left at its seed may sit at a singular configuration, straight or folded)
         held = c[..., None, None]
         blocks = torch.where(held, blocks, torch.eye(3, dtype=blocks.dtype))
-        grad_t = torch.linalg.solve(blocks.transpose(-1, -2), g).squeeze(-1) * c[..., None].to(g)
+        grad_t = inverse_transpose_times(blocks, g).squeeze(-1) * c[..., None].to(g)
         grad_seed = grad_q * (~legs).to(grad_q)  # swing legs pass through
         return grad_t, grad_seed, None, None
+
+
+def inverse_transpose_times(J: torch.Tensor, g: torch.Tensor) -> torch.Tensor:
+    """J^-T g for a batch of leg Jacobians J (..., 3, 3) [m/rad] and vectors g (..., 3, 1). Where J is
+    singular (a held leg that a target out of reach left straight), the damped J (J^T J + d^2 I)^-1 g
+    (d = LEG_IK_DAMPING), which vanishes along the direction the leg has lost; elsewhere the exact solve."""
+    x, info = torch.linalg.solve_ex(J.transpose(-1, -2), g)
+    singular = info != 0
+    if singular.any():
+        Js = J[singular]
+        damped = Js.transpose(-1, -2) @ Js + LEG_IK_DAMPING**2 * torch.eye(3, dtype=J.dtype)
+        x[singular] = Js @ torch.linalg.solve(damped, g[singular])
+    return x
 
 
 def leg_ik(targets: torch.Tensor, q_seed: torch.Tensor, legs: torch.Tensor, robot: latentctl.Robot) -> torch.Tensor:

@@ -190,13 +190,20 @@ def open_locomotion(run: str | os.PathLike, data: str | os.PathLike | None = Non
 
 
 def optimise_window(problem: "WalkProblem", plan: WindowPlan, context: torch.Tensor, anchor: Anchor | None,
-                    on_step: Any = None, deadline: float | None = None) -> tuple[torch.Tensor, Any, dict[str, np.ndarray]]:
+                    on_step: Any = None, deadline: float | None = None,
+                    v0: torch.Tensor | None = None) -> tuple[torch.Tensor, Any, dict[str, np.ndarray]]:
     """(latents v (H, 64), the window's forward function, loss histories (steps taken + 1,)) of one window by
-    gradient descent from the last context latent repeated; a clear error if it diverges. `deadline`: a
-    `time.perf_counter()` value at which the descent stops early (`activation_maximisation`)."""
+    gradient descent from v0 (H, 64), by default the last context latent repeated; a clear error if it
+    diverges. `deadline`: a `time.perf_counter()` value at which the descent stops early
+    (`activation_maximisation`)."""
     config = problem.config
     terms, forward = problem.window_terms(plan, context, anchor if config.contact == "project" else None)
-    v0 = context[-1:].repeat(len(plan.target), 1)
+    H = len(plan.target)
+    if v0 is None:
+        v0 = context[-1:].repeat(H, 1)
+    elif tuple(v0.shape) != (H, context.shape[-1]):
+        raise ValueError(f"v0: expected shape ({H}, {context.shape[-1]}), got {tuple(v0.shape)}")
+    v0 = v0.to(context.dtype)
     res = activation_maximisation(v0, forward, terms, config.iterations, on_step, history="sums", deadline=deadline)
     if not torch.isfinite(res["variables"]).all() or any(not torch.isfinite(v[-1]) for k, v in res.items()
                                                           if k.startswith("loss_")):

@@ -11,6 +11,10 @@ Per window (a receding horizon of one stance transition):
    window starts exactly at the measured state; with `--contact project`, the held feet are anchored where
    the robot's feet are, and with `--hold-height` (the default here) the window ends with the base at the
    standing height over them, so that re-anchoring at the measured robot cannot ratchet the height down.
+   The descent starts from the nominal plan's latents of the same window (`--warm-start nominal`, the
+   default): the open-loop walk of the same configuration, planned before the walk starts, moved to this
+   window's start. A window that affords few descent steps then corrects a whole step instead of stopping
+   short of one.
 3. Track the window in MuJoCo with the chosen controller (`--controller pd | balance`), from the state the
    previous window left, under the disturbances asked for (pushes, payload, friction).
 
@@ -18,7 +22,8 @@ Planning is held to real time: a window's planning (measuring, encoding, the des
 `planning_budget` of the window's duration (default 90 %); the descent stops early, with the latents it
 has, when what is left of the budget is only the longest time a window has taken after its descent (the
 number of steps each window took is reported). The budget is what makes the loop real time on any machine;
-on the 2-core CPU, at an ordinary hour, the default 90 steps finish within it (docs/walking.md).
+on the 2-core CPU, at an ordinary hour, the default 90 steps finish within it, and with the warm start a
+budget of a fifth of real time (about 10 steps a window) still walks as far (docs/walking.md).
 
 The first window starts from the encoding of the true standing state, like the open-loop walk. A fall
 ends the walk. Windows are saved as they finish (W/windows.npz); an interrupted walk resumes by replaying the
@@ -56,7 +61,8 @@ from latentctl.sim.tracking import TrackingConfig, make_controller
 from latentctl.sim.walk_sim import write_simulation
 
 
-START_MODES = ("plan", "encode")  #: where a window's latents start; the first is the default
+START_MODES = ("plan", "encode")  #: the context a window is planned from; the first is the default
+WARM_STARTS = ("nominal", "none")  #: where a window's descent starts; the first is the default
 PLANNING_BUDGET = 0.9  #: the share of a window's duration that planning it may take (0: no limit)
 
 #: What `latentctl walk --closed-loop` uses unless its flags say otherwise: the combination that walked best
@@ -80,6 +86,22 @@ def closed_loop_flags() -> str:
     return " ".join(flag(k, v) for k, v in values.items())
 
 
+def nominal_windows(run: str | os.PathLike, config: WalkConfig, out: Path, data: str | os.PathLike | None,
+                    progress: bool) -> tuple[list[np.ndarray], list[np.ndarray], float]:
+    """The nominal plan, made before the walk starts: the open-loop walk of the same configuration from the
+    standing state, all config.iterations steps per window (`control.walk.walk`, kept in out/nominal and
+    resumed from there). Returns its latents per window ((H, d) each), the last latent of each window's
+    context ((d,) each: the window before's last, z_0 for the first), and the seconds it took."""
+    from latentctl.control.walk import walk
+
+    t0 = time.perf_counter()
+    z = walk(run, config, out=out / "nominal", data=data, progress=progress)["z"]
+    H = config.horizon
+    windows = [z[1 + w * H: 1 + (w + 1) * H] for w in range(config.windows)]
+    contexts = [z[0]] + [v[-1] for v in windows[:-1]]
+    return windows, contexts, time.perf_counter() - t0
+
+
 def measured_gravity(sim: Simulation) -> np.ndarray:
     """g_b (3,) [m/s^2]: gravity in the simulated base frame, what an IMU at rest measures."""
     rot = sim.data.xmat[sim.base].reshape(3, 3)
@@ -91,7 +113,7 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
                      pushes: Sequence[Push] = (), payload: float = 0.0, friction: float | None = None,
                      start: str = "plan", render: bool = True, figures: bool = True,
                      progress: bool = True, gif_seconds: tuple[float, float] | None = None,
-                     planning_budget: float = PLANNING_BUDGET) -> dict[str, Any]:
+                     planning_budget: float = PLANNING_BUDGET, warm_start: str = "nominal") -> dict[str, Any]:
     """Plan and track a walk window by window from the simulated robot's measured state (module docstring).
     friction: the ground's μ (default: the dataset's, which the planner and controller always assume).
     start: where each window's latents start: 'plan' (the default), the
@@ -100,9 +122,15 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     through the decoded poses and the held feet; 'encode', the encoding of the measured state.
     planning_budget: the share of a window's duration its planning may take, the descent stopping early when
     it is spent (0: no limit, every window takes config.iterations steps; results then do not depend on the
-    machine's speed). Returns the simulation report (also in out/simulation.json)."""
+    machine's speed). warm_start: where each window's descent starts: 'nominal' (the default), the nominal
+    plan's latents of the same window (`nominal_windows`, made before the walk and not counted as planning)
+    moved by the difference between this window's last context latent and the nominal one's, so that a
+    window that affords few steps starts at a whole step and only corrects it; 'none', the last context
+    latent repeated (the open-loop walk's start). Returns the simulation report (also in out/simulation.json)."""
     if start not in START_MODES:
         raise ValueError(f"start must be one of {START_MODES}, got '{start}'")
+    if warm_start not in WARM_STARTS:
+        raise ValueError(f"warm_start must be one of {WARM_STARTS}, got '{warm_start}'")
     if not (np.isfinite(planning_budget) and planning_budget >= 0):
         raise ValueError(f"planning_budget: a nonnegative share of the window's duration expected (0: no limit), "
                          f"got {planning_budget}")
@@ -122,7 +150,7 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     out_dir.mkdir(parents=True, exist_ok=True)
     # the latents depend on the simulation too: its controller, disturbances and ground
     fields = [start, config_hash(str(run), config, dataset, oracle), dataclasses.asdict(tracking),
-              [dataclasses.asdict(p) for p in pushes], payload, mu, planning_budget]
+              [dataclasses.asdict(p) for p in pushes], payload, mu, planning_budget, warm_start]
     key = hashlib.sha256(json.dumps(fields).encode()).hexdigest()[:16]
     saved: list[np.ndarray] = []
     saved_seconds: list[float] = []
@@ -134,6 +162,10 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
             saved = [old[f"z{w}"] for w in range(int(old["done"]))]
             saved_seconds = [float(t) for t in old["planning_seconds"]]
             saved_steps = [int(k) for k in old["descent_steps"]]
+
+    nominal: tuple[list[np.ndarray], list[np.ndarray], float] | None = None
+    if warm_start == "nominal":
+        nominal = nominal_windows(run, config, out_dir, data, progress)
 
     sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu, payload=payload)
     x_stand = standing_state(robot, oracle, layout)
@@ -182,7 +214,10 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
             n_steps = saved_steps[w]
         else:
             # the descent ends early enough to leave the time that finishing a window has taken
-            v, forward, history = optimise_window(problem, plans[w], context, anchor,
+            v0 = None
+            if nominal is not None:
+                v0 = torch.as_tensor(nominal[0][w]) + (context[-1] - torch.as_tensor(nominal[1][w]))
+            v, forward, history = optimise_window(problem, plans[w], context, anchor, v0=v0,
                                                   deadline=None if budget is None else t0 + budget - finishing)
             n_steps = len(next(iter(history.values()))) - 1
         descended = time.perf_counter()
@@ -236,6 +271,7 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     loop = {"start": start, "windows_planned": n, "windows_asked": config.windows, "planning_seconds": planning,
             "planning_seconds_total": float(sum(planning)), "window_seconds": H / rate,
             "planning_budget_s": budget, "descent_steps": steps, "iterations": config.iterations,
+            "warm_start": warm_start, "nominal_seconds": None if nominal is None else round(nominal[2], 3),
             "real_time": bool(max(planning, default=0.0) <= H / rate), "stopped_by_fall": bool(n < config.windows)}
     meta = walk_meta(run, config, dataset, layout, summarise_plan(plan, robot), closed_loop=loop,
                      tracking=dataclasses.asdict(tracking))
