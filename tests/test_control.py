@@ -62,6 +62,28 @@ def test_am_stops_at_its_deadline_with_the_steps_it_took(monkeypatch):
     torch.testing.assert_close(untimed["variables"], res["variables"])
 
 
+def test_am_keep_best_ends_a_diverging_descent_at_its_lowest_loss():
+    """v <- v - 0.1 grad (v^2 + 4 v^4): from v0 = 0.3 each step shrinks v; from 2 the quartic's curvature
+    makes the step overshoot and grow (2 -> -11.2 -> 2239 ...) until the loss overflows. keep_best stops at the
+    first loss over DIVERGED times the lowest and returns the iterate of the lowest loss (here v0); on a
+    converging descent it returns what the plain one does."""
+    from latentctl.control.am import DIVERGED
+
+    terms = [AMTerm("bowl", lambda v, out: (v ** 2 + 4 * v ** 4).sum(1), 0.1)]
+    plain = activation_maximisation(torch.full((1, 1), 2.0), lambda v: {}, terms, steps=20, history="sums")
+    assert not torch.isfinite(plain["variables"]).all()
+    best = activation_maximisation(torch.full((1, 1), 2.0), lambda v: {}, terms, steps=20, history="sums",
+                                   keep_best=True)
+    assert best["variables"].item() == 2.0
+    loss = best["loss_bowl"]
+    assert len(loss) == 2 and loss[-1] > DIVERGED * loss[0]    # stopped at the first diverged iterate
+    small = [activation_maximisation(torch.full((1, 1), 0.3), lambda v: {}, terms, steps=20, history="sums",
+                                     keep_best=k) for k in (False, True)]
+    torch.testing.assert_close(small[1]["variables"], small[0]["variables"], rtol=0, atol=0)
+    with pytest.raises(ValueError, match="history must be 'sums'"):
+        activation_maximisation(torch.zeros(1, 1), lambda v: {}, terms, steps=2, keep_best=True)
+
+
 @pytest.fixture(scope="module")
 def standing_episode(anymal_b):
     """A trajectory that stays at a stable three-contact pose (RF lifted, CoM shifted into the triangle)."""

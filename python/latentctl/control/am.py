@@ -13,6 +13,8 @@ from typing import Callable
 
 import torch
 
+DIVERGED = 10.0  #: keep_best: a weighted loss this many times the lowest ends the descent
+
 #: A loss on the network's outputs: (variables (B, D), outputs dict) -> per-episode loss (B,)
 Loss = Callable[[torch.Tensor, dict[str, torch.Tensor]], torch.Tensor]
 
@@ -29,7 +31,8 @@ class AMTerm:
 def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], dict[str, torch.Tensor]],
                             terms: list[AMTerm], steps: int,
                             record: Callable[[int, torch.Tensor, dict[str, torch.Tensor]], torch.Tensor | None] | None = None,
-                            history: str = "full", deadline: float | None = None) -> dict[str, torch.Tensor]:
+                            history: str = "full", deadline: float | None = None,
+                            keep_best: bool = False) -> dict[str, torch.Tensor]:
     """Run `steps` AM steps from v0 (B, D): v <- v - sum_k alpha_k grad L_k(v).
 
     history 'full' returns the trajectory of the variables (steps + 1, B, D) and of each term's per-episode
@@ -39,7 +42,10 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
     return a (B,) bool mask of episodes that stop there (certified stopping): their variables stay fixed from
     then on. `deadline`: a `time.perf_counter()` value [s] (an anytime optimiser for a real-time budget): the
     descent takes no step that would end past it, judged by the last step's duration, and every history is
-    as long as the steps taken + 1.
+    as long as the steps taken + 1. `keep_best` (history 'sums'; a controller's descent, which must return a
+    plan): the descent stops at the first iterate whose weighted loss sum_k (alpha_k / alpha_0) L_k is
+    non-finite or more than DIVERGED times the lowest so far (a step too long for the curvature there,
+    growing), and the variables returned are those of the lowest loss, not the last.
     """
     if steps < 0:
         raise ValueError("steps must be nonnegative")
@@ -47,6 +53,8 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
         raise ValueError("at least one AM term is needed")
     if history not in ("full", "sums"):
         raise ValueError("history must be 'full' or 'sums'")
+    if keep_best and history != "sums":
+        raise ValueError("keep_best returns one iterate: history must be 'sums'")
     v = v0.detach().clone()
     path = [v.clone()]
     losses: dict[str, list[torch.Tensor]] = {t.name: [] for t in terms}
@@ -55,6 +63,7 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
     scale = terms[0].alpha or 1.0
     stopped = torch.zeros(len(v), dtype=torch.bool)
     checked = time.perf_counter() if deadline is not None else 0.0
+    best, best_loss = v, float("inf")
     for t in range(steps + 1):
         v.requires_grad_(True)
         out = forward(v)
@@ -63,6 +72,12 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
             per_episode = term.loss(v, out)
             losses[term.name].append(per_episode.detach() if history == "full" else per_episode.detach().sum())
             weighted = weighted + (term.alpha / scale) * per_episode.sum()
+        if keep_best:
+            total = float(weighted)
+            if not (total <= DIVERGED * best_loss):   # non-finite, or diverging: the best iterate stands
+                break
+            if total < best_loss:
+                best, best_loss = v.detach(), total
         if record is not None:
             stop = record(t, v.detach(), {k: o.detach() for k, o in out.items()})
             if stop is not None:
@@ -78,5 +93,5 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
         v = (v.detach() - scale * g * (~stopped).to(g.dtype).reshape(-1, *([1] * (g.ndim - 1)))).detach()
         if history == "full":
             path.append(v.clone())
-    variables = torch.stack(path) if history == "full" else v.detach()[None]
+    variables = torch.stack(path) if history == "full" else (best if keep_best else v).detach()[None]
     return {"variables": variables, **{f"loss_{k}": torch.stack(values) for k, values in losses.items()}}

@@ -191,11 +191,12 @@ def open_locomotion(run: str | os.PathLike, data: str | os.PathLike | None = Non
 
 def optimise_window(problem: "WalkProblem", plan: WindowPlan, context: torch.Tensor, anchor: Anchor | None,
                     on_step: Any = None, deadline: float | None = None,
-                    v0: torch.Tensor | None = None) -> tuple[torch.Tensor, Any, dict[str, np.ndarray]]:
+                    v0: torch.Tensor | None = None,
+                    keep_best: bool = False) -> tuple[torch.Tensor, Any, dict[str, np.ndarray]]:
     """(latents v (H, 64), the window's forward function, loss histories (steps taken + 1,)) of one window by
     gradient descent from v0 (H, 64), by default the last context latent repeated; a clear error if it
-    diverges. `deadline`: a `time.perf_counter()` value at which the descent stops early
-    (`activation_maximisation`)."""
+    diverges. `deadline`: a `time.perf_counter()` value at which the descent stops early; `keep_best`: a
+    diverging descent stops, and the latents of its lowest loss are returned (`activation_maximisation`)."""
     config = problem.config
     terms, forward = problem.window_terms(plan, context, anchor if config.contact == "project" else None)
     H = len(plan.target)
@@ -204,9 +205,11 @@ def optimise_window(problem: "WalkProblem", plan: WindowPlan, context: torch.Ten
     elif tuple(v0.shape) != (H, context.shape[-1]):
         raise ValueError(f"v0: expected shape ({H}, {context.shape[-1]}), got {tuple(v0.shape)}")
     v0 = v0.to(context.dtype)
-    res = activation_maximisation(v0, forward, terms, config.iterations, on_step, history="sums", deadline=deadline)
-    if not torch.isfinite(res["variables"]).all() or any(not torch.isfinite(v[-1]) for k, v in res.items()
-                                                          if k.startswith("loss_")):
+    res = activation_maximisation(v0, forward, terms, config.iterations, on_step, history="sums", deadline=deadline,
+                                  keep_best=keep_best)
+    # (with keep_best the last loss may be the diverged one that ended the descent; the latents are the best)
+    if not torch.isfinite(res["variables"]).all() or (not keep_best and any(
+            not torch.isfinite(v[-1]) for k, v in res.items() if k.startswith("loss_"))):
         raise ValueError(f"window ({plan.start} -> {plan.end}): the descent diverged (non-finite latents or "
                          f"losses); lower alpha or the term weights")
     return res["variables"][0], forward, {k[5:]: v.numpy() for k, v in res.items() if k.startswith("loss_")}

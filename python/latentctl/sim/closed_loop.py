@@ -217,7 +217,8 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
             v0 = None
             if nominal is not None:
                 v0 = torch.as_tensor(nominal[0][w]) + (context[-1] - torch.as_tensor(nominal[1][w]))
-            v, forward, history = optimise_window(problem, plans[w], context, anchor, v0=v0,
+            # a controller must return a plan: a descent that diverges ends at its best latents
+            v, forward, history = optimise_window(problem, plans[w], context, anchor, v0=v0, keep_best=True,
                                                   deadline=None if budget is None else t0 + budget - finishing)
             n_steps = len(next(iter(history.values()))) - 1
         descended = time.perf_counter()
