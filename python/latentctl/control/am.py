@@ -73,7 +73,7 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
             losses[term.name].append(per_episode.detach() if history == "full" else per_episode.detach().sum())
             weighted = weighted + (term.alpha / scale) * per_episode.sum()
         if keep_best:
-            total = float(weighted)
+            total = float(weighted.detach())
             if not (total <= DIVERGED * best_loss):   # non-finite, or diverging: the best iterate stands
                 break
             if total < best_loss:
