@@ -128,6 +128,7 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
                                 pushes=[push], out=out / "walk-push", gif_seconds=shown, figures=False))
     stage("push, closed loop", (out / "walk-closed-loop-push" / "simulation.json").is_file(),
           lambda: closed_loop_walk(out / "locomotion", loop_cfg, out / "walk-closed-loop-push", data=data_dir,
+                                   nominal_dir=out / "walk-closed-loop" / "nominal",   # the same plan, made once
                                    tracking=TrackingConfig(**CLOSED_LOOP_DEFAULTS["tracking"]), pushes=[push],
                                    gif_seconds=shown, figures=False, progress=False))
     report = write_report(out, dataset, params, timings)
@@ -291,7 +292,7 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         format_walk(files["walk"]), "",
         "![walk](walk/walk.gif)", "", "![stances and contacts](walk/stances.png)", "", "![joints](walk/joints.png)", "",
         "![base](walk/base.png)", "",
-        f"Closed loop: `latentctl walk --closed-loop` (its defaults: `{closed_loop_flags()}`), each window planned from the simulated robot's measured state and tracked by the "
+        f"Closed loop: `latentctl walk --closed-loop` (its defaults: `{closed_loop_flags()}`), each window planned from the simulated robot's measured state, its descent warm-started from a nominal plan made before the walk, and tracked by the "
         "balance controller (planning "
         f"{files['walk-closed-loop']['closed_loop']['planning_seconds_total']:.0f} s in all):", "",
         format_walk(files["walk-closed-loop"]), "",

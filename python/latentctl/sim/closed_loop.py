@@ -89,13 +89,13 @@ def closed_loop_flags() -> str:
 def nominal_windows(run: str | os.PathLike, config: WalkConfig, out: Path, data: str | os.PathLike | None,
                     progress: bool) -> tuple[list[np.ndarray], list[np.ndarray], float]:
     """The nominal plan, made before the walk starts: the open-loop walk of the same configuration from the
-    standing state, all config.iterations steps per window (`control.walk.walk`, kept in out/nominal and
-    resumed from there). Returns its latents per window ((H, d) each), the last latent of each window's
+    standing state, all config.iterations steps per window (`control.walk.walk`, kept in the directory `out`
+    and resumed from there; a plan of another configuration there is re-planned). Returns its latents per window ((H, d) each), the last latent of each window's
     context ((d,) each: the window before's last, z_0 for the first), and the seconds it took."""
     from latentctl.control.walk import walk
 
     t0 = time.perf_counter()
-    z = walk(run, config, out=out / "nominal", data=data, progress=progress)["z"]
+    z = walk(run, config, out=out, data=data, progress=progress)["z"]
     H = config.horizon
     windows = [z[1 + w * H: 1 + (w + 1) * H] for w in range(config.windows)]
     contexts = [z[0]] + [v[-1] for v in windows[:-1]]
@@ -113,7 +113,8 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
                      pushes: Sequence[Push] = (), payload: float = 0.0, friction: float | None = None,
                      start: str = "plan", render: bool = True, figures: bool = True,
                      progress: bool = True, gif_seconds: tuple[float, float] | None = None,
-                     planning_budget: float = PLANNING_BUDGET, warm_start: str = "nominal") -> dict[str, Any]:
+                     planning_budget: float = PLANNING_BUDGET, warm_start: str = "nominal",
+                     nominal_dir: str | os.PathLike | None = None) -> dict[str, Any]:
     """Plan and track a walk window by window from the simulated robot's measured state (module docstring).
     friction: the ground's μ (default: the dataset's, which the planner and controller always assume).
     start: where each window's latents start: 'plan' (the default), the
@@ -126,7 +127,8 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     plan's latents of the same window (`nominal_windows`, made before the walk and not counted as planning)
     moved by the difference between this window's last context latent and the nominal one's, so that a
     window that affords few steps starts at a whole step and only corrects it; 'none', the last context
-    latent repeated (the open-loop walk's start). Returns the simulation report (also in out/simulation.json)."""
+    latent repeated (the open-loop walk's start). nominal_dir: where the nominal plan is kept (default
+    out/nominal; walks of the same configuration may share one). Returns the simulation report (also in out/simulation.json)."""
     if start not in START_MODES:
         raise ValueError(f"start must be one of {START_MODES}, got '{start}'")
     if warm_start not in WARM_STARTS:
@@ -165,7 +167,8 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
 
     nominal: tuple[list[np.ndarray], list[np.ndarray], float] | None = None
     if warm_start == "nominal":
-        nominal = nominal_windows(run, config, out_dir, data, progress)
+        nominal = nominal_windows(run, config, Path(nominal_dir) if nominal_dir else out_dir / "nominal", data,
+                                  progress)
 
     sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu, payload=payload)
     x_stand = standing_state(robot, oracle, layout)
