@@ -62,11 +62,13 @@ struct RandomNet {
 };
 
 /// A latent-model-shaped chain: encoder 2 x ELU, posterior mean (linear), head 3 x ELU, logit.
-RandomNet randomNetwork(int d, std::mt19937& rng) {
+/// The latent model's chain, narrowed: encoder, posterior mean, stability head.
+const std::vector<std::pair<int, bool>> kLatentShape = {{48, true}, {48, true}, {8, false}, {32, true},
+                                                        {32, true}, {32, true}, {1, false}};
+
+RandomNet randomNetwork(int d, std::mt19937& rng, const std::vector<std::pair<int, bool>>& shape = kLatentShape) {
   std::normal_distribution<float> n(0.0f, 1.0f);
   std::uniform_real_distribution<float> u(0.5f, 2.0f);
-  const std::vector<std::pair<int, bool>> shape = {{48, true}, {48, true}, {8, false}, {32, true}, {32, true},
-                                                   {32, true}, {1, false}};
   RandomNet net;
   int width = d;
   for (const auto& [out, elu] : shape) {
@@ -198,6 +200,36 @@ TEST_CASE("a latent-model-shaped network against a double-precision evaluation; 
     CHECK(positive < n - n / 10);
   }
   setNumThreads(threads_before);
+}
+
+TEST_CASE("one state through layers of every width class: whole register blocks, part blocks, a tail") {
+  // The single-state path keeps sums of 16 rows in a register, 256 rows a block (with AVX-512): 300 rows are
+  // a block, two registers and 12 rows left over; 37 are two registers and 5; 7 fit no register.
+  std::mt19937 rng(11);
+  const int d = 23;
+  const RandomNet spec = randomNetwork(d, rng, {{300, true}, {37, true}, {7, true}, {16, true}, {1, false}});
+  const NetworkOracle net(spec.layers, spec.mean, spec.std);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  const long n = 200;
+  std::vector<float> X(n * d), p(n);
+  for (long i = 0; i < n; ++i)
+    for (int j = 0; j < d; ++j) X[i * d + j] = spec.mean[j] + 2.0f * spec.std[j] * g(rng);
+  net.probabilities(X.data(), n, p.data());
+  double worst_ref = 0.0, worst_batch = 0.0;
+  int positive = 0;
+  for (long i = 0; i < n; ++i) {
+    const Eigen::Map<const Eigen::VectorXf> x(&X[i * d], d);
+    const double ref = reference(spec.layers, spec.mean.cast<double>(), spec.std.cast<double>(), x.cast<double>());
+    const float single = net.probability(x);
+    worst_ref = std::max(worst_ref, std::abs(single - ref));
+    worst_batch = std::max(worst_batch, static_cast<double>(std::abs(single - p[i])));
+    positive += ref > 0.5;
+  }
+  INFO("largest |single - p_ref| ", worst_ref, ", largest |single - batch| ", worst_batch);
+  CHECK(worst_ref < 2e-6);
+  CHECK(worst_batch < 1e-6);
+  CHECK(positive > n / 10);
+  CHECK(positive < n - n / 10);
 }
 
 TEST_CASE("the LCNET001 file format, as described, loads; save writes the same bytes") {
