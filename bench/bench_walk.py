@@ -50,8 +50,12 @@ def test_window_descent_step(benchmark, loco_run):
 def test_plan_and_simulate_one_cycle(benchmark, loco_run, tmp_path):
     from latentctl.sim.walk_sim import simulate_walk
 
+    # Timed: the default plan. Run once with --benchmark-disable (the test command): 20 descent steps a window,
+    # the same code path at a fifteenth of the descent.
+    cfg = WalkConfig(cycles=1) if benchmark.enabled else WalkConfig(cycles=1, iterations=20)
+
     def plan_and_simulate():
-        walk(loco_run / "loco", WalkConfig(cycles=1), out=tmp_path / "walk", progress=False)
+        walk(loco_run / "loco", cfg, out=tmp_path / "walk", progress=False)
         simulate_walk(tmp_path / "walk", render=False, figures=False)
 
     benchmark.extra_info.update(states=1 + 8 * H)

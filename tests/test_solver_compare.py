@@ -3,7 +3,12 @@ the core's on the problems the oracle solves, and the rows say so."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import pytest
+
 import latentctl
+from latentctl import solver_compare
 from latentctl.solver_compare import format_comparison, load_proxqp, solver_timings
 from helpers import random_static_states
 
@@ -26,3 +31,26 @@ def test_solvers_agree_with_the_core_on_the_oracles_problems(anymal_b):
             assert r["largest_difference"] == 0.0
     text = format_comparison({"states": 60, "solvers": rows, "peer": []})
     assert "| depth LP | 60 | HiGHS dual simplex (SciPy) |" in text and "latentctl[peers]" in text
+
+
+def test_preload_loads_missing_dependencies_first_and_refuses_a_cycle(tmp_path, monkeypatch):
+    """cmeel's libraries: a library whose dependency the loader cannot find gets that dependency loaded first
+    (from cmeel.prefix/lib); a dependency cycle raises the loader's error instead of recursing for ever."""
+    needs = {"liba.so": "libb.so", "libb.so": "libc.so", "libc.so": None, "libx.so": "liby.so", "liby.so": "libx.so"}
+    for name in needs:
+        (tmp_path / name).touch()
+    loaded: list[str] = []
+
+    def fake_cdll(path: str, mode: int = 0):
+        name = Path(path).name
+        need = needs[name]
+        if need is not None and need not in loaded:
+            raise OSError(f"{need}: cannot open shared object file: No such file or directory")
+        loaded.append(name)
+
+    monkeypatch.setattr(solver_compare, "CMEEL_LIB", tmp_path)
+    monkeypatch.setattr(solver_compare.ctypes, "CDLL", fake_cdll)
+    solver_compare._preload("liba.so")
+    assert loaded == ["libc.so", "libb.so", "liba.so"]
+    with pytest.raises(OSError, match="libx.so: cannot open"):
+        solver_compare._preload("libx.so")

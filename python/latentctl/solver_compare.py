@@ -30,18 +30,20 @@ CMEEL_LIB = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix" / "lib"
 _MISSING = re.compile(r"(lib[^\s:/]+\.so[.\d]*): cannot open shared object file")
 
 
-def _preload(name: str, depth: int = 0) -> None:
+def _preload(name: str, loading: frozenset[str] = frozenset()) -> None:
     """Load cmeel's `name` and, first, each library it needs that the loader cannot find: cmeel wheels keep
-    them in cmeel.prefix/lib, which is not on the loader's path unless LD_LIBRARY_PATH was set at start."""
+    them in cmeel.prefix/lib, which is not on the loader's path unless LD_LIBRARY_PATH was set at start.
+    `loading`: the libraries whose load is under way further up, so that a cycle raises instead of recursing."""
+    loading = loading | {name}
     for _ in range(32):  # each pass loads one more missing dependency first
         try:
             ctypes.CDLL(str(CMEEL_LIB / name), mode=ctypes.RTLD_LOCAL)
             return
         except OSError as e:
             need = _MISSING.search(str(e))
-            if need is None or need.group(1) == name or depth > 32 or not (CMEEL_LIB / need.group(1)).exists():
+            if need is None or need.group(1) in loading or not (CMEEL_LIB / need.group(1)).exists():
                 raise
-            _preload(need.group(1), depth + 1)
+            _preload(need.group(1), loading)
     raise OSError(f"{name}: its dependencies in {CMEEL_LIB} did not resolve")
 
 
