@@ -8,6 +8,9 @@ the base optionally lowered by `--crouch` metres (a smaller lever for the ground
 
     python scripts/push_reflex.py W --forces 140 160 200 --reflex none down [--out-step 0.1] [--crouch 0.08]
 
+`--standing` pushes the robot standing still on four feet at the walk's first pose instead (the balance
+controller holding it): the bound of a robot that has every foot down when the push comes.
+
 An estimate of the impulse that tips the robot over its support edge (printed with --bound): the base's
 kinetic energy about the edge, (J h)^2 / (2 m (d^2 + h^2)), against the potential barrier
 m g (sqrt(d^2 + h^2) - h), with h the CoM's height over the held feet and d its distance from the edge it
@@ -94,9 +97,16 @@ def main() -> None:
     ap.add_argument("--crouch", type=float, default=0.0, help="[m] the base lowered by this")
     ap.add_argument("--seconds-after", type=float, default=4.0, help="[s] simulated after the push")
     ap.add_argument("--bound", action="store_true", help="also print the tipping-impulse estimate at the push")
+    ap.add_argument("--standing", action="store_true",
+                    help="push the robot standing still on four feet at the walk's first pose instead of walking")
     a = ap.parse_args()
     plan, meta = load_walk(a.walk)
     robot = robot_from({"robot": meta["robot"], **meta.get("robot_files", {})})
+    if a.standing:
+        steps = int(round((a.at + a.seconds_after) * float(meta.get("rate_hz", RATE_HZ)))) + 1
+        q = np.repeat(plan["q"][:1], steps, axis=0)
+        plan = {"q": q, "feet": robot.foot_positions(q), "com": robot.center_of_mass(q),
+                "contacts": np.ones((steps, 4), dtype=bool)}
     if a.bound:
         k = int(round(a.at * float(meta.get("rate_hz", RATE_HZ))))
         for direction in (1.0, -1.0):
