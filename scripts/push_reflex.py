@@ -9,7 +9,8 @@ the base optionally lowered by `--crouch` metres (a smaller lever for the ground
     python scripts/push_reflex.py W --forces 140 160 200 --reflex none down [--out-step 0.1] [--crouch 0.08]
 
 `--standing` pushes the robot standing still on four feet at the walk's first pose instead (the balance
-controller holding it): the bound of a robot that has every foot down when the push comes.
+controller holding it; no reflex, there being no swinging foot): the bound of a robot that has every foot
+down when the push comes.
 
 An estimate of the impulse that tips the robot over its support edge (printed with --bound): the base's
 kinetic energy about the edge, (J h)^2 / (2 m (d^2 + h^2)), against the potential barrier
@@ -102,7 +103,8 @@ def main() -> None:
     a = ap.parse_args()
     plan, meta = load_walk(a.walk)
     robot = robot_from({"robot": meta["robot"], **meta.get("robot_files", {})})
-    if a.standing:
+    if a.standing:  # no foot swings: the reflexes have nothing to put down, so the plan is only kept
+        a.reflex = ["none"]
         steps = int(round((a.at + a.seconds_after) * float(meta.get("rate_hz", RATE_HZ)))) + 1
         q = np.repeat(plan["q"][:1], steps, axis=0)
         plan = {"q": q, "feet": robot.foot_positions(q), "com": robot.center_of_mass(q),

@@ -40,9 +40,11 @@ def test_preload_loads_missing_dependencies_first_and_refuses_a_cycle(tmp_path, 
     for name in needs:
         (tmp_path / name).touch()
     loaded: list[str] = []
+    tried: list[str] = []
 
     def fake_cdll(path: str, mode: int = 0):
         name = Path(path).name
+        tried.append(name)
         need = needs[name]
         if need is not None and need not in loaded:
             raise OSError(f"{need}: cannot open shared object file: No such file or directory")
@@ -52,5 +54,7 @@ def test_preload_loads_missing_dependencies_first_and_refuses_a_cycle(tmp_path, 
     monkeypatch.setattr(solver_compare.ctypes, "CDLL", fake_cdll)
     solver_compare._preload("liba.so")
     assert loaded == ["libc.so", "libb.so", "liba.so"]
+    tried.clear()
     with pytest.raises(OSError, match="libx.so: cannot open"):
         solver_compare._preload("libx.so")
+    assert tried == ["libx.so", "liby.so"]  # y needs x, whose load is under way: raised at once

@@ -59,25 +59,31 @@ constexpr int kLanes = 16, kAccumulators = 16;
 /// registers while the columns stream through, one broadcast and NA fused multiply-adds per column. (Eigen's
 /// GEMV re-reads and re-writes its partial sums; on one state this is 1.5x faster, bounded by the weights'
 /// stream from L2.) Each sum is b + w_0 x_0 + w_1 x_1 + ... in column order.
+/// (The loops over the NA registers are unrolled by pragma: GCC unrolls them by itself only at -O3, and at
+/// -O2 the sums would live on the stack, slower than Eigen.)
 template <int NA>
 void gemvRegisters(const float* W, long ld, long cols, const float* x, const float* b, float* y) {
   __m512 acc[NA];
+#pragma GCC unroll 16
   for (int i = 0; i < NA; ++i) acc[i] = _mm512_loadu_ps(b + kLanes * i);
   for (long j = 0; j < cols; ++j) {
     const __m512 xj = _mm512_set1_ps(x[j]);
     const float* column = W + j * ld;
+#pragma GCC unroll 16
     for (int i = 0; i < NA; ++i) acc[i] = _mm512_fmadd_ps(_mm512_loadu_ps(column + kLanes * i), xj, acc[i]);
   }
+#pragma GCC unroll 16
   for (int i = 0; i < NA; ++i) _mm512_storeu_ps(y + kLanes * i, acc[i]);
 }
 
-/// gemvRegisters<na> for a run-time na in [1, NA].
+/// gemvRegisters<na> for a run-time na in [1, NA] (affine never asks for another).
 template <int NA>
 void gemvRegisters(int na, const float* W, long ld, long cols, const float* x, const float* b, float* y) {
-  if constexpr (NA > 0) {
-    if (na == NA) return gemvRegisters<NA>(W, ld, cols, x, b, y);
-    gemvRegisters<NA - 1>(na, W, ld, cols, x, b, y);
-  }
+  static_assert(NA >= 1);
+  if (na == NA) return gemvRegisters<NA>(W, ld, cols, x, b, y);
+  if constexpr (NA > 1) return gemvRegisters<NA - 1>(na, W, ld, cols, x, b, y);
+  throw std::logic_error("gemvRegisters: " + std::to_string(na) + " registers asked, 1-" + std::to_string(NA) +
+                         " available");
 }
 #endif
 

@@ -61,11 +61,11 @@ struct RandomNet {
   Eigen::VectorXf mean, std;
 };
 
-/// A latent-model-shaped chain: encoder 2 x ELU, posterior mean (linear), head 3 x ELU, logit.
-/// The latent model's chain, narrowed: encoder, posterior mean, stability head.
+/// The latent model's chain, narrowed: encoder 2 x ELU, posterior mean (linear), head 3 x ELU, logit.
 const std::vector<std::pair<int, bool>> kLatentShape = {{48, true}, {48, true}, {8, false}, {32, true},
                                                         {32, true}, {32, true}, {1, false}};
 
+/// Random weights (scaled by 1/sqrt(fan-in)) and input statistics for a chain of (rows, elu) layers after d inputs.
 RandomNet randomNetwork(int d, std::mt19937& rng, const std::vector<std::pair<int, bool>>& shape = kLatentShape) {
   std::normal_distribution<float> n(0.0f, 1.0f);
   std::uniform_real_distribution<float> u(0.5f, 2.0f);
@@ -202,34 +202,57 @@ TEST_CASE("a latent-model-shaped network against a double-precision evaluation; 
   setNumThreads(threads_before);
 }
 
-TEST_CASE("one state through layers of every width class: whole register blocks, part blocks, a tail") {
-  // The single-state path keeps sums of 16 rows in a register, 256 rows a block (with AVX-512): 300 rows are
-  // a block, two registers and 12 rows left over; 37 are two registers and 5; 7 fit no register.
+TEST_CASE("one state through a layer of every width up to two register blocks and beyond") {
+  // With AVX-512 the single-state path keeps the sums of 16 rows in a register, 256 rows a block: every
+  // width from 1 to 530 covers 0-15 registers after 0, 1 or 2 whole blocks, exact multiples of 256, and
+  // tails of 1-15 rows. Each width is a hidden ELU layer between a 23-input layer of 40 rows and the logit,
+  // checked on 8 states against a double-precision evaluation and the batch path.
   std::mt19937 rng(11);
   const int d = 23;
-  const RandomNet spec = randomNetwork(d, rng, {{300, true}, {37, true}, {7, true}, {16, true}, {1, false}});
-  const NetworkOracle net(spec.layers, spec.mean, spec.std);
   std::normal_distribution<float> g(0.0f, 1.0f);
-  const long n = 200;
-  std::vector<float> X(n * d), p(n);
-  for (long i = 0; i < n; ++i)
-    for (int j = 0; j < d; ++j) X[i * d + j] = spec.mean[j] + 2.0f * spec.std[j] * g(rng);
-  net.probabilities(X.data(), n, p.data());
   double worst_ref = 0.0, worst_batch = 0.0;
-  int positive = 0;
-  for (long i = 0; i < n; ++i) {
-    const Eigen::Map<const Eigen::VectorXf> x(&X[i * d], d);
-    const double ref = reference(spec.layers, spec.mean.cast<double>(), spec.std.cast<double>(), x.cast<double>());
-    const float single = net.probability(x);
-    worst_ref = std::max(worst_ref, std::abs(single - ref));
-    worst_batch = std::max(worst_batch, static_cast<double>(std::abs(single - p[i])));
-    positive += ref > 0.5;
+  int worst_width = 0;
+  for (int width = 1; width <= 530; ++width) {
+    const RandomNet spec = randomNetwork(d, rng, {{40, true}, {width, true}, {1, false}});
+    const NetworkOracle net(spec.layers, spec.mean, spec.std);
+    const long n = 8;
+    std::vector<float> X(n * d), p(n);
+    for (long i = 0; i < n; ++i)
+      for (int j = 0; j < d; ++j) X[i * d + j] = spec.mean[j] + 2.0f * spec.std[j] * g(rng);
+    net.probabilities(X.data(), n, p.data());
+    for (long i = 0; i < n; ++i) {
+      const Eigen::Map<const Eigen::VectorXf> x(&X[i * d], d);
+      const double ref = reference(spec.layers, spec.mean.cast<double>(), spec.std.cast<double>(), x.cast<double>());
+      const float single = net.probability(x);
+      if (std::abs(single - ref) > worst_ref) worst_ref = std::abs(single - ref), worst_width = width;
+      worst_batch = std::max(worst_batch, static_cast<double>(std::abs(single - p[i])));
+    }
   }
-  INFO("largest |single - p_ref| ", worst_ref, ", largest |single - batch| ", worst_batch);
+  INFO("largest |single - p_ref| ", worst_ref, " (width ", worst_width, "), largest |single - batch| ", worst_batch);
   CHECK(worst_ref < 2e-6);
   CHECK(worst_batch < 1e-6);
-  CHECK(positive > n / 10);
-  CHECK(positive < n - n / 10);
+}
+
+TEST_CASE("one state through the latent model's own widths (256, 64) matches the double reference") {
+  std::mt19937 rng(12);
+  const int d = 51;
+  const RandomNet spec = randomNetwork(d, rng, {{256, true}, {256, true}, {64, false}, {64, true}, {64, true},
+                                                {64, true}, {1, false}});
+  const NetworkOracle net(spec.layers, spec.mean, spec.std);
+  std::normal_distribution<float> g(0.0f, 1.0f);
+  double worst = 0.0;
+  int positive = 0;
+  for (int i = 0; i < 200; ++i) {
+    Eigen::VectorXf x(d);
+    for (int j = 0; j < d; ++j) x[j] = spec.mean[j] + 2.0f * spec.std[j] * g(rng);
+    const double ref = reference(spec.layers, spec.mean.cast<double>(), spec.std.cast<double>(), x.cast<double>());
+    worst = std::max(worst, std::abs(net.probability(x) - ref));
+    positive += ref > 0.5;
+  }
+  INFO("largest |single - p_ref| ", worst);
+  CHECK(worst < 2e-6);
+  CHECK(positive > 20);  // both classes present
+  CHECK(positive < 180);
 }
 
 TEST_CASE("the LCNET001 file format, as described, loads; save writes the same bytes") {
