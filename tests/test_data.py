@@ -159,6 +159,9 @@ def test_actuation_preset_lets_torques_decide(tmp_path):
 def test_same_seed_is_byte_identical_whatever_the_workers(small, tmp_path):
     two = generate(make_config(**SMALL), tmp_path / "two", workers=2, progress=False)
     assert _bytes(two.path) == _bytes(small.path)
+    # generate keeps the columns its validation read: they are the shards' as read afresh
+    kept, fresh = two.columns(), Dataset(two.path).columns()
+    assert kept.keys() == fresh.keys() and all(np.array_equal(kept[k], fresh[k]) for k in fresh)
     other_seed = generate(make_config(n=120, shard_size=120, seed=1), tmp_path / "seed1", workers=1, progress=False)
     assert _bytes(other_seed.path)[shard_name(0)] != _bytes(small.path)[shard_name(0)]
 

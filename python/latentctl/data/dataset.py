@@ -247,29 +247,36 @@ class Dataset:
             raise ValueError(f"shard {path.name} is missing (the dataset is incomplete: rerun generate to finish it)")
         return read_shard(path, self.fingerprint, self.shard_rows(k), k, checksum=self.checksums, terrain=self.terrain)
 
-    def validate(self) -> list[ShardProblem]:
-        """Problems of every shard (empty when the dataset is complete and intact)."""
-        problems = []
+    def validate(self, keep_columns: bool = False) -> list[ShardProblem]:
+        """Problems of every shard (empty when the dataset is complete and intact). keep_columns: when there
+        are none, keep the columns of the shards just read, so that `columns()` does not read them again
+        (the summary after `generate`); it holds the whole dataset in memory, as `columns()` does."""
+        problems, tables = [], []
         for k in range(self.num_shards):
             try:
-                self.read_shard(k)
+                tables.append(self.read_shard(k))
             except ValueError as e:
                 problems.append(ShardProblem(shard_name(k), str(e)))
+        if keep_columns and not problems and self._columns is None:
+            self._columns = self._numpy_columns(pa.concat_tables(tables))
         return problems
 
     def table(self) -> pa.Table:
         return pa.concat_tables([self.read_shard(k) for k in range(self.num_shards)])
+
+    def _numpy_columns(self, table: pa.Table) -> dict[str, np.ndarray]:
+        columns = {}
+        for name, (width, _) in columns_of(self.terrain).items():
+            col = table.column(name).combine_chunks()
+            columns[name] = np.asarray(col.flatten()).reshape(-1, width) if width else np.asarray(col)
+        return columns
 
     def columns(self, split: str | None = None) -> dict[str, np.ndarray]:
         """All columns as NumPy arrays (lists as (N, width)); split 'train', 'test' or None (all)."""
         if split not in (None, "train", "test"):
             raise ValueError(f"split must be 'train', 'test' or None, got '{split}'")
         if self._columns is None:
-            table = self.table()
-            self._columns = {}
-            for name, (width, _) in columns_of(self.terrain).items():
-                col = table.column(name).combine_chunks()
-                self._columns[name] = np.asarray(col.flatten()).reshape(-1, width) if width else np.asarray(col)
+            self._columns = self._numpy_columns(self.table())
         out = dict(self._columns)
         if split is not None:
             keep = out["test"] if split == "test" else ~out["test"]

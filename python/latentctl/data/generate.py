@@ -305,7 +305,7 @@ def _generate(config: GenerationConfig, out: Path, workers: int, progress: bool,
     finally:
         bar.close()
     elapsed = time.perf_counter() - t0
-    problems = dataset.validate()
+    problems = dataset.validate(keep_columns=True)  # the summary below reads nothing again
     if problems:
         raise ValueError("dataset incomplete after generation: " + "; ".join(f"{p.name}: {p.reason}" for p in problems))
     from latentctl.data.summary import summarise
