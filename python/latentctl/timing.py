@@ -66,8 +66,8 @@ def oracle_timings(run: str, x: np.ndarray, q: np.ndarray, g: np.ndarray, contac
     rows = [
         (f"network ({kind}), torch eager, single state", "network", lambda: torch_single(), single),
         (f"network ({kind}), torch eager, batch of {n}", "network", torch_batch, n),
-        (f"network ({kind}), C++ (Eigen), single state", "network", lambda: [net.probabilities(x32[i]) for i in range(single)], single),
-        (f"network ({kind}), C++ (Eigen), batch of {n}", "network", lambda: net.probabilities(x32), n),
+        (f"network ({kind}), C++, single state", "network", lambda: [net.probabilities(x32[i]) for i in range(single)], single),
+        (f"network ({kind}), C++, batch of {n}", "network", lambda: net.probabilities(x32), n),
         ("analytical lp (label), single state", "analytical",
          lambda: [lp.label(q[i], g[i], contacts[i]) for i in range(single)], single),
         (f"analytical lp (label), batch of {n}", "analytical",
