@@ -80,6 +80,12 @@ def test_am_keep_best_ends_a_diverging_descent_at_its_lowest_loss():
     small = [activation_maximisation(torch.full((1, 1), 0.3), lambda v: {}, terms, steps=20, history="sums",
                                      keep_best=k) for k in (False, True)]
     torch.testing.assert_close(small[1]["variables"], small[0]["variables"], rtol=0, atol=0)
+    # a loss below zero (the same bowl lowered by 5) converges alike: divergence is measured from the lowest
+    lowered = [AMTerm("bowl", lambda v, out: (v ** 2 + 4 * v ** 4 - 5.0).sum(1), 0.1)]
+    below = activation_maximisation(torch.full((1, 1), 0.3), lambda v: {}, lowered, steps=20, history="sums",
+                                    keep_best=True)
+    assert len(below["loss_bowl"]) == 21
+    torch.testing.assert_close(below["variables"], small[0]["variables"], rtol=0, atol=0)
     with pytest.raises(ValueError, match="history must be 'sums'"):
         activation_maximisation(torch.zeros(1, 1), lambda v: {}, terms, steps=2, keep_best=True)
 

@@ -44,8 +44,8 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
     descent takes no step that would end past it, judged by the last step's duration, and every history is
     as long as the steps taken + 1. `keep_best` (history 'sums'; a controller's descent, which must return a
     plan): the descent stops at the first iterate whose weighted loss sum_k (alpha_k / alpha_0) L_k is
-    non-finite or more than DIVERGED times the lowest so far (a step too long for the curvature there,
-    growing), and the variables returned are those of the lowest loss, not the last.
+    non-finite or more than DIVERGED times the lowest so far (more than (DIVERGED - 1) |lowest| above it;
+    a step too long for the curvature there, growing), and the variables returned are those of the lowest loss, not the last.
     """
     if steps < 0:
         raise ValueError("steps must be nonnegative")
@@ -74,7 +74,9 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
             weighted = weighted + (term.alpha / scale) * per_episode.sum()
         if keep_best:
             total = float(weighted.detach())
-            if not (total <= DIVERGED * best_loss):   # non-finite, or diverging: the best iterate stands
+            # non-finite, or diverging (DIVERGED times the lowest, measured from it so that a loss below zero
+            # is judged alike): the best iterate stands
+            if not (total <= best_loss + (DIVERGED - 1.0) * abs(best_loss)):
                 break
             if total < best_loss:
                 best, best_loss = v.detach(), total

@@ -90,8 +90,9 @@ def nominal_windows(run: str | os.PathLike, config: WalkConfig, out: Path, data:
                     progress: bool) -> tuple[list[np.ndarray], list[np.ndarray], float]:
     """The nominal plan, made before the walk starts: the open-loop walk of the same configuration from the
     standing state, all config.iterations steps per window (`control.walk.walk`, kept in the directory `out`
-    and resumed from there; a plan of another configuration there is re-planned). Returns its latents per window ((H, d) each), the last latent of each window's
-    context ((d,) each: the window before's last, z_0 for the first), and the seconds it took."""
+    and resumed from there; a plan of another configuration there is re-planned). Returns its latents per
+    window ((H, d) each), the last latent of each window's context ((d,) each: the window before's last, z_0
+    for the first), and the seconds it took."""
     from latentctl.control.walk import walk
 
     t0 = time.perf_counter()
@@ -165,10 +166,12 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
             saved_seconds = [float(t) for t in old["planning_seconds"]]
             saved_steps = [int(k) for k in old["descent_steps"]]
 
-    nominal: tuple[list[np.ndarray], list[np.ndarray], float] | None = None
+    nominal_v: list[np.ndarray] | None = None   # the nominal plan's latents and context latent, per window
+    nominal_ctx: list[np.ndarray] = []
+    nominal_seconds: float | None = None
     if warm_start == "nominal":
-        nominal = nominal_windows(run, config, Path(nominal_dir) if nominal_dir else out_dir / "nominal", data,
-                                  progress)
+        nominal_v, nominal_ctx, nominal_seconds = nominal_windows(
+            run, config, Path(nominal_dir) if nominal_dir else out_dir / "nominal", data, progress)
 
     sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu, payload=payload)
     x_stand = standing_state(robot, oracle, layout)
@@ -218,8 +221,8 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
         else:
             # the descent ends early enough to leave the time that finishing a window has taken
             v0 = None
-            if nominal is not None:
-                v0 = torch.as_tensor(nominal[0][w]) + (context[-1] - torch.as_tensor(nominal[1][w]))
+            if nominal_v is not None:
+                v0 = torch.as_tensor(nominal_v[w]) + (context[-1] - torch.as_tensor(nominal_ctx[w]))
             # a controller must return a plan: a descent that diverges ends at its best latents
             v, forward, history = optimise_window(problem, plans[w], context, anchor, v0=v0, keep_best=True,
                                                   deadline=None if budget is None else t0 + budget - finishing)
@@ -275,7 +278,7 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     loop = {"start": start, "windows_planned": n, "windows_asked": config.windows, "planning_seconds": planning,
             "planning_seconds_total": float(sum(planning)), "window_seconds": H / rate,
             "planning_budget_s": budget, "descent_steps": steps, "iterations": config.iterations,
-            "warm_start": warm_start, "nominal_seconds": None if nominal is None else round(nominal[2], 3),
+            "warm_start": warm_start, "nominal_seconds": None if nominal_seconds is None else round(nominal_seconds, 3),
             "real_time": bool(max(planning, default=0.0) <= H / rate), "stopped_by_fall": bool(n < config.windows)}
     meta = walk_meta(run, config, dataset, layout, summarise_plan(plan, robot), closed_loop=loop,
                      tracking=dataclasses.asdict(tracking))
