@@ -34,23 +34,23 @@ def small(tmp_path_factory) -> Dataset:
 # --- geometry of the walk ----------------------------------------------------------------------------------
 
 def test_stance_labels_one_hot_and_two_hot():
-    labels = np.stack([gait.stance_label(s) for s in range(8)])
+    labels = np.stack([gait.CRAWL.stance_label(s) for s in range(8)])
     np.testing.assert_array_equal(labels[0::2], np.eye(4))
     np.testing.assert_array_equal(labels[1::2], np.eye(4) + np.roll(np.eye(4), 1, axis=1))
-    assert [gait.LEGS[gait.swing_foot(s)] for s in (1, 3, 5, 7)] == ["LH", "LF", "RH", "RF"]  # footfall order
-    assert gait.contacts(3).tolist() == [False, True, True, True]
+    assert [gait.LEGS[gait.CRAWL.swing_foot(s)] for s in (1, 3, 5, 7)] == ["LH", "LF", "RH", "RF"]  # footfall order
+    assert gait.CRAWL.contacts(3).tolist() == [False, True, True, True]
 
 
 def test_foothold_offsets():
     L = 0.12
     for k in range(4):
-        off = gait.foothold_offsets(2 * k, L)
+        off = gait.CRAWL.foothold_offsets(2 * k, L)
         np.testing.assert_allclose(sorted(off), np.array([-3, -1, 1, 3]) * L / 8)
-        about_to_swing = gait.swing_foot(2 * k + 1)
+        about_to_swing = gait.CRAWL.swing_foot(2 * k + 1)
         assert off[about_to_swing] == pytest.approx(-3 * L / 8)  # rearmost
-        swing = gait.foothold_offsets(2 * k + 1, L)
+        swing = gait.CRAWL.foothold_offsets(2 * k + 1, L)
         assert swing[about_to_swing] == pytest.approx(-3 * L / 8 + L / 2)  # mid-swing, L/2 ahead
-        nxt = gait.foothold_offsets((2 * k + 2) % 8, L)
+        nxt = gait.CRAWL.foothold_offsets((2 * k + 2) % 8, L)
         assert nxt[about_to_swing] == pytest.approx(3 * L / 8)  # landed frontmost
 
 
@@ -73,7 +73,7 @@ def test_labels_and_forces_are_reproduced_by_the_core(small):
     # Contact flags and labels follow the stance.
     for s in range(8):
         m = c["stance"] == s
-        assert np.all(c["contacts"][m] == gait.contacts(s)) and np.all(c["stance_label"][m] == gait.stance_label(s))
+        assert np.all(c["contacts"][m] == gait.CRAWL.contacts(s)) and np.all(c["stance_label"][m] == gait.CRAWL.stance_label(s))
 
 
 def test_kinematics_match_pinocchio(small):

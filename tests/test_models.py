@@ -27,7 +27,7 @@ def latent_run(tiny_data, tmp_path_factory):
 
 
 def test_stance_encoding_matches_design():
-    np.testing.assert_array_equal(STANCE_PATTERNS.numpy(), np.stack([gait.stance_label(s) for s in range(8)]))
+    np.testing.assert_array_equal(STANCE_PATTERNS.numpy(), np.stack([gait.CRAWL.stance_label(s) for s in range(8)]))
     np.testing.assert_array_equal(STANCE_PATTERNS[0::2].numpy(), np.eye(4))  # one-hot
     assert STANCE_PATTERNS[1::2].sum(1).tolist() == [2, 2, 2, 2]  # two-hot
     logits = 20 * (2 * STANCE_PATTERNS - 1)

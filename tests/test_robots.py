@@ -105,3 +105,37 @@ def test_position_limit_override(anymal_b):
 
 def test_repr(anymal_b):
     assert "30.4754 kg" in repr(anymal_b)
+
+
+@pytest.mark.parametrize("name", latentctl.available_robots())
+def test_oracle_takes_the_robots_own_torque_limit(name):
+    """StabilityOracle(robot) judges each robot at its own limit (half its smallest effort), not ANYmal's 40 N m:
+    the same labels as an oracle given that limit, and for robots whose limit differs, labels that 40 N m gets
+    wrong on random states near standing (half on three feet)."""
+    from latentctl.robots import default_torque_limit
+
+    robot = latentctl.load_robot(name)
+    own = default_torque_limit(robot)
+    oracle = latentctl.StabilityOracle(robot)
+    np.testing.assert_array_equal(oracle.torque_limits, np.full(robot.nq, own))
+    assert robot.default_torque_limit == own
+    rng = np.random.default_rng(3)
+    q = robot.standing + rng.uniform(-0.3, 0.3, (2000, robot.nq))
+    contacts = np.ones((2000, 4), dtype=bool)
+    contacts[np.arange(1000), rng.integers(0, 4, 1000)] = False
+    g = np.array([0.0, 0.0, -9.81])
+    labels = oracle.check_batch(q, g, contacts, forces=False)["stable"]
+    given = latentctl.StabilityOracle(robot, torque_limit=own).check_batch(q, g, contacts, forces=False)["stable"]
+    np.testing.assert_array_equal(labels, given)
+    at_anymal = latentctl.StabilityOracle(robot, torque_limit=40.0).check_batch(q, g, contacts, forces=False)["stable"]
+    if own == 40.0:
+        np.testing.assert_array_equal(labels, at_anymal)
+    else:
+        assert np.count_nonzero(labels != at_anymal) > 0, f"{name}: 40 N m and {own} N m agree on every state"
+
+
+def test_oracle_on_a_bare_model_asks_for_its_torque_limit(anymal_b):
+    bare = latentctl.RobotModel(str(anymal_b.urdf_path), list(anymal_b.foot_names), str(anymal_b.srdf_path))
+    with pytest.raises(ValueError, match="bare RobotModel does not know its actuators"):
+        latentctl.StabilityOracle(bare)
+    assert latentctl.StabilityOracle(bare, torque_limit=40.0).torque_limits[0] == 40.0

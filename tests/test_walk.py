@@ -106,22 +106,22 @@ def test_walk_defaults_scale_to_the_robot(anymal_b):
 
 def test_plan_follows_the_cycle_of_eight_stances(anymal_b):
     cfg = WalkConfig(horizon=40).for_robot(anymal_b)
-    for start in range(gait.NUM_STANCES):
+    for start in range(gait.CRAWL.num_stances):
         p = plan_window(start, 40, cfg, 0.12)
         end = (start + 1) % 8
         assert p.end == end
-        np.testing.assert_allclose(p.target[-1], gait.stance_label(end))
-        np.testing.assert_allclose(p.target[0], 39 / 40 * gait.stance_label(start) + 1 / 40 * gait.stance_label(end))
-        assert np.all(np.diff(p.target, axis=0) @ (gait.stance_label(end) - gait.stance_label(start)) > 0)  # ramps
+        np.testing.assert_allclose(p.target[-1], gait.CRAWL.stance_label(end))
+        np.testing.assert_allclose(p.target[0], 39 / 40 * gait.CRAWL.stance_label(start) + 1 / 40 * gait.CRAWL.stance_label(end))
+        assert np.all(np.diff(p.target, axis=0) @ (gait.CRAWL.stance_label(end) - gait.CRAWL.stance_label(start)) > 0)  # ramps
         assert p.segments == [0, 19]  # r = t / 40 reaches 1/2 at the 20th new sample
         assert set(p.stance[:19]) == {start} and set(p.stance[19:]) == {end}
-        swing = gait.swing_foot(start if gait.is_swing_stance(start) else end)
+        swing = gait.CRAWL.swing_foot(start if gait.CRAWL.is_swing_stance(start) else end)
         assert p.swing_foot == swing
         for t in range(40):
-            np.testing.assert_array_equal(p.contacts[t], gait.contacts(int(p.stance[t])))
+            np.testing.assert_array_equal(p.contacts[t], gait.CRAWL.contacts(int(p.stance[t])))
         assert not p.support_feet[:, swing][:19].any()          # the triangle before lift-off and on three feet
         assert np.all(p.clearance[p.contacts[:, swing]] == 0) and p.clearance.max() == pytest.approx(cfg.clearance, rel=0.02)
-        if not gait.is_swing_stance(start):
+        if not gait.CRAWL.is_swing_stance(start):
             assert p.support_weight[0] < 0.1 and p.support_weight[18] == 1.0   # CoM shifted before lift-off
 
 
@@ -150,7 +150,7 @@ def test_locomotion_loss_falls_and_stances_follow_the_cycle(loco_run):
         assert h["stance"][-1] < h["stance"][0]
     planned = res["planned_stance"]
     assert [k for k, _ in itertools.groupby(planned.tolist())] == [0, 1, 2, 3, 4, 5, 6, 7, 0]
-    np.testing.assert_array_equal(res["contacts"][1:], np.stack([gait.contacts(int(s)) for s in planned[1:]]))
+    np.testing.assert_array_equal(res["contacts"][1:], np.stack([gait.CRAWL.contacts(int(s)) for s in planned[1:]]))
     assert res["oracle_stable"].shape == (T,) and res["meta"]["summary"]["samples"] == T
 
 

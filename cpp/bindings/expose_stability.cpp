@@ -318,13 +318,26 @@ the joint-torque limits?
 Args:
     robot: the RobotModel (kept alive by the oracle).
     friction: Coulomb coefficient mu [-], in [1e-6, 1e6].
-    torque_limit: |tau_k| limit [N m], a scalar or one per joint (nq,); inf: no limit.
+    torque_limit: |tau_k| limit [N m], a scalar or one per joint (nq,); inf: no limit. None (default): the
+        robot's own, `robot.default_torque_limit` (half its smallest effort limit; ANYmal B: 40); a bare
+        RobotModel has none and raises ValueError.
     cone_edges: edges of the inscribed pyramid, in [3, 64].
     backend: 'lp' (dense LP/QP, fast, pyramid only) or 'ipopt' (NLP, exact cone or pyramid).
     cone: 'pyramid' or 'exact' (default: 'pyramid' for lp, 'exact' for ipopt).
 )doc")
-      .def(py::init([](const RobotModel& robot, double friction, const py::object& torque_limit, int cone_edges,
+      .def(py::init([](const py::object& robot_obj, double friction, const py::object& given_limit, int cone_edges,
                        const std::string& backend, const py::object& cone) {
+             const auto& robot = py::cast<const RobotModel&>(robot_obj);
+             // None: the robot's own limit (latentctl.Robot.default_torque_limit); a bare RobotModel does not
+             // know its actuators, and ANYmal's 40 N m would judge every other robot wrongly
+             py::object torque_limit = given_limit;
+             if (torque_limit.is_none()) {
+               if (!py::hasattr(robot_obj, "default_torque_limit"))
+                 throw py::value_error("torque_limit: a bare RobotModel does not know its actuators' limits; pass "
+                                       "torque_limit [N m] (a scalar or one per joint), or use latentctl.load_robot, "
+                                       "whose Robot knows its own");
+               torque_limit = robot_obj.attr("default_torque_limit");
+             }
              Backend b;
              if (backend == "lp") b = Backend::kLp;
              else if (backend == "ipopt") b = Backend::kIpopt;
@@ -333,7 +346,7 @@ Args:
              // std::invalid_argument from the oracle's one parameter check reaches Python as ValueError
              return new StabilityOracle(robot, makeParams(robot, friction, torque_limit, cone_edges, cone_name), b);
            }),
-           py::arg("robot"), py::arg("friction") = 0.5, py::arg("torque_limit") = 40.0, py::arg("cone_edges") = 4,
+           py::arg("robot"), py::arg("friction") = 0.5, py::arg("torque_limit") = py::none(), py::arg("cone_edges") = 4,
            py::arg("backend") = "lp", py::arg("cone") = py::none(), py::keep_alive<1, 2>())
       .def_property_readonly("friction", [](const StabilityOracle& o) { return o.params().friction; })
       .def_property_readonly("torque_limits", [](const StabilityOracle& o) { return o.params().torque_limits; })

@@ -229,6 +229,12 @@ class Robot(_core.RobotModel):
         return super().effort_limits if self.effort_override is None else self.effort_override.copy()
 
     @property
+    def default_torque_limit(self) -> float:
+        """The oracle's |tau| limit for this robot unless told otherwise [N m] (`default_torque_limit`): what
+        `StabilityOracle(robot)` uses."""
+        return default_torque_limit(self)
+
+    @property
     def leg_mapping(self) -> dict[str, str]:
         """latentctl's leg -> the robot's own leg name, in latentctl's order (LF, LH, RF, RH)."""
         return dict(zip(LEG_NAMES, self.leg_names))

@@ -39,7 +39,7 @@ def latent_figures(run: str | os.PathLike, data, points: int = 2000, seed: int =
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from latentctl import gait
+    from latentctl.gait import CRAWL, LEGS
     from latentctl.models import ACTIVE_VARIANCE, model_outputs
     from latentctl.runs import open_run
 
@@ -59,9 +59,9 @@ def latent_figures(run: str | os.PathLike, data, points: int = 2000, seed: int =
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.8))
     stance = arrays["stance"][pick]
     cmap = plt.get_cmap("tab10")
-    for s in range(gait.NUM_STANCES):
+    for s in range(CRAWL.num_stances):
         m = stance == s
-        name = f"{s}: all down" if not gait.is_swing_stance(s) else f"{s}: {gait.LEGS[gait.swing_foot(s)]} swings"
+        name = f"{s}: all down" if not CRAWL.is_swing_stance(s) else f"{s}: {LEGS[CRAWL.swing_foot(s)]} swings"
         axes[0].scatter(proj[m, 0], proj[m, 1], s=4, color=cmap(s), label=name)
     axes[0].set_title("latent space (RBF kernel PCA) by stance")
     axes[0].legend(markerscale=3, fontsize=7, loc="best")

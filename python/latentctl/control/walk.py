@@ -54,11 +54,10 @@ from latentctl.control.walk_terms import TERMS, Window
 from latentctl.control.walk_contacts import (Anchor, phase_slip, planned_gravity,
                                                 project_contacts)
 from latentctl.control.kinematics import feet_and_com
-from latentctl import gait
 from latentctl.data.config import ROBOT_FILE_FIELDS
 from latentctl.data import Dataset, layout_slices, x_layout
 from latentctl.constants import G_WORLD
-from latentctl.control.walk_plan import WalkConfig, WindowPlan, plan_window
+from latentctl.control.walk_plan import WalkConfig, WindowPlan, plan_walk
 from latentctl.control.walk_projection import project_window
 from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.models import LatentModel
@@ -160,6 +159,8 @@ def config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentct
         fields.pop("step_length")
     if not config.hold_height:   # as before the height hold: the same key
         fields.pop("hold_height")
+    if config.gait == "crawl":   # as before the gait was a field: the same key
+        fields.pop("gait")
     h = hashlib.sha256(json.dumps(fields, sort_keys=True).encode())
     h.update(json.dumps([dataset.fingerprint, oracle.friction, oracle.torque_limits.tolist()]).encode())
     weights = Path(run) / "weights.pt"
@@ -229,9 +230,7 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
     with torch.no_grad():
         z0 = model.encode(x_stand[None])[0][0]
     problem = WalkProblem(model, robot, x_stand, z0, config, oracle)
-    H = config.horizon
-    plans = [plan_window(w % gait.NUM_STANCES, H, config, dataset.config["step_length"])
-             for w in range(config.windows)]
+    plans = plan_walk(config, dataset.config["step_length"])
 
     out_dir = Path(out) if out is not None else None
     key = config_hash(str(run), config, dataset, oracle)
@@ -304,7 +303,7 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
         q = q_decoded
     block = {name: x[:, cols] for name, cols in layout_slices(layout).items()}
     planned_stance = np.concatenate([[0]] + [p.stance for p in plans])
-    target = np.vstack([gait.stance_label(0)[None]] + [p.target for p in plans])
+    target = np.vstack([config.schedule.stance_label(0)[None]] + [p.target for p in plans])
     feet = robot.foot_positions(q)
     com = robot.center_of_mass(q)
     # gravity normal to the planned ground: the projection's (exactly so by construction), else that plane's

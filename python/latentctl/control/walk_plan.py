@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from latentctl import gait
+from latentctl.constants import RATE_HZ
 
 if TYPE_CHECKING:
     import latentctl
@@ -50,6 +51,8 @@ class WalkConfig:
     hold_height: bool = False        #: with swing_path 'step': each window brings the base's height over the held
                                      #: feet back to the standing pose's (the closed loop's default)
     step_length: float | None = None  #: [m] the step of swing_path 'step'; None: the dataset's L
+    gait: str = "crawl"              #: the gait walked: one whose stances alternate all feet down and one foot
+                                     #: swinging (the crawl; dynamic gaits are tracked by latentctl locomote)
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -76,13 +79,26 @@ class WalkConfig:
             raise ValueError(f"swing_path must be 'decoded' or 'step', got '{self.swing_path}'")
         if self.hold_height and not self.stepped:
             raise ValueError("hold_height needs contact 'project' and swing_path 'step'")
+        if self.gait not in gait.GAITS:
+            raise ValueError(f"unknown gait '{self.gait}'; known: {', '.join(gait.GAITS)}")
+        schedule = self.schedule
+        if not schedule.alternating or any(len(schedule.swing_feet(s)) != 1 for s in range(1, schedule.num_stances, 2)):
+            raise ValueError(f"gait '{self.gait}': the quasi-static walk plans gaits whose stances alternate all feet "
+                             f"down and one foot swinging (the crawl)")
         if self.contact == "project" and self.contact_projection:
             raise ValueError("contact 'project' (the default) already keeps the feet in place; drop contact_projection, "
                              "or use it with contact 'free'")
 
     @property
+    def schedule(self) -> gait.Gait:
+        """The gait walked, at this config's pace: one stance transition per window of `horizon` samples."""
+        stances = gait.GAITS[self.gait]().num_stances
+        return gait.gait_from_name(self.gait, cycle=stances * self.horizon / RATE_HZ)
+
+    @property
     def windows(self) -> int:
-        return gait.NUM_STANCES * self.cycles
+        """Windows (stance transitions) in the walk: the gait's stances times the cycles."""
+        return self.schedule.num_stances * self.cycles
 
     @property
     def stepped(self) -> bool:
@@ -132,27 +148,30 @@ class WindowPlan:
     clearance: np.ndarray
     segments: list[int]
     step_length: float
+    lift_off: bool      #: whether the window's switch lifts the swing foot (else it lands there)
 
 
 def plan_window(start: int, horizon: int, config: WalkConfig, step_length: float) -> WindowPlan:
-    """The plan of the window from stance `start` to the next one (mod 8); `step_length` [m] is L of the
-    nominal footholds (config.step_length when given, else the dataset's). `config` must be resolved
+    """The plan of the window from stance `start` of the config's gait to the next one; `step_length` [m] is
+    L of the nominal footholds (config.step_length when given, else the dataset's). `config` must be resolved
     (WalkConfig.for_robot)."""
     if not config.resolved:
         raise ValueError("plan_window: the config's robot-scaled fields are unset; use WalkConfig.for_robot(robot)")
-    end = (start + 1) % gait.NUM_STANCES
+    walked = config.schedule
+    end = (start + 1) % walked.num_stances
     r = np.arange(1, horizon + 1) / horizon                  # ramp over the new samples, 1/H .. 1
-    target = (1 - r)[:, None] * gait.stance_label(start) + r[:, None] * gait.stance_label(end)
+    target = (1 - r)[:, None] * walked.stance_label(start) + r[:, None] * walked.stance_label(end)
     second = r >= 0.5                                        # the planned stance switches halfway
     stance = np.where(second, end, start)
-    contacts = np.stack([gait.contacts(int(s)) for s in stance])
-    foot = gait.swing_foot(end if gait.is_swing_stance(end) else start)
+    contacts = np.stack([walked.contacts(int(s)) for s in stance])
+    lift_off = walked.is_swing_stance(end)
+    foot = walked.swing_foot(end if lift_off else start)
     triangle = np.ones(4, dtype=bool)
     triangle[foot] = False
     support_feet = np.tile(triangle, (horizon, 1))
     weight = np.ones(horizon)
     clearance = np.zeros(horizon)
-    if gait.is_swing_stance(end):   # lift-off window: shift the CoM over the triangle first, then lift
+    if lift_off:   # lift-off window: shift the CoM over the triangle first, then lift
         weight = np.where(second, 1.0, np.minimum(1.0, r / config.shift_fraction))
         clearance = np.where(second, config.clearance * np.sin(np.pi * (r - 0.5)), 0.0)
     else:                           # touch-down window: on three feet, then on four
@@ -160,7 +179,14 @@ def plan_window(start: int, horizon: int, config: WalkConfig, step_length: float
         clearance = np.where(second, 0.0, config.clearance * np.sin(np.pi * (r + 0.5)))
     segments = [0, int(np.argmax(second))]
     L = config.step_length if config.step_length is not None else float(step_length)
-    return WindowPlan(start, end, target, stance, contacts, support_feet, weight, foot, clearance, segments, L)
+    return WindowPlan(start, end, target, stance, contacts, support_feet, weight, foot, clearance, segments, L,
+                      lift_off)
 
 
-__all__ = ["ROBOT_SCALED", "WalkConfig", "WindowPlan", "plan_window"]
+def plan_walk(config: WalkConfig, step_length: float) -> list[WindowPlan]:
+    """The plans of every window of a walk (config.windows), from stance 0 of the config's gait."""
+    stances = config.schedule.num_stances
+    return [plan_window(w % stances, config.horizon, config, step_length) for w in range(config.windows)]
+
+
+__all__ = ["ROBOT_SCALED", "WalkConfig", "WindowPlan", "plan_walk", "plan_window"]

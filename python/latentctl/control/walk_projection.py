@@ -14,7 +14,6 @@ import numpy as np
 import torch
 
 import latentctl
-from latentctl import gait
 from latentctl.control.contact import ContactProjection, leg_ik
 from latentctl.control.kinematics import feet as feet_of
 from latentctl.control.walk_contacts import Anchor, anchor_after, smoothstep
@@ -91,7 +90,7 @@ def _project_stepped(robot: latentctl.Robot, config: WalkConfig, standing_feet: 
     move the base."""
     H, s, f = len(q), plan.segments[1], plan.swing_foot
     rise = _height_hold(config, standing_feet, anchor, plan.contacts[0], H)
-    lift_off = gait.is_swing_stance(plan.end)      # the foot lifts at the switch; else it lands there
+    lift_off = plan.lift_off      # the foot lifts at the switch; else it lands there
     weights = plan.contacts.astype(float)
     if lift_off:
         weights[:s, f] = 1 - smoothstep(np.linspace(0, 1, s))

@@ -25,6 +25,7 @@ from latentctl.io import atomic_path
 
 if TYPE_CHECKING:
     import latentctl
+    from latentctl.gait import Gait
 
 FORMAT = "latentctl-dataset"
 FORMAT_VERSION = 1
@@ -226,6 +227,13 @@ class Dataset:
         return latentctl.StabilityOracle(robot if robot is not None else self.robot(), friction=self.config["friction"],
                                          torque_limit=self.config["torque_limit"], cone_edges=self.config["cone_edges"],
                                          backend=backend)
+
+    @property
+    def gait(self) -> "Gait":
+        """The gait whose stances the dataset samples: the paper's crawl (no dataset records another yet)."""
+        from latentctl.gait import CRAWL
+
+        return CRAWL
 
     @property
     def num_shards(self) -> int:

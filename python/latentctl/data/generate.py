@@ -77,6 +77,7 @@ class ShardSampler:
 
     def __init__(self, config: GenerationConfig) -> None:
         self.config = config
+        self.gait = gait.CRAWL  #: the stances sampled (the paper's crawl: every dataset so far)
         self.robot = latentctl.load_robot(**config.robot_spec())
         self.oracle = latentctl.StabilityOracle(self.robot, friction=config.friction,
                                                 torque_limit=config.torque_limit, cone_edges=config.cone_edges)
@@ -90,13 +91,12 @@ class ShardSampler:
     def _candidates(self, rng: np.random.Generator, stances: np.ndarray) -> dict[str, np.ndarray]:
         c, m = self.config, len(stances)
         feet_w = np.repeat(self.standing_feet_w[None], m, axis=0)
-        feet_w[:, :, 0] += np.stack([gait.foothold_offsets(int(s), c.step_length) for s in stances])
+        feet_w[:, :, 0] += np.stack([self.gait.foothold_offsets(int(s), c.step_length) for s in stances])
         centroid = feet_w[:, :, :2].mean(axis=1)
-        swing = np.array([gait.swing_foot(int(s)) for s in stances])
-        heights = np.asarray(c.swing_heights)[rng.integers(0, len(c.swing_heights), size=m)]
-        heights = np.where(swing >= 0, heights, 0.0)
-        rows = np.flatnonzero(swing >= 0)
-        feet_w[rows, swing[rows], 2] = heights[rows]
+        swing = ~np.stack([self.gait.contacts(int(s)) for s in stances])     # (m, 4) the feet in the air
+        heights = np.asarray(c.swing_heights)[rng.integers(0, len(c.swing_heights), size=m)]  # one per state
+        heights = np.where(swing.any(axis=1), heights, 0.0)
+        feet_w[:, :, 2] = np.where(swing, heights[:, None], feet_w[:, :, 2])
         com_target = centroid + rng.uniform([-c.com_range_x, -c.com_range_y], [c.com_range_x, c.com_range_y], size=(m, 2))
         base_height = rng.uniform(*c.base_height_range, size=m)
         roll, pitch = rng.uniform(-c.tilt_range, c.tilt_range, size=(2, m))
@@ -142,7 +142,7 @@ class ShardSampler:
             if draws > MAX_DRAWS_PER_STATE * len(indices):
                 raise RuntimeError(f"shard {shard}: fewer than 1 in {MAX_DRAWS_PER_STATE} candidates accepted "
                                    f"({rejections}); the sampling ranges do not fit the robot")
-            cand = self._candidates(rng, pending % gait.NUM_STANCES)
+            cand = self._candidates(rng, pending % self.gait.num_stances)
             q, ik_ok, g_b = self._solve_pose(cand)
             within = np.all((q >= lower - 1e-12) & (q <= upper + 1e-12), axis=1)
             ok = ik_ok & within
@@ -161,7 +161,7 @@ class ShardSampler:
         q = np.stack([s["q"] for s in states])
         g_b = np.stack([s["g_b"] for s in states])
         stance = np.array([s["stance"] for s in states], dtype=np.int8)
-        contacts = np.stack([gait.contacts(int(s)) for s in stance])
+        contacts = np.stack([self.gait.contacts(int(s)) for s in stance])
         surfaces: dict[str, np.ndarray] = {}
         if self.config.terrain:  # the surfaces in the base frame: n_b = R^T n_w
             R = _rotation(np.array([s["roll"] for s in states]), np.array([s["pitch"] for s in states]))
@@ -172,7 +172,7 @@ class ShardSampler:
         return {
             "index": indices,
             "stance": stance,
-            "stance_label": gait.stance_labels(stance),
+            "stance_label": self.gait.stance_labels(stance),
             "contacts": contacts,
             "q": q,
             "feet": self.robot.foot_positions(q).reshape(len(q), 12),

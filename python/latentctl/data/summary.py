@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from latentctl import gait
+from latentctl.gait import LEGS
 from latentctl.data.dataset import Dataset
 from latentctl.data.generate import REJECTION_REASONS
 
@@ -25,11 +25,13 @@ def summarise(dataset: Dataset) -> dict[str, Any]:
     polygon = cols["support_margin"] > 0
     decided = stable != polygon
     per_stance = []
-    for s in range(gait.NUM_STANCES):
+    gait = dataset.gait
+    for s in range(gait.num_stances):
         m = cols["stance"] == s
+        swing = gait.swing_feet(s)
         per_stance.append({
             "stance": s,
-            "swing_foot": gait.LEGS[gait.swing_foot(s)] if gait.is_swing_stance(s) else None,
+            "swing_foot": "+".join(LEGS[f] for f in swing) if len(swing) else None,
             "count": int(m.sum()),
             "stable_fraction": float(stable[m].mean()) if m.any() else float("nan"),
             "torque_decided_fraction": float(decided[m].mean()) if m.any() else float("nan"),

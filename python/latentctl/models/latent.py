@@ -140,15 +140,20 @@ def loss_terms(model: nn.Module, out: dict[str, torch.Tensor], x_n: torch.Tensor
     return terms
 
 
-#: (8, 4) the stance label of each stance (one-hot / two-hot, from the gait definition)
-STANCE_PATTERNS = torch.tensor(gait.stance_labels(np.arange(gait.NUM_STANCES)), dtype=torch.float32)
+def stance_patterns(of: gait.Gait = gait.CRAWL) -> torch.Tensor:
+    """(stances, label width) the stance label of each stance of gait `of` (the crawl: (8, 4), one-/two-hot)."""
+    return torch.tensor(of.stance_labels(np.arange(of.num_stances)), dtype=torch.float32)
 
 
-def stance_from_logits(logits: torch.Tensor) -> torch.Tensor:
-    """The stance index (B,) whose one-/two-hot pattern is most likely under independent sigmoids."""
+#: (8, 4) the crawl's stance labels: the models' stance head
+STANCE_PATTERNS = stance_patterns(gait.CRAWL)
+
+
+def stance_from_logits(logits: torch.Tensor, of: gait.Gait = gait.CRAWL) -> torch.Tensor:
+    """The stance index (B,) of gait `of` whose label pattern is most likely under independent sigmoids."""
     logp = F.logsigmoid(logits)
     log1mp = F.logsigmoid(-logits)
-    pattern = STANCE_PATTERNS.to(logits.device)
+    pattern = (STANCE_PATTERNS if of is gait.CRAWL else stance_patterns(of)).to(logits.device)
     score = logp @ pattern.T + log1mp @ (1 - pattern).T
     return score.argmax(dim=1)
 

@@ -48,12 +48,11 @@ import numpy as np
 import torch
 
 import latentctl
-from latentctl import gait
 from latentctl.constants import G_WORLD, RATE_HZ
 from latentctl.control.walk import (WalkProblem, config_hash, open_locomotion, optimise_window, standing_state,
                                     state_x, summarise_plan, walk_meta)
 from latentctl.control.walk_contacts import Anchor, planned_gravity
-from latentctl.control.walk_plan import WalkConfig, plan_window
+from latentctl.control.walk_plan import WalkConfig, plan_walk
 from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.models.latent import stance_from_logits
 from latentctl.sim.mujoco_sim import Push, Simulation
@@ -145,8 +144,7 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
     mu_plan = float(dataset.config["friction"])
     mu = mu_plan if friction is None else float(friction)
     H, rate = config.horizon, float(RATE_HZ)
-    plans = [plan_window(w % gait.NUM_STANCES, H, config, dataset.config["step_length"])
-             for w in range(config.windows)]
+    plans = plan_walk(config, dataset.config["step_length"])
     project = config.contact == "project"
 
     out_dir = Path(out)
@@ -271,7 +269,7 @@ def closed_loop_walk(run: str | os.PathLike, config: WalkConfig, out: str | os.P
         "p_stable": torch.sigmoid(stab).numpy(), "p_stance": torch.sigmoid(stance_logits).numpy(),
         "predicted_stance": stance_from_logits(stance_logits).numpy(),
         "planned_stance": np.concatenate([[0]] + [p.stance for p in plans[:n]]),
-        "stance_target": np.vstack([gait.stance_label(0)[None]] + [p.target for p in plans[:n]]),
+        "stance_target": np.vstack([config.schedule.stance_label(0)[None]] + [p.target for p in plans[:n]]),
     }
     plan["feet"], plan["com"] = robot.foot_positions(plan["q"]), robot.center_of_mass(plan["q"])
     plan["support_margin"] = latentctl.support_margin(robot, plan["q"], plan["g_b"], plan["contacts"])
