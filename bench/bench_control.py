@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import pytest
 
-from latentctl.control.judge import Trajectories, judge
-from latentctl.control.stabilise import StabiliseConfig, stabilise
+from latentctl.judge.physics import Trajectories, judge
+from latentctl.experiments.stabilise import StabiliseConfig, stabilise
 from latentctl.data import generate, make_config
 from latentctl.training import TrainConfig, train
 from latentctl.training.robustify import RobustifyConfig, robustify

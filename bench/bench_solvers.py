@@ -1,5 +1,5 @@
 """The core's dense solvers against maintained ones, from Python, on the problems the oracle solves for the same
-states (docs/performance.md#maintained-solvers): the depth LP against HiGHS (SciPy), lambda* of the stable
+states (docs/performance.md#maintained-solvers-side-by-side): the depth LP against HiGHS (SciPy), lambda* of the stable
 states and the L1 fallback of the unstable ones against ProxQP (proxsuite, when installed). Every call crosses
 Python on both sides; the C++-only comparison with Clp and eiquadprog is scripts/solver_bench.py."""
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import latentctl
 from latentctl import _core
-from latentctl.solver_compare import depth_highs, solve_qp_core, solve_qp_proxqp, load_proxqp, slack_qp
+from latentctl.timing.solvers import depth_highs, solve_qp_core, solve_qp_proxqp, load_proxqp, slack_qp
 from helpers import random_static_states
 
 N = 200

@@ -8,8 +8,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from latentctl.control.kinematics import feet_and_com
-from latentctl.control.walk import WalkConfig, walk
+from latentctl.planning.kinematics import feet_and_com
+from latentctl.experiments.walk import walk
+from latentctl.planning.walk.plan import WalkConfig
 from latentctl.data import generate, make_config
 from latentctl.training import TrainConfig, train
 
@@ -48,7 +49,7 @@ def test_window_descent_step(benchmark, loco_run):
 
 @pytest.mark.benchmark(group="walk: a cycle")
 def test_plan_and_simulate_one_cycle(benchmark, loco_run, tmp_path):
-    from latentctl.sim.walk_sim import simulate_walk
+    from latentctl.experiments.walk_sim import simulate_walk
 
     # Timed: the default plan. Run once with --benchmark-disable (the test command): 20 descent steps a window,
     # the same code path at a fifteenth of the descent.

@@ -28,7 +28,7 @@ def main() -> None:
     args = ap.parse_args()
     sys.path.insert(0, str(ROOT / "tests"))
     import latentctl
-    from latentctl.solver_compare import format_peer, load_hpp, peer_timings
+    from latentctl.timing.solvers import format_peer, load_hpp, peer_timings
     from test_terrain import random_terrain
 
     if load_hpp() is None:

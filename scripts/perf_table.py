@@ -42,7 +42,7 @@ ROWS = [  # key, label, unit, goal
 def best_of(fn: Callable[[], Any], repeats: int = 3, min_seconds: float = 0.2) -> float:
     """Best-of-`repeats` seconds per call of fn, each repeat at least min_seconds: latentctl bench's timer
     (the one of the build under test)."""
-    from latentctl.timing import _time
+    from latentctl.timing.oracles import _time
 
     return _time(fn, states=1, min_seconds=repeats * min_seconds, repeats=repeats)
 
@@ -52,7 +52,7 @@ def measure(n: int, workers: int, only: set[str] | None = None) -> dict[str, flo
     import torch
 
     import latentctl
-    from latentctl.control.judge import Trajectories, judge
+    from latentctl.judge.physics import Trajectories, judge
     from latentctl.data import GenerationConfig, generate
     from latentctl.export import export_network
     from latentctl.models import LatentModel, ModelConfig

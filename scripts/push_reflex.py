@@ -28,8 +28,8 @@ import numpy as np
 from latentctl.constants import RATE_HZ
 from latentctl.data.config import robot_from
 from latentctl.sim.mujoco_sim import Push, Simulation
-from latentctl.sim.tracking import TrackingConfig, make_controller
-from latentctl.sim.walk_sim import load_walk
+from latentctl.sim.controllers import TrackingConfig, make_controller
+from latentctl.experiments.walk_sim import load_walk
 
 
 def tipping_impulse(robot, q: np.ndarray, contacts: np.ndarray, direction: float) -> dict[str, float]:
@@ -57,10 +57,10 @@ def run(plan: dict, meta: dict, robot, force: float, reflex: str, at: float, dur
     rate = float(meta.get("rate_hz", RATE_HZ))
     mu = float(meta["oracle"]["friction"])
     tracking = TrackingConfig(controller="balance").for_robot(robot)
-    sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu)
+    sim = Simulation(robot, friction=mu)
     k_react, k_end = int(round((at + delay) * rate)), min(len(plan["q"]), int(round((at + seconds_after) * rate)))
     whole = {k: plan[k] for k in ("feet", "com", "contacts")}
-    sim.start(plan["q"][0], rate, controller=make_controller(tracking, whole, rate, friction=mu),
+    sim.start(plan["q"][0], make_controller(tracking, whole, rate, friction=mu), rate,
               pushes=[Push(at, force, "y", duration)])
     if reflex == "none":
         sim.track(plan["q"][1:k_end])

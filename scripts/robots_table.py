@@ -60,7 +60,7 @@ def main() -> None:
     parser.add_argument("--states", type=int, default=2000, help="random states per robot for the label check")
     parser.add_argument("--dataset", type=int, default=8000, help="states of each robot's scaled dataset")
     args = parser.parse_args()
-    from latentctl.sim.stand import stand_on_terrain
+    from latentctl.experiments.stand import stand_on_terrain
     from latentctl.sim.terrain import Terrain
 
     facts, checks, data = [], [], []

@@ -1,5 +1,5 @@
 """The dense LP and QP of the core against maintained solvers (Clp, eiquadprog, ProxQP) on the problems of
-the same random states (docs/performance.md#maintained-solvers): builds cpp/bench/bench_solvers.cpp and runs it.
+the same random states (docs/performance.md#maintained-solvers-side-by-side): builds cpp/bench/bench_solvers.cpp and runs it.
 
     python scripts/solver_bench.py [--states 2000] [--build /tmp/latentctl-bench]
 

@@ -179,7 +179,7 @@ def test_stands_still_in_mujoco(any_robot):
     """2 s of the standing pose in MuJoCo (the robot's own PD gains and fall height, its static torques fed
     forward): no fall, every foot in contact throughout and within 1 mm of where it settled."""
     pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
-    from latentctl.sim.stand import stand_on_terrain
+    from latentctl.experiments.stand import stand_on_terrain
     from latentctl.sim.terrain import Terrain
 
     report = stand_on_terrain(any_robot, Terrain(), seconds=2.0, torque_limit=default_torque_limit(any_robot))
@@ -194,7 +194,7 @@ def test_leg_ik_follows_the_legs_not_the_joint_order():
     equals finite differences."""
     import torch
 
-    from latentctl.control.contact import leg_ik
+    from latentctl.planning.contact import leg_ik
 
     a1 = latentctl.load_robot("a1")
     assert [a1.leg_joints(i) for i in range(4)] == [[0, 1, 2], [6, 7, 8], [3, 4, 5], [9, 10, 11]]
@@ -224,7 +224,7 @@ def test_the_leg_ik_gradient_survives_a_straight_held_leg():
     the lost direction, instead of torch's error that ended a walk."""
     import torch
 
-    from latentctl.control.contact import LEG_IK_DAMPING, inverse_transpose_times
+    from latentctl.planning.contact import LEG_IK_DAMPING, inverse_transpose_times
 
     rng = np.random.default_rng(3)
     J = torch.as_tensor(rng.standard_normal((2, 4, 3, 3)))

@@ -107,7 +107,7 @@ def test_sweep_on_a_local_cluster(reference, tmp_path):
 
 
 def test_ablations_on_a_local_cluster(reference, tmp_path):
-    from latentctl.ablations import ablate
+    from latentctl.experiments.ablations import ablate
     from latentctl.training import TrainConfig
     from latentctl.training.sweep import sweep
 

@@ -7,8 +7,8 @@ import pytest
 import torch
 
 import latentctl
-from latentctl.control.am import AMTerm, activation_maximisation
-from latentctl.control.judge import Trajectories, judge, summarise, wilson_interval
+from latentctl.planning.am import AMTerm, activation_maximisation
+from latentctl.judge.physics import Trajectories, judge, summarise, wilson_interval
 
 G0 = np.array([0.0, 0.0, -9.81])
 
@@ -46,7 +46,7 @@ def test_am_stops_at_its_deadline_with_the_steps_it_took(monkeypatch):
     would end past it, with a history as long as the steps taken + 1 and the variables those steps reached."""
     import time
 
-    from latentctl.control import am
+    from latentctl.planning import am
 
     terms = [AMTerm("bowl", lambda v, out: (v ** 2).sum(1), 0.1)]   # one step: v <- 0.8 v
     v0 = torch.ones(1, 3)
@@ -67,7 +67,7 @@ def test_am_keep_best_ends_a_diverging_descent_at_its_lowest_loss():
     makes the step overshoot and grow (2 -> -11.2 -> 2239 ...) until the loss overflows. keep_best stops at the
     first loss over DIVERGED times the lowest and returns the iterate of the lowest loss (here v0); on a
     converging descent it returns what the plain one does."""
-    from latentctl.control.am import DIVERGED
+    from latentctl.planning.am import DIVERGED
 
     terms = [AMTerm("bowl", lambda v, out: (v ** 2 + 4 * v ** 4).sum(1), 0.1)]
     plain = activation_maximisation(torch.full((1, 1), 2.0), lambda v: {}, terms, steps=20, history="sums")
@@ -179,7 +179,7 @@ Z_HEAD = {"head": "latent", "contact": "free"}  # the paper's head on z, contact
                                          ("latent", {"head": "latent"}), ("latent", {}), ("latent", {"loss": "bce"}),
                                          ("latent", {"contact": "free"}), ("input", {"contact": "free"}), ("input", {})])
 def test_stabilisation_raises_predicted_stability(tiny_runs, kind, kwargs):
-    from latentctl.control.stabilise import StabiliseConfig, stabilise
+    from latentctl.experiments.stabilise import StabiliseConfig, stabilise
 
     data, root = tiny_runs
     cfg = StabiliseConfig(episodes=30, steps=40, alpha=0.5 if kwargs.get("head") == "latent" or kind == "input" else 0.05,
@@ -197,14 +197,16 @@ def test_stabilisation_raises_predicted_stability(tiny_runs, kind, kwargs):
 def test_oracle_head_climbs_the_physics(tiny_runs):
     """Latent-AM on the oracle's own margin, with its exact gradient through the decoder: the feasible-region
     margin of the executed pose rises and the final poses are stable by the core, with nothing to fool."""
-    from latentctl.control.stabilise import StabiliseConfig, run_am
-    from latentctl.data import layout_slices
-    from latentctl.runs import open_run
+    from latentctl.planning.stabilise import StabiliseConfig, run_am
+    from latentctl.layout import layout_slices
+    from latentctl.runs import open_run, select_unstable
 
     dataset, root = tiny_runs
     opened = open_run(root / "latent", dataset)
-    res = run_am(opened.model, dataset, StabiliseConfig(episodes=20, steps=60, head="oracle", alpha=0.05,
-                                                         split="train"))
+    ws = opened.workspace()
+    states = opened.states("train", select_unstable(dataset, "train", 20, 0))
+    res = run_am(ws.model, ws.robot, ws.oracle, states, StabiliseConfig(episodes=20, steps=60, head="oracle",
+                                                                         alpha=0.05, split="train"))
     assert res["meta"]["head"] == "oracle" and res["meta"]["config"]["loss"] == "margin"
     sl = layout_slices([tuple(b) for b in res["meta"]["x_layout"]])
     final = res["x"][:, -1]
@@ -213,7 +215,8 @@ def test_oracle_head_climbs_the_physics(tiny_runs):
     assert stable.mean() >= 0.9
     assert (res["p_stable"][:, -1] > 0.5).mean() >= 0.9 and res["p_stable"][:, 0].mean() < 0.5
     with pytest.raises(ValueError, match="latent model"):
-        run_am(open_run(root / "input", dataset).model, dataset, StabiliseConfig(episodes=2, steps=2, head="oracle"))
+        run_am(open_run(root / "input", dataset).model, ws.robot, ws.oracle, states[:2],
+               StabiliseConfig(episodes=2, steps=2, head="oracle"))
 
 
 def test_stabilise_cli_and_table(tiny_runs, tmp_path, capsys):
@@ -235,7 +238,7 @@ def test_stabilise_cli_and_table(tiny_runs, tmp_path, capsys):
 
 def test_stabilisation_figures(tiny_runs, tmp_path):
     from latentctl.analysis.stabilisation import stabilisation_figures
-    from latentctl.control.stabilise import StabiliseConfig, stabilise
+    from latentctl.experiments.stabilise import StabiliseConfig, stabilise
 
     data, root = tiny_runs
     results = []
@@ -250,7 +253,7 @@ def test_stabilisation_figures(tiny_runs, tmp_path):
 
 
 def test_ablation_table(tiny_runs, tmp_path):
-    from latentctl.ablations import ablate
+    from latentctl.experiments.ablations import ablate
     from latentctl.training import TrainConfig
     from latentctl.training.sweep import sweep
 

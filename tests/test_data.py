@@ -141,7 +141,7 @@ def test_summary(small):
 
     s = summarise(small)
     assert s["states"] == SMALL["n"] and len(s["per_stance"]) == 8
-    assert s["torque_decided_fraction"] < 0.01  # docs/design.md#dataset: at 40 N m the torque limits never bind
+    assert s["torque_decided_fraction"] < 0.01  # docs/design-learning.md#dataset: at 40 N m the torque limits never bind
     assert set(s["rejections"]) == {"ik", "joint_limits", "self_collision"}
 
 

@@ -11,7 +11,7 @@ from latentctl.gait import CRAWL, LEGS, Gait
 
 
 def _crawl_by_hand(stance: int, L: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The paper's crawl written out (docs/design.md#dataset): contacts, label, footholds of `stance`."""
+    """The paper's crawl written out (docs/design-learning.md#dataset): contacts, label, footholds of `stance`."""
     footfall = [LEGS.index(n) for n in ("LH", "LF", "RH", "RF")]
     k, swing = stance // 2, stance % 2 == 1
     contacts = np.ones(4, dtype=bool)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import latentctl
-from latentctl.solver_compare import hpp_labels, load_hpp, peer_timings, world_axes
+from latentctl.timing.solvers import hpp_labels, load_hpp, peer_timings, world_axes
 from reference import statics as ref
 from reference.pinocchio_ref import PinocchioReference
 from test_terrain import random_terrain
@@ -64,7 +64,7 @@ def test_peer_rows_on_flat_ground(anymal_b):
 
 def test_hpp_loads_without_the_loaders_path():
     """cmeel keeps hpp's libraries off the loader's path: load_hpp preloads them in a fresh interpreter."""
-    code = "from latentctl.solver_compare import load_hpp; assert load_hpp() is not None"
+    code = "from latentctl.timing.solvers import load_hpp; assert load_hpp() is not None"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                          env={"PATH": "/usr/bin:/bin"})
     assert out.returncode == 0, out.stderr[-2000:]

@@ -15,7 +15,7 @@ import pytest
 
 from latentctl import _core
 from latentctl.cli import main
-from latentctl.pipeline import reproduce
+from latentctl.experiments.pipeline import reproduce
 
 
 @pytest.fixture(scope="module")

@@ -10,6 +10,7 @@ pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
 
 import latentctl  # noqa: E402
 from latentctl.sim import Simulation  # noqa: E402
+from latentctl.sim.controllers import PDController  # noqa: E402
 
 
 @pytest.fixture(scope="module", params=["anymal_b", "anymal_c"])
@@ -23,7 +24,7 @@ def test_mass_matches_the_core(sim):
 
 def test_standing_trajectory_stands_still(sim):
     robot = sim.robot
-    res = sim.run(np.tile(robot.standing, (400, 1)))  # 2 s at 200 Hz
+    res = sim.run(np.tile(robot.standing, (400, 1)), PDController())  # 2 s at 200 Hz
     assert len(res.time) == 400 and res.time[0] == 0.0  # row i is the state at time i / rate
     np.testing.assert_allclose(np.diff(res.time), 1 / 200, atol=1e-9)
     assert not res.fell
@@ -42,16 +43,16 @@ def test_dropping_the_robot_is_a_fall(sim):
     robot = sim.robot
     folded = robot.standing * np.array([1.0, 2.2, 2.6] * 4)  # knees fold: the body sinks to the floor
     traj = np.vstack([np.linspace(robot.standing, folded, 100), np.tile(folded, (200, 1))])
-    res = sim.run(traj)
+    res = sim.run(traj, PDController())
     assert res.fell and 0 < res.fall_time < 1.5
     assert res.base_position[-1, 2] < sim.min_height
 
 
 def test_bad_trajectory_input(sim):
     with pytest.raises(ValueError, match=r"q_traj: expected shape \(T, 12\)"):
-        sim.run(np.zeros((5, 11)))
+        sim.run(np.zeros((5, 11)), PDController())
     with pytest.raises(ValueError, match="NaN"):
-        sim.run(np.full((5, 12), np.nan))
+        sim.run(np.full((5, 12), np.nan), PDController())
 
 
 def test_static_torque_feedforward_carries_the_knees(sim):
@@ -65,11 +66,11 @@ def test_static_torque_feedforward_carries_the_knees(sim):
     knees = slice(2, None, 3)
 
     def knee_error(ff):
-        res = sim.run(q_ref, feedforward=None if ff is None else np.tile(ff, (200, 1)))
+        res = sim.run(q_ref, PDController(), feedforward=None if ff is None else np.tile(ff, (200, 1)))
         assert not res.fell
         return np.abs(res.q[-1, knees] - robot.standing[knees]).max()
 
     plain, fed, reversed_ = knee_error(None), knee_error(tau), knee_error(-tau)
     assert fed < 0.8 * plain and reversed_ > 2 * plain
     with pytest.raises(ValueError, match="feedforward"):
-        sim.run(q_ref, feedforward=np.zeros((3, 12)))
+        sim.run(q_ref, PDController(), feedforward=np.zeros((3, 12)))

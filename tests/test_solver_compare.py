@@ -1,4 +1,4 @@
-"""The solver comparison of `latentctl bench` (latentctl.solver_compare): every maintained solver agrees with
+"""The solver comparison of `latentctl bench` (latentctl.timing.solvers): every maintained solver agrees with
 the core's on the problems the oracle solves, and the rows say so."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 
 import latentctl
-from latentctl import solver_compare
-from latentctl.solver_compare import format_comparison, load_proxqp, solver_timings
+from latentctl.timing import solvers as solver_compare
+from latentctl.timing.solvers import format_comparison, load_proxqp, solver_timings
 from helpers import random_static_states
 
 

@@ -181,7 +181,7 @@ def test_gradient_needs_the_lp_backend(anymal_b):
 def test_torch_function_backward_is_the_core_gradient(anymal_b, quantity):
     import torch
 
-    from latentctl.control.oracle_grad import oracle_quantity
+    from latentctl.planning.oracle_grad import oracle_quantity
 
     oracle = latentctl.StabilityOracle(anymal_b)
     q, g, contacts = random_static_states(anymal_b, 6, seed=8)

@@ -193,7 +193,7 @@ def test_the_terrain_figure_is_drawn(anymal_b, tmp_path):
 def test_standing_on_terrain_in_mujoco_agrees_with_the_oracle(anymal_b, terrain, oracle_stable, exact_stable, holds):
     pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
     from latentctl.sim.terrain import Terrain
-    from latentctl.sim.stand import stand_on_terrain
+    from latentctl.experiments.stand import stand_on_terrain
 
     report = stand_on_terrain(anymal_b, Terrain.parse(terrain), seconds=2.0, friction=0.5)
     o, s = report["oracle"], report["simulation"]
@@ -213,3 +213,19 @@ def test_bad_terrain_is_refused(text, match):
 
     with pytest.raises(ValueError, match=match):
         Terrain.parse(text)
+
+
+def test_stand_is_its_own_command(tmp_path, capsys):
+    """`latentctl stand` holds the standing pose on a terrain; `simulate` takes a walk and nothing else."""
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
+    import json
+
+    from latentctl.cli import main
+
+    assert main(["stand", "--terrain", "ramp:10", "--seconds", "0.5", "--out", str(tmp_path / "s")]) == 0
+    report = json.loads((tmp_path / "s" / "stand.json").read_text())
+    assert report["terrain"] == "ramp:10" and report["seconds"] == 0.5
+    assert "oracle" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        main(["simulate", "--terrain", "ramp:10"])
+    assert e.value.code == 2

@@ -1,4 +1,4 @@
-"""The tracking controllers of a planned walk (latentctl.sim.tracking): the plan's base motion is recovered
+"""The tracking controllers of a planned walk (latentctl.sim.controllers): the plan's base motion is recovered
 exactly from its held feet, the force distribution meets the wrench inside the friction pyramids, and the
 balance controller holds a standing robot, returns it after a push and keeps its feet still."""
 
@@ -9,7 +9,7 @@ import pytest
 
 import latentctl
 
-from latentctl.sim.tracking import TrackingConfig, distribute_wrench, kabsch, planned_base_motion
+from latentctl.sim.controllers import TrackingConfig, distribute_wrench, kabsch, planned_base_motion
 
 
 def _rotation(rotvec: np.ndarray) -> np.ndarray:
@@ -84,7 +84,7 @@ def test_balance_controller_returns_after_a_push_without_sliding(anymal_b):
     pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
     from latentctl.sim import Simulation
     from latentctl.sim import Push
-    from latentctl.sim.tracking import BalanceController, PDController
+    from latentctl.sim.controllers import BalanceController, PDController
 
     robot = anymal_b
     T = 400  # 2 s at 200 Hz
@@ -140,7 +140,7 @@ def test_pushes_and_payloads_are_what_they_say(anymal_b):
 
 
 def test_retimed_plan_keeps_its_path_and_its_flags():
-    from latentctl.sim.walk_sim import retime_plan
+    from latentctl.experiments.walk_sim import retime_plan
 
     T, horizon = 81, 20                                     # four windows of 20 samples
     t = np.arange(T, dtype=float)

@@ -12,9 +12,11 @@ import pytest
 import torch
 
 import latentctl
-from latentctl.control.kinematics import feet_and_com
-from latentctl.control.walk import WalkConfig, plan_window, walk
-from latentctl.control.walk_terms import polygon_distances
+from latentctl.planning.kinematics import feet_and_com
+from latentctl.experiments.walk import walk
+from latentctl.sim.controllers import PDController
+from latentctl.planning.walk.plan import WalkConfig, plan_window
+from latentctl.planning.walk.terms import polygon_distances
 from latentctl import gait
 
 
@@ -53,8 +55,8 @@ def test_height_hold_brings_the_base_back_to_the_standing_height(anymal_b, start
     """A window that starts with the base 1 cm low over its feet (the closed loop's measured robot, decoded as
     such throughout): with hold_height the contact-consistent plan starts there and ends at the standing
     height, smoothly across the contact switch; without it the base stays low."""
-    from latentctl.control.walk_contacts import Anchor
-    from latentctl.control.walk_projection import project_window
+    from latentctl.planning.walk.contacts import Anchor
+    from latentctl.planning.walk.projection import project_window
 
     standing = anymal_b.foot_positions(anymal_b.standing)
     reference = -standing[:, 2].mean()
@@ -84,7 +86,7 @@ def test_walk_defaults_scale_to_the_robot(anymal_b):
     """The robot-scaled fields left at None: exactly ANYmal B's values on ANYmal B; on A1 the margin scales with
     the support polygon's smaller extent, the clearance with the standing height and the support weight as the
     fourth inverse power of that extent. Values given are kept; an unresolved config is refused by the plan."""
-    from latentctl.control.walk_plan import ROBOT_SCALED
+    from latentctl.planning.walk.plan import ROBOT_SCALED
     from latentctl.robots import relative_size
 
     assert WalkConfig().support_margin is None and not WalkConfig().resolved
@@ -238,10 +240,10 @@ def test_walk_and_simulate_from_the_command_line(loco_run, tmp_path, capsys):
 def test_rendered_gif(anymal_b, tmp_path):
     pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
     from latentctl.sim import Simulation
-    from latentctl.sim.walk_sim import RenderingUnavailable, render_gif
+    from latentctl.experiments.walk_sim import RenderingUnavailable, render_gif
 
     sim = Simulation(anymal_b)
-    res = sim.run(np.tile(anymal_b.standing, (40, 1)), settle=0.1)
+    res = sim.run(np.tile(anymal_b.standing, (40, 1)), PDController(), settle=0.1)
     try:
         path = render_gif(sim, res, tmp_path / "stand.gif", fps=20, speedup=1.0)
     except RenderingUnavailable as exc:  # scripts/setup.sh installs Mesa's EGL; without it, no context
@@ -258,7 +260,7 @@ def test_rendered_gif(anymal_b, tmp_path):
 
 
 def test_planned_slip_is_zero_for_rigid_motion_only(anymal_b):
-    from latentctl.control.walk_contacts import planned_slip
+    from latentctl.planning.walk.contacts import planned_slip
 
     T = 50
     feet = np.repeat(anymal_b.foot_positions(anymal_b.standing)[None], T, 0)
@@ -274,7 +276,7 @@ def test_planned_slip_is_zero_for_rigid_motion_only(anymal_b):
 
 
 def test_contact_projection_holds_the_feet_and_keeps_the_swing(loco_run):
-    from latentctl.control.walk_contacts import contact_phases, planned_slip, project_contacts
+    from latentctl.planning.walk.contacts import contact_phases, planned_slip, project_contacts
 
     _, root = loco_run
     res = walk(root / "loco", WalkConfig(**SMALL, contact="free"), progress=False)
@@ -300,7 +302,7 @@ def test_contact_projection_holds_the_feet_and_keeps_the_swing(loco_run):
 def test_contact_consistent_walk_holds_the_feet_by_construction(loco_run, tmp_path):
     """contact 'project': held feet rigid (level base: fixed in the base frame up to the base's translation),
     landing feet on the ground, gravity unchanged, every window continuous, and a resumed walk identical."""
-    from latentctl.control.walk_contacts import contact_phases, planned_slip
+    from latentctl.planning.walk.contacts import contact_phases, planned_slip
 
     _, root = loco_run
     cfg = WalkConfig(**SMALL, contact="project", swing_path="decoded", support_weight=3e4, swing_weight=3e4)
@@ -335,7 +337,7 @@ def test_step_path_lands_half_a_step_ahead_and_joins_across_windows(anymal_b):
     """The stepped swing ends L/2 ahead of the other feet's mean (each foot from its standing place), peaks
     at the clearance mid-swing, and the touch-down window's path, started from where the lift-off window left
     the foot, is the same path."""
-    from latentctl.control.walk_projection import step_path
+    from latentctl.planning.walk.projection import step_path
 
     stand = anymal_b.foot_positions(anymal_b.standing)
     feet = stand + np.array([[0.02, 0, 0], [-0.05, 0, 0], [0.01, 0, 0], [0.03, 0, 0]])   # LH (1) swings
@@ -355,7 +357,7 @@ def test_stepped_swing_walk_holds_the_feet_and_steps_the_gait_length(loco_run):
     """swing_path 'step': held feet still, every landed foot L/2 ahead of the other three (each from its
     standing place), the swing foot as high as the clearance, and no joint jump where feet enter and leave
     the base's fit."""
-    from latentctl.control.walk_contacts import contact_phases, planned_slip
+    from latentctl.planning.walk.contacts import contact_phases, planned_slip
 
     _, root = loco_run
     L = 0.1
@@ -390,8 +392,8 @@ def test_closed_loop_walk_plans_from_the_measured_state_and_resumes(loco_run, tm
     simulated robot's measured state, so they differ from the open-loop plan; a rerun resumes from the saved
     windows and replays the same simulation bit for bit."""
     pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
-    from latentctl.sim.closed_loop import closed_loop_walk
-    from latentctl.sim.tracking import TrackingConfig
+    from latentctl.experiments.closed_loop import closed_loop_walk
+    from latentctl.sim.controllers import TrackingConfig
 
     _, root = loco_run
     cfg = WalkConfig(**{**SMALL, "iterations": 10})
@@ -424,7 +426,7 @@ def test_closed_loop_planning_stops_at_its_budget(loco_run, tmp_path):
     starts where the nominal one does, and each later one moved by the difference of its context from the
     nominal's, which is zero when no window took a step. A negative budget is refused."""
     pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
-    from latentctl.sim.closed_loop import closed_loop_walk
+    from latentctl.experiments.closed_loop import closed_loop_walk
 
     _, root = loco_run
     cfg = WalkConfig(**{**SMALL, "cycles": 1, "iterations": 10})
@@ -444,7 +446,7 @@ def test_closed_loop_planning_stops_at_its_budget(loco_run, tmp_path):
 def test_measured_gravity_is_the_imu_reading(anymal_b):
     pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
     from latentctl.sim import Simulation
-    from latentctl.sim.closed_loop import measured_gravity
+    from latentctl.experiments.closed_loop import measured_gravity
 
     sim = Simulation(anymal_b)
     sim.reset(anymal_b.standing)
@@ -461,16 +463,19 @@ def test_the_measured_standing_state_encodes_and_decodes_back(loco_run):
     completed by kinematics and the oracle, it is the true standing state to within the PD sag; a window's
     decoding, re-anchored at it, starts there exactly."""
     pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
-    from latentctl.control.walk import WalkProblem, open_locomotion, standing_state, state_x
+    from latentctl.planning.walk.planner import WalkProblem, locomotion_model, standing_state
+    from latentctl.runs import open_workspace
     from latentctl.sim import Simulation
-    from latentctl.sim.closed_loop import measured_gravity
+    from latentctl.sim.controllers import PDController
+    from latentctl.experiments.closed_loop import measured_gravity
 
     _, root = loco_run
-    model, _, _, robot, oracle, layout = open_locomotion(root / "loco")
+    ws = open_workspace(root / "loco")
+    model, robot, oracle = locomotion_model(ws), ws.robot, ws.oracle
     sim = Simulation(robot)
-    res = sim.run(np.tile(robot.standing, (100, 1)))
-    x_m = state_x(robot, oracle, layout, res.q[-1], measured_gravity(sim), np.ones(4, dtype=bool))
-    x_true = standing_state(robot, oracle, layout)
+    res = sim.run(np.tile(robot.standing, (100, 1)), PDController())
+    x_m = ws.state_x(res.q[-1], measured_gravity(sim), np.ones(4, dtype=bool))
+    x_true = standing_state(ws)
     q_block = slice(0, robot.nq)
     np.testing.assert_allclose(x_m[q_block], x_true[q_block], atol=0.07)    # the PD sag under load (test_sim)
     g_block = slice(len(x_m) - 6, len(x_m) - 3)                            # g_b, then the CoM, last in x
@@ -513,8 +518,31 @@ def test_a_push_moves_the_base_its_way(anymal_b):
     from latentctl.sim import Push, Simulation
 
     q = np.tile(anymal_b.standing, (60, 1))
-    rest = Simulation(anymal_b).run(q).base_position[-1]
+    rest = Simulation(anymal_b).run(q, PDController()).base_position[-1]
     for axis, k in (("x", 0), ("y", 1)):
         for force in (80.0, -80.0):
-            moved = Simulation(anymal_b).run(q, pushes=[Push(0.05, force, axis, 0.15)]).base_position[-1] - rest
+            moved = Simulation(anymal_b).run(q, PDController(), pushes=[Push(0.05, force, axis, 0.15)]).base_position[-1] - rest
             assert np.sign(moved[k]) == np.sign(force) and abs(moved[k]) > 0.003 and abs(moved[k]) > 3 * abs(moved[1 - k])
+
+
+def test_a_closed_loop_walk_opens_its_run_once(loco_run, tmp_path, monkeypatch):
+    """The closed loop with its nominal plan (an open-loop walk) and its resume key: one opening of the run."""
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
+    from latentctl.experiments.closed_loop import closed_loop_walk
+    from latentctl.planning.walk.plan import WalkConfig
+
+    import latentctl.runs
+
+    _, root = loco_run
+    opened = []
+    real = latentctl.runs.load_checkpoint
+
+    def counting(*args, **kwargs):
+        opened.append(args[0])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(latentctl.runs, "load_checkpoint", counting)
+    cfg = WalkConfig(cycles=1, horizon=20, iterations=2)
+    closed_loop_walk(root / "loco", cfg, tmp_path / "cl", planning_budget=0.0, render=False, figures=False,
+                     progress=False)
+    assert len(opened) == 1, opened

@@ -8,6 +8,7 @@ once: same robot, same x layout, x of the width the model expects.
 
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,8 +17,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from latentctl.data import Dataset, x_layout
+from latentctl.data import Dataset
+from latentctl.data.config import ROBOT_FILE_FIELDS
+from latentctl.layout import x_layout
 from latentctl.models.checkpoint import load_checkpoint
+from latentctl.workspace import States, Workspace
 
 
 def run_name(kind: str, beta: float | None, forces: str) -> str:
@@ -52,6 +56,28 @@ class Run:
             check_dataset_layout(self.info, self._dataset)
         return self._dataset
 
+    def workspace(self) -> Workspace:
+        """The run's model with its world: the dataset's robot, its oracle (the dataset's friction, torque
+        limit and cone edges), the model's x layout, the dataset's gait and step length; its provenance names
+        the run, the robot, the dataset and the oracle's parameters."""
+        dataset, cfg = self.dataset, self.dataset.config
+        robot = dataset.robot()
+        weights = self.path / "weights.pt"
+        digest = hashlib.sha256(weights.read_bytes()).hexdigest()[:16] if weights.is_file() else ""
+        files = {k: cfg[k] for k in ROBOT_FILE_FIELDS if k in cfg}
+        provenance = {"run": str(self.path), "robot": cfg["robot"], "dataset": str(dataset.path),
+                      "dataset_fingerprint": dataset.fingerprint,
+                      "oracle": {"friction": cfg["friction"], "torque_limit": cfg["torque_limit"]},
+                      **({"robot_files": files} if files else {})}
+        return Workspace(self.model, robot, dataset.oracle(robot), x_layout(self.config["forces"], self.config["locomotion"]),
+                         dataset.gait, float(cfg["step_length"]), f"{digest}:{dataset.fingerprint}", provenance)
+
+    def states(self, split: str, positions: np.ndarray) -> States:
+        """The dataset's states at `positions` of `split`, in the model's x layout."""
+        arrays, cols = self.arrays(split), self.dataset.columns(split)
+        return States(arrays["x"][positions], cols["q"][positions], cols["g_b"][positions],
+                      cols["contacts"][positions], cols["stance"][positions], cols["index"][positions])
+
     def arrays(self, split: str = "test") -> dict[str, np.ndarray]:
         """The dataset's arrays of `split` in the model's x layout (Dataset.arrays); x is (N, input_dim)."""
         arrays = self.dataset.arrays(split, forces=self.config["forces"], locomotion=self.config["locomotion"])
@@ -73,6 +99,21 @@ def open_run(run: str | os.PathLike, data: str | os.PathLike | Dataset | None = 
         dataset = data if isinstance(data, Dataset) else Dataset(data)
         check_dataset_layout(info, dataset)
     return Run(Path(run), model, info, dataset)
+
+
+def open_workspace(run: str | os.PathLike, data: str | os.PathLike | Dataset | None = None) -> Workspace:
+    """The workspace of run `run` with `data` (open_run, then Run.workspace): the one opening a runner makes."""
+    return open_run(run, data).workspace()
+
+
+def select_unstable(dataset: Dataset, split: str, episodes: int, seed: int) -> np.ndarray:
+    """Positions (within the split's arrays) of `episodes` unstable states, seeded."""
+    y = dataset.columns(split)["stable"]
+    unstable = np.flatnonzero(~y)
+    if len(unstable) < episodes:
+        raise ValueError(f"the {split} split has {len(unstable)} unstable states, {episodes} episodes requested")
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 6]))
+    return np.sort(rng.choice(unstable, size=episodes, replace=False))
 
 
 def check_dataset_layout(info: dict[str, Any], dataset: Dataset) -> None:

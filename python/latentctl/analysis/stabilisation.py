@@ -23,7 +23,7 @@ def stabilisation_figures(results: list[str | os.PathLike], out: str | os.PathLi
 
     import latentctl
     from latentctl.analysis.figures import kernel_pca, save_figure
-    from latentctl.control.judge import SPEED_LIMIT, Trajectories
+    from latentctl.judge.physics import SPEED_LIMIT, Trajectories
     from latentctl.models import model_outputs
     from latentctl.runs import open_run
 

@@ -1,4 +1,4 @@
-"""Feasible regions on terrain (docs/oracle.md): ANYmal on flat ground, on a 15 degree ramp, and with one
+"""Feasible regions on terrain (docs/terrain.md): ANYmal on flat ground, on a 15 degree ramp, and with one
 foot on a step, each region drawn over the support polygon in the plane normal to gravity.
 
 ``python -m latentctl.analysis.terrain docs/img/terrain_regions.png`` redraws the figure."""

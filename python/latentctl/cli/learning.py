@@ -25,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("evaluate", help="test-split metrics of a trained run")
     p.add_argument("run", help="run directory")
-    p.add_argument("--data", required=True, help="dataset directory")
+    p.add_argument("--data", default=None, help="dataset directory (default: the one the run records)")
     p.add_argument("--split", default="test", choices=["train", "test"])
     p.add_argument("--figures", action="store_true", help="also write the latent-space figures (PNG)")
     p.set_defaults(func=_cmd_evaluate)
@@ -43,8 +43,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("robustify", help="oracle-in-the-loop rounds: heads trained on the states AM visits")
     p.add_argument("run", help="run directory (a latent model, or an input classifier)")
-    p.add_argument("--data", required=True, help="the run's dataset directory")
-    p.add_argument("--out", default=None, type=output_dir, help="output run directory (default: the run itself)")
+    p.add_argument("--data", default=None, help="dataset directory (default: the one the run records)")
+    p.add_argument("--out", default=None, type=output_dir, help="the robustified run's directory (a new run)")
+    p.add_argument("--overwrite", action="store_true", help="replace the run's own head instead (no --out)")
     plain, gm = HEAD_DEFAULTS["default"], HEAD_DEFAULTS["gradient-matched"]
     add_config_flags(p, RobustifyConfig, help={
         "head": "auto: the pose head of a latent model (fitted if missing), the classifier of an input run; "
@@ -66,7 +67,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("bench", help="time the learned oracle against the analytical one on the same states")
     p.add_argument("run", help="run directory of a trained model")
-    p.add_argument("--data", required=True, help="dataset directory (its test states are timed)")
+    p.add_argument("--data", default=None, help="dataset directory, whose test states are timed (default: the run's)")
     p.add_argument("--states", type=positive_int, default=1000)
     p.add_argument("--solvers", action=argparse.BooleanOptionalAction, default=True,
                    help="also time the core's solvers beside maintained ones (HiGHS; ProxQP with the [solvers] "
@@ -113,10 +114,13 @@ def _cmd_robustify(args: argparse.Namespace) -> int:
     from latentctl.training.evaluate import evaluate_run, format_evaluation
     from latentctl.training.robustify import RobustifyConfig, format_robustify, robustify
 
-    record = robustify(args.run, args.data, args.out or args.run, config_from_args(RobustifyConfig, args),
-                       progress=not args.quiet)
-    print(f"robustified {record['head']} head into {args.out or args.run} in {format_robustify(record)}")
-    print(format_evaluation(evaluate_run(args.out or args.run, args.data)))
+    if (args.out is None) == (not args.overwrite):
+        raise ValueError("robustify writes a new run: give --out NEW_RUN, or --overwrite to replace the head of "
+                         f"'{args.run}' in place (not both)")
+    out = args.run if args.overwrite else args.out
+    record = robustify(args.run, args.data, out, config_from_args(RobustifyConfig, args), progress=not args.quiet)
+    print(f"robustified {record['head']} head into {out} in {format_robustify(record)}")
+    print(format_evaluation(evaluate_run(out, args.data)))
     return 0
 
 
@@ -128,13 +132,16 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from latentctl.timing import PAPER_MS, bench_run, format_timings
+    from latentctl.timing.oracles import PAPER_MS, bench_run, format_timings
 
     print(format_timings(bench_run(args.run, args.data, states=args.states)))
     print(f"The paper: {PAPER_MS['network']} ms (network) vs {PAPER_MS['analytical']} ms (analytical) per state.")
     if args.solvers:
-        from latentctl.solver_compare import format_comparison, solver_comparison
+        from latentctl.timing.solvers import format_comparison, solver_comparison
 
         print()
-        print(format_comparison(solver_comparison(args.data, states=min(args.states, 300))))
+        from latentctl.runs import open_run
+
+        data = args.data if args.data is not None else open_run(args.run).dataset.path
+        print(format_comparison(solver_comparison(data, states=min(args.states, 300))))
     return 0

@@ -1,5 +1,5 @@
-"""Commands of walking: ``walk`` (plan in latent space, open loop or closed in MuJoCo) and ``simulate`` (track a
-planned walk in MuJoCo, or hold the standing pose on a terrain)."""
+"""Commands of walking: ``walk`` (plan in latent space, open loop or closed in MuJoCo), ``simulate`` (track a
+planned walk in MuJoCo) and ``stand`` (hold the standing pose on a terrain)."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ from latentctl.flags import add_config_flags, config_from_args, output_dir, span
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from latentctl.control.walk import WalkConfig
-    from latentctl.control.walk_plan import ROBOT_SCALED
-    from latentctl.control.walk_terms import TERMS
-    from latentctl.sim.closed_loop import PLANNING_BUDGET, START_MODES, WARM_STARTS, closed_loop_flags
+    from latentctl.planning.walk.plan import WalkConfig
+    from latentctl.planning.walk.plan import ROBOT_SCALED
+    from latentctl.planning.walk.terms import TERMS
+    from latentctl.experiments.closed_loop import PLANNING_BUDGET, START_MODES, WARM_STARTS, closed_loop_flags
 
     p = sub.add_parser("walk", help="optimise a walking trajectory in the latent space of a locomotion model")
     p.add_argument("run", help="run directory of a latent model trained with --locomotion")
@@ -30,20 +30,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         "base_motion": "with --contact project, how the base may move against the held feet",
         "contact_projection": "make the decoded trajectory contact-consistent by IK after the optimisation",
         "oracle_margin": "m: the feasible-region margin the 'oracle' term keeps every planned pose above",
-        **{w: f"weight of the '{name}' loss term (latentctl.control.walk_terms; 0 switches it off)"
+        **{w: f"weight of the '{name}' loss term (latentctl.planning.walk.terms; 0 switches it off)"
               + (f"; default ANYmal B's {ROBOT_SCALED[w]:g} scaled to the robot" if w in ROBOT_SCALED else "")
            for w, name in weights.items()}},
         choices={"contact": ("free", "project"), "base_motion": ("translate", "yaw", "tilt")}, skip=("seed",))
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     g = p.add_argument_group("closed loop", "plan each window from the simulated robot's measured state and "
-                             "track it in MuJoCo (latentctl.sim.closed_loop); the simulate flags below apply")
+                             "track it in MuJoCo (latentctl.experiments.closed_loop); the simulate flags below apply")
     g.add_argument("--closed-loop", action="store_true", help="plan window by window from the simulated state")
     g.add_argument("--loop-start", default=START_MODES[0], choices=START_MODES,
                    help="each window starts at the plan's latents with the decoding re-anchored at the measured "
                         "state (plan, the default), or at the encoding of the measured state (encode). Without "
                         f"flags saying otherwise the closed loop uses {closed_loop_flags()} "
-                        "(latentctl.sim.closed_loop.CLOSED_LOOP_DEFAULTS)")
+                        "(latentctl.experiments.closed_loop.CLOSED_LOOP_DEFAULTS)")
     g.add_argument("--planning-budget", type=float, default=PLANNING_BUDGET, metavar="FRACTION",
                    help="the share of a window's duration its planning may take: the descent stops early when "
                         f"it is spent, so the loop runs in real time (default {PLANNING_BUDGET:g}; 0: no limit, "
@@ -55,31 +55,33 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_simulation_flags(g)
     p.set_defaults(func=_cmd_walk)
 
-    p = sub.add_parser("simulate", help="track a planned walk in MuJoCo and report how it walks; without a walk, "
-                                          "hold the standing pose on --terrain")
-    p.add_argument("walk", nargs="?", default=None,
-                   help="walk directory of `latentctl walk` (omit it to stand still on --terrain)")
+    p = sub.add_parser("simulate", help="track a planned walk in MuJoCo and report how it walks")
+    p.add_argument("walk", help="walk directory of `latentctl walk`")
     _add_simulation_flags(p)
-    p.add_argument("--terrain", default="flat", metavar="flat|ramp:DEG|step:HEIGHT",
-                   help="the ground: a ramp inclined by DEG degrees (the robot faces uphill), or a step HEIGHT [m] "
-                        "high under the front feet (standing only); default flat")
-    p.add_argument("--stand", type=float, default=2.0, metavar="SECONDS",
-                   help="without a walk: how long the pose is held [s] (default 2)")
-    p.add_argument("--robot", default="anymal_b", help="without a walk: the robot (default anymal_b)")
-    p.add_argument("--torque-limit", type=float, default=None,
-                   help="without a walk: the oracle's torque limit [N m] (default: half the robot's smallest "
-                        "effort limit, ANYmal B 40)")
+    p.add_argument("--terrain", default="flat", metavar="flat|ramp:DEG",
+                   help="the ground: a ramp inclined by DEG degrees (the robot faces uphill); default flat")
     p.add_argument("--out", type=output_dir, default=None,
-                   help="where the results go: with a walk, simulation.json, .npz, the figures and walk.gif "
-                        "(default: the walk directory); without one, stand.json")
+                   help="where simulation.json, .npz, the figures and walk.gif go (default: the walk directory)")
     p.add_argument("--transition-seconds", type=float, default=None, metavar="S",
                    help="time per stance transition: the plan played at this pace (default: as planned, 2 s)")
     p.set_defaults(func=_cmd_simulate)
 
+    p = sub.add_parser("stand", help="hold the standing pose in MuJoCo on a terrain, beside the oracle's verdict")
+    p.add_argument("--robot", default="anymal_b", help="a bundled robot (default anymal_b)")
+    p.add_argument("--terrain", default="flat", metavar="flat|ramp:DEG|step:HEIGHT",
+                   help="the ground: a ramp inclined by DEG degrees (the robot faces uphill), or a step HEIGHT [m] "
+                        "high under the front feet; default flat")
+    p.add_argument("--seconds", type=float, default=2.0, help="how long the pose is held [s] (default 2)")
+    p.add_argument("--friction", type=float, default=0.5, help="ground friction, also the oracle's (default 0.5)")
+    p.add_argument("--torque-limit", type=float, default=None,
+                   help="the oracle's torque limit [N m] (default: half the robot's smallest effort limit, ANYmal B 40)")
+    p.add_argument("--out", type=output_dir, default=None, help="where stand.json goes")
+    p.set_defaults(func=_cmd_stand)
+
 
 def _add_simulation_flags(p: Any) -> None:
     """The MuJoCo flags of `simulate` and `walk --closed-loop`: tracking controller, ground, disturbances."""
-    from latentctl.sim.tracking import CONTROLLERS, TrackingConfig
+    from latentctl.sim.controllers import CONTROLLERS, TrackingConfig
 
     p.add_argument("--friction", type=float, default=None, help="ground friction (default: the oracle's)")
     add_config_flags(p, TrackingConfig, choices={"controller": CONTROLLERS})
@@ -92,13 +94,14 @@ def _add_simulation_flags(p: Any) -> None:
 
 
 def _cmd_walk(args: argparse.Namespace) -> int:
-    from latentctl.control.walk import WalkConfig, walk
+    from latentctl.experiments.walk import walk
+    from latentctl.planning.walk.plan import WalkConfig
 
     if args.closed_loop:
-        from latentctl.sim.closed_loop import CLOSED_LOOP_DEFAULTS, closed_loop_walk
+        from latentctl.experiments.closed_loop import CLOSED_LOOP_DEFAULTS, closed_loop_walk
         from latentctl.sim.mujoco_sim import Push
-        from latentctl.sim.tracking import TrackingConfig
-        from latentctl.sim.walk_sim import format_walk
+        from latentctl.sim.controllers import TrackingConfig
+        from latentctl.experiments.walk_sim import format_walk
 
         # the closed loop's own defaults, under the flags given
         config = config_from_args(WalkConfig, args, CLOSED_LOOP_DEFAULTS["walk"])
@@ -137,24 +140,25 @@ def _cmd_walk(args: argparse.Namespace) -> int:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from latentctl.sim.mujoco_sim import Push
     from latentctl.sim.terrain import Terrain
-    from latentctl.sim.tracking import TrackingConfig
-    from latentctl.sim.walk_sim import format_walk, simulate_walk
+    from latentctl.sim.controllers import TrackingConfig
+    from latentctl.experiments.walk_sim import format_walk, simulate_walk
 
-    terrain = Terrain.parse(args.terrain)
-    if args.walk is None:  # a pose held standing still on the terrain, beside the oracle's verdict
-        from latentctl import load_robot
-        from latentctl.sim.stand import format_stand, stand_on_terrain
-
-        report = stand_on_terrain(load_robot(args.robot), terrain, seconds=args.stand,
-                                  friction=0.5 if args.friction is None else args.friction,
-                                  torque_limit=args.torque_limit, out=args.out)
-        print(format_stand(report))
-        return 0
     report = simulate_walk(args.walk, friction=args.friction, tracking=config_from_args(TrackingConfig, args),
                            pushes=[Push.parse(p) for p in args.push], payload=args.payload,
                            transition_seconds=args.transition_seconds, render=not args.no_render,
-                           gif_seconds=args.gif_seconds, terrain=terrain, out=args.out)
+                           gif_seconds=args.gif_seconds, terrain=Terrain.parse(args.terrain), out=args.out)
     print(format_walk(report))
     for f in report["files"]:
         print(f"wrote {f}")
+    return 0
+
+
+def _cmd_stand(args: argparse.Namespace) -> int:
+    from latentctl import load_robot
+    from latentctl.experiments.stand import format_stand, stand_on_terrain
+    from latentctl.sim.terrain import Terrain
+
+    report = stand_on_terrain(load_robot(args.robot), Terrain.parse(args.terrain), seconds=args.seconds,
+                              friction=args.friction, torque_limit=args.torque_limit, out=args.out)
+    print(format_stand(report))
     return 0

@@ -11,11 +11,12 @@ from latentctl.flags import add_cluster_flags, add_config_flags, config_from_arg
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from latentctl.control.stabilise import HEADS as AM_HEADS, StabiliseConfig
+    from latentctl.planning.heads import HEADS
+    from latentctl.planning.stabilise import StabiliseConfig
 
     p = sub.add_parser("stabilise", help="latent-AM / input-AM stabilisation of unstable states, judged by physics")
     p.add_argument("run", help="run directory of a latent model (latent-AM) or an input classifier (input-AM)")
-    p.add_argument("--data", required=True, help="dataset directory")
+    p.add_argument("--data", default=None, help="dataset directory (default: the one the run records)")
     p.add_argument("--out", required=True, type=output_dir, help="result directory (trajectories.npz, results.json)")
     add_config_flags(p, StabiliseConfig, help={
         "episodes": "unstable states to stabilise", "steps": "AM steps per episode (200 Hz)",
@@ -27,7 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "head": "the head AM climbs (auto: the pose head when the run has one); oracle: the C++ oracle's "
                 "feasible-region margin with its exact gradient (no learned head)",
         "certify": "m: stop an episode once the oracle certifies it with this support margin",
-    }, choices={"split": ("train", "test"), "loss": ("auto", "bce", "hinge", "margin"), "head": AM_HEADS,
+    }, choices={"split": ("train", "test"), "loss": ("auto", "bce", "hinge", "margin"), "head": ("auto", *HEADS),
                 "contact": ("project", "free")})
     p.add_argument("--no-collisions", action="store_true", help="skip the self-collision check (faster)")
     p.set_defaults(func=_cmd_stabilise)
@@ -57,8 +58,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _cmd_stabilise(args: argparse.Namespace) -> int:
-    from latentctl.control.stabilise import StabiliseConfig, stabilise
-    from latentctl.control.table import evaluate_result, format_table
+    from latentctl.experiments.stabilise import StabiliseConfig, stabilise
+    from latentctl.experiments.stabilise import evaluate_result
+    from latentctl.judge.table import format_table
 
     stabilise(args.run, args.data, config_from_args(StabiliseConfig, args), out=args.out)
     print(format_table([evaluate_result(args.out, collisions=not args.no_collisions)]))
@@ -66,7 +68,8 @@ def _cmd_stabilise(args: argparse.Namespace) -> int:
 
 
 def _cmd_table(args: argparse.Namespace) -> int:
-    from latentctl.control.table import evaluate_result, format_table
+    from latentctl.experiments.stabilise import evaluate_result
+    from latentctl.judge.table import format_table
 
     results = []
     for res in args.results:
@@ -82,7 +85,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
 
 def _cmd_ablate(args: argparse.Namespace) -> int:
-    from latentctl.ablations import ablate, format_ablations
+    from latentctl.experiments.ablations import ablate, format_ablations
 
     rows = ablate(args.models, args.data, args.out, episodes=args.episodes, steps=args.steps, seed=args.seed,
                   scheduler=args.scheduler, workers=args.workers)
@@ -93,7 +96,7 @@ def _cmd_ablate(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from latentctl.pipeline import reproduce
+    from latentctl.experiments.pipeline import reproduce
 
     reproduce(args.out, preset="quick" if args.quick else "full", workers=args.workers, robot=args.robot)
     return 0

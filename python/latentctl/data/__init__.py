@@ -1,7 +1,8 @@
-"""Dataset generation and loading (docs/design.md#dataset)."""
+"""Dataset generation and loading (docs/design-learning.md#dataset)."""
 
 from latentctl.data.config import PRESETS, GenerationConfig, make_config
-from latentctl.data.dataset import Dataset, layout_slices, x_layout
+from latentctl.data.dataset import Dataset
+from latentctl.layout import layout_slices, x_layout
 from latentctl.data.generate import generate
 from latentctl.data.summary import format_summary, summarise
 

@@ -1,4 +1,4 @@
-"""Parameters of dataset generation, with the defaults of docs/design.md#dataset and the paper.
+"""Parameters of dataset generation, with the defaults of docs/design-learning.md#dataset and the paper.
 
 Every parameter is recorded in the dataset's metadata; flags and a config file (JSON or TOML, keys as the
 field names) override them; a preset changes several at once.
@@ -185,7 +185,7 @@ def scaled_to(robot: str | dict[str, Any], anymal_b_values: dict[str, Any]) -> d
 
 
 #: Presets, as ANYmal B's values (those in SCALED are scaled to the robot): the paper's setting, and the
-#: actuation-bound setting of docs/design.md#dataset (tau_max 20 N m, near the actuators' continuous
+#: actuation-bound setting of docs/design-learning.md#dataset (tau_max 20 N m, near the actuators' continuous
 #: rating, and base heights down to -120 mm) under which the torque limits decide labels.
 PRESETS: dict[str, dict[str, Any]] = {
     "paper": {},

@@ -313,23 +313,3 @@ class Dataset:
             "stance": c["stance"].astype(np.int64),
             "index": c["index"],
         }
-
-
-def x_layout(forces: str = "star", locomotion: bool = False) -> list[tuple[str, int]]:
-    """Blocks of x in order: (name, width)."""
-    blocks = [("q", 12), ("feet", 12)]
-    if forces != "none":
-        blocks += [("tau", 12), ("forces", 12)]
-    blocks.append(("g_b", 3))
-    if locomotion:
-        blocks.append(("com", 3))
-    return blocks
-
-
-def layout_slices(layout: list) -> dict[str, slice]:
-    """The column slice of each block of x in `layout` ((name, width) pairs, as x_layout returns)."""
-    slices, start = {}, 0
-    for name, width in layout:
-        slices[name] = slice(start, start + int(width))
-        start += int(width)
-    return slices

@@ -5,7 +5,7 @@ Work is split into shards of ``shard_size`` states; shard k draws from its own g
 So the data do not depend on how many workers run or in which order shards finish, and a rerun after an
 interruption regenerates exactly the missing shards.
 
-Sampling one state (docs/design.md#dataset): nominal footholds from the standing configuration plus the
+Sampling one state (docs/design-learning.md#dataset): nominal footholds from the standing configuration plus the
 stance's stride offsets (gait.py), the swing foot raised to a height drawn from ``swing_heights``; the CoM
 uniform within +-com_range_x / +-com_range_y of the four nominal footholds' centroid; base height and roll /
 pitch uniform around standing (so g_b varies); joint angles by IK (the base is shifted until the CoM lands

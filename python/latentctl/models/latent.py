@@ -1,5 +1,5 @@
 """The latent model of the paper: a VAE whose 64-d latent space is shaped by a stability head and a stance
-head trained jointly with it (docs/design.md#models), and the input-space baseline classifier.
+head trained jointly with it (docs/design-learning.md#models), and the input-space baseline classifier.
 
 Both take physical x (base frame, SI; layout in latentctl.data.x_layout) and standardise it internally with
 the train-split statistics they carry, so callers never handle normalisation.
@@ -127,7 +127,7 @@ def kl_divergence(mu: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
 
 def loss_terms(model: nn.Module, out: dict[str, torch.Tensor], x_n: torch.Tensor, y: torch.Tensor,
                s: torch.Tensor) -> dict[str, torch.Tensor]:
-    """The terms of L = MSE(x, x') + beta KL + mu1 BCE(y, y') + mu2 BCE(s, s') (reductions of docs/design.md#models):
+    """The terms of L = MSE(x, x') + beta KL + mu1 BCE(y, y') + mu2 BCE(s, s') (reductions of docs/design-learning.md#models):
     MSE over standardised entries and batch, KL summed over latent dims and averaged over the batch, BCE
     averaged. The input classifier has only the BCE terms."""
     terms = {

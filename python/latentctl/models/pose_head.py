@@ -2,7 +2,7 @@
 
 The paper's stability head reads the latent z, so activation maximisation can find latents the head calls
 stable whose decoded pose is not (it is "fooled" off the data manifold:
-docs/design.md#stabilisation-protocol-strict-judging). The pose head is the same small network (three layers
+docs/design-learning.md#stabilisation-protocol-strict-judging). The pose head is the same small network (three layers
 of 64, ELU) on features of the pose itself, computed from the joint angles by forward kinematics (the core's,
 differentiable through its Jacobians):
 

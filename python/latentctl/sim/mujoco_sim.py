@@ -1,6 +1,6 @@
 """MuJoCo model of a bundled robot from the same URDF as the core, and PD tracking of a joint trajectory.
 
-Facts this relies on (docs/design.md#simulation-mujoco): the raw ANYmal URDFs do not load, because ANYmal B's
+Facts this relies on (docs/design-walking.md#simulation-mujoco): the raw ANYmal URDFs do not load, because ANYmal B's
 dummy base inertia and ANYmal C's camera and hatch inertias are not positive definite: each rejected tensor is
 replaced by its diagonal. The floating base gets a free joint; inertias come from the URDF, never from
 geometry (otherwise ANYmal C's base silently weighs 29 kg more). Contacts: elliptic cones with impratio 100
@@ -14,7 +14,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
@@ -22,7 +22,9 @@ import latentctl
 from latentctl.constants import RATE_HZ
 from latentctl.sim.terrain import Terrain
 from latentctl.robots import relative_size
-from latentctl.sim.tracking import PDController, TrackingConfig
+
+if TYPE_CHECKING:
+    from latentctl.sim.controllers import Controller
 
 
 def _sanitised_urdf(path, package_dirs: Sequence[str] = ()) -> str:
@@ -209,24 +211,24 @@ FALL_HEIGHT = 0.25
 
 
 class Simulation:
-    """Tracking of joint trajectories on the ground of `terrain` (flat by default) by a controller (`latentctl.sim.tracking`; default: joint PD
-    with gains kp, kd), torques clipped to the URDF effort limits.
+    """The plant: the robot in MuJoCo on the ground of `terrain` (flat by default), driven each physics step by
+    the joint torques of a controller (any `latentctl.sim.controllers.Controller`, given to `run` or `start`;
+    the plant builds none), clipped to the URDF effort limits.
 
     A fall: the base lower than `min_height` [m] (default: ANYmal B's FALL_HEIGHT, scaled with the robot's
-    standing height) or |roll|, |pitch| above `max_tilt` [rad]. kp, kd default to the robot's (`pd_gains`). `payload` [kg]: a
-    point mass added to the base at its origin (a carried load the plan does not know of)."""
+    standing height) or |roll|, |pitch| above `max_tilt` [rad]. `payload` [kg]: a point mass added to the base
+    at its origin (a carried load the plan does not know of)."""
 
-    def __init__(self, robot: latentctl.Robot, kp: float | None = None, kd: float | None = None,
-                 friction: float = 1.0, min_height: float | None = None, max_tilt: float = 0.6, timestep: float = 1e-3,
-                 payload: float = 0.0, terrain: Terrain = Terrain()) -> None:
+    def __init__(self, robot: latentctl.Robot, friction: float = 1.0, min_height: float | None = None,
+                 max_tilt: float = 0.6, timestep: float = 1e-3, payload: float = 0.0,
+                 terrain: Terrain = Terrain()) -> None:
         import mujoco
 
         if not (np.isfinite(payload) and payload >= 0):
             raise ValueError(f"payload must be a nonnegative mass [kg], got {payload}")
-        tracking = TrackingConfig(kp=kp, kd=kd).for_robot(robot)  # None: the robot's gains (pd_gains)
         if min_height is None:  # ANYmal B's 0.25 m, scaled with the standing height
             min_height = FALL_HEIGHT * relative_size(robot)["z"]
-        self.robot, self.kp, self.kd, self.friction = robot, tracking.kp, tracking.kd, float(friction)
+        self.robot, self.friction = robot, float(friction)
         self.min_height, self.max_tilt, self.payload = min_height, max_tilt, float(payload)
         self.terrain = terrain
         self.model, self.qadr, self.dadr = load_model(robot, friction, timestep, terrain)
@@ -281,17 +283,15 @@ class Simulation:
                     points[k] = c.pos
         return flags, points
 
-    def run(self, q_traj: np.ndarray, rate: float = RATE_HZ, settle: float = 0.5,
-            feedforward: np.ndarray | None = None, controller: Any = None,
-            pushes: Sequence[Push] = ()) -> SimulationResult:
+    def run(self, q_traj: np.ndarray, controller: Controller, rate: float = RATE_HZ, settle: float = 0.5,
+            feedforward: np.ndarray | None = None, pushes: Sequence[Push] = ()) -> SimulationResult:
         """Track q_traj (T, nq) at `rate` [Hz] (linear interpolation at the physics rate) after holding its
         first pose for `settle` seconds; signals are sampled at `rate`. `feedforward` (T, nq) [N m]: joint
         torques given to the controller (for instance the planned static torques), interpolated the same way.
-        `controller`: an object with reset(sim) and torque(sim, sample, q_ref, tau_ff) -> (nq,) [N m]
-        (`latentctl.sim.tracking`; default: joint PD with this simulation's gains); torques are clipped to
-        the URDF efforts. `pushes`: external forces on the base (`Push`), timed from the trajectory's start."""
+        `controller`: a `latentctl.sim.controllers.Controller` (reset(sim), torque(sim, sample, q_ref, tau_ff) ->
+        (nq,) [N m]); torques are clipped to the URDF efforts. `pushes`: external forces on the base (`Push`), timed from the trajectory's start."""
         q_traj, feedforward = self._checked(q_traj, feedforward)
-        self.start(q_traj[0], rate, settle, feedforward[0], controller, pushes)
+        self.start(q_traj[0], controller, rate, settle, feedforward[0], pushes)
         self.track(q_traj[1:], feedforward[1:])
         return self.result()
 
@@ -306,13 +306,16 @@ class Simulation:
             raise ValueError(f"feedforward: expected finite torques of shape {q_traj.shape}, got {feedforward.shape}")
         return q_traj, feedforward
 
-    def start(self, q0: np.ndarray, rate: float = RATE_HZ, settle: float = 0.5, feedforward0: np.ndarray | None = None,
-              controller: Any = None, pushes: Sequence[Push] = ()) -> None:
+    def start(self, q0: np.ndarray, controller: Controller, rate: float = RATE_HZ, settle: float = 0.5,
+              feedforward0: np.ndarray | None = None, pushes: Sequence[Push] = ()) -> None:
         """Begin a run in pieces (`track`, then `result`): the robot at q0 on the floor, held there for `settle`
         seconds by `controller`, then sampled (row 0). Pushes are timed from the end of the settling."""
         q0s, ff0s = self._checked(np.asarray(q0, dtype=float)[None],
                                   None if feedforward0 is None else np.asarray(feedforward0, dtype=float)[None])
-        self.controller = PDController(self.kp, self.kd) if controller is None else controller
+        if not (callable(getattr(controller, "reset", None)) and callable(getattr(controller, "torque", None))):
+            raise ValueError(f"controller: expected a Controller (reset(sim), torque(sim, sample, q_ref, tau_ff)), "
+                             f"got {type(controller).__name__}")
+        self.controller = controller
         self.rate, self.settle, self.pushes = float(rate), float(settle), tuple(pushes)
         self.reset(q0s[0])
         self.controller.reset(self)
@@ -328,7 +331,8 @@ class Simulation:
         self._t0 = self.data.time
         self._record()
 
-    def track(self, q_traj: np.ndarray, feedforward: np.ndarray | None = None, controller: Any = None) -> None:
+    def track(self, q_traj: np.ndarray, feedforward: np.ndarray | None = None, controller: Controller | None = None
+              ) -> None:
         """Continue the run: the reference moves from the last tracked sample through q_traj (T, nq), one
         sample per 1/rate seconds, each recorded. The controller sees the samples of each call as 1..T (0 is
         the sample before the call), so a controller built for one piece of a plan indexes that piece;

@@ -21,14 +21,14 @@ import numpy as np
 
 import latentctl
 from latentctl.constants import RATE_HZ
-from latentctl.control.judge import SLIP_TOLERANCE  # [m] sliding over a contact phase still counted as held
-from latentctl.control.walk_contacts import contact_phases
+from latentctl.judge.physics import SLIP_TOLERANCE  # [m] sliding over a contact phase still counted as held
+from latentctl.planning.walk.contacts import contact_phases
 from latentctl.data.config import robot_from
 from latentctl.io import atomic_path, write_json_atomic, write_npz_atomic
 from latentctl.robots import relative_size
 from latentctl.sim.mujoco_sim import Push, Simulation, SimulationResult
 from latentctl.sim.terrain import Terrain
-from latentctl.sim.tracking import TrackingConfig, describe_tracking, make_controller
+from latentctl.sim.controllers import TrackingConfig, describe_tracking, make_controller
 
 #: "walks without falling": bounds on the base over the whole walk (documented in docs/walking.md)
 HEIGHT_TOLERANCE = 0.06   #: [m] |base height - standing height| (ANYmal B's; scaled with the standing height)
@@ -246,14 +246,14 @@ def simulate_walk(walk_dir: str | os.PathLike, friction: float | None = None, tr
     was made for flat ground, so this shows what that plan does there)."""
     if terrain.kind == "step":
         raise ValueError("--terrain step: a walk is planned on flat ground; a step is for standing still "
-                         "(`latentctl simulate --terrain step:HEIGHT` without a walk)")
+                         "(`latentctl stand --terrain step:HEIGHT`)")
     walk_dir = Path(walk_dir)
     tracking = TrackingConfig() if tracking is None else tracking
     plan, meta = load_walk(walk_dir)
     robot = robot_from({"robot": meta["robot"], **meta.get("robot_files", {})})
     tracking = tracking.for_robot(robot)  # gains left at None: the robot's
     mu = float(meta["oracle"]["friction"] if friction is None else friction)
-    sim = Simulation(robot, kp=tracking.kp, kd=tracking.kd, friction=mu, payload=payload, terrain=terrain)
+    sim = Simulation(robot, friction=mu, payload=payload, terrain=terrain)
     rate, horizon = float(meta["rate_hz"]), int(meta["config"]["horizon"])
     if transition_seconds is not None:
         plan = retime_plan(plan, horizon, transition_seconds * rate)

@@ -46,7 +46,7 @@ class WalkConfig:
     clearance: float | None = None   #: [m] peak swing-foot height (clearance term; the least in the projection);
                                      #: None: ANYmal B's 0.06 scaled to the robot (for_robot)
     oracle_weight: float = 0.0       #: [1/m^2] the oracle's feasible-region margin of every planned pose kept above
-    oracle_margin: float = 0.02      #: [m] ... this, with the core's exact gradient (control/oracle_grad.py)
+    oracle_margin: float = 0.02      #: [m] ... this, with the core's exact gradient (planning/oracle_grad.py)
     swing_path: str = "step"         #: with 'project': 'step', the gait's step through the world, or 'decoded' legs
     hold_height: bool = False        #: with swing_path 'step': each window brings the base's height over the held
                                      #: feet back to the standing pose's (the closed loop's default)

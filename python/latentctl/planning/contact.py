@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 import latentctl
-from latentctl.control.kinematics import feet as feet_of
+from latentctl.planning.kinematics import feet as feet_of
 from latentctl.models.pose_head import rotation_between, skew
 
 IK_TOLERANCE = 1e-9      #: m, foot position residual of the core's IK

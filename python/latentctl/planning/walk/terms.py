@@ -23,12 +23,12 @@ import torch
 import torch.nn.functional as F
 
 from latentctl.constants import RATE_HZ
-from latentctl.control.oracle_grad import oracle_quantity
-from latentctl.control.walk_contacts import planned_gravity
+from latentctl.planning.oracle_grad import oracle_quantity
+from latentctl.planning.walk.contacts import planned_gravity
 
 if TYPE_CHECKING:
     import latentctl
-    from latentctl.control.walk_plan import WalkConfig
+    from latentctl.planning.walk.plan import WalkConfig
 
 #: the feet (core order LF, LH, RF, RH) counter-clockwise seen from above: LF, LH, RH, RF
 CCW = (0, 1, 3, 2)

@@ -1,4 +1,4 @@
-"""The stabilisation ablation table: each mechanism of docs/design.md a row, on unstable training-split states
+"""The stabilisation ablation table: each mechanism of docs/design-learning.md a row, on unstable training-split states
 (settings are chosen there; the test split is kept for the final table). Models come from a sweep directory
 (`latentctl sweep`): latent-beta=B-forces=F and input-forces=F runs."""
 
@@ -13,8 +13,8 @@ from typing import Any
 from dataclasses import dataclass
 
 from latentctl.cluster import map_tasks
-from latentctl.control.judge import judge_readings
-from latentctl.control.stabilise import StabiliseConfig, stabilise
+from latentctl.judge.physics import judge_readings
+from latentctl.experiments.stabilise import StabiliseConfig, stabilise
 from latentctl.data import Dataset
 from latentctl.io import write_json_atomic, write_text_atomic
 from latentctl.runs import run_name

@@ -1,7 +1,7 @@
 """Contact-consistent decoding of one walking window (`WalkConfig.contact = 'project'`), differentiable.
 
 In each constant-contact segment of a window the held feet move rigidly with the segment's anchor, through the
-core's leg IK (control/contact.py). The swing foot either keeps its decoded angles (`swing_path='decoded'`:
+core's leg IK (planning/contact.py). The swing foot either keeps its decoded angles (`swing_path='decoded'`:
 it leaves from where it was held and lands on the plane of the held feet) or takes the gait's step through the
 world (`swing_path='step'`, step_path), and then, with `hold_height`, the base's height over the held feet
 returns to the standing pose's over the window (_height_hold). The anchors are data, not variables: the first
@@ -14,10 +14,10 @@ import numpy as np
 import torch
 
 import latentctl
-from latentctl.control.contact import ContactProjection, leg_ik
-from latentctl.control.kinematics import feet as feet_of
-from latentctl.control.walk_contacts import Anchor, anchor_after, smoothstep
-from latentctl.control.walk_plan import WalkConfig, WindowPlan
+from latentctl.planning.contact import ContactProjection, leg_ik
+from latentctl.planning.kinematics import feet as feet_of
+from latentctl.planning.walk.contacts import Anchor, anchor_after, smoothstep
+from latentctl.planning.walk.plan import WalkConfig, WindowPlan
 
 
 def project_window(robot: latentctl.Robot, config: WalkConfig, standing_feet: np.ndarray, q: torch.Tensor,

@@ -1,6 +1,6 @@
 """The analytical stability oracle as a differentiable torch function: its forward pass is the C++ core's
 depth [N] or feasible-region margin [m] of each state, its backward pass the core's exact gradient
-(docs/oracle.md, "Gradients"), like `control/kinematics.py` does for forward kinematics.
+(docs/oracle.md, "Gradients"), like `planning/kinematics.py` does for forward kinematics.
 
 The learned stability head is an approximation of this function; with it, activation maximisation can
 climb the physics itself (an upper bound for the learned head, which cannot be fooled).

@@ -23,7 +23,7 @@ that keeps each held foot where it touched down.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -34,6 +34,20 @@ if TYPE_CHECKING:
     from latentctl.sim.mujoco_sim import Simulation
 
 CONTROLLERS = ("pd", "balance")
+
+
+class Controller(Protocol):
+    """What drives the plant (`latentctl.sim.Simulation`): joint torques each physics step.
+
+    `reset(sim)` is called when the controller takes over (at the start of a run, or of a piece of one),
+    with the simulation at its current state; `torque(sim, sample, q_ref, tau_ff)` returns the joint torques
+    (nq,) [N m] for the current physics step, given the index of the plan's sample being tracked (1..T in a
+    piece of T samples; 0 while settling), the interpolated reference joint angles q_ref (nq,) [rad] and
+    feed-forward torques tau_ff (nq,) [N m]. The plant clips them to the effort limits."""
+
+    def reset(self, sim: Simulation) -> None: ...
+
+    def torque(self, sim: Simulation, sample: int, q_ref: np.ndarray, tau_ff: np.ndarray) -> np.ndarray: ...
 
 
 #: ANYmal B's joint PD gains (kp [N m/rad], kd [N m s/rad]); other robots' scale with their effort limits

@@ -1,4 +1,4 @@
-"""Walking by latent trajectory optimisation (the paper's locomotion result; docs/design.md#walking).
+"""Walking by latent trajectory optimisation (the paper's locomotion result; docs/design-walking.md#walking).
 
 A trajectory Z (N, 64) of latents is optimised by gradient descent (the AM API of am.py) in windows of
 N = 400 samples at 200 Hz, each window taking the gait from one of the eight stances to the next:
@@ -10,10 +10,10 @@ target, whose next-stance part ramps linearly over the window. Windows chain thr
 where the previous ended, its first latents initialised with the last one repeated); the first starts at the
 encoding of the true standing state, which counts as stance 0 (all feet down, LH about to swing).
 
-The paper's loss alone does not give an executable walk (the locomotion prototype, docs/design.md#walking: the
+The paper's loss alone does not give an executable walk (the locomotion prototype, docs/design-walking.md#walking: the
 CoM sits outside the support triangle while the stability head says stable, and the stance feet slide). Three
 optional terms act on what the robot would execute, the forward kinematics of the decoded joint angles
-(control/kinematics.py), each with its own weight (0 switches it off; docs/walking.md has the ablation):
+(planning/kinematics.py), each with its own weight (0 switches it off; docs/walking.md has the ablation):
 
 - support: the CoM projection inside the support polygon of the planned contacts, shrunk by a margin; in the
   first part of each lift-off window the CoM is moved over the coming support triangle while all four feet
@@ -22,12 +22,12 @@ optional terms act on what the robot would execute, the forward kinematics of th
   one height (the base stays level on flat ground);
 - clearance: the swing foot at least h(t) = clearance * sin(pi u) above the contact feet, u the swing phase.
 
-With `contact='project'` the decoding itself is contact-consistent (control/contact.py, inside the
+With `contact='project'` the decoding itself is contact-consistent (planning/contact.py, inside the
 optimisation): in each constant-contact segment the held feet move rigidly with the segment's anchor (where
 the previous segment ended), the base only translating by default (`base_motion`); a foot that lifts off
 leaves from where it was held, a foot that lands arrives on the plane of the held feet. The planned drift
 of held feet is then zero by construction. With `swing_path='step'` (the default) the swing foot takes the
-gait's step through the world instead of its decoded angles (control/walk_projection.py).
+gait's step through the world instead of its decoded angles (planning/walk/projection.py).
 
 Every planned pose is then checked by the C++ oracle with the planned contacts and gravity normal to the
 plane of the planned contact feet (the ground the robot would stand on).
@@ -38,51 +38,48 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
-import sys
-from pathlib import Path
-from typing import Any
+from dataclasses import dataclass, field
+from typing import Any, Callable
 
 import numpy as np
 import torch
 
 import latentctl
-from latentctl.control.am import AMTerm, activation_maximisation
-from latentctl.control.judge import SPEED_LIMIT
-from latentctl.constants import RATE_HZ
-from latentctl.control.walk_terms import TERMS, Window
-from latentctl.control.walk_contacts import (Anchor, phase_slip, planned_gravity,
-                                                project_contacts)
-from latentctl.control.kinematics import feet_and_com
-from latentctl.data.config import ROBOT_FILE_FIELDS
-from latentctl.data import Dataset, layout_slices, x_layout
-from latentctl.constants import G_WORLD
-from latentctl.control.walk_plan import WalkConfig, WindowPlan, plan_walk
-from latentctl.control.walk_projection import project_window
-from latentctl.io import write_json_atomic, write_npz_atomic
+from latentctl.constants import G_WORLD, RATE_HZ
+from latentctl.judge.physics import SPEED_LIMIT
+from latentctl.layout import layout_slices, x_layout
 from latentctl.models import LatentModel
 from latentctl.models.latent import stance_from_logits
-from latentctl.runs import open_run
-
-FORMAT = "latentctl-walk"
-
-
-def state_x(robot: latentctl.Robot, oracle: latentctl.StabilityOracle, layout: list, q: np.ndarray, g_b: np.ndarray,
-            contacts: np.ndarray) -> np.ndarray:
-    """x (d,) of the static state (q, g_b, contacts) in the model's layout, every block from the robot and
-    the oracle as the dataset makes it: feet and CoM by forward kinematics, lambda* and its torques (the
-    'star' force source; walk() refuses 'bal' models). What a robot would measure is q and g_b (its IMU)."""
-    blocks = {"q": q, "feet": robot.foot_positions(q).ravel(), "g_b": g_b, "com": robot.center_of_mass(q)}
-    names = [name for name, _ in layout]
-    if "forces" in names:
-        res = oracle.check(q, g_b, contacts)
-        blocks["tau"], blocks["forces"] = res["torques"], res["forces"].ravel()
-    return np.concatenate([np.asarray(blocks[name], dtype=float).ravel() for name in names])
+from latentctl.planning.am import AMTerm, activation_maximisation
+from latentctl.planning.kinematics import feet_and_com
+from latentctl.planning.walk.contacts import Anchor, phase_slip, planned_gravity, project_contacts
+from latentctl.planning.walk.plan import WalkConfig, WindowPlan, plan_walk
+from latentctl.planning.walk.projection import project_window
+from latentctl.planning.walk.terms import TERMS, Window
+from latentctl.workspace import Workspace
 
 
-def standing_state(robot: latentctl.Robot, oracle: latentctl.StabilityOracle, layout: list) -> np.ndarray:
+
+def standing_state(ws: Workspace) -> np.ndarray:
     """x (d,) of the standing configuration on flat ground, all feet down, in the model's layout."""
-    return state_x(robot, oracle, layout, robot.standing, G_WORLD, np.ones(4, dtype=bool))
+    return ws.state_x(ws.robot.standing, G_WORLD, np.ones(4, dtype=bool))
+
+
+def locomotion_model(ws: Workspace) -> LatentModel:
+    """The workspace's model, checked to be a locomotion model (a latent model with the CoM in x and forces
+    'star' or 'none') and frozen in eval mode; a clear error for any other."""
+    model, where = ws.model, ws.provenance.get("run") or "the model"
+    if not isinstance(model, LatentModel):
+        raise ValueError(f"{where}: walking needs a latent model, the run holds an input classifier")
+    if not model.config.locomotion:
+        raise ValueError(f"{where}: walking needs the locomotion variant of the model (CoM in x; train it with "
+                         f"`latentctl train --locomotion`)")
+    if model.config.forces == "bal":
+        raise ValueError(f"{where}: walking supports models with forces 'star' or 'none', this one has 'bal'")
+    model.eval()
+    for p in model.parameters():
+        p.requires_grad_(False)
+    return model
 
 
 class WalkProblem:
@@ -146,10 +143,11 @@ class WalkProblem:
         return terms, forward
 
 
-def config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentctl.StabilityOracle) -> str:
-    """Fingerprint of what the optimised latents depend on: the model's weights, the dataset and the oracle
-    (they give the standing state's x and so z_0) and the optimisation's settings; not the settings applied
-    after it (the contact projection, and the clearance when only the post-hoc projection uses it)."""
+def config_hash(ws: Workspace, config: WalkConfig) -> str:
+    """Fingerprint of what the optimised latents depend on: the model's weights and its data (the workspace's
+    fingerprint: they give the standing state's x and so z_0), the oracle, and the optimisation's settings;
+    not the settings applied after it (the contact projection, and the clearance when only the post-hoc
+    projection uses it)."""
     fields = dataclasses.asdict(config)
     fields.pop("contact_projection")
     if config.clearance_weight == 0 and not config.stepped:   # the stepped swing's path rises to the clearance
@@ -162,32 +160,8 @@ def config_hash(run: str, config: WalkConfig, dataset: Dataset, oracle: latentct
     if config.gait == "crawl":   # as before the gait was a field: the same key
         fields.pop("gait")
     h = hashlib.sha256(json.dumps(fields, sort_keys=True).encode())
-    h.update(json.dumps([dataset.fingerprint, oracle.friction, oracle.torque_limits.tolist()]).encode())
-    weights = Path(run) / "weights.pt"
-    h.update(weights.read_bytes() if weights.exists() else b"")
+    h.update(json.dumps([ws.fingerprint, ws.oracle.friction, ws.oracle.torque_limits.tolist()]).encode())
     return h.hexdigest()[:16]
-
-
-def open_locomotion(run: str | os.PathLike, data: str | os.PathLike | None = None
-                    ) -> tuple[LatentModel, dict[str, Any], Dataset, latentctl.Robot, latentctl.StabilityOracle, list]:
-    """(model, run info, dataset, robot, oracle, x layout) of a locomotion run, the model frozen in eval mode;
-    a clear error for any other run. The oracle has the dataset's friction, torque limit and cone edges."""
-    opened = open_run(run, data)
-    model, info = opened.model, opened.info
-    if not isinstance(model, LatentModel):
-        raise ValueError(f"{run}: walking needs a latent model, the run holds an input classifier")
-    mcfg = info["model"]
-    if not mcfg["locomotion"]:
-        raise ValueError(f"{run}: walking needs the locomotion variant of the model (CoM in x; train it with "
-                         f"`latentctl train --locomotion`)")
-    if mcfg["forces"] == "bal":
-        raise ValueError(f"{run}: walking supports models with forces 'star' or 'none', this one has 'bal'")
-    dataset = opened.dataset
-    robot = dataset.robot()
-    model.eval()
-    for p in model.parameters():
-        p.requires_grad_(False)
-    return model, info, dataset, robot, dataset.oracle(robot), x_layout(mcfg["forces"], mcfg["locomotion"])
 
 
 def optimise_window(problem: "WalkProblem", plan: WindowPlan, context: torch.Tensor, anchor: Anchor | None,
@@ -216,77 +190,73 @@ def optimise_window(problem: "WalkProblem", plan: WindowPlan, context: torch.Ten
     return res["variables"][0], forward, {k[5:]: v.numpy() for k, v in res.items() if k.startswith("loss_")}
 
 
-def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | os.PathLike | None = None,
-         data: str | os.PathLike | None = None, progress: bool = True) -> dict[str, Any]:
-    """Optimise a walk with the locomotion model of `run`; returns the trajectory (and, with `out`, writes
-    out/walk.npz and out/walk.json, resuming after an interruption from out/windows.npz).
+@dataclass
+class WalkPlan:
+    """The latents of a walk, window by window, as a planner makes them: z_0 (1, 64) then each window's (H, 64);
+    with contact 'project' each window's contact-consistent joint angles (H, nq) and gravity (H, 3); the loss
+    histories of the windows descended here (not of those resumed)."""
 
-    The oracle uses the friction and torque limits of the run's dataset (`data` overrides its path)."""
-    model, info, dataset, robot, oracle, layout = open_locomotion(run, data)
-    config = config.for_robot(robot)   # the robot-scaled defaults get their values (recorded in walk.json)
+    latents: list[np.ndarray]
+    projected: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
+    histories: list[dict[str, np.ndarray]] = field(default_factory=list)
+
+
+def plan_latents(ws: Workspace, config: WalkConfig, resumed: list[np.ndarray] = (),
+                 on_window: Callable[[int, WalkPlan], None] | None = None,
+                 on_step: Callable[[int, torch.Tensor, dict], Any] | None = None) -> WalkPlan:
+    """Optimise a walk's latents window by window from the encoding of the standing state (module docstring).
+    `config` must be resolved (WalkConfig.for_robot). `resumed`: latents (H, 64) of the first windows, replayed
+    (one forward pass each) instead of descended; `on_window(w, plan)` after each window descended (a runner
+    saves there), `on_step` after each descent step (progress)."""
+    model, robot = locomotion_model(ws), ws.robot
     torch.manual_seed(config.seed)
-
-    x_stand = torch.as_tensor(standing_state(robot, oracle, layout), dtype=torch.float32)
+    x_stand = torch.as_tensor(standing_state(ws), dtype=torch.float32)
     with torch.no_grad():
         z0 = model.encode(x_stand[None])[0][0]
-    problem = WalkProblem(model, robot, x_stand, z0, config, oracle)
-    plans = plan_walk(config, dataset.config["step_length"])
-
-    out_dir = Path(out) if out is not None else None
-    key = config_hash(str(run), config, dataset, oracle)
-    done: list[np.ndarray] = []
-    histories: list[dict[str, np.ndarray]] = []
-    if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        partial = out_dir / "windows.npz"
-        if partial.exists():
-            saved = np.load(partial)
-            if str(saved["key"]) == key:
-                n = int(saved["done"])
-                done = [saved[f"z{w}"] for w in range(n)]
-                histories = [{k[len(f"h{w}_"):]: saved[k] for k in saved.files if k.startswith(f"h{w}_")} for w in range(n)]
-
-    from tqdm import tqdm
-
-    bar = tqdm(total=config.windows * config.iterations, desc="walk", unit="it", disable=not progress, file=sys.stderr,
-               initial=len(done) * config.iterations)
-    Z = [z0[None].numpy()]
+    problem = WalkProblem(model, robot, x_stand, z0, config, ws.oracle)
+    plans = plan_walk(config, ws.step_length)
+    plan = WalkPlan([z0[None].numpy()])
     project = config.contact == "project"
     anchor = Anchor(robot.foot_positions(robot.standing), G_WORLD.copy(), np.repeat(robot.standing[None], 2, 0))
-    projected: list[tuple[np.ndarray, np.ndarray]] = []     # per window: contact-consistent q (H, nq), g_b (H, 3)
 
     def context() -> torch.Tensor:
         # the last two latents of the previous window (the first window: z_0 twice)
+        Z = plan.latents
         return torch.as_tensor(Z[-1][-2:] if len(Z) > 1 else np.repeat(Z[0], 2, 0))
 
-    def finish(w: int, forward: Any, v: torch.Tensor) -> None:
+    def finish(forward: Any, v: torch.Tensor) -> None:
         nonlocal anchor
-        Z.append(v.numpy())
+        plan.latents.append(v.numpy())
         if project:
             with torch.no_grad():
                 out = forward(v)
             q_w, g_w = out["q"][2:].double().numpy(), out["g_b"].double().numpy()
-            projected.append((q_w, g_w))
+            plan.projected.append((q_w, g_w))
             anchor = Anchor(robot.foot_positions(q_w[-1]), g_w[-1], q_w[-2:])
 
-    for w, z_w in enumerate(done):  # resumed windows: replay their projection (one forward pass each)
-        finish(w, problem.window_terms(plans[w], context(), anchor)[1], torch.as_tensor(z_w))
-    for w in range(len(done), config.windows):
-        bar.set_postfix(window=f"{w + 1}/{config.windows}", stance=f"{plans[w].start}->{plans[w].end}")
-        v, forward, history = optimise_window(problem, plans[w], context(), anchor,
-                                              lambda t, _v, _o: bar.update(1 if t < config.iterations else 0))
-        finish(w, forward, v)
-        histories.append(history)
-        if out_dir is not None:
-            arrays = {"key": np.array(key), "done": np.array(w + 1)}
-            for i, z in enumerate(Z[1:]):
-                arrays[f"z{i}"] = z
-            for i, h in enumerate(histories):
-                arrays.update({f"h{i}_{k}": v for k, v in h.items()})
-            write_npz_atomic(out_dir / "windows.npz", **arrays)
-    bar.close()
+    for w, z_w in enumerate(resumed):
+        finish(problem.window_terms(plans[w], context(), anchor)[1], torch.as_tensor(z_w))
+    for w in range(len(resumed), config.windows):
+        v, forward, history = optimise_window(problem, plans[w], context(), anchor, on_step)
+        finish(forward, v)
+        plan.histories.append(history)
+        if on_window is not None:
+            on_window(w, plan)
+    return plan
 
-    z = torch.as_tensor(np.concatenate(Z))                        # (T, 64), T = 1 + windows * H
+
+def assemble_walk(ws: Workspace, config: WalkConfig, plan: WalkPlan) -> dict[str, Any]:
+    """The planned trajectory of a walk's latents (T = 1 + windows * H samples at 200 Hz): decoded x, the joint
+    angles the robot executes (contact-consistent, or projected post hoc, or as decoded), feet, CoM, gravity
+    normal to the planned ground, the planned contacts and stances, every pose checked by the oracle, the heads'
+    outputs; and its `summary` (summarise_plan)."""
+    model, robot, oracle = ws.model, ws.robot, ws.oracle
+    plans = plan_walk(config, ws.step_length)
+    x_stand = torch.as_tensor(standing_state(ws), dtype=torch.float32)
+    with torch.no_grad():
+        z0 = model.encode(x_stand[None])[0][0]
+    problem = WalkProblem(model, robot, x_stand, z0, config, oracle)
+    z = torch.as_tensor(np.concatenate(plan.latents))            # (T, 64), T = 1 + windows * H
     with torch.no_grad():
         x = problem.decode(z)
         stab, stance_logits = model.predict(z)
@@ -295,57 +265,34 @@ def walk(run: str | os.PathLike, config: WalkConfig = WalkConfig(), out: str | o
     q_decoded = x[:, : robot.nq].copy()
     contacts = np.vstack([np.ones((1, 4), bool)] + [p.contacts for p in plans])
     projection: dict[str, Any] = {}
+    project = config.contact == "project"
     if config.contact_projection:
         q, projection = project_contacts(robot, q_decoded, contacts, config.clearance)
     elif project:
-        q = np.vstack([robot.standing[None]] + [q_w for q_w, _ in projected])
+        q = np.vstack([robot.standing[None]] + [q_w for q_w, _ in plan.projected])
     else:
         q = q_decoded
-    block = {name: x[:, cols] for name, cols in layout_slices(layout).items()}
+    block = {name: x[:, cols] for name, cols in ws.slices.items()}
     planned_stance = np.concatenate([[0]] + [p.stance for p in plans])
     target = np.vstack([config.schedule.stance_label(0)[None]] + [p.target for p in plans])
     feet = robot.foot_positions(q)
     com = robot.center_of_mass(q)
     # gravity normal to the planned ground: the projection's (exactly so by construction), else that plane's
-    g_b = np.vstack([G_WORLD[None]] + [g_w for _, g_w in projected]) if project else planned_gravity(feet, contacts)
+    g_b = np.vstack([G_WORLD[None]] + [g_w for _, g_w in plan.projected]) if project else planned_gravity(feet, contacts)
     verdict = oracle.check_batch(q, g_b, contacts, margin=True)
-    torques = verdict["torques"]
     result = {
-        "time": np.arange(len(q)) / RATE_HZ, "q": q, "q_decoded": q_decoded, "z": z.numpy(), "x": x, "feet": feet, "com": com,
-        "feet_decoded": block["feet"].reshape(-1, 4, 3), "com_decoded": block["com"],
+        "time": np.arange(len(q)) / RATE_HZ, "q": q, "q_decoded": q_decoded, "z": z.numpy(), "x": x, "feet": feet,
+        "com": com, "feet_decoded": block["feet"].reshape(-1, 4, 3), "com_decoded": block["com"],
         "p_stable": torch.sigmoid(stab).numpy(), "p_stance": torch.sigmoid(stance_logits).numpy(),
         "predicted_stance": stance_from_logits(stance_logits).numpy(),
         "stance_target": target, "planned_stance": planned_stance, "contacts": contacts, "g_b": g_b,
-        "oracle_stable": verdict["stable"], "oracle_margin": verdict["margin"], "torques": torques,
+        "oracle_stable": verdict["stable"], "oracle_margin": verdict["margin"], "torques": verdict["torques"],
         "support_margin": latentctl.support_margin(robot, q, g_b, contacts),
     }
     summary = summarise_plan(result, robot)
     summary["decoded_slip_per_contact_phase_m"] = phase_slip(robot.foot_positions(q_decoded), contacts)
     summary["contact_projection"] = projection or None
-    meta = walk_meta(run, config, dataset, layout, summary,
-                     final_losses=[{k: float(v[-1]) for k, v in h.items()} for h in histories])
-    result["meta"] = meta
-    result["histories"] = histories
-    if out_dir is not None:
-        write_npz_atomic(out_dir / "walk.npz", **{k: v for k, v in result.items() if k not in ("meta", "histories")})
-        write_npz_atomic(out_dir / "losses.npz", **{f"w{i}_{k}": v for i, h in enumerate(histories) for k, v in h.items()})
-        write_json_atomic(out_dir / "walk.json", meta)
-    return result
-
-
-def walk_meta(run: str | os.PathLike, config: WalkConfig, dataset: Dataset, layout: list, summary: dict[str, Any],
-              **extra: Any) -> dict[str, Any]:
-    """walk.json of a walk: what made it (configuration, run, robot, dataset and its oracle's parameters,
-    version), the plan's summary, and `extra`."""
-    dcfg = dataset.config
-    return {"format": FORMAT, "latentctl_version": latentctl.__version__, "config": dataclasses.asdict(config),
-            "run": str(run), "robot": dcfg["robot"], "dataset": str(dataset.path),
-            "dataset_fingerprint": dataset.fingerprint,
-            "oracle": {"friction": dcfg["friction"], "torque_limit": dcfg["torque_limit"]},
-            "rate_hz": RATE_HZ, "x_layout": [list(b) for b in layout], "summary": summary,
-            # a user URDF's SRDF, feet and standing pose (absent for a bundled robot)
-            **({"robot_files": files} if (files := {k: dcfg[k] for k in ROBOT_FILE_FIELDS if k in dcfg}) else {}),
-            **extra}
+    return result | {"summary": summary}
 
 
 def summarise_plan(result: dict[str, np.ndarray], robot: latentctl.Robot) -> dict[str, Any]:

@@ -3,38 +3,13 @@ paper's numbers, with 95 % Wilson intervals."""
 
 from __future__ import annotations
 
-import json
-import os
-from pathlib import Path
 from typing import Any
 
-import numpy as np
 
-from latentctl.control.judge import MARGINS, judge_readings
-from latentctl.data import Dataset
-from latentctl.io import write_json_atomic
+from latentctl.judge.physics import MARGINS
 
 PAPER = {"latent": {"success": 0.946, "feasible": 1.0, "success_and_feasible": 0.946},
          "input": {"success": 0.626, "feasible": 0.593, "success_and_feasible": 0.259}}
-
-
-def evaluate_result(res_dir: str | os.PathLike, collisions: bool = True) -> dict[str, Any]:
-    """Judge RES/trajectories.npz in both readings; writes RES/results.json."""
-    res_dir = Path(res_dir)
-    meta = json.loads((res_dir / "config.json").read_text())
-    data = np.load(res_dir / "trajectories.npz")
-    dataset = Dataset(meta["dataset"])  # judged with the physics that labelled the dataset
-    robot = dataset.robot()
-    oracle = dataset.oracle(robot)
-    run_info = json.loads((Path(meta["run"]) / "run.json").read_text()) if (Path(meta["run"]) / "run.json").is_file() else {}
-    out: dict[str, Any] = {"method": meta["method"], "config": meta["config"], "run": meta["run"],
-                           "beta": run_info.get("train", {}).get("beta") if meta["method"] == "latent" else None,
-                           "head_training": run_info.get("robustify", {}).get("head"),
-                           "steps_moved": float(np.mean(data["steps"])) if "steps" in data else None}
-    out.update(judge_readings(data["x"], data["x_first_decoded"], data["contacts"], meta["x_layout"], robot, oracle,
-                              data["p_stable"], meta["rate_hz"], collisions))
-    write_json_atomic(res_dir / "results.json", out)
-    return out
 
 
 def describe(result: dict[str, Any]) -> str:

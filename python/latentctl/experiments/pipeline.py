@@ -43,14 +43,15 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     import latentctl
     from latentctl.analysis.figures import latent_figures
     from latentctl.analysis.stabilisation import stabilisation_figures
-    from latentctl.control.stabilise import StabiliseConfig, stabilise
-    from latentctl.control.table import evaluate_result
-    from latentctl.control.walk import WalkConfig, walk
+    from latentctl.experiments.stabilise import StabiliseConfig, stabilise
+    from latentctl.experiments.stabilise import evaluate_result
+    from latentctl.experiments.walk import walk
+    from latentctl.planning.walk.plan import WalkConfig
     from latentctl.data import Dataset, generate, make_config
-    from latentctl.sim.closed_loop import CLOSED_LOOP_DEFAULTS, closed_loop_walk
-    from latentctl.sim.tracking import TrackingConfig
-    from latentctl.sim.walk_sim import simulate_walk
-    from latentctl.solver_compare import solver_comparison
+    from latentctl.experiments.closed_loop import CLOSED_LOOP_DEFAULTS, closed_loop_walk
+    from latentctl.sim.controllers import TrackingConfig
+    from latentctl.experiments.walk_sim import simulate_walk
+    from latentctl.timing.solvers import solver_comparison
     from latentctl.training import TrainConfig, train
     from latentctl.training.evaluate import evaluate_run
 
@@ -169,7 +170,7 @@ EXPERIMENTS: dict[str, tuple[str, dict[str, Any]]] = {
 
 
 def _bench(out: Path, dataset) -> None:
-    from latentctl.timing import add_speed_ups, bench_run
+    from latentctl.timing.oracles import add_speed_ups, bench_run
 
     rows = bench_run(out / "latent", dataset) + bench_run(out / "input", dataset, analytical=False)
     add_speed_ups(rows)  # the analytical oracle is timed once, for both models
@@ -180,7 +181,7 @@ def _summary(params: dict[str, Any], files: dict[str, Any], timings: dict[str, f
     """The five lines at the top of the report: what ran, and the headline numbers beside the paper's.
     `files`: the report's loaded result files (write_report)."""
     import latentctl
-    from latentctl.control.table import PAPER
+    from latentctl.judge.table import PAPER
 
     latent, inp = files["stab-latent"], files["stab-input"]
     ev = files["latent"]
@@ -241,12 +242,12 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
     """Write OUT/report.md and its self-contained copy OUT/report.html (figures embedded)."""
     import latentctl
     from latentctl.analysis.html import markdown_to_html
-    from latentctl.control.table import format_compact, format_table
+    from latentctl.judge.table import format_compact, format_table
     from latentctl.data import format_summary, summarise
-    from latentctl.sim.closed_loop import closed_loop_flags
-    from latentctl.sim.walk_sim import format_walk
-    from latentctl.solver_compare import format_comparison
-    from latentctl.timing import format_timings
+    from latentctl.experiments.closed_loop import closed_loop_flags
+    from latentctl.experiments.walk_sim import format_walk
+    from latentctl.timing.solvers import format_comparison
+    from latentctl.timing.oracles import format_timings
     from latentctl.training.evaluate import format_evaluation
 
     def load(path: Path) -> Any:

@@ -1,5 +1,5 @@
 """A pose held standing still on terrain in MuJoCo, beside the oracle's verdict on the same ground: the
-check that a planned pose holds on a ramp or a step (`latentctl simulate --terrain ramp:DEG|step:HEIGHT`).
+check that a planned pose holds on a ramp or a step (`latentctl stand --terrain ramp:DEG|step:HEIGHT`).
 
 The pose is the robot's standing configuration; on a step its front feet are raised by the step's height
 (leg IK, the base level). The oracle sees each foot's surface (the ramp's or the step's normal in the base
@@ -18,6 +18,7 @@ import latentctl
 from latentctl.constants import G_WORLD, RATE_HZ
 from latentctl.io import write_json_atomic
 from latentctl.robots import default_torque_limit
+from latentctl.sim.controllers import PDController
 from latentctl.sim.mujoco_sim import Simulation
 from latentctl.sim.terrain import Terrain
 
@@ -54,9 +55,10 @@ def stand_on_terrain(robot: latentctl.Robot, terrain: Terrain, seconds: float = 
     verdict = oracle.check(q, g_b, contacts, margin=True, normals=up)
     exact = latentctl.StabilityOracle(robot, friction=friction, torque_limit=torque_limit, backend="ipopt").check(
         q, g_b, contacts, normals=up)
-    sim = Simulation(robot, kp=kp, kd=kd, friction=friction, terrain=terrain)
+    sim = Simulation(robot, friction=friction, terrain=terrain)
     steps = int(round(seconds * RATE_HZ))
-    result = sim.run(np.tile(q, (steps + 1, 1)), rate=RATE_HZ, feedforward=np.tile(verdict["torques"], (steps + 1, 1)))
+    result = sim.run(np.tile(q, (steps + 1, 1)), PDController(kp, kd), rate=RATE_HZ,
+                     feedforward=np.tile(verdict["torques"], (steps + 1, 1)))
     drift = np.linalg.norm(result.feet_world - result.feet_world[0], axis=2).max(axis=0)
     report = {
         "robot": robot.name, "terrain": str(terrain), "seconds": float(seconds), "friction": float(friction),

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 import latentctl
-from latentctl.control.judge import plane_residual_and_normal
+from latentctl.judge.physics import plane_residual_and_normal
 
 
 def smoothstep(u: Any) -> Any:

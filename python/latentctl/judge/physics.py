@@ -1,7 +1,7 @@
 """Judging stabilisation trajectories by physics (the C++ core), not by the network.
 
 A trajectory is x_t (T+1, d) at 200 Hz; from its joint angles the core computes feet and CoM, with its
-decoded g_b the support polygon and stability. Two readings (docs/design.md#stabilisation-protocol-strict-judging):
+decoded g_b the support polygon and stability. Two readings (docs/design-learning.md#stabilisation-protocol-strict-judging):
 
 - strict (the headline): the trajectory starts at the true state x0; success = at the final step the CoM
   projection along the decoded g_b lies in the (shrunk) support polygon of the initial contact feet, and at
@@ -22,7 +22,7 @@ import numpy as np
 
 import latentctl
 from latentctl.constants import RATE_HZ
-from latentctl.data import layout_slices
+from latentctl.layout import layout_slices
 
 MARGINS = (0.0, 0.07, 0.13, 0.19, 0.25, 0.31)
 SPEED_LIMIT = 12.0          # rad/s
