@@ -52,3 +52,13 @@ def tiny_runs(tiny_data, tmp_path_factory):
     train(data, root / "latent", TrainConfig(epochs=40, patience=40, beta=0.3, oracle_rounds=0), progress=False)
     train(data, root / "input", TrainConfig(model="input", epochs=40, patience=40, oracle_rounds=0), progress=False)
     return data, root
+
+
+#: Fixtures that train a model or run a pipeline: every test using one is `slow` (outside the fast loop)
+SLOW_FIXTURES = {"tiny_runs", "loco_run", "latent_run", "tiny_pipeline"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)

@@ -245,6 +245,7 @@ def test_the_leg_ik_gradient_survives_a_straight_held_leg():
     assert abs((u[:, -1] @ xs).item()) < 1e-9
 
 
+@pytest.mark.slow
 def test_a_users_urdf_from_info_to_stabilise(tmp_path, capsys):
     """A generated toy quadruped with Unitree-style leg names and no SRDF runs `info`, `generate`, `train` and
     `stabilise` from the command line: its standing pose is given once, recorded in the dataset, and used by

@@ -29,6 +29,7 @@ def reference(tmp_path_factory) -> Dataset:
     return generate(make_config(**SMALL), tmp_path_factory.mktemp("one"), workers=1, progress=False)
 
 
+@pytest.mark.slow
 def test_local_cluster_gives_the_same_bytes(reference, tmp_path):
     ds = generate(make_config(**SMALL), tmp_path, workers=2, progress=False)
     assert _bytes(ds.path) == _bytes(reference.path)
@@ -38,6 +39,7 @@ def test_local_cluster_gives_the_same_bytes(reference, tmp_path):
     assert summary["cluster_address_last_run"].startswith("tcp://127.0.0.1:")
 
 
+@pytest.mark.slow
 def test_killed_worker_loses_nothing(reference, tmp_path):
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                   dashboard_address=None, silence_logs=50) as cluster, distributed.Client(cluster) as client:
@@ -93,6 +95,7 @@ def test_bad_scheduler_address(tmp_path):
         generate(make_config(n=60, shard_size=60), tmp_path, scheduler="localhost:8786", progress=False)
 
 
+@pytest.mark.slow
 def test_sweep_on_a_local_cluster(reference, tmp_path):
     from latentctl.training import TrainConfig
     from latentctl.training.sweep import sweep
@@ -106,6 +109,7 @@ def test_sweep_on_a_local_cluster(reference, tmp_path):
         assert r["stability_accuracy"] == s["stability_accuracy"] and r["stance_accuracy"] == s["stance_accuracy"]
 
 
+@pytest.mark.slow
 def test_ablations_on_a_local_cluster(reference, tmp_path):
     from latentctl.experiments.ablations import ablate
     from latentctl.training import TrainConfig

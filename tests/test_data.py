@@ -166,6 +166,7 @@ def test_same_seed_is_byte_identical_whatever_the_workers(small, tmp_path):
     assert _bytes(other_seed.path)[shard_name(0)] != _bytes(small.path)[shard_name(0)]
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_to_the_same_dataset(small, tmp_path):
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "latentctl.cli", "generate", "--out", str(out), "--n", str(SMALL["n"]),

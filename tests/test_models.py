@@ -64,6 +64,7 @@ def test_loss_falls(latent_run):
         assert key in lines[0]
 
 
+@pytest.mark.slow
 def test_training_is_seeded(tiny_data, tmp_path, latent_run):
     train(tiny_data, tmp_path, TINY, progress=False)
     a = torch.load(tmp_path / "weights.pt", weights_only=True)
@@ -218,6 +219,7 @@ def test_figures_and_kernel_pca(latent_run, tiny_data):
     assert all(path.is_file() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for path in paths)
 
 
+@pytest.mark.slow
 def test_cli_train_and_evaluate(tiny_data, tmp_path, capsys):
     from latentctl.cli import main
 

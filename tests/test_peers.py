@@ -30,6 +30,7 @@ def pin_b(anymal_b) -> PinocchioReference:
     return PinocchioReference(anymal_b.urdf_path, tuple(anymal_b.foot_names))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("edges", [4, 16])
 def test_labels_agree_with_hpp_centroidal_dynamics(anymal_b, pin_b, edges):
     n, mu = N_STATES, 0.5

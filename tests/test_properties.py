@@ -19,6 +19,7 @@ import sys
 import textwrap
 
 import numpy as np
+import pytest
 
 import latentctl
 from helpers import random_static_states
@@ -46,6 +47,7 @@ def test_check_and_check_batch_are_identical(anymal_b):
     assert 0.2 < batch["stable"].mean() < 0.8
 
 
+@pytest.mark.slow
 def test_lp_and_ipopt_pyramid_agree_away_from_the_boundary(anymal_b):
     n = cases(300)  # Ipopt takes ~5 ms on a stable state, ~100 ms on an unstable one
     q, g, contacts = random_static_states(anymal_b, n, seed=62, spread=0.35, max_tilt=0.4)
@@ -62,6 +64,7 @@ def _run(code: str, timeout: float) -> subprocess.CompletedProcess:
                           timeout=timeout, env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)})
 
 
+@pytest.mark.slow
 def test_every_binding_raises_only_value_or_type_errors():
     """Random arguments to every entry point of the core, in a fresh interpreter (a crash fails this test
     instead of ending the run)."""

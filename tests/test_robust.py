@@ -12,7 +12,7 @@ import torch
 from scipy.spatial.transform import Rotation
 
 import latentctl
-from latentctl.control.contact import ContactProjection
+from latentctl.planning.contact import ContactProjection
 from helpers import random_gravity
 
 #: What contact-consistent decoding promises (m): the core's IK converges to 1e-9 m per foot.
@@ -208,7 +208,7 @@ def test_rounds_take_their_heads_defaults():
 
 
 def test_certified_stopping_freezes_certified_episodes(tiny_runs):
-    from latentctl.control.stabilise import StabiliseConfig, stabilise
+    from latentctl.experiments.stabilise import StabiliseConfig, stabilise
     from latentctl.data import layout_slices
 
     data, root = tiny_runs
@@ -227,8 +227,8 @@ def test_certified_stopping_freezes_certified_episodes(tiny_runs):
 
 def test_dataset_physics_judge_the_table(tmp_path):
     """A dataset of the actuation preset (20 N m) is labelled and judged with 20 N m."""
-    from latentctl.control.stabilise import StabiliseConfig, stabilise
-    from latentctl.control.table import evaluate_result
+    from latentctl.experiments.stabilise import StabiliseConfig, stabilise
+    from latentctl.experiments.stabilise import evaluate_result
     from latentctl.data import generate, make_config
     from latentctl.training import TrainConfig, train
 
@@ -268,5 +268,147 @@ def test_robustify_cli(tiny_runs, tmp_path, capsys):
     from latentctl.data import generate, make_config
 
     generate(make_config(n=480, shard_size=480, seed=9), other, workers=1, progress=False)
-    assert main(["robustify", str(root / "latent"), "--data", str(other), "--rounds", "0"]) == 2
+    assert main(["robustify", str(root / "latent"), "--data", str(other), "--out", str(tmp_path / "o"),
+                 "--rounds", "0"]) == 2
     assert "another dataset" in capsys.readouterr().err
+    # a new run unless told to overwrite: neither (or both) is refused before anything is written
+    for extra in ([], ["--out", str(tmp_path / "both"), "--overwrite"]):
+        assert main(["robustify", str(root / "latent"), "--rounds", "0"] + extra) == 2
+        assert "robustify writes a new run" in capsys.readouterr().err
+    assert not (tmp_path / "both").exists()
+
+
+def test_robustify_heads_behind_one_protocol(tiny_runs):
+    """Each trained head is one class in TRAININGS; 'auto' resolves by the model's type; a head the model
+    cannot have is refused; the per-head defaults are the classes' own."""
+    from latentctl.models.checkpoint import load_checkpoint
+    from latentctl.training.robustify import (HEAD_DEFAULTS, HEADS, TRAININGS, GradientMatchedTraining, InputTraining,
+                                              LatentTraining, PoseTraining, RobustifyConfig, trained_head)
+
+    data, root = tiny_runs
+    assert list(TRAININGS) == ["pose", "latent", "gradient-matched", "input"]
+    assert HEADS == ("auto",) + tuple(name for name, h in TRAININGS.items() if h.latent_model)
+    assert issubclass(GradientMatchedTraining, LatentTraining)
+    assert {name: h.mines_with for name, h in TRAININGS.items()} == {
+        "pose": "pose", "latent": "latent", "gradient-matched": "latent", "input": "input"}
+    for name, h in TRAININGS.items():
+        assert h.defaults == HEAD_DEFAULTS.get(name, HEAD_DEFAULTS["default"])
+        assert RobustifyConfig().with_defaults(h.defaults) == RobustifyConfig().for_head(name)
+    latent, _ = load_checkpoint(root / "latent")
+    classifier, _ = load_checkpoint(root / "input")
+    assert trained_head("auto", latent, root / "latent") is PoseTraining
+    assert trained_head("auto", classifier, root / "input") is InputTraining
+    assert trained_head("gradient-matched", latent, root / "latent") is GradientMatchedTraining
+    for name in ("pose", "latent", "gradient-matched"):
+        with pytest.raises(ValueError, match="needs a latent model"):
+            trained_head(name, classifier, root / "input")
+    with pytest.raises(ValueError, match="input-classifier run"):
+        trained_head("input", latent, root / "latent")
+
+
+def test_robustify_module_has_no_head_switches_nor_long_functions():
+    """robustify() never asks which head it holds: no comparison with a head's name in the module (besides
+    'auto', resolved in trained_head) and no function over 80 lines."""
+    import ast
+    import inspect
+
+    import latentctl.training.robustify as rb
+
+    tree = ast.parse(inspect.getsource(rb))
+    names = set(rb.TRAININGS)
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Compare):
+            consts = {c.value for c in ast.walk(node) if isinstance(c, ast.Constant) and isinstance(c.value, str)}
+            assert not consts & names, f"line {node.lineno} compares with a head's name"
+    longest = max((n.end_lineno - n.lineno + 1, n.name) for n in ast.walk(tree)
+                  if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)))
+    assert longest[0] <= 80, longest
+
+
+def test_robustify_heads_losses_are_the_documented_ones(tiny_runs):
+    """Each head's loss on a batch is its documented formula, computed here from its outputs: the pose head's
+    BCE + margin_weight MSE, the head on z's BCE, the classifier's BCE + stance BCE, and the Sobolev loss on the
+    oracle's targets of the decoded poses (labels the margin's sign)."""
+    import torch.nn.functional as F
+
+    from latentctl.models.checkpoint import load_checkpoint
+    from latentctl.training.robustify import (GradientMatchedTraining, InputTraining, LatentTraining, PoseTraining,
+                                              RobustifyConfig)
+
+    data, root = tiny_runs
+    cfg = RobustifyConfig(margin_weight=0.3, value_weight=0.2, gradient_weight=2.0)
+    oracle = data.oracle()
+    latent, _ = load_checkpoint(root / "latent")
+    classifier, _ = load_checkpoint(root / "input")
+    b = torch.arange(0, 64)
+
+    def batch(head):
+        return {k: t[b] for k, t in head.split().items()}
+
+    pose = PoseTraining(latent, data, oracle)
+    assert not pose.fresh and pose.module is latent.pose_head
+    bt = batch(pose)
+    logit, margin = latent.pose_head(bt["inputs"])
+    want = F.binary_cross_entropy_with_logits(logit, bt["y"]) + 0.3 * F.mse_loss(margin, bt["margin"])
+    assert torch.equal(pose.loss(bt, cfg), want)
+    head = LatentTraining(latent, data, oracle)
+    bt = batch(head)
+    assert head.module is latent.stability_head and set(bt) == {"inputs", "y", "margin", "s"}
+    assert torch.equal(head.loss(bt, cfg), F.binary_cross_entropy_with_logits(
+        latent.stability_head(bt["inputs"]).squeeze(-1), bt["y"]))
+    inp = InputTraining(classifier, data, oracle)
+    bt = batch(inp)
+    logit, stance = classifier.predict_x(bt["inputs"])
+    assert torch.equal(inp.loss(bt, cfg), F.binary_cross_entropy_with_logits(logit, bt["y"])
+                       + F.binary_cross_entropy_with_logits(stance, bt["s"]))
+    gm = GradientMatchedTraining(latent, data, oracle)
+    bt = batch(gm)
+    assert set(bt) == {"inputs", "y", "margin", "s", "g"}
+    torch.testing.assert_close(gm.y, (gm.margin > 0).float(), rtol=0, atol=0)
+    z = bt["inputs"].clone().requires_grad_(True)
+    logit = latent.stability_head(z).squeeze(-1)
+    (g,) = torch.autograd.grad(logit.sum(), z)
+    has = bt["g"].abs().sum(1) > 0
+    cos = (g * bt["g"]).sum(1) / (g.norm(dim=1) * bt["g"].norm(dim=1)).clamp_min(1e-8)
+    want = (F.binary_cross_entropy_with_logits(logit, bt["y"]) + 0.2 * ((logit - bt["margin"]) ** 2).mean()
+            + 2.0 * ((1 - cos)[has]).mean())
+    assert float(gm.loss(bt, cfg).detach()) == pytest.approx(float(want.detach()), rel=1e-5)
+    assert gm.tuning(cfg) == (cfg.sobolev_epochs, cfg.sobolev_lr) and head.tuning(cfg) == (cfg.tune_epochs, cfg.tune_lr)
+
+
+def test_robustify_fits_a_missing_pose_head_first(tiny_runs):
+    """A latent model without a pose head gets a new one, fitted on the dataset before the rounds; the run's
+    other weights are untouched."""
+    from latentctl.models import ModelConfig, build_model
+    from latentctl.models.checkpoint import load_checkpoint
+    from latentctl.training.robustify import PoseTraining, RobustifyConfig
+
+    data, root = tiny_runs
+    latent, _ = load_checkpoint(root / "latent")
+    bare = build_model(ModelConfig(**dict(latent.config.to_dict(), pose_head=False)))
+    missing, unexpected = bare.load_state_dict(latent.state_dict(), strict=False)
+    assert not missing and all(k.startswith("pose_head.") for k in unexpected)
+    head = PoseTraining(bare.eval(), data, data.oracle())
+    assert head.fresh and head.model is not bare and head.model.pose_head is not None
+    fit = head.initial_fit(RobustifyConfig(fit_epochs=2, min_steps=20), torch.Generator().manual_seed(0))
+    assert fit["epochs"] == 2 and np.isfinite(fit["loss"]) and 0.0 <= fit["train_accuracy"] <= 1.0
+    for k, v in bare.state_dict().items():
+        assert torch.equal(head.model.state_dict()[k], v)
+    assert PoseTraining(latent, data, data.oracle()).initial_fit(RobustifyConfig(), torch.Generator()) is None
+
+
+def test_robustify_input_classifier(tiny_runs, tmp_path):
+    """'auto' on an input classifier tunes the classifier itself (mined with its own head): a record per round
+    without a gradient cosine, and a run that opens."""
+    from latentctl.runs import open_run
+    from latentctl.training.robustify import RobustifyConfig, robustify
+
+    data, root = tiny_runs
+    rec = robustify(root / "input", data, tmp_path / "i", RobustifyConfig(rounds=1, episodes=20, min_steps=50,
+                                                                         stabilise=dict(steps=50)), progress=False)
+    assert rec["head"] == "input" and rec["config"]["rounds"] == 1 and "fit" not in rec
+    assert all("gradient_cosine" not in r for r in rec["rounds"])
+    assert all(r["mined"] == 20 * 5 for r in rec["rounds"])   # 50 steps: every 10th pose is mined
+    assert rec["fooled"] == min(r["fooled"] for r in rec["rounds"][:rec["kept_round"] + 1])
+    opened = open_run(tmp_path / "i", data)
+    assert opened.info["robustify"]["kept_round"] == rec["kept_round"]

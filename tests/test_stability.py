@@ -136,6 +136,7 @@ def test_dense_qp_with_equalities():
 
 # --- agreement with the independent reference ----------------------------------------------------------------
 
+@pytest.mark.slow
 def test_labels_and_depth_match_highs_reference(robot, oracle, pin_ref):
     q, g, contacts = random_static_states(robot, N_REFERENCE, seed=7)
     got = oracle.check_batch(q, g, contacts)
@@ -464,6 +465,7 @@ def test_label_alone_single_and_batch(oracle, robot):
         oracle.label(q[:2], g[:2], contacts[:2])
 
 
+@pytest.mark.slow
 def test_unstable_forces_solve_the_l1_slack_qp(anymal_b):
     """The unstable states' forces (the slack QP with its slacks eliminated, solved by an active-set method on
     the nullspace coordinates) against the full slack QP over (lambda, s) solved by SciPy's trust-constr, on

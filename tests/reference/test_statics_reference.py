@@ -9,6 +9,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # tests/, as conftest.py does
 from reference import statics as st  # noqa: E402
@@ -155,6 +156,7 @@ def test_box_robot() -> None:
     print("(b) box robot fixed cases: OK")
 
 
+@pytest.mark.slow
 def test_random(n_points: int = 250) -> None:
     """(b) random CoM, LP label vs CoM projection in the support polygon.
 

@@ -36,24 +36,31 @@ PRESETS = {"quick": Preset(n=24_000, epochs=30, episodes=200, oracle_rounds=1, m
                           mining_episodes=50)}  # tests
 
 
+class _Stages:
+    """The pipeline's stages: each runs unless its result is there, and its seconds are kept in timings.json
+    across resumed invocations, so the report times every result."""
+
+    def __init__(self, out: Path, log: Callable[[str], None]) -> None:
+        self.path, self.log = out / "timings.json", log
+        self.timings: dict[str, float] = json.loads(self.path.read_text()) if self.path.is_file() else {}
+
+    def __call__(self, name: str, done: bool, fn: Callable[[], Any]) -> None:
+        if done:
+            self.log(f"[reproduce] {name}: already complete")
+            return
+        self.log(f"[reproduce] {name} ...")
+        t0 = time.perf_counter()
+        fn()
+        self.timings[name] = round(time.perf_counter() - t0, 1)
+        write_json_atomic(self.path, self.timings)
+
+
 def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
               log: Callable[[str], None] = print, robot: str = "anymal_b") -> Path:
     """Run (or finish) the pipeline of `robot` (a bundled name) in `out`; returns the report's path. The
     dataset's parameters are the paper's scaled to the robot (latentctl.data.config.SCALED)."""
     import latentctl
-    from latentctl.analysis.figures import latent_figures
-    from latentctl.analysis.stabilisation import stabilisation_figures
-    from latentctl.experiments.stabilise import StabiliseConfig, stabilise
-    from latentctl.experiments.stabilise import evaluate_result
-    from latentctl.experiments.walk import walk
-    from latentctl.planning.walk.plan import WalkConfig
     from latentctl.data import Dataset, generate, make_config
-    from latentctl.experiments.closed_loop import CLOSED_LOOP_DEFAULTS, closed_loop_walk
-    from latentctl.sim.controllers import TrackingConfig
-    from latentctl.experiments.walk_sim import simulate_walk
-    from latentctl.timing.solvers import solver_comparison
-    from latentctl.training import TrainConfig, train
-    from latentctl.training.evaluate import evaluate_run
 
     if preset not in PRESETS:
         raise ValueError(f"unknown preset '{preset}'; known: {', '.join(PRESETS)}")
@@ -68,25 +75,28 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
             raise ValueError(f"'{out}' holds a '{held['preset']}' run of {held.get('robot', 'anymal_b')}; use another "
                              "directory")
     write_json_atomic(params_path, params)
-    # seconds of each stage when it ran, kept across resumed invocations so the report times every result
-    timings_path = out / "timings.json"
-    timings: dict[str, float] = json.loads(timings_path.read_text()) if timings_path.is_file() else {}
-
-    def stage(name: str, done: bool, fn: Callable[[], Any]) -> None:
-        if done:
-            log(f"[reproduce] {name}: already complete")
-            return
-        log(f"[reproduce] {name} ...")
-        t0 = time.perf_counter()
-        fn()
-        timings[name] = round(time.perf_counter() - t0, 1)
-        write_json_atomic(timings_path, timings)
-
+    stage = _Stages(out, log)
     data_dir = out / "data"
     stage("generate", (data_dir / "summary.json").is_file() and not Dataset(data_dir).missing_shards()
           if (data_dir / "dataset.json").is_file() else False,
           lambda: generate(make_config(robot=robot, n=p.n, seed=p.seed), data_dir, workers=workers, progress=False))
     dataset = Dataset(data_dir)
+    _learning_stages(stage, out, p, dataset)
+    _walk_stages(stage, out, p, latentctl.load_robot(robot))
+    report = write_report(out, dataset, params, stage.timings)
+    log(f"[reproduce] report: {report}")
+    return report
+
+
+def _learning_stages(stage: _Stages, out: Path, p: Any, dataset: Any) -> None:
+    """Train the runs, stabilise with each (Table I), time the oracles and the solvers."""
+    from latentctl.analysis.figures import latent_figures
+    from latentctl.analysis.stabilisation import stabilisation_figures
+    from latentctl.experiments.stabilise import StabiliseConfig, evaluate_result, stabilise
+    from latentctl.timing.solvers import solver_comparison
+    from latentctl.training import TrainConfig, train
+    from latentctl.training.evaluate import evaluate_run
+
     # latent: the default (beta 1e-3, pose head, oracle rounds); latent-beta0.3: the previous default's model, for
     # its Table I rows; input: the baseline after the same oracle rounds; locomotion: the walk's model.
     rounds = dict(oracle_rounds=p.oracle_rounds, mining_episodes=p.mining_episodes)
@@ -111,30 +121,42 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     stage("benchmark", (out / "bench.json").is_file(), lambda: _bench(out, dataset))
     stage("solvers and peer", (out / "solvers.json").is_file(),
           lambda: write_json_atomic(out / "solvers.json", solver_comparison(dataset)))
+
+
+def _walk_stages(stage: _Stages, out: Path, p: Any, robot: Any) -> None:
+    """The walk open loop and closed, in MuJoCo, and the same push on each; the locomotion run is opened once,
+    when a stage first needs it."""
+    from functools import cache
+
+    from latentctl.experiments.closed_loop import CLOSED_LOOP_DEFAULTS, closed_loop_walk
+    from latentctl.experiments.walk import walk
+    from latentctl.experiments.walk_sim import simulate_walk
+    from latentctl.planning.walk.plan import WalkConfig
+    from latentctl.runs import open_workspace
+    from latentctl.sim.controllers import TrackingConfig
+
+    locomotion = cache(lambda: open_workspace(out / "locomotion", out / "data"))
+    tracking = TrackingConfig(**CLOSED_LOOP_DEFAULTS["tracking"])
     walk_cfg = WalkConfig(cycles=p.walk_cycles, horizon=p.walk_horizon, iterations=p.walk_iterations, seed=p.seed)
     stage("walk", (out / "walk" / "walk.json").is_file(),
-          lambda: walk(out / "locomotion", walk_cfg, out=out / "walk", data=data_dir, progress=False))
+          lambda: walk(locomotion(), walk_cfg, out=out / "walk", progress=False))
     stage("simulate walk", (out / "walk" / "simulation.json").is_file(), lambda: simulate_walk(out / "walk"))
     # the closed loop with its defaults (the best measured combination, docs/walking.md)
     loop_walk = CLOSED_LOOP_DEFAULTS["walk"]
     loop_cfg = replace(walk_cfg, **{**loop_walk, "iterations": min(walk_cfg.iterations, loop_walk["iterations"])})
     stage("closed-loop walk", (out / "walk-closed-loop" / "simulation.json").is_file(),
-          lambda: closed_loop_walk(out / "locomotion", loop_cfg, out / "walk-closed-loop", data=data_dir,
-                                   tracking=TrackingConfig(**CLOSED_LOOP_DEFAULTS["tracking"]),
+          lambda: closed_loop_walk(locomotion(), loop_cfg, out / "walk-closed-loop", tracking=tracking,
                                    gif_seconds=(0.0, 12.0), progress=False))
     # the same push mid-swing, open loop and closed (docs/walking.md, "Push recovery")
-    push, shown = report_push(latentctl.load_robot(robot), walk_cfg)
+    push, shown = report_push(robot, walk_cfg)
     stage("push, open loop", (out / "walk-push" / "simulation.json").is_file(),
-          lambda: simulate_walk(out / "walk", tracking=TrackingConfig(**CLOSED_LOOP_DEFAULTS["tracking"]),
-                                pushes=[push], out=out / "walk-push", gif_seconds=shown, figures=False))
+          lambda: simulate_walk(out / "walk", tracking=tracking, pushes=[push], out=out / "walk-push",
+                                gif_seconds=shown, figures=False))
     stage("push, closed loop", (out / "walk-closed-loop-push" / "simulation.json").is_file(),
-          lambda: closed_loop_walk(out / "locomotion", loop_cfg, out / "walk-closed-loop-push", data=data_dir,
+          lambda: closed_loop_walk(locomotion(), loop_cfg, out / "walk-closed-loop-push",
                                    nominal_dir=out / "walk-closed-loop" / "nominal",   # the same plan, made once
-                                   tracking=TrackingConfig(**CLOSED_LOOP_DEFAULTS["tracking"]), pushes=[push],
-                                   gif_seconds=shown, figures=False, progress=False))
-    report = write_report(out, dataset, params, timings)
-    log(f"[reproduce] report: {report}")
-    return report
+                                   tracking=tracking, pushes=[push], gif_seconds=shown, figures=False,
+                                   progress=False))
 
 
 #: The report's push: sideways (+y), this share of the robot's weight, for PUSH_SECONDS, at the start of the

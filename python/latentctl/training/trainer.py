@@ -91,6 +91,33 @@ def _weighted_loss(terms: dict[str, torch.Tensor], cfg: TrainConfig, beta: float
     return loss
 
 
+def _train_epoch(model: torch.nn.Module, optimizer: torch.optim.Optimizer, tr: dict[str, torch.Tensor],
+                 perm: torch.Tensor, config: TrainConfig, beta: float, epoch: int) -> tuple[dict[str, float], int]:
+    """One epoch of Adam over the training tensors `tr` (x, y, s) in the order `perm`; returns the sums of each
+    loss term and of the weighted loss over its batches, and the number of batches. A ValueError when the loss
+    is not finite (later epochs cannot recover, and no weights would ever be saved)."""
+    model.train()
+    sums: dict[str, float] = {}
+    batches = 0
+    for start in range(0, len(perm), config.batch_size):
+        b = perm[start:start + config.batch_size]
+        x, y, s = tr["x"][b], tr["y"][b], tr["s"][b]
+        out_ = model(x)
+        terms = loss_terms(model, out_, model.standardizer(x), y, s)
+        loss = _weighted_loss(terms, config, beta)
+        if not torch.isfinite(loss):
+            raise ValueError(f"training diverged at epoch {epoch} (the loss is {loss.item()}): lower --lr "
+                             f"(now {config.lr:g}) or check the data")
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        for k, v in terms.items():
+            sums[k] = sums.get(k, 0.0) + float(v.detach())
+        sums["loss"] = sums.get("loss", 0.0) + float(loss.detach())
+        batches += 1
+    return sums, batches
+
+
 def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: TrainConfig = TrainConfig(),
           progress: bool = True) -> dict[str, Any]:
     """Train a model on `data`'s training split into run directory `out`; returns the run summary."""
@@ -134,28 +161,13 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
     bar = tqdm(range(config.epochs), desc=f"train {config.model}", unit="epoch", disable=not progress, file=sys.stderr)
     t0 = time.perf_counter()
     for epoch in bar:
-        model.train()
         beta = config.beta_at(epoch)
         perm = torch.randperm(len(train_idx), generator=gen).to(dev)
-        sums: dict[str, float] = {}
-        batches = 0
-        for start in range(0, len(perm), config.batch_size):
-            b = perm[start:start + config.batch_size]
-            x, y, s = tr["x"][b], tr["y"][b], tr["s"][b]
-            out_ = model(x)
-            terms = loss_terms(model, out_, model.standardizer(x), y, s)
-            loss = _weighted_loss(terms, config, beta)
-            if not torch.isfinite(loss):  # later epochs cannot recover, and no weights would ever be saved
-                bar.close()
-                raise ValueError(f"training diverged at epoch {epoch} (the loss is {loss.item()}): lower --lr "
-                                 f"(now {config.lr:g}) or check the data")
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            for k, v in terms.items():
-                sums[k] = sums.get(k, 0.0) + float(v.detach())
-            sums["loss"] = sums.get("loss", 0.0) + float(loss.detach())
-            batches += 1
+        try:
+            sums, batches = _train_epoch(model, optimizer, tr, perm, config, beta, epoch)
+        except ValueError:
+            bar.close()
+            raise
         val = evaluate_split(model, va, config)
         record = {"epoch": epoch, "beta": beta, "seconds": round(time.perf_counter() - t0, 3),
                   **{f"train_{k}": v / batches for k, v in sums.items()}, **{f"val_{k}": v for k, v in val.items()}}
