@@ -50,6 +50,6 @@ def test_judge_1000x300_strict_with_collisions(benchmark, setup, anymal_b):
     data, run = setup
     n = episodes(benchmark)
     res = stabilise(run, data, StabiliseConfig(episodes=n, steps=STEPS, split="train", **HEADS["z-head"]))
-    traj = Trajectories.from_x(res["x"], res["contacts"], res["meta"]["x_layout"], res["p_stable"])
+    traj = Trajectories.from_x(res.x, res.contacts, res.meta["x_layout"], res.p_stable)
     benchmark.extra_info.update(episodes=n, steps=STEPS)
     benchmark.pedantic(judge, args=(traj, anymal_b), kwargs={"reading": "strict"}, rounds=1, iterations=1)

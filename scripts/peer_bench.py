@@ -5,7 +5,7 @@ which is all hpp models) and the time per query, single calls from Python on bot
     python scripts/peer_bench.py [--states 2000]
 
 hpp orients its pyramids otherwise (t1 = n x y_world; ours: base x projected), so with 4 edges a few labels
-differ by orientation alone (tests/test_peers.py checks each against the reference under hpp's orientation);
+differ by orientation alone (tests/timing/test_peers.py checks each against the reference under hpp's orientation);
 with 16 edges both are within 2 % of the cone and all agree. `latentctl bench` prints the same rows on a
 dataset's (flat-ground) test states.
 """

@@ -116,7 +116,7 @@ def test_ablations_on_a_local_cluster(reference, tmp_path):
     from latentctl.training.sweep import sweep
 
     sweep(reference.path, tmp_path / "m", betas=[0.3], forces=["star"], base=TrainConfig(epochs=2), progress=False)
-    # the rows' distribution is under test here, not the derived runs (tests/test_control.py has those)
+    # the rows' distribution is under test here, not the derived runs (tests/planning/test_stabilise.py has those)
     on_cluster = ablate(tmp_path / "m", reference.path, tmp_path / "c", episodes=6, steps=5, workers=2, derived=False)
     here = ablate(tmp_path / "m", reference.path, tmp_path / "s", episodes=6, steps=5, derived=False)
     assert [r["setting"] for r in on_cluster] == [r["setting"] for r in here] and len(here) >= 10

@@ -1,6 +1,6 @@
 """Objects opened once at the edge (latentctl.workspace, latentctl.runs.open_workspace): the planners run on
 states from anywhere, with no dataset or run on disk (a closed-loop walk opening its run once:
-tests/test_walk.py)."""
+tests/planning/test_walk.py)."""
 
 from __future__ import annotations
 
@@ -47,10 +47,10 @@ def test_stabilisation_on_in_memory_states(anymal_b, nothing_on_disk):
     states = States.from_poses(ws, q, g, contacts)
     np.testing.assert_array_equal(states.x[:, :12], q.astype(np.float32))
     res = run_am(ws.model, ws.robot, ws.oracle, states, StabiliseConfig(episodes=n, steps=8, head="oracle"))
-    assert res["x"].shape == (n, 9, 51) and res["meta"]["head"] == "oracle"
-    np.testing.assert_array_equal(res["x"][:, 0], states.x.astype(np.float64))
+    assert res.x.shape == (n, 9, 51) and res.meta["head"] == "oracle"
+    np.testing.assert_array_equal(res.x[:, 0], states.x.astype(np.float64))
     for e in range(n):
-        feet = anymal_b.foot_positions(res["x"][e, 1:, :12])[:, contacts[e]]            # (T, k, 3)
+        feet = anymal_b.foot_positions(res.x[e, 1:, :12])[:, contacts[e]]            # (T, k, 3)
         d = np.linalg.norm(feet[:, :, None] - feet[:, None, :], axis=-1)
         np.testing.assert_allclose(d, np.broadcast_to(d[0], d.shape), atol=1e-6)     # rigid: no slip
     with pytest.raises(ValueError, match="states: contacts of shape"):

@@ -94,8 +94,8 @@ def _ablation_row(label: str, run: str, data: str, cfg: StabiliseConfig) -> dict
     robot = dataset.robot()
     oracle = dataset.oracle(robot)
     res = stabilise(run, dataset, cfg)
-    readings = judge_readings(res["x"], res["x_first_decoded"], res["contacts"], res["meta"]["x_layout"], robot, oracle,
-                              res["p_stable"], collisions=False)
+    readings = judge_readings(res.x, res.x_first_decoded, res.contacts, res.meta["x_layout"], robot, oracle,
+                              res.p_stable, collisions=False)
     strict, loose = readings["strict"]["rates"], readings["loose"]["rates"]
     info = json.loads((Path(run) / "run.json").read_text())
     evaluation = json.loads((Path(run) / "evaluation.json").read_text()) if (Path(run) / "evaluation.json").is_file() else {}
@@ -105,7 +105,7 @@ def _ablation_row(label: str, run: str, data: str, cfg: StabiliseConfig) -> dict
             **{f"strict_{k}": strict[k]["rate"] for k in ("success_and_feasible", "success", "no_slip", "dynamic", "fooled")},
             "loose_success": loose["success"]["rate"],
             "joint_error_median": evaluation.get("joint_error_max_per_state", {}).get("median"),
-            "train_seconds": seconds, "mean_steps": float(res["steps"].mean())}
+            "train_seconds": seconds, "mean_steps": float(res.steps.mean())}
 
 
 def ablate(models: str | os.PathLike, data: str | os.PathLike, out: str | os.PathLike, episodes: int = 300,

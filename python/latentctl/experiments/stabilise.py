@@ -13,12 +13,12 @@ import numpy as np
 from latentctl.data import Dataset
 from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.judge.physics import judge_readings
-from latentctl.planning.stabilise import StabiliseConfig, run_am
+from latentctl.planning.stabilise import AMTrajectories, StabiliseConfig, run_am
 from latentctl.runs import open_run, select_unstable
 
 
 def stabilise(run: str | os.PathLike, data: str | os.PathLike | Dataset, config: StabiliseConfig = StabiliseConfig(),
-              out: str | os.PathLike | None = None) -> dict[str, Any]:
+              out: str | os.PathLike | None = None) -> AMTrajectories:
     """Run the experiment with the model of `run` on `config.episodes` unstable states of `data`'s
     `config.split` (select_unstable); returns (and, with `out`, saves to out/trajectories.npz and
     out/config.json) the trajectories of run_am, their config recording the run and the dataset."""
@@ -26,13 +26,13 @@ def stabilise(run: str | os.PathLike, data: str | os.PathLike | Dataset, config:
     ws = opened.workspace()
     states = opened.states(config.split, select_unstable(opened.dataset, config.split, config.episodes, config.seed))
     result = run_am(ws.model, ws.robot, ws.oracle, states, config)
-    result["meta"].update(dataset=ws.provenance["dataset"], dataset_fingerprint=ws.provenance["dataset_fingerprint"],
-                          run=str(run))
+    result.meta.update(dataset=ws.provenance["dataset"], dataset_fingerprint=ws.provenance["dataset_fingerprint"],
+                       run=str(run))
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        write_npz_atomic(out / "trajectories.npz", **{k: v for k, v in result.items() if k != "meta"})
-        write_json_atomic(out / "config.json", result["meta"])
+        write_npz_atomic(out / "trajectories.npz", **result.arrays())
+        write_json_atomic(out / "config.json", result.meta)
     return result
 
 

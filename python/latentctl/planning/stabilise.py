@@ -209,14 +209,49 @@ class _Recorder:
         return new
 
 
+@dataclass(frozen=True)
+class Mined:
+    """States an AM run visited, for oracle-in-the-loop training: the head's inputs (n, ...) and their poses q
+    (n, 12) [rad], g_b (n, 3) [m/s^2] with the episodes' contacts (n, 4)."""
+
+    inputs: torch.Tensor
+    q: np.ndarray
+    g_b: np.ndarray
+    contacts: np.ndarray
+
+
+@dataclass
+class AMTrajectories:
+    """What run_am returns: E episodes of T+1 steps at 200 Hz. x (E, T+1, d) physical, starting at the true
+    state; x_first_decoded (E, d) the first decoded pose (the paper's reading starts there); p_stable (E, T+1)
+    the head's probabilities; steps (E,) the steps each episode moved (fewer than T with certified stopping);
+    state_index, stance (E,) and contacts (E, 4) of the episodes; x0 (E, d) the true states; variables (k, T+1,
+    D) of the first KEEP_VARIABLES episodes; meta: what made them (config, model, head, method, x_layout,
+    rate_hz; a runner adds the run and the dataset); mined: with collect_every."""
+
+    x: np.ndarray
+    x_first_decoded: np.ndarray
+    p_stable: np.ndarray
+    steps: np.ndarray
+    state_index: np.ndarray
+    stance: np.ndarray
+    contacts: np.ndarray
+    x0: np.ndarray
+    variables: np.ndarray
+    meta: dict[str, Any]
+    mined: Mined | None = None
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays a result directory's trajectories.npz holds."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in ("meta", "mined")}
+
+
 def run_am(model: torch.nn.Module, robot: "latentctl.Robot", oracle: "latentctl.StabilityOracle | None",
-           states: "States", config: StabiliseConfig, collect_every: int = 0) -> dict[str, Any]:
+           states: "States", config: StabiliseConfig, collect_every: int = 0) -> AMTrajectories:
     """Activation maximisation of a loaded model from `states` (E episodes, latentctl.workspace.States; the
-    oracle has the data's physics, needed by the oracle head and certified stopping). Returns x (E, T+1, d)
-    physical, starting at the true state, x_first_decoded (E, d), p_stable (E, T+1), steps (E,) the steps each
-    episode moved (fewer than T with certified stopping), and the episodes' stances and contacts. With
-    collect_every = k > 0 it also returns `mined`: the head's inputs at every k-th step and the last (n, ...),
-    with their poses q (n, 12), g_b (n, 3), contacts (n, 4), for oracle-in-the-loop training."""
+    oracle has the data's physics, needed by the oracle head and certified stopping): the episodes'
+    AMTrajectories. With collect_every = k > 0 they carry `mined`: the head's inputs at every k-th step and the
+    last, with their poses, for oracle-in-the-loop training."""
     head = make_head(head_name(model, config.head), model, oracle, states.contacts, config.target_margin)
     config = resolve(config, head)
     if config.certify is not None and oracle is None:
@@ -240,17 +275,14 @@ def run_am(model: torch.nn.Module, robot: "latentctl.Robot", oracle: "latentctl.
     x = torch.stack(rec.xs, dim=1).numpy()  # (E, T+1, d)
     x_loose = x.copy()
     x[:, 0] = problem.x0.numpy()          # strict: the trajectory starts at the true state
-    result = {
-        "x": x.astype(np.float64), "x_first_decoded": x_loose[:, 0].astype(np.float64),
-        "p_stable": torch.stack(rec.ps, dim=1).numpy(), "steps": rec.steps.numpy(), "state_index": states.index,
-        "stance": states.stance, "contacts": rec.contacts, "x0": problem.x0.numpy().astype(np.float64),
-        "variables": torch.stack(rec.vs, dim=1).numpy(),
-    }
+    mined = None
     if collect_every:
         m = rec.mined
-        result["mined"] = {"inputs": torch.cat(m["inputs"]), "q": np.concatenate(m["q"]),
-                           "g_b": np.concatenate(m["g_b"]), "contacts": np.concatenate(m["contacts"])}
-    result["meta"] = {"config": dataclasses.asdict(config), "model": model.config.to_dict(), "head": head.name,
-                      "method": "latent" if head.latent else "input", "x_layout": [list(b) for b in problem.layout],
-                      "rate_hz": RATE_HZ}
-    return result
+        mined = Mined(torch.cat(m["inputs"]), np.concatenate(m["q"]), np.concatenate(m["g_b"]),
+                      np.concatenate(m["contacts"]))
+    meta = {"config": dataclasses.asdict(config), "model": model.config.to_dict(), "head": head.name,
+            "method": "latent" if head.latent else "input", "x_layout": [list(b) for b in problem.layout],
+            "rate_hz": RATE_HZ}
+    return AMTrajectories(x.astype(np.float64), x_loose[:, 0].astype(np.float64), torch.stack(rec.ps, dim=1).numpy(),
+                          rec.steps.numpy(), states.index, states.stance, rec.contacts,
+                          problem.x0.numpy().astype(np.float64), torch.stack(rec.vs, dim=1).numpy(), meta, mined)

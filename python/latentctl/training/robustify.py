@@ -38,7 +38,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 import numpy as np
 import torch
@@ -50,6 +50,9 @@ from latentctl.models import LatentModel, ModelConfig, build_model, pose_feature
 from latentctl.models.pose_head import MARGIN_UNIT
 from latentctl.models.checkpoint import save_checkpoint
 from latentctl.runs import open_run
+
+if TYPE_CHECKING:
+    from latentctl.planning.stabilise import Mined
 
 MARGIN_CLIP = 0.10       #: m; the margin target is clipped to +-10 cm (far from the boundary its value is moot)
 MINING_SEED = 1000       #: mining episodes are drawn with seed MINING_SEED + round (the ablations use seed 0)
@@ -152,11 +155,11 @@ class TrainedHead(Protocol):
         """Fit a new head on the dataset before the rounds; its record (None: the head was trained)."""
         ...
 
-    def physics(self, mined: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor] | None:
+    def physics(self, mined: "Mined") -> tuple[torch.Tensor, torch.Tensor] | None:
         """The oracle's margin and gradient in z (physical_targets) of the mined inputs (None: not a head on z)."""
         ...
 
-    def mined_targets(self, mined: dict[str, Any], labels: np.ndarray, robot: "latentctl.Robot",
+    def mined_targets(self, mined: "Mined", labels: np.ndarray, robot: "latentctl.Robot",
                       physical: tuple[torch.Tensor, torch.Tensor] | None) -> dict[str, torch.Tensor]:
         """What the head is fine-tuned to on the mined states: 'y', 'margin' and (Sobolev) 'g'."""
         ...
@@ -198,13 +201,13 @@ class _Training:
     def initial_fit(self, cfg: RobustifyConfig, generator: torch.Generator) -> dict[str, Any] | None:
         return None
 
-    def physics(self, mined: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor] | None:
+    def physics(self, mined: "Mined") -> tuple[torch.Tensor, torch.Tensor] | None:
         return None
 
-    def mined_targets(self, mined: dict[str, Any], labels: np.ndarray, robot: "latentctl.Robot",
+    def mined_targets(self, mined: "Mined", labels: np.ndarray, robot: "latentctl.Robot",
                       physical: tuple[torch.Tensor, torch.Tensor] | None) -> dict[str, torch.Tensor]:
         """The oracle's labels and the clipped support-polygon margins [cm] of the mined poses."""
-        margin = latentctl.support_margin(robot, mined["q"], mined["g_b"], mined["contacts"])
+        margin = latentctl.support_margin(robot, mined.q, mined.g_b, mined.contacts)
         return {"y": torch.as_tensor(labels, dtype=torch.float32),
                 "margin": torch.as_tensor(np.clip(margin, -MARGIN_CLIP, MARGIN_CLIP) / MARGIN_UNIT).float()}
 
@@ -299,8 +302,8 @@ class LatentTraining(_Training):
     def loss(self, batch: dict[str, torch.Tensor], cfg: RobustifyConfig) -> torch.Tensor:
         return F.binary_cross_entropy_with_logits(self.outputs(batch["inputs"])["stability"], batch["y"])
 
-    def physics(self, mined: dict[str, Any]) -> tuple[torch.Tensor, torch.Tensor] | None:
-        return physical_targets(self.model, self.oracle, mined["inputs"], mined["contacts"])
+    def physics(self, mined: "Mined") -> tuple[torch.Tensor, torch.Tensor] | None:
+        return physical_targets(self.model, self.oracle, mined.inputs, mined.contacts)
 
 
 class GradientMatchedTraining(LatentTraining):
@@ -333,7 +336,7 @@ class GradientMatchedTraining(LatentTraining):
         return (F.binary_cross_entropy_with_logits(logit, batch["y"]) + cfg.value_weight * F.mse_loss(logit, batch["margin"])
                 + cfg.gradient_weight * ((1 - cos) * has).sum() / has.sum().clamp_min(1))
 
-    def mined_targets(self, mined: dict[str, Any], labels: np.ndarray, robot: "latentctl.Robot",
+    def mined_targets(self, mined: "Mined", labels: np.ndarray, robot: "latentctl.Robot",
                       physical: tuple[torch.Tensor, torch.Tensor] | None) -> dict[str, torch.Tensor]:
         """Labels, margins and gradients of the same function: decode(z)'s."""
         return {"y": (physical[0] > 0).float(), "margin": physical[0], "g": physical[1]}
@@ -468,20 +471,20 @@ def _mine(s: _Session, r: int, episodes: int, stab_cfg: Any) -> tuple[dict[str, 
     pick = select_unstable(dataset, "train", episodes, seed)
     res = run_am(head.model, s.robot, s.oracle, s.opened.states("train", pick), dataclasses.replace(stab_cfg, seed=seed),
                  collect_every=s.config.collect_every)
-    traj = Trajectories.from_x(res["x"], res["contacts"], res["meta"]["x_layout"], res["p_stable"])
+    traj = Trajectories.from_x(res.x, res.contacts, res.meta["x_layout"], res.p_stable)
     verdict = judge(traj, s.robot, s.oracle, "strict", collisions=False)
-    mined = res["mined"]
-    labels = s.oracle.check_batch(mined["q"], mined["g_b"], mined["contacts"], forces=False)["stable"]
+    mined = res.mined
+    labels = s.oracle.check_batch(mined.q, mined.g_b, mined.contacts, forces=False)["stable"]
     physical = head.physics(mined)
     row = {"round": r, "episodes": episodes, "fooled": float(verdict["fooled"].mean()),
            "strict": float(verdict["success_and_feasible"].mean()), "mined": int(len(labels)),
            "mined_stable": float(labels.mean()),
-           "head_accuracy_on_mined": head.accuracy(mined["inputs"], torch.as_tensor(labels, dtype=torch.float32)),
+           "head_accuracy_on_mined": head.accuracy(mined.inputs, torch.as_tensor(labels, dtype=torch.float32)),
            "train_accuracy": head.accuracy(head.inputs, head.y)}
     if physical is not None:  # how well the head's gradient along its own trajectories agrees with physics
-        row["gradient_cosine"] = gradient_cosine(head.model, mined["inputs"], physical[1])
+        row["gradient_cosine"] = gradient_cosine(head.model, mined.inputs, physical[1])
     stance_label = np.tile(s.columns["stance_label"][pick], (len(labels) // len(pick), 1))
-    learned = dict(inputs=mined["inputs"], s=torch.as_tensor(stance_label, dtype=torch.float32),
+    learned = dict(inputs=mined.inputs, s=torch.as_tensor(stance_label, dtype=torch.float32),
                    **head.mined_targets(mined, labels, s.robot, physical))
     return row, learned
 

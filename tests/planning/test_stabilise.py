@@ -185,13 +185,13 @@ def test_stabilisation_raises_predicted_stability(tiny_runs, kind, kwargs):
     cfg = StabiliseConfig(episodes=30, steps=40, alpha=0.5 if kwargs.get("head") == "latent" or kind == "input" else 0.05,
                           split="train", **kwargs)
     res = stabilise(root / kind, data, cfg)
-    p = res["p_stable"]
-    assert p.shape == (30, 41) and res["x"].shape[:2] == (30, 41)
+    p = res.p_stable
+    assert p.shape == (30, 41) and res.x.shape[:2] == (30, 41)
     assert p[:, 0].mean() < 0.5  # unstable states, recognised as such
     assert p[:, -1].mean() > p[:, 0].mean() + 0.2  # the AM loss -log p falls
-    np.testing.assert_array_equal(res["x"][:, 0], res["x0"])  # strict: starts at the true state
+    np.testing.assert_array_equal(res.x[:, 0], res.x0)  # strict: starts at the true state
     if kind == "latent" and cfg.delta_decoding:
-        np.testing.assert_allclose(res["x_first_decoded"], res["x0"], atol=1e-5)
+        np.testing.assert_allclose(res.x_first_decoded, res.x0, atol=1e-5)
 
 
 def test_oracle_head_climbs_the_physics(tiny_runs):
@@ -207,13 +207,13 @@ def test_oracle_head_climbs_the_physics(tiny_runs):
     states = opened.states("train", select_unstable(dataset, "train", 20, 0))
     res = run_am(ws.model, ws.robot, ws.oracle, states, StabiliseConfig(episodes=20, steps=60, head="oracle",
                                                                          alpha=0.05, split="train"))
-    assert res["meta"]["head"] == "oracle" and res["meta"]["config"]["loss"] == "margin"
-    sl = layout_slices([tuple(b) for b in res["meta"]["x_layout"]])
-    final = res["x"][:, -1]
+    assert res.meta["head"] == "oracle" and res.meta["config"]["loss"] == "margin"
+    sl = layout_slices([tuple(b) for b in res.meta["x_layout"]])
+    final = res.x[:, -1]
     oracle = dataset.oracle()
-    stable = oracle.check_batch(final[:, sl["q"]], final[:, sl["g_b"]], res["contacts"], forces=False)["stable"]
+    stable = oracle.check_batch(final[:, sl["q"]], final[:, sl["g_b"]], res.contacts, forces=False)["stable"]
     assert stable.mean() >= 0.9
-    assert (res["p_stable"][:, -1] > 0.5).mean() >= 0.9 and res["p_stable"][:, 0].mean() < 0.5
+    assert (res.p_stable[:, -1] > 0.5).mean() >= 0.9 and res.p_stable[:, 0].mean() < 0.5
     with pytest.raises(ValueError, match="latent model"):
         run_am(open_run(root / "input", dataset).model, ws.robot, ws.oracle, states[:2],
                StabiliseConfig(episodes=2, steps=2, head="oracle"))

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import latentctl._core as core
 
-STUB = Path(__file__).resolve().parents[1] / "python" / "latentctl" / "_core.pyi"
+STUB = Path(__file__).resolve().parents[2] / "python" / "latentctl" / "_core.pyi"
 
 # What the test skips, and only this. Module attributes that the import system sets on every extension module
 # (none of them is a binding):

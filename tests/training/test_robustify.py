@@ -213,16 +213,16 @@ def test_certified_stopping_freezes_certified_episodes(tiny_runs):
 
     data, root = tiny_runs
     res = stabilise(root / "latent", data, StabiliseConfig(episodes=30, steps=40, alpha=0.05, split="train", certify=0.0))
-    steps = res["steps"]
+    steps = res.steps
     assert (steps < 40).any() and (steps >= 1).all()
-    sl = layout_slices(res["meta"]["x_layout"])
+    sl = layout_slices(res.meta["x_layout"])
     robot, oracle = data.robot(), data.oracle()
     for e in np.flatnonzero(steps < 40):
-        q = res["x"][e, steps[e]:, sl["q"]]
+        q = res.x[e, steps[e]:, sl["q"]]
         np.testing.assert_array_equal(q, np.broadcast_to(q[0], q.shape))  # it stops moving when certified
-        g = res["x"][e, steps[e], sl["g_b"]]
-        assert oracle.check(q[0], g, res["contacts"][e])["stable"]
-        assert latentctl.support_margin(robot, q[0], g, res["contacts"][e]) >= 0.0
+        g = res.x[e, steps[e], sl["g_b"]]
+        assert oracle.check(q[0], g, res.contacts[e])["stable"]
+        assert latentctl.support_margin(robot, q[0], g, res.contacts[e]) >= 0.0
 
 
 def test_dataset_physics_judge_the_table(tmp_path):

@@ -17,7 +17,7 @@ from reference.pinocchio_ref import PinocchioReference
 G0 = np.array([0.0, 0.0, -9.81])
 ALL = np.ones(4, dtype=bool)
 N_REFERENCE = 3000  # per robot: 6,000 states over both
-TOY_URDF = Path(__file__).resolve().parents[1] / "cpp" / "tests" / "data" / "toy_quadruped.urdf"
+TOY_URDF = Path(__file__).resolve().parents[2] / "cpp" / "tests" / "data" / "toy_quadruped.urdf"
 
 
 def reference_inputs(pin_ref: PinocchioReference, q: np.ndarray, g: np.ndarray) -> tuple:
@@ -89,7 +89,7 @@ def test_dense_lp_on_a_degenerate_vertex_keeps_large_pivots(anymal_b, pin_ref_b)
     # A paper-preset state whose depth LP has nine active rows in seven variables. Taking the plain minimum
     # ratio there pivoted on 1.8e-8 (a ratio of -1e-9 from rounding) and stopped 2e-4 N short, with a point
     # violating its rows by 1e-4; Harris's ratio test prefers the largest pivot among near-ties.
-    data = np.load(Path(__file__).parent / "data" / "degenerate_depth_lp.npz")
+    data = np.load(Path(__file__).resolve().parents[1] / "fixtures" / "degenerate_depth_lp.npz")
     A, b = data["A"], data["b"]
     c = np.zeros(A.shape[1])
     c[-1] = 1.0

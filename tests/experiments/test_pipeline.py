@@ -84,7 +84,7 @@ def test_export_and_bench_cli(tiny_pipeline, tmp_path, capsys):
 
 
 #: where the browser's screenshot of the report is kept (a test artefact, not committed)
-ARTEFACTS = Path(os.environ.get("LATENTCTL_TEST_ARTEFACTS", Path(__file__).resolve().parents[1] / "build" / "test-artefacts"))
+ARTEFACTS = Path(os.environ.get("LATENTCTL_TEST_ARTEFACTS", Path(__file__).resolve().parents[2] / "build" / "test-artefacts"))
 
 
 def test_html_report_is_self_contained_and_renders_in_chromium(tiny_pipeline):

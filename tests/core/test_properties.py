@@ -5,7 +5,7 @@
 - over random shapes, dtypes and values, every binding raises only ValueError or TypeError (never crashes);
 - four Python threads on both backends give the serial results.
 
-(Monotonicity in mu and tau_max, over 10,000 states, is in test_reliability.py.) The suite runs a sample
+(Monotonicity in mu and tau_max, over 10,000 states, is in core/test_reliability.py.) The suite runs a sample
 where the full size is slow (Ipopt, single calls); ``LATENTCTL_FULL_PROPERTIES=1`` runs each at its full
 size: 10,000 cases, and 4 threads x 1,000 checks per backend (docs/reliability.md gives the command and its
 result).
