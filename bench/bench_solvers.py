@@ -1,7 +1,7 @@
 """The core's dense solvers against maintained ones, from Python, on the problems the oracle solves for the same
 states (docs/performance.md#maintained-solvers-side-by-side): the depth LP against HiGHS (SciPy), lambda* of the stable
 states and the L1 fallback of the unstable ones against ProxQP (proxsuite, when installed). Every call crosses
-Python on both sides; the C++-only comparison with Clp and eiquadprog is scripts/solver_bench.py."""
+Python on both sides; the C++-only comparison with Clp and eiquadprog is tools/solver_bench.py."""
 
 from __future__ import annotations
 

@@ -19,5 +19,5 @@ cmake -S . -B build/ctest -G Ninja -DLATENTCTL_BUILD_PYTHON=OFF -DLATENTCTL_BUIL
 cmake --build build/ctest
 ctest --test-dir build/ctest --output-on-failure
 
-.venv/bin/ruff check python tests bench
+.venv/bin/ruff check python tests bench tools
 .venv/bin/python -m pytest tests bench --benchmark-disable -q "$@"

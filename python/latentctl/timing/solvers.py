@@ -4,7 +4,7 @@ one run (`latentctl bench`, the report of `reproduce`, docs/performance.md):
 - the solvers: the problems the lp oracle solves for each state, in its balance nullspace (the depth LP, lambda*
   of the stable states, the L1 fallback of the unstable ones), given as the same dense matrices to the core's
   solvers and to HiGHS (SciPy, always) and ProxQP (proxsuite, the optional ``solvers`` extra). Every call
-  crosses Python on both sides; the C++-only comparison, with Clp and eiquadprog, is scripts/solver_bench.py.
+  crosses Python on both sides; the C++-only comparison, with Clp and eiquadprog, is tools/solver_bench.py.
 - the peer: hpp-centroidal-dynamics (the optional ``peers`` extra), friction only (which is all it models), at
   the states' friction with unlimited torques, single queries from Python on both sides.
 """

@@ -6,7 +6,7 @@ put straight down (`down`), or down and `--out-step` metres outward towards the 
 the base optionally lowered by `--crouch` metres (a smaller lever for the ground's friction), reached in
 0.1 s. `none` keeps the plan. Prints one JSON line per force: survived, largest |roll| after the push.
 
-    python scripts/push_reflex.py W --forces 140 160 200 --reflex none down [--out-step 0.1] [--crouch 0.08]
+    python tools/push_reflex.py W --forces 140 160 200 --reflex none down [--out-step 0.1] [--crouch 0.08]
 
 `--standing` pushes the robot standing still on four feet at the walk's first pose instead (the balance
 controller holding it; no reflex, there being no swinging foot): the bound of a robot that has every foot

@@ -1,7 +1,7 @@
 """The dense LP and QP of the core against maintained solvers (Clp, eiquadprog, ProxQP) on the problems of
 the same random states (docs/performance.md#maintained-solvers-side-by-side): builds cpp/bench/bench_solvers.cpp and runs it.
 
-    python scripts/solver_bench.py [--states 2000] [--build /tmp/latentctl-bench]
+    python tools/solver_bench.py [--states 2000] [--build /tmp/latentctl-bench]
 
 Needs Debian's coinor-libclp-dev, libcereal-dev and libsimde-dev, and the PyPI packages eiquadprog and
 proxsuite (`pip install eiquadprog proxsuite`) in this environment.

@@ -2,7 +2,7 @@
 non-coplanar states (docs/performance.md#a-public-peer): label agreement at unlimited torques (friction only,
 which is all hpp models) and the time per query, single calls from Python on both sides, and our batch.
 
-    python scripts/peer_bench.py [--states 2000]
+    python tools/peer_bench.py [--states 2000]
 
 hpp orients its pyramids otherwise (t1 = n x y_world; ours: base x projected), so with 4 edges a few labels
 differ by orientation alone (tests/timing/test_peers.py checks each against the reference under hpp's orientation);

@@ -2,7 +2,7 @@
 other builds of latentctl (`--baseline [LABEL=]DIR`, repeatable: a folder holding an older installed `latentctl`
 package), so that before and after come from the same machine at the same time.
 
-    python scripts/perf_table.py [--baseline [LABEL=]DIR ...] [--n 88000] [--rounds 2] [--only KEYS] [--out perf.json]
+    python tools/perf_table.py [--baseline [LABEL=]DIR ...] [--n 88000] [--rounds 2] [--only KEYS] [--out perf.json]
 
 Rows: the lp label (batch and single calls from Python), the C++ network oracle against torch, the force QP on
 unstable states, Ipopt's exact cone on unstable states, dataset generation, and strict judging of 1000 x 300

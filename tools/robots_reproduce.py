@@ -1,7 +1,7 @@
 """The per-robot rows of docs/robots.md from `latentctl reproduce --robot NAME --quick --out DIR` runs:
 classifier accuracy, strict Table I of latent-AM, the two-cycle walk in MuJoCo (open and closed loop).
 
-    .venv/bin/python scripts/robots_reproduce.py NAME=DIR [NAME=DIR ...]   # prints a Markdown table
+    .venv/bin/python tools/robots_reproduce.py NAME=DIR [NAME=DIR ...]   # prints a Markdown table
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 references (Pinocchio for kinematics and gravity, the SciPy/HiGHS statics of tests/reference for labels), its
 scaled dataset and its standing pose in MuJoCo.
 
-    .venv/bin/python scripts/robots_table.py [--states 2000] [--dataset 8000] > table.md
+    .venv/bin/python tools/robots_table.py [--states 2000] [--dataset 8000] > table.md
 
 Seeded throughout; prints Markdown (progress on stderr).
 """
