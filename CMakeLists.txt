@@ -38,6 +38,7 @@ add_library(latentctl_core STATIC
   cpp/src/srdf_parser.cpp
   cpp/src/robot_model.cpp
   cpp/src/kinematics.cpp
+  cpp/src/dynamics.cpp
   cpp/src/inverse_kinematics.cpp
   cpp/src/parallel.cpp
   cpp/src/batch.cpp
@@ -92,7 +93,7 @@ if(LATENTCTL_BUILD_TESTS)
   # doctest (Debian: doctest-dev, header-only) is needed only for the tests.
   find_package(doctest REQUIRED)
   set(LATENTCTL_ROBOT_DATA_DIR "" CACHE PATH "example-robot-data robots/ directory for the ANYmal tests")
-  foreach(suite kinematics statics dense_solvers network)
+  foreach(suite kinematics dynamics statics dense_solvers network)
     add_executable(test_${suite} cpp/tests/test_${suite}.cpp)
     target_link_libraries(test_${suite} PRIVATE latentctl_core doctest::doctest)
     target_compile_definitions(test_${suite} PRIVATE LATENTCTL_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/cpp/tests/data")
@@ -103,6 +104,7 @@ if(LATENTCTL_BUILD_TESTS)
   add_test(NAME statics_toy COMMAND test_statics --test-case=toy:*)
   add_test(NAME dense_solvers COMMAND test_dense_solvers)
   add_test(NAME network COMMAND test_network)
+  add_test(NAME dynamics_toy COMMAND test_dynamics)
   if(LATENTCTL_ROBOT_DATA_DIR)
     add_test(NAME kinematics_anymal_b COMMAND test_kinematics
       ${LATENTCTL_ROBOT_DATA_DIR}/anymal_b_simple_description/robots/anymal.urdf

@@ -1,12 +1,14 @@
 /// \file expose_robot_model.cpp
-/// Bindings of robot_model.hpp and kinematics.hpp. Every kinematic function takes one state (q of shape
+/// Bindings of robot_model.hpp, kinematics.hpp and dynamics.hpp. Every kinematic function takes one state (q of shape
 /// (nq,)) or a batch (N, nq); batches release the GIL and run on latentctl's threads.
 
 #include <pybind11/eigen.h>
 #include <pybind11/stl.h>
 
 #include "common.hpp"
+#include "latentctl/dynamics.hpp"
 #include "latentctl/kinematics.hpp"
+#include "latentctl/parallel.hpp"
 #include "latentctl/batch.hpp"
 
 namespace latentctl::bind {
@@ -96,6 +98,66 @@ Array gravityTorques(const RobotModel& model, const py::handle& q_obj, const py:
     forwardKinematics(model, d, Map<const VectorXd>(qd + (qb ? i : 0) * nq, nq));
     latentctl::centerOfMass(model, d);
     Map<VectorXd>(o + i * nq, nq) = latentctl::gravityTorques(model, d, Map<const Eigen::Vector3d>(gd + (gb ? 3 * i : 0)));
+  });
+  return out;
+}
+
+/// `f(data, i)` for every state i < n with one DynamicsData per thread, without the GIL.
+template <class F>
+void releasedForEachDynamics(const RobotModel& model, py::ssize_t n, F&& f) {
+  py::gil_scoped_release release;
+  latentctl::parallelFor(n, [&](long begin, long end) {
+    DynamicsData data(model);
+    for (long i = begin; i < end; ++i) f(data, i);
+  }, kKinematicsChunk);
+}
+
+/// The rows of one argument that is a single item or a batch of n: row i (row 0 when single).
+struct RowsOf {
+  const double* data;
+  long stride;
+  bool batched;
+  const double* operator()(long i) const { return data + (batched ? i * stride : 0); }
+};
+
+Array inverseDynamics(const RobotModel& model, const py::handle& q_obj, const py::handle& v_obj,
+                      const py::handle& a_obj, const py::handle& g_obj) {
+  const int nq = model.nq(), nv = 6 + nq;
+  const Batch q = asBatch(q_obj, "q", {nq}), v = asBatch(v_obj, "v", {nv}), g = asBatch(g_obj, "g_b", {3});
+  const bool with_a = !a_obj.is_none();
+  const Batch a = with_a ? asBatch(a_obj, "a", {nv}) : Batch();
+  // one state, or N: every batched argument has the same N, the others are shared by all rows
+  const std::vector<std::pair<const Batch*, const char*>> args{{&q, "q"}, {&v, "v"}, {&g, "g_b"}, {&a, "a"}};
+  py::ssize_t n = 1;
+  for (const auto& [b, name] : args)
+    if (b->batched) n = b->n;
+  for (const auto& [b, name] : args)
+    if (b->batched && b->n != n)
+      throw py::value_error(std::string("batch sizes differ: ") + name + " has " + std::to_string(b->n) + " rows, "
+                            "another argument " + std::to_string(n));
+  const bool batched = q.batched || v.batched || g.batched || (with_a && a.batched);
+  Array out = makeResult(batched, n, {nv});
+  double* o = out.mutable_data();
+  const RowsOf qr{q.data(), nq, q.batched}, vr{v.data(), nv, v.batched}, gr{g.data(), 3, g.batched};
+  const RowsOf ar{with_a ? a.data() : nullptr, nv, with_a && a.batched};
+  const VectorXd zero = VectorXd::Zero(nv);
+  releasedForEachDynamics(model, n, [&](DynamicsData& d, long i) {
+    Map<VectorXd>(o + i * nv, nv) = rnea(model, d, Map<const VectorXd>(qr(i), nq), Map<const VectorXd>(vr(i), nv),
+                                         with_a ? Map<const VectorXd>(ar(i), nv) : Map<const VectorXd>(zero.data(), nv),
+                                         Map<const Eigen::Vector3d>(gr(i)));
+  });
+  return out;
+}
+
+Array massMatrix(const RobotModel& model, const py::handle& q_obj) {
+  const int nq = model.nq(), nv = 6 + nq;
+  const Batch q = asBatch(q_obj, "q", {nq});
+  Array out = makeResult(q.batched, q.n, {nv, nv});
+  double* o = out.mutable_data();
+  const double* qd = q.data();
+  releasedForEachDynamics(model, q.n, [&](DynamicsData& d, long i) {
+    Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(o + i * nv * nv, nv, nv) =
+        latentctl::massMatrix(model, d, Map<const VectorXd>(qd + i * nq, nq));
   });
   return out;
 }
@@ -206,6 +268,20 @@ the GIL and run on `latentctl.set_num_threads` threads.
       .def("gravity_torques", &gravityTorques, py::arg("q"), py::arg("g_b"),
            "Joint torques holding the legs' own weight, G(q, g_b): (nq,) or (N, nq) [N m]. g_b is gravity in the "
            "base frame, (3,) or (N, 3) [m/s^2].")
+      .def("rnea", &inverseDynamics, py::arg("q"), py::arg("v"), py::arg("a"), py::arg("g_b"),
+           "Inverse dynamics of the floating base at the identity (Pinocchio's free-flyer convention, base frame): "
+           "tau = M(q) a + h(q, v), (6 + nq,) or (N, 6 + nq): the force [N] and moment [N m] on the base, then the "
+           "joint torques [N m]. q (nq,) [rad]; v = (v_b, w_b, qd) and a = (a_b, wd_b, qdd), (6 + nq,) [m/s, rad/s; "
+           "m/s^2, rad/s^2]; g_b (3,) [m/s^2]; each (N, ...) for a batch.")
+      .def("nonlinear_effects", [](const RobotModel& self, const py::handle& q, const py::handle& v, const py::handle& g) {
+             return inverseDynamics(self, q, v, py::none(), g);
+           }, py::arg("q"), py::arg("v"), py::arg("g_b"),
+           "h(q, v) = rnea(q, v, 0, g_b): Coriolis, centrifugal and gravity terms, (6 + nq,) or (N, 6 + nq).")
+      .def("mass_matrix", &massMatrix, py::arg("q"),
+           "The joint-space inertia matrix M(q) of the floating base at the identity, (6 + nq, 6 + nq) or (N, ...) "
+           "[kg, kg m, kg m^2], by the composite rigid-body algorithm.")
+      .def_property_readonly("base_inertia", &RobotModel::baseInertia,
+           "The base body's rotational inertia about the base frame's origin (3, 3) [kg m^2].")
       .def("inverse_kinematics", &inverseKinematics, py::arg("feet"), py::arg("q_seed") = py::none(),
            py::arg("tolerance") = 1e-10, py::arg("max_iterations") = 100,
            "Leg IK: joint angles placing the feet at `feet` (4, 3) or (N, 4, 3) [m, base frame], seeded by q_seed "

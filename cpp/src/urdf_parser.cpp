@@ -34,6 +34,7 @@ struct TreeBuilder {
   double base_mass = 0.0;
   Eigen::Vector3d base_mc = Eigen::Vector3d::Zero();     // mass-weighted CoM of the base [kg m]
   std::vector<Eigen::Vector3d> joint_mc;                 // per joint, in its own frame
+  Eigen::Matrix3d base_inertia = Eigen::Matrix3d::Zero();  // about the base frame's origin [kg m^2]
   std::map<std::string, Frame> link_frames;              // every link: body and placement in it
 
   void addInertia(int body, const Eigen::Isometry3d& body_M_link, const urdf::Link& link) {
@@ -43,13 +44,25 @@ struct TreeBuilder {
       throw std::invalid_argument("URDF: link '" + link.name + "' has mass " + std::to_string(m) +
                                   " (expected a finite, nonnegative number of kg)");
     if (m == 0.0) return;
-    const Eigen::Vector3d c = body_M_link * toIsometry(link.inertial->origin).translation();
+    const Eigen::Isometry3d body_M_inertial = body_M_link * toIsometry(link.inertial->origin);
+    const Eigen::Vector3d c = body_M_inertial.translation();
+    // the link's inertia tensor (about its CoM, in its inertial frame) rotated into the body frame and moved
+    // to the body frame's origin (parallel axes): what the body's spatial inertia needs
+    const urdf::Inertial& in = *link.inertial;
+    Eigen::Matrix3d I_c;
+    I_c << in.ixx, in.ixy, in.ixz, in.ixy, in.iyy, in.iyz, in.ixz, in.iyz, in.izz;
+    if (!I_c.allFinite())
+      throw std::invalid_argument("URDF: link '" + link.name + "' has a non-finite inertia tensor");
+    const Eigen::Matrix3d R = body_M_inertial.linear();
+    const Eigen::Matrix3d I_o = R * I_c * R.transpose() + m * (c.squaredNorm() * Eigen::Matrix3d::Identity() - c * c.transpose());
     if (body < 0) {
       base_mass += m;
       base_mc += m * c;
+      base_inertia += I_o;
     } else {
       joints[body].mass += m;
       joint_mc[body] += m * c;
+      joints[body].inertia += I_o;
     }
   }
 
@@ -168,6 +181,7 @@ RobotModel parseUrdf(const std::string& source, bool is_path, const std::vector<
   model.joints_ = std::move(tree.joints);
   model.base_mass_ = tree.base_mass;
   model.base_com_ = tree.base_mass > 0.0 ? Eigen::Vector3d(tree.base_mc / tree.base_mass) : Eigen::Vector3d::Zero();
+  model.base_inertia_ = tree.base_inertia;
 
   if (static_cast<int>(feet.size()) != kNumLegs)
     throw std::invalid_argument("expected " + std::to_string(kNumLegs) + " foot names, got " + std::to_string(feet.size()));

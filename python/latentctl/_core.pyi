@@ -56,6 +56,16 @@ class RobotModel:
         """(3, nq) or (N, 3, nq) [m/rad]."""
     def gravity_torques(self, q: ArrayLike, g_b: ArrayLike) -> _NDArray:
         """(nq,) or (N, nq) [N m]; g_b (3,) or (N, 3) [m/s^2]."""
+    def rnea(self, q: ArrayLike, v: ArrayLike, a: ArrayLike, g_b: ArrayLike) -> _NDArray:
+        """tau = M(q) a + h(q, v), (6 + nq,) or (N, 6 + nq): base force [N] and moment [N m], joint torques [N m];
+        v = (v_b, w_b, qd), a = (a_b, wd_b, qdd) (6 + nq,) in the base frame (the base at the identity)."""
+    def nonlinear_effects(self, q: ArrayLike, v: ArrayLike, g_b: ArrayLike) -> _NDArray:
+        """h(q, v) = rnea(q, v, 0, g_b), (6 + nq,) or (N, 6 + nq)."""
+    def mass_matrix(self, q: ArrayLike) -> _NDArray:
+        """M(q), (6 + nq, 6 + nq) or (N, 6 + nq, 6 + nq)."""
+    @property
+    def base_inertia(self) -> _NDArray:
+        """The base body's rotational inertia about the base frame's origin (3, 3) [kg m^2]."""
     def inverse_kinematics(self, feet: ArrayLike, q_seed: ArrayLike | None = None, tolerance: float = 1e-10,
                            max_iterations: int = 100) -> tuple[_NDArray, npt.NDArray[np.bool_], _NDArray]:
         """(q (nq,)|(N, nq), converged (4,)|(N, 4), residual (4,)|(N, 4) [m])."""

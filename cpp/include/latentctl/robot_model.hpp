@@ -23,6 +23,7 @@ struct Joint {
   Eigen::Vector3d axis;              ///< unit rotation axis in this joint's frame
   double mass = 0.0;                 ///< lumped mass of the body [kg]
   Eigen::Vector3d com;               ///< lumped centre of mass in this joint's frame [m]
+  Eigen::Matrix3d inertia = Eigen::Matrix3d::Zero();  ///< lumped rotational inertia about this joint frame's origin [kg m^2]
   double lower = 0.0, upper = 0.0;   ///< position limits [rad]
   double effort = 0.0;               ///< effort limit from the URDF [N m]
   double velocity = 0.0;             ///< velocity limit from the URDF [rad/s]
@@ -67,6 +68,8 @@ class RobotModel {
 
   double baseMass() const { return base_mass_; }
   const Eigen::Vector3d& baseCom() const { return base_com_; }
+  /// The base body's rotational inertia about the base frame's origin [kg m^2] (its welded links lumped in).
+  const Eigen::Matrix3d& baseInertia() const { return base_inertia_; }
   double totalMass() const { return total_mass_; }
 
   Eigen::VectorXd lowerLimits() const;
@@ -95,6 +98,7 @@ class RobotModel {
   std::vector<Frame> feet_;
   double base_mass_ = 0.0;
   Eigen::Vector3d base_com_ = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d base_inertia_ = Eigen::Matrix3d::Zero();
   double total_mass_ = 0.0;
   std::array<std::array<int, kJointsPerLeg>, kNumLegs> leg_joints_{};
   bool has_leg_structure_ = false;
