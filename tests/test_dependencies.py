@@ -151,3 +151,14 @@ def test_a_part_loads_nothing_it_must_not(package, forbidden):
     loaded = _loaded_after_importing(package)
     assert any(m.startswith(package + ".") for m in loaded)
     assert not [m for m in loaded if m.startswith(forbidden)], [m for m in loaded if m.startswith(forbidden)]
+
+
+def test_no_function_is_over_80_lines():
+    """Large functions hide their roles (issue 36): every function of the package fits in 80 lines."""
+    long = []
+    for module, path in _modules():
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno + 1 > 80:
+                long.append(f"{module}.{node.name}: {node.end_lineno - node.lineno + 1} lines")
+    assert not long, "functions over 80 lines:\n" + "\n".join(long)
+

@@ -313,16 +313,18 @@ def test_robustify_module_has_no_head_switches_nor_long_functions():
     import inspect
 
     import latentctl.training.robustify as rb
+    import latentctl.training.trained_heads as th
 
-    tree = ast.parse(inspect.getsource(rb))
     names = set(rb.TRAININGS)
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Compare):
-            consts = {c.value for c in ast.walk(node) if isinstance(c, ast.Constant) and isinstance(c.value, str)}
-            assert not consts & names, f"line {node.lineno} compares with a head's name"
-    longest = max((n.end_lineno - n.lineno + 1, n.name) for n in ast.walk(tree)
-                  if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)))
-    assert longest[0] <= 80, longest
+    for module in (rb, th):
+        tree = ast.parse(inspect.getsource(module))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Compare):
+                consts = {c.value for c in ast.walk(node) if isinstance(c, ast.Constant) and isinstance(c.value, str)}
+                assert not consts & names, f"{module.__name__}:{node.lineno} compares with a head's name"
+        longest = max((n.end_lineno - n.lineno + 1, n.name) for n in ast.walk(tree)
+                      if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)))
+        assert longest[0] <= 80, longest
 
 
 def test_robustify_heads_losses_are_the_documented_ones(tiny_runs):

@@ -189,17 +189,22 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
     meta["summary"] = summary
     write_json_atomic(out / "run.json", meta, sort_keys=True)
     if config.pose_head or (config.model == "input" and config.oracle_rounds > 0):
-        from latentctl.training.robustify import RobustifyConfig, robustify
-
-        t1 = time.perf_counter()
-        record = robustify(out, dataset, out, RobustifyConfig(rounds=config.oracle_rounds, episodes=config.mining_episodes,
-                                                              seed=config.seed), progress=progress)
-        summary["robustify_seconds"] = round(time.perf_counter() - t1, 2)
-        summary["fooled"] = record["fooled"]
-        meta = json.loads((out / "run.json").read_text())
-        meta["summary"] = summary
-        write_json_atomic(out / "run.json", meta, sort_keys=True)
+        _oracle_rounds(dataset, out, config, summary, progress)
     return summary
+
+
+def _oracle_rounds(dataset: Dataset, out: Path, config: TrainConfig, summary: dict[str, Any], progress: bool) -> None:
+    """The run's oracle-in-the-loop rounds (training/robustify.py) in place, recorded in its summary."""
+    from latentctl.training.robustify import RobustifyConfig, robustify
+
+    t1 = time.perf_counter()
+    record = robustify(out, dataset, out, RobustifyConfig(rounds=config.oracle_rounds, episodes=config.mining_episodes,
+                                                          seed=config.seed), progress=progress)
+    summary["robustify_seconds"] = round(time.perf_counter() - t1, 2)
+    summary["fooled"] = record["fooled"]
+    meta = json.loads((out / "run.json").read_text())
+    meta["summary"] = summary
+    write_json_atomic(out / "run.json", meta, sort_keys=True)
 
 
 @torch.no_grad()
