@@ -51,9 +51,9 @@ def test_window_descent_step(benchmark, loco_run):
 def test_plan_and_simulate_one_cycle(benchmark, loco_run, tmp_path):
     from latentctl.experiments.walk_sim import simulate_walk
 
-    # Timed: the default plan. Run once with --benchmark-disable (the test command): 20 descent steps a window,
-    # the same code path at a fifteenth of the descent.
-    cfg = WalkConfig(cycles=1) if benchmark.enabled else WalkConfig(cycles=1, iterations=20)
+    # Timed: the default plan. Run once with --benchmark-disable (the test command): 5 descent steps a window of
+    # 100 samples, the same code path at a sixtieth of the descent and a quarter of the simulated time.
+    cfg = WalkConfig(cycles=1) if benchmark.enabled else WalkConfig(cycles=1, iterations=5, horizon=100)
 
     def plan_and_simulate():
         walk(loco_run / "loco", cfg, out=tmp_path / "walk", progress=False)
