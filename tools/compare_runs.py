@@ -3,7 +3,7 @@
     .venv/bin/python tools/compare_runs.py BEFORE AFTER
 
 JSON files are compared without their wall-clock fields (seconds, timings, versions, cluster addresses, paths),
-npz files array by array (exactly), every other file byte by byte; figures, GIFs and reports are skipped, and
+npz files array by array and weights (.pt) tensor by tensor (exactly), every other file byte by byte; figures, GIFs and reports are skipped, and
 so are the timing files (bench.json, solvers.json, timings.json). Prints the count and every file that differs
 (docs/lab/2026-12-22-restructuring.md)."""
 
@@ -39,6 +39,11 @@ def same(a: Path, b: Path) -> bool:
     if a.suffix == ".npz":
         x, y = np.load(a), np.load(b)
         return set(x.files) == set(y.files) and all(np.array_equal(x[k], y[k]) for k in x.files if k not in SKIPPED_ARRAYS)
+    if a.suffix == ".pt":   # weights: the tensors (a zip's bytes carry its archive's name)
+        import torch
+
+        x, y = torch.load(a, weights_only=True), torch.load(b, weights_only=True)
+        return x.keys() == y.keys() and all(torch.equal(x[k], y[k]) for k in x)
     return a.read_bytes() == b.read_bytes()
 
 
