@@ -231,7 +231,7 @@ class Robot(_core.RobotModel):
     @property
     def default_torque_limit(self) -> float:
         """The oracle's |tau| limit for this robot unless told otherwise [N m] (`default_torque_limit`): what
-        `StabilityOracle(robot)` uses."""
+        the oracle uses when it is given no limit."""
         return default_torque_limit(self)
 
     @property

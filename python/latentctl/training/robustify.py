@@ -46,7 +46,7 @@ import torch
 import latentctl
 from latentctl.data import Dataset
 from latentctl.models.checkpoint import save_checkpoint
-from latentctl.runs import open_run
+from latentctl.runs import open_run, select_unstable
 from latentctl.training.trained_heads import (HEAD_DEFAULTS, TRAININGS, GradientMatchedTraining,
                                               InputTraining, LatentTraining, PoseTraining, TrainedHead,
                                               gradient_cosine, physical_targets, trained_head, with_pose_head)
@@ -149,7 +149,6 @@ def _mine(s: _Session, r: int, episodes: int, stab_cfg: Any) -> tuple[dict[str, 
     them (inputs and targets, as the head's split())."""
     from latentctl.judge.physics import judge, Trajectories
     from latentctl.planning.stabilise import run_am
-    from latentctl.runs import select_unstable
 
     seed = MINING_SEED + r
     dataset, head = s.opened.dataset, s.head
