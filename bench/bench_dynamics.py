@@ -1,5 +1,5 @@
 """Inverse dynamics of the floating base (RobotModel.rnea, mass_matrix) against Pinocchio's Python calls, on the
-same 1000 states (v and a random, gravity down). Times are per batch of N_BATCH states; divide by it for one
+same 1000 states (v and a random, gravity down). Times are per batch of the 1000 states; divide by it for one
 state (issue 37's goal: RNEA <= 1 us a state)."""
 
 from __future__ import annotations
@@ -8,16 +8,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from conftest import N_BATCH
-
 REF = "test_pinocchio_loop_rnea"
 
 
 @pytest.fixture(scope="module")
 def dynamic_states(anymal_b, states):
-    rng = np.random.default_rng(1)
-    return (states, np.hstack([rng.uniform(-2, 2, (N_BATCH, 6)), rng.uniform(-5, 5, (N_BATCH, anymal_b.nq))]),
-            np.hstack([rng.uniform(-10, 10, (N_BATCH, 6)), rng.uniform(-50, 50, (N_BATCH, anymal_b.nq))]))
+    rng, n = np.random.default_rng(1), len(states)
+    return (states, np.hstack([rng.uniform(-2, 2, (n, 6)), rng.uniform(-5, 5, (n, anymal_b.nq))]),
+            np.hstack([rng.uniform(-10, 10, (n, 6)), rng.uniform(-50, 50, (n, anymal_b.nq))]))
 
 
 @pytest.fixture(scope="module")
