@@ -80,24 +80,41 @@ def render(params: list[Param]) -> str:
 # --- the bindings' side: pybind11's docstring signatures -------------------------------------------------
 
 
-def _split_top_level(text: str, sep: str) -> list[str]:
-    """text split at `sep` outside brackets and quotes (annotations hold `[m, n]`, defaults may hold ', ')."""
-    parts, depth, quote, start = [], 0, None, 0
-    for i, ch in enumerate(text):
+def _unquoted(text: str, start: int = 0):
+    """(index, character, bracket depth after it) of each character of text[start:] outside quotes."""
+    depth, quote = 0, None
+    for i in range(start, len(text)):
+        ch = text[i]
         if quote:
             if ch == quote and text[i - 1] != "\\":
                 quote = None
-        elif ch in "'\"":
+            continue
+        if ch in "'\"":
             quote = ch
-        elif ch in "([{":
-            depth += 1
-        elif ch in ")]}":
-            depth -= 1
-        elif ch == sep and depth == 0:
+            continue
+        depth += (ch in "([{") - (ch in ")]}")
+        yield i, ch, depth
+
+
+def _split_top_level(text: str, sep: str) -> list[str]:
+    """text split at `sep` outside brackets and quotes (annotations hold `[m, n]`, defaults may hold ', ')."""
+    parts, start = [], 0
+    for i, ch, depth in _unquoted(text):
+        if ch == sep and depth == 0:
             parts.append(text[start:i])
             start = i + 1
     parts.append(text[start:])
     return parts
+
+
+def _signature_body(line: str, name: str) -> str | None:
+    """The text between the parentheses of `name(...) -> ret`, or None if the line is not such a signature."""
+    if not line.startswith(name + "("):
+        return None
+    for i, ch, depth in _unquoted(line, len(name)):
+        if ch in ")]}" and depth == 0:
+            return line[len(name) + 1:i] if line[i + 1:].startswith(" -> ") else None
+    return None
 
 
 def _literal(text: str) -> object:
@@ -105,6 +122,7 @@ def _literal(text: str) -> object:
         return ast.literal_eval(text)
     except (ValueError, SyntaxError):
         return UNPARSED
+
 
 
 def _parse_doc_params(text: str) -> list[Param]:
@@ -135,27 +153,6 @@ def _parse_doc_params(text: str) -> list[Param]:
             else:
                 params.append(Param(name, kind, bool(default), value))
     return params
-
-
-def _signature_body(line: str, name: str) -> str | None:
-    """The text between the parentheses of `name(...) -> ret`, or None if the line is not such a signature."""
-    if not line.startswith(name + "("):
-        return None
-    depth, quote = 0, None
-    for i in range(len(name), len(line)):
-        ch = line[i]
-        if quote:
-            if ch == quote and line[i - 1] != "\\":
-                quote = None
-        elif ch in "'\"":
-            quote = ch
-        elif ch in "([{":
-            depth += 1
-        elif ch in ")]}":
-            depth -= 1
-            if depth == 0:
-                return line[len(name) + 1:i] if line[i + 1:].startswith(" -> ") else None
-    return None
 
 
 def doc_signatures(name: str, doc: str | None) -> list[list[Param]]:
