@@ -5,9 +5,9 @@ where the robot really is.
 Per window (a receding horizon of one stance transition):
 1. Measure what a real robot would: the joint angles, gravity in the base frame (the simulated IMU: the
    base's orientation), and the planned contacts. Fill the other blocks of x as the dataset does: feet and CoM
-   by forward kinematics, the oracle's force distribution λ* and its joint torques (`control.walk.state_x`).
+   by forward kinematics, the oracle's force distribution λ* and its joint torques (`Workspace.state_x`).
 2. Encode it (the posterior mean z_m) and plan the window by the open-loop walk's optimisation
-   (`control.walk.optimise_window`), from z_m: with delta decoding, x(z) = x_m + dec(z) − dec(z_m), so the
+   (`planning.walk.planner.optimise_window`), from z_m: with delta decoding, x(z) = x_m + dec(z) − dec(z_m), so the
    window starts exactly at the measured state; with `--contact project`, the held feet are anchored where
    the robot's feet are, and with `--hold-height` (the default here) the window ends with the base at the
    standing height over them, so that re-anchoring at the measured robot cannot ratchet the height down.

@@ -1,5 +1,6 @@
-"""Physics validation in MuJoCo (PyPI `mujoco`): PD tracking of joint trajectories on flat ground, and the
-report on a planned walk (walk_sim.py)."""
+"""The plant in MuJoCo (PyPI `mujoco`): the robot on its ground (mujoco_sim.py, terrain.py), driven by a
+controller (controllers.py: the Controller protocol, joint PD, the balance controller). What is tracked and
+reported lives in latentctl.experiments."""
 
 import os
 

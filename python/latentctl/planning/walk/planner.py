@@ -101,14 +101,14 @@ class WalkProblem:
 
     def project_window(self, q: torch.Tensor, g_b: torch.Tensor, plan: WindowPlan,
                        anchor: Anchor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Contact-consistent q (H, nq) and g_b (H, 3) of a window's decoded ones (walk_projection)."""
+        """Contact-consistent q (H, nq) and g_b (H, 3) of a window's decoded ones (walk/projection.py)."""
         return project_window(self.robot, self.config, self.standing_feet, q, g_b, plan, anchor)
 
     def window_terms(self, plan: WindowPlan, context: torch.Tensor, anchor: Anchor | None = None
                      ) -> tuple[list[AMTerm], Any]:
         """AM terms over the window's new latents v (H, 64), `context` (2, 64) the fixed latents before it;
         with contact 'project', `anchor` is where the previous window ended (its held feet, gravity and last
-        two joint-angle vectors). The terms are walk_terms.TERMS with a positive weight."""
+        two joint-angle vectors). The terms are walk.terms.TERMS with a positive weight."""
         cfg = self.config
         project = cfg.contact == "project"
         g_cols = self.slices["g_b"]
