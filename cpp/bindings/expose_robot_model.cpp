@@ -162,6 +162,46 @@ Array massMatrix(const RobotModel& model, const py::handle& q_obj) {
   return out;
 }
 
+/// One state's tau and its partial derivatives (dynamics.hpp, rneaDerivatives).
+py::tuple rneaDerivatives(const RobotModel& model, const py::handle& q_obj, const py::handle& v_obj,
+                          const py::handle& a_obj, const py::handle& g_obj) {
+  const int nq = model.nq(), nv = 6 + nq;
+  const Batch q = asBatch(q_obj, "q", {nq}), v = asBatch(v_obj, "v", {nv}), a = asBatch(a_obj, "a", {nv}),
+              g = asBatch(g_obj, "g_b", {3});
+  if (q.batched || v.batched || a.batched || g.batched) throw py::value_error("rnea_derivatives takes one state");
+  using RowMajor = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const RneaDerivatives d = latentctl::rneaDerivatives(model, Map<const VectorXd>(q.data(), nq), Map<const VectorXd>(v.data(), nv),
+                                                       Map<const VectorXd>(a.data(), nv), Map<const Eigen::Vector3d>(g.data()));
+  return py::make_tuple(d.tau, RowMajor(d.dq), RowMajor(d.dv), RowMajor(d.da));
+}
+
+Array centroidalMotion(const RobotModel& model, const py::handle& q_obj, const py::handle& cdd_obj,
+                       const py::handle& ldot_obj) {
+  const int nq = model.nq(), nv = 6 + nq;
+  const Batch q = asBatch(q_obj, "q", {nq}), cdd = asBatch(cdd_obj, "com_acceleration", {3});
+  const Batch ldot = ldot_obj.is_none() ? Batch() : asBatch(ldot_obj, "angular_momentum_rate", {3});
+  const bool has_ldot = !ldot_obj.is_none();
+  py::ssize_t n = q.n;
+  for (const auto& [b, name] : {std::pair{&cdd, "com_acceleration"}, std::pair{&ldot, "angular_momentum_rate"}})
+    if (b->batched) {
+      if (q.batched && b->n != q.n)
+        throw py::value_error(std::string("batch sizes differ: ") + name + " has " + std::to_string(b->n) +
+                              " rows, q has " + std::to_string(q.n));
+      n = b->n;
+    }
+  const bool batched = q.batched || cdd.batched || (has_ldot && ldot.batched);
+  Array out = makeResult(batched, n, {nv});
+  double* o = out.mutable_data();
+  const RowsOf qr{q.data(), nq, q.batched}, cr{cdd.data(), 3, cdd.batched};
+  const RowsOf lr{has_ldot ? ldot.data() : nullptr, 3, has_ldot && ldot.batched};
+  releasedForEachDynamics(model, n, [&](DynamicsData& d, long i) {
+    const Eigen::Vector3d l = has_ldot ? Eigen::Vector3d(Map<const Eigen::Vector3d>(lr(i))) : Eigen::Vector3d::Zero();
+    Map<VectorXd>(o + i * nv, nv) =
+        latentctl::centroidalMotion(model, d, Map<const VectorXd>(qr(i), nq), Map<const Eigen::Vector3d>(cr(i)), l).a;
+  });
+  return out;
+}
+
 py::tuple inverseKinematics(const RobotModel& model, const py::handle& feet_obj, const py::handle& seed_obj,
                             double tolerance, int max_iterations) {
   if (!model.hasLegStructure())
@@ -280,6 +320,14 @@ the GIL and run on `latentctl.set_num_threads` threads.
       .def("mass_matrix", &massMatrix, py::arg("q"),
            "The joint-space inertia matrix M(q) of the floating base at the identity, (6 + nq, 6 + nq) or (N, ...) "
            "[kg, kg m, kg m^2], by the composite rigid-body algorithm.")
+      .def("rnea_derivatives", &rneaDerivatives, py::arg("q"), py::arg("v"), py::arg("a"), py::arg("g_b"),
+           "One state's rnea and its exact partial derivatives (forward-mode automatic differentiation of the same "
+           "recursion): (tau (6 + nq,), dtau_dq (6 + nq, nq), dtau_dv (6 + nq, 6 + nq), dtau_da = M(q)).")
+      .def("centroidal_motion", &centroidalMotion, py::arg("q"), py::arg("com_acceleration"),
+           py::arg("angular_momentum_rate") = py::none(),
+           "The centroidal form's generalised acceleration a (6 + nq,) or (N, 6 + nq): the robot moving as one rigid body "
+           "from rest (v = 0, qdd = 0) with CoM acceleration com_acceleration (3,) [m/s^2] and rate of angular "
+           "momentum about the CoM angular_momentum_rate (3,) [N m] (default 0), both in the base frame.")
       .def_property_readonly("base_inertia", &RobotModel::baseInertia,
            "The base body's rotational inertia about the base frame's origin (3, 3) [kg m^2].")
       .def("inverse_kinematics", &inverseKinematics, py::arg("feet"), py::arg("q_seed") = py::none(),

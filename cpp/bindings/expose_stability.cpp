@@ -138,6 +138,33 @@ SurfaceBatch asSurfaces(const py::handle& normals, const py::handle& friction, c
   return b;
 }
 
+/// A state's motion: v and a ((6 + nq,) or (N, 6 + nq)), or the centroidal com_acceleration and
+/// angular_momentum_rate ((3,) or (N, 3)); any may be None. The core decides what the combination means
+/// (hasMotion, motionAt) and checks the values (validateMotion).
+struct MotionBatch {
+  Batch v, a, cdd, ldot;
+  bool has[4] = {false, false, false, false};
+  bool given() const { return has[0] || has[1] || has[2] || has[3]; }
+};
+
+MotionBatch asMotion(const py::handle& v, const py::handle& a, const py::handle& cdd, const py::handle& ldot,
+                     const StateBatch& s, int nq) {
+  MotionBatch b;
+  const std::tuple<const py::handle*, Batch*, const char*, py::ssize_t> inputs[] = {
+      {&v, &b.v, "v", 6 + nq}, {&a, &b.a, "a", 6 + nq}, {&cdd, &b.cdd, "com_acceleration", 3},
+      {&ldot, &b.ldot, "angular_momentum_rate", 3}};
+  for (int k = 0; k < 4; ++k) {
+    const auto& [obj, batch, name, size] = inputs[k];
+    if (obj->is_none()) continue;
+    b.has[k] = true;
+    *batch = asBatch(*obj, name, {size});
+    if (batch->batched && (!s.batched || batch->n != s.n))
+      throw py::value_error(std::string(name) + ": a batch of " + std::to_string(batch->n) + " needs as many states, got " +
+                            (s.batched ? std::to_string(s.n) : std::string("one")));
+  }
+  return b;
+}
+
 /// Convert the Python parameters; their values are checked once, by the oracle (validateParams).
 StaticsParams makeParams(const RobotModel& model, double friction, const py::handle& torque_limit, int cone_edges,
                          const std::string& cone) {
@@ -166,22 +193,35 @@ void addGradient(py::dict& d, const char* prefix, const StateGradient& g) {
   d[(p + "_grad_q").c_str()] = g.q;
   d[(p + "_grad_g").c_str()] = g.g_b;
   d[(p + "_grad_com").c_str()] = g.com;
+  if (g.v.size() > 0) {
+    d[(p + "_grad_v").c_str()] = g.v;
+    d[(p + "_grad_a").c_str()] = g.a;
+  }
   d[(p + "_degenerate").c_str()] = g.degenerate;
 }
 
 /// Batch arrays of the gradient keys (N rows), written by the core.
 struct GradientArrays {
-  Array q, g, com;
+  Array q, g, com, v, a;  ///< v and a: (N, 6 + nq) with a motion, (0, 0) without
   py::array_t<bool> degenerate;
-  GradientArrays(py::ssize_t n, int nq)
+  bool moving;
+  GradientArrays(py::ssize_t n, int nq, bool moving)
       : q(std::vector<py::ssize_t>{n, nq}), g(std::vector<py::ssize_t>{n, 3}), com(std::vector<py::ssize_t>{n, 3}),
-        degenerate(n) {}
-  CheckRows::Gradient rows() { return {q.mutable_data(), g.mutable_data(), com.mutable_data(), degenerate.mutable_data()}; }
+        v(std::vector<py::ssize_t>{moving ? n : 0, 6 + nq}), a(std::vector<py::ssize_t>{moving ? n : 0, 6 + nq}),
+        degenerate(n), moving(moving) {}
+  CheckRows::Gradient rows() {
+    return {q.mutable_data(), g.mutable_data(), com.mutable_data(), moving ? v.mutable_data() : nullptr,
+            moving ? a.mutable_data() : nullptr, degenerate.mutable_data()};
+  }
   void into(py::dict& d, const char* prefix) const {
     const std::string p(prefix);
     d[(p + "_grad_q").c_str()] = q;
     d[(p + "_grad_g").c_str()] = g;
     d[(p + "_grad_com").c_str()] = com;
+    if (moving) {
+      d[(p + "_grad_v").c_str()] = v;
+      d[(p + "_grad_a").c_str()] = a;
+    }
     d[(p + "_degenerate").c_str()] = degenerate;
   }
 };
@@ -212,7 +252,8 @@ CheckOptions checkOptions(const StabilityOracle& oracle, bool margin, bool force
 }
 
 /// The core's view of converted inputs (stride 0 where one row is broadcast).
-StateRows stateRows(const StateBatch& s, int nq, const SurfaceBatch* surfaces = nullptr) {
+StateRows stateRows(const StateBatch& s, int nq, const SurfaceBatch* surfaces = nullptr,
+                    const MotionBatch* motion = nullptr) {
   StateRows r;
   r.n = s.n;
   r.q = {s.q.data(), s.q.batched ? nq : 0};
@@ -223,17 +264,28 @@ StateRows stateRows(const StateBatch& s, int nq, const SurfaceBatch* surfaces = 
     r.normals = {surfaces->normals.data(), surfaces->normals.batched ? 3 * kNumLegs : 0};
   if (surfaces != nullptr && surfaces->has_friction)
     r.friction = {surfaces->friction.data(), surfaces->friction.batched ? kNumLegs : 0};
+  if (motion != nullptr) {
+    Rows* rows[] = {&r.v, &r.a, &r.com_acceleration, &r.angular_momentum_rate};
+    const Batch* batches[] = {&motion->v, &motion->a, &motion->cdd, &motion->ldot};
+    const long sizes[] = {6 + nq, 6 + nq, 3, 3};
+    for (int k = 0; k < 4; ++k)
+      if (motion->has[k]) *rows[k] = {batches[k]->data(), batches[k]->batched ? sizes[k] : 0};
+  }
   return r;
 }
 
 py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, const py::handle& g_obj,
                     const py::handle& c_obj, bool margin, bool with_forces, bool gradient, const py::handle& normals,
-                    const py::handle& friction, bool with_depth) {
+                    const py::handle& friction, bool with_depth, const py::handle& v, const py::handle& a,
+                    const py::handle& cdd, const py::handle& ldot) {
   const int nq = oracle.model().nq();
   const StateBatch s = asStates(oracle.model(), q_obj, g_obj, c_obj);
   const SurfaceBatch surfaces = asSurfaces(normals, friction, s);
+  const MotionBatch motion = asMotion(v, a, cdd, ldot, s, nq);
+  const StateRows rows = stateRows(s, nq, &surfaces, &motion);
+  const bool moving = hasMotion(rows);
   const py::ssize_t n = s.n, ng = gradient ? n : 0;
-  GradientArrays depth_grad(ng, nq), margin_grad(margin ? ng : 0, nq);
+  GradientArrays depth_grad(ng, nq, moving), margin_grad(margin ? ng : 0, nq, moving);
   py::array_t<bool> stable(n);
   py::array_t<int> status(n), iterations(n);
   Array margin_out(std::vector<py::ssize_t>{n}), depth(std::vector<py::ssize_t>{n}), violation(std::vector<py::ssize_t>{n});
@@ -253,7 +305,7 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
   options.depth = with_depth;
   {
     py::gil_scoped_release release;
-    latentctl::checkBatch(oracle, stateRows(s, nq, &surfaces), options, out);
+    latentctl::checkBatch(oracle, rows, options, out);
   }
   py::dict d;
   d["stable"] = stable;
@@ -366,13 +418,21 @@ Args:
            "check(...)['stable'].")
       .def("check", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c, bool margin,
                        const py::handle& com, bool gradient, const py::handle& normals, const py::handle& friction,
-                       bool forces) {
+                       bool forces, const py::handle& v, const py::handle& a, const py::handle& cdd,
+                       const py::handle& ldot) {
              const StateBatch s = asStates(o.model(), q, g, c);
              CheckOptions options = checkOptions(o, margin, forces, gradient);
              if (s.batched) throw py::value_error("check takes one state: q (nq,), g_b (3,), contacts (4,); use check_batch for N");
              const SurfaceBatch surfaces = asSurfaces(normals, friction, s);
-             const ContactSurfaces surface = surfacesAt(stateRows(s, o.model().nq(), &surfaces), 0, o.params().friction);
+             const MotionBatch motion_in = asMotion(v, a, cdd, ldot, s, o.model().nq());
+             const StateRows rows = stateRows(s, o.model().nq(), &surfaces, &motion_in);
+             const ContactSurfaces surface = surfacesAt(rows, 0, o.params().friction);
              if (surfaces.given()) options.surfaces = &surface;
+             Motion motion;
+             if (hasMotion(rows)) {
+               motion = motionAt(o.model(), rows, 0, dynamicsScratch(o.model()));
+               options.motion = &motion;
+             }
              Eigen::Vector3d com_value;
              if (!com.is_none()) {
                const Batch cb = asBatch(com, "com", {3});
@@ -390,7 +450,8 @@ Args:
              return d;
            }, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("margin") = false, py::arg("com") = py::none(),
            py::arg("gradient") = false, py::arg("normals") = py::none(), py::arg("friction") = py::none(),
-           py::arg("forces") = true,
+           py::arg("forces") = true, py::arg("v") = py::none(), py::arg("a") = py::none(),
+           py::arg("com_acceleration") = py::none(), py::arg("angular_momentum_rate") = py::none(),
            "One state: q (nq,) [rad], g_b (3,) [m/s^2], contacts (4,) bool; optionally the surface under each foot: "
            "normals (4, 3) unit vectors in the base frame (default -g_b/|g_b|), friction (4,) (0 or in [1e-6, 1e6]; "
            "default the oracle's). Returns a dict: stable (bool), margin "
@@ -401,10 +462,16 @@ Args:
            "balance moved alone) and depth_degenerate (bool: not differentiable here, see docs/oracle.md); with "
            "margin=True also margin_grad_q, margin_grad_g, margin_grad_com [m per unit] and margin_degenerate. "
            "forces=False (lp backend): as check_batch's, the label and depth by one LP (forces zero, torques G, violation "
-           "NaN where unstable).")
+           "NaN where unstable). "
+           "A moving state (dynamic feasibility, docs/oracle.md): v and a (6 + nq,) [m/s, rad/s; m/s^2, rad/s^2], the "
+           "base's linear and angular velocity and acceleration in its own frame then the joints' (either may be None: "
+           "zero), or the centroidal com_acceleration (3,) [m/s^2] and angular_momentum_rate (3,) [N m] (v = 0, qdd = 0); "
+           "the balance then also holds M a + C v, torques are the motors' for the motion, and gradient=True adds "
+           "depth_grad_v and depth_grad_a (6 + nq,) (and margin_grad_v, margin_grad_a).")
       .def("check_batch", &checkBatch, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("margin") = false,
            py::arg("forces") = true, py::arg("gradient") = false, py::arg("normals") = py::none(),
-           py::arg("friction") = py::none(), py::arg("depth") = true,
+           py::arg("friction") = py::none(), py::arg("depth") = true, py::arg("v") = py::none(), py::arg("a") = py::none(),
+           py::arg("com_acceleration") = py::none(), py::arg("angular_momentum_rate") = py::none(),
            "N states (GIL released, threads): q (N, nq), g_b (3,) or (N, 3), contacts (4,) or (N, 4), normals (4, 3) "
            "or (N, 4, 3) and friction (4,) or (N, 4) as in check. Returns a dict "
            "of arrays: stable (N,), margin (N,), forces (N, 4, 3), torques (N, nq), depth (N,), violation (N,), "
@@ -414,7 +481,7 @@ Args:
            "the keys of check's gradient with a leading batch axis: depth_grad_q (N, nq), depth_grad_g (N, 3), "
            "depth_grad_com (N, 3), depth_degenerate (N,) (and margin_* with margin=True). depth=False with forces=False: "
            "the labels alone; a state whose balance-only forces already hold every row is stable without the LP (its "
-           "depth NaN).")
+           "depth NaN). v, a, com_acceleration, angular_momentum_rate as in check, each one row for all or (N, ...).")
       .def("balance_forces", &balanceForcesBatch, py::arg("q"), py::arg("g_b"), py::arg("contacts"),
            "Balance-only minimum-norm forces (pseudo-inverse of the balance equations, no cones or limits) and their "
            "torques: ((4, 3) [N], (nq,) [N m]) for one state, ((N, 4, 3), (N, nq)) for a batch.")
@@ -442,7 +509,43 @@ Args:
            py::arg("friction") = py::none(),
            "Feasible region of the CoM projection along gravity (linearised cone, Jacobians frozen at q) by iterative "
            "projection, with the surfaces of check: dict with vertices (V, 2) CCW [m] in ground coordinates (t1, t2 of "
-           "the plane normal to gravity), com (2,), margin [m] (> 0 inside), lp_calls, complete, t1, t2 (3,).");
+           "the plane normal to gravity), com (2,), margin [m] (> 0 inside), lp_calls, complete, t1, t2 (3,).")
+      .def("acceleration_region", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c,
+                                     const py::handle& cdd, double tolerance, const py::handle& normals,
+                                     const py::handle& friction) {
+             const StateBatch s = asStates(o.model(), q, g, c);
+             if (s.batched) throw py::value_error("acceleration_region takes one state");
+             Eigen::Vector3d command = Eigen::Vector3d::Zero();
+             if (!cdd.is_none()) {
+               const Batch b = asBatch(cdd, "com_acceleration", {3});
+               if (b.batched) throw py::value_error("com_acceleration: expected shape (3,)");
+               command = Map<const Eigen::Vector3d>(b.data());
+             }
+             const SurfaceBatch surfaces = asSurfaces(normals, friction, s);
+             const ContactSurfaces surface = surfacesAt(stateRows(s, o.model().nq(), &surfaces), 0, o.params().friction);
+             KinematicsData data(o.model());
+             const FeasibleRegion region = o.accelerationRegion(data, Map<const VectorXd>(s.q.data(), o.model().nq()),
+                                                                gravityAt(s.g, 0), s.contacts.at(0), command, tolerance,
+                                                                surfaces.given() ? &surface : nullptr);
+             const GroundFrame frame = groundFrame(gravityAt(s.g, 0));
+             py::dict d;
+             d["vertices"] = Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>(region.vertices);
+             d["com_acceleration"] = region.com;
+             d["margin"] = region.margin;
+             d["lp_calls"] = region.lp_calls;
+             d["complete"] = region.complete;
+             d["t1"] = frame.t1;
+             d["t2"] = frame.t2;
+             return d;
+           }, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("com_acceleration") = py::none(),
+           py::arg("tolerance") = 1e-4, py::arg("normals") = py::none(), py::arg("friction") = py::none(),
+           "The acceleration region of a state at rest (docs/oracle.md): the CoM accelerations in the ground plane of "
+           "g_b (the robot translating rigidly: no angular momentum change, qdd = 0) for which it is feasible, by "
+           "iterative projection (linearised cone). com_acceleration (3,) [m/s^2] (default 0): the commanded one; its "
+           "component along the ground normal stays fixed. Returns a dict: vertices (V, 2) CCW [m/s^2] in (t1, t2) "
+           "coordinates, com_acceleration (2,) the command's, margin [m/s^2] its acceleration margin (> 0 inside), "
+           "lp_calls, complete, t1, t2 (3,). A push F on mass m is survivable at that instant iff command + F/m "
+           "stays inside.");
 
   m.attr("SOLVER_STATUSES") = py::make_tuple(toString(SolverStatus::kOptimal), toString(SolverStatus::kInfeasible),
                                               toString(SolverStatus::kUnbounded), toString(SolverStatus::kIterationLimit));

@@ -12,11 +12,33 @@ void writeGradient(const CheckRows::Gradient& out, long i, int nq, const StateGr
   Eigen::Map<Eigen::VectorXd>(out.q + nq * i, nq) = g.q;
   Eigen::Map<Eigen::Vector3d>(out.g_b + 3 * i) = g.g_b;
   Eigen::Map<Eigen::Vector3d>(out.com + 3 * i) = g.com;
+  if (out.v != nullptr) Eigen::Map<Eigen::VectorXd>(out.v + (6 + nq) * i, 6 + nq) = g.v;
+  if (out.a != nullptr) Eigen::Map<Eigen::VectorXd>(out.a + (6 + nq) * i, 6 + nq) = g.a;
   out.degenerate[i] = g.degenerate;
 }
 }  // namespace
 
 bool hasSurfaces(const StateRows& s) { return s.normals.given() || s.friction.given(); }
+
+bool hasMotion(const StateRows& s) {
+  const bool generalised = s.v.given() || s.a.given();
+  const bool centroidal = s.com_acceleration.given() || s.angular_momentum_rate.given();
+  if (generalised && centroidal)
+    throw std::invalid_argument("the motion is (v, a) or the centroidal (com_acceleration, angular_momentum_rate), "
+                                "not both");
+  return generalised || centroidal;
+}
+
+Motion motionAt(const RobotModel& model, const StateRows& s, long i, DynamicsData& data) {
+  const int nv = 6 + model.nq();
+  auto vector = [&](const Rows& r, int size) -> Eigen::VectorXd {
+    if (!r.given()) return Eigen::VectorXd::Zero(size);
+    return Eigen::Map<const Eigen::VectorXd>(r.row(i), size);
+  };
+  if (s.v.given() || s.a.given()) return Motion{vector(s.v, nv), vector(s.a, nv)};
+  const Eigen::Map<const Eigen::VectorXd> q(s.q.row(i), model.nq());
+  return centroidalMotion(model, data, q, vector(s.com_acceleration, 3), vector(s.angular_momentum_rate, 3));
+}
 
 ContactSurfaces surfacesAt(const StateRows& s, long i, double friction) {
   ContactSurfaces surface;
@@ -30,7 +52,7 @@ ContactSurfaces surfacesAt(const StateRows& s, long i, double friction) {
 void checkBatch(const StabilityOracle& oracle, const StateRows& s, const CheckOptions& options, const CheckRows& out) {
   const RobotModel& model = oracle.model();
   const int nq = model.nq();
-  const bool surfaces = hasSurfaces(s);
+  const bool surfaces = hasSurfaces(s), moving = hasMotion(s);
   forEachState(model, s.n, [&](KinematicsData& data, long i) {
     const Eigen::Map<const Eigen::VectorXd> q(s.q.row(i), nq);
     const Eigen::Vector3d g = Eigen::Map<const Eigen::Vector3d>(s.g_b.row(i));
@@ -39,6 +61,11 @@ void checkBatch(const StabilityOracle& oracle, const StateRows& s, const CheckOp
     if (surfaces) {
       surface = surfacesAt(s, i, oracle.params().friction);
       state.surfaces = &surface;
+    }
+    Motion motion;
+    if (moving) {
+      motion = motionAt(model, s, i, dynamicsScratch(model));
+      state.motion = &motion;
     }
     const StabilityResult r = oracle.check(data, q, g, s.contactsAt(i), state);
     out.stable[i] = r.stable;

@@ -4,11 +4,25 @@
 
 #include "latentctl/dynamics.hpp"
 
+#include <Eigen/Cholesky>
 #include <Eigen/Geometry>
+#include <unsupported/Eigen/AutoDiff>
+
+#include <memory>
+#include <stdexcept>
+#include <string>
 
 namespace latentctl {
 namespace {
 
+template <class S>
+using Vec3 = Eigen::Matrix<S, 3, 1>;
+template <class S>
+using Mat3 = Eigen::Matrix<S, 3, 3>;
+template <class S>
+using Vec6 = Eigen::Matrix<S, 6, 1>;
+template <class S>
+using VecX = Eigen::Matrix<S, Eigen::Dynamic, 1>;
 using Matrix6d = Eigen::Matrix<double, 6, 6>;
 
 Eigen::Matrix3d skew(const Eigen::Vector3d& v) {
@@ -24,11 +38,13 @@ struct Inertia {
   Eigen::Matrix3d I = Eigen::Matrix3d::Zero();
 
   /// The momentum (m v - h x w, I w + h x v) of a body moving with V = (v, w).
-  Vector6d operator*(const Vector6d& V) const {
-    const auto v = V.head<3>(), w = V.tail<3>();
-    Vector6d out;
-    out.head<3>() = m * v - h.cross(w);
-    out.tail<3>() = I * w + h.cross(v);
+  template <class S>
+  Vec6<S> operator*(const Vec6<S>& V) const {
+    const Vec3<S> v = V.template head<3>(), w = V.template tail<3>();
+    const Vec3<S> hs = h.cast<S>();
+    Vec6<S> out;
+    out.template head<3>() = v * S(m) - hs.cross(w);
+    out.template tail<3>() = I.cast<S>() * w + hs.cross(v);
     return out;
   }
   Matrix6d matrix() const {
@@ -43,34 +59,38 @@ Inertia bodyInertia(double mass, const Eigen::Vector3d& com, const Eigen::Matrix
 }
 
 /// V x W for motion vectors.
-Vector6d crossMotion(const Vector6d& V, const Vector6d& W) {
-  Vector6d out;
-  out.head<3>() = V.tail<3>().cross(W.head<3>()) + V.head<3>().cross(W.tail<3>());
-  out.tail<3>() = V.tail<3>().cross(W.tail<3>());
+template <class S>
+Vec6<S> crossMotion(const Vec6<S>& V, const Vec6<S>& W) {
+  Vec6<S> out;
+  out.template head<3>() = V.template tail<3>().cross(W.template head<3>()) + V.template head<3>().cross(W.template tail<3>());
+  out.template tail<3>() = V.template tail<3>().cross(W.template tail<3>());
   return out;
 }
 
 /// V x* F for a force F = (f, n).
-Vector6d crossForce(const Vector6d& V, const Vector6d& F) {
-  Vector6d out;
-  out.head<3>() = V.tail<3>().cross(F.head<3>());
-  out.tail<3>() = V.tail<3>().cross(F.tail<3>()) + V.head<3>().cross(F.head<3>());
+template <class S>
+Vec6<S> crossForce(const Vec6<S>& V, const Vec6<S>& F) {
+  Vec6<S> out;
+  out.template head<3>() = V.template tail<3>().cross(F.template head<3>());
+  out.template tail<3>() = V.template tail<3>().cross(F.template tail<3>()) + V.template head<3>().cross(F.template head<3>());
   return out;
 }
 
 /// A motion vector of the parent's frame in the child's (E: child axes in the parent, r: child origin).
-Vector6d motionToChild(const Eigen::Matrix3d& E, const Eigen::Vector3d& r, const Vector6d& V) {
-  Vector6d out;
-  out.head<3>() = E.transpose() * (V.head<3>() + V.tail<3>().cross(r));
-  out.tail<3>() = E.transpose() * V.tail<3>();
+template <class S>
+Vec6<S> motionToChild(const Mat3<S>& E, const Eigen::Vector3d& r, const Vec6<S>& V) {
+  Vec6<S> out;
+  out.template head<3>() = E.transpose() * (V.template head<3>() + V.template tail<3>().cross(r.cast<S>()));
+  out.template tail<3>() = E.transpose() * V.template tail<3>();
   return out;
 }
 
 /// A force of the child's frame in the parent's.
-Vector6d forceToParent(const Eigen::Matrix3d& E, const Eigen::Vector3d& r, const Vector6d& F) {
-  Vector6d out;
-  out.head<3>() = E * F.head<3>();
-  out.tail<3>() = E * F.tail<3>() + r.cross(out.head<3>());
+template <class S>
+Vec6<S> forceToParent(const Mat3<S>& E, const Eigen::Vector3d& r, const Vec6<S>& F) {
+  Vec6<S> out;
+  out.template head<3>() = E * F.template head<3>();
+  out.template tail<3>() = E * F.template tail<3>() + r.cast<S>().cross(out.template head<3>());
   return out;
 }
 
@@ -83,57 +103,119 @@ Matrix6d motionMatrix(const Eigen::Matrix3d& E, const Eigen::Vector3d& r) {
   return X;
 }
 
-void placeJoints(const RobotModel& model, DynamicsData& data, const Eigen::Ref<const Eigen::VectorXd>& q) {
-  if (q.size() != model.nq()) throw std::invalid_argument("q: expected " + std::to_string(model.nq()) + " joint angles");
-  for (int j = 0; j < model.nq(); ++j) {
-    const Joint& joint = model.joints()[j];
-    data.R[j] = joint.placement.linear() * Eigen::AngleAxisd(q[j], joint.axis).toRotationMatrix();
-    data.p[j] = joint.placement.translation();
-  }
+void checkSize(const RobotModel& model, Eigen::Index q, Eigen::Index v, Eigen::Index a) {
+  const int nq = model.nq(), nv = 6 + nq;
+  if (q != nq) throw std::invalid_argument("q: expected " + std::to_string(nq) + " joint angles");
+  if (v != nv || a != nv)
+    throw std::invalid_argument("v and a: expected " + std::to_string(nv) + " entries (base 6, then the joints)");
 }
 
-Vector6d jointMotion(const Joint& joint) {
-  Vector6d S;
-  S << Eigen::Vector3d::Zero(), joint.axis;
-  return S;
+/// Parent -> joint rotation of joint j at angle q: placement, then the turn about the axis (Rodrigues, which
+/// any scalar type can evaluate).
+template <class S>
+Mat3<S> jointRotation(const Joint& joint, const S& q) {
+  using std::cos;
+  using std::sin;
+  const Eigen::Matrix3d K = skew(joint.axis);
+  const Mat3<S> turn = Mat3<S>::Identity() + K.cast<S>() * sin(q) + (K * K).cast<S>() * (S(1.0) - cos(q));
+  return joint.placement.linear().cast<S>() * turn;
+}
+
+template <class S>
+Vec6<S> jointMotion(const Joint& joint) {
+  Vec6<S> out;
+  out << S(0.0), S(0.0), S(0.0), S(joint.axis.x()), S(joint.axis.y()), S(joint.axis.z());
+  return out;
+}
+
+/// The recursive Newton-Euler passes for any scalar type (double, or forward-mode derivatives): tau (6 + nq).
+/// R, V, A, F are buffers of nq, nq + 1, nq + 1, nq + 1 entries.
+template <class S, class Q, class V6, class A6>
+void rneaPasses(const RobotModel& model, const Q& q, const V6& v, const A6& a, const Eigen::Vector3d& g_b,
+                std::vector<Mat3<S>>& R, std::vector<Vec6<S>>& V, std::vector<Vec6<S>>& A, std::vector<Vec6<S>>& F,
+                VecX<S>& tau) {
+  const int nq = model.nq();
+  for (int j = 0; j < nq; ++j) R[j] = jointRotation<S>(model.joints()[j], q[j]);
+  // the base: its velocity, and its acceleration with gravity folded in (a - g: the supports hold it up)
+  V[0] = v.template head<6>();
+  A[0] = a.template head<6>();
+  A[0].template head<3>() -= g_b.cast<S>();
+  const Inertia base = bodyInertia(model.baseMass(), model.baseCom(), model.baseInertia());
+  F[0] = base * A[0] + crossForce<S>(V[0], base * V[0]);
+  for (int j = 0; j < nq; ++j) {   // parents precede children
+    const Joint& joint = model.joints()[j];
+    const int parent = joint.parent + 1, body = j + 1;
+    const Vec6<S> S_j = jointMotion<S>(joint);
+    const Vec6<S> vj = S_j * v[6 + j];
+    const Eigen::Vector3d& r = joint.placement.translation();
+    V[body] = motionToChild<S>(R[j], r, V[parent]) + vj;
+    A[body] = motionToChild<S>(R[j], r, A[parent]) + S_j * a[6 + j] + crossMotion<S>(V[body], vj);
+    const Inertia I = bodyInertia(joint.mass, joint.com, joint.inertia);
+    F[body] = I * A[body] + crossForce<S>(V[body], I * V[body]);
+  }
+  for (int j = nq - 1; j >= 0; --j) {
+    const Joint& joint = model.joints()[j];
+    tau[6 + j] = joint.axis.cast<S>().dot(F[j + 1].template tail<3>());
+    F[joint.parent + 1] += forceToParent<S>(R[j], joint.placement.translation(), F[j + 1]);
+  }
+  tau.template head<6>() = F[0];
 }
 
 }  // namespace
 
 DynamicsData::DynamicsData(const RobotModel& model)
-    : R(model.nq()), p(model.nq()), V(model.nq() + 1), A(model.nq() + 1), F(model.nq() + 1),
-      tau(Eigen::VectorXd::Zero(6 + model.nq())) {}
+    : R(model.nq()), V(model.nq() + 1), A(model.nq() + 1), F(model.nq() + 1), tau(Eigen::VectorXd::Zero(6 + model.nq())) {}
+
+DynamicsData& dynamicsScratch(const RobotModel& model) {
+  thread_local std::unique_ptr<DynamicsData> data;
+  if (!data || data->R.size() != static_cast<size_t>(model.nq())) data = std::make_unique<DynamicsData>(model);
+  return *data;
+}
 
 const Eigen::VectorXd& rnea(const RobotModel& model, DynamicsData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
                             const Eigen::Ref<const Eigen::VectorXd>& v, const Eigen::Ref<const Eigen::VectorXd>& a,
                             const Eigen::Vector3d& g_b) {
-  const int nq = model.nq(), nv = 6 + nq;
-  if (v.size() != nv || a.size() != nv)
-    throw std::invalid_argument("v and a: expected " + std::to_string(nv) + " entries (base 6, then the joints)");
-  placeJoints(model, data, q);
-  // the base: its velocity, and its acceleration with gravity folded in (a - g: the supports hold it up)
-  data.V[0] = v.head<6>();
-  data.A[0] = a.head<6>();
-  data.A[0].head<3>() -= g_b;
-  const Inertia base = bodyInertia(model.baseMass(), model.baseCom(), model.baseInertia());
-  data.F[0] = base * data.A[0] + crossForce(data.V[0], base * data.V[0]);
-  for (int j = 0; j < nq; ++j) {   // parents precede children
-    const Joint& joint = model.joints()[j];
-    const int parent = joint.parent + 1, body = j + 1;
-    const Vector6d S = jointMotion(joint);
-    const Vector6d vj = S * v[6 + j];
-    data.V[body] = motionToChild(data.R[j], data.p[j], data.V[parent]) + vj;
-    data.A[body] = motionToChild(data.R[j], data.p[j], data.A[parent]) + S * a[6 + j] + crossMotion(data.V[body], vj);
-    const Inertia I = bodyInertia(joint.mass, joint.com, joint.inertia);
-    data.F[body] = I * data.A[body] + crossForce(data.V[body], I * data.V[body]);
-  }
-  for (int j = nq - 1; j >= 0; --j) {
-    const Joint& joint = model.joints()[j];
-    data.tau[6 + j] = joint.axis.dot(data.F[j + 1].tail<3>());
-    data.F[joint.parent + 1] += forceToParent(data.R[j], data.p[j], data.F[j + 1]);
-  }
-  data.tau.head<6>() = data.F[0];
+  checkSize(model, q.size(), v.size(), a.size());
+  rneaPasses<double>(model, q, v, a, g_b, data.R, data.V, data.A, data.F, data.tau);
   return data.tau;
+}
+
+RneaDerivatives rneaDerivatives(const RobotModel& model, const Eigen::Ref<const Eigen::VectorXd>& q,
+                                const Eigen::Ref<const Eigen::VectorXd>& v, const Eigen::Ref<const Eigen::VectorXd>& a,
+                                const Eigen::Vector3d& g_b) {
+  checkSize(model, q.size(), v.size(), a.size());
+  const int nq = model.nq(), nv = 6 + nq;
+  // Forward mode: one pass carries the derivatives along the nq + nv directions of (q, v); tau is affine in a,
+  // with slope M(q).
+  using Derivative = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxDerivatives, 1>;
+  using AD = Eigen::AutoDiffScalar<Derivative>;
+  const int nd = nq + nv;
+  if (nd > kMaxDerivatives) throw std::invalid_argument("rneaDerivatives: the model has too many joints");
+  VecX<AD> qd(nq), vd(nv), ad(nv), tau(nv);
+  for (int i = 0; i < nq; ++i) qd[i] = AD(q[i], nd, i);
+  for (int i = 0; i < nv; ++i) vd[i] = AD(v[i], nd, nq + i);
+  for (int i = 0; i < nv; ++i) ad[i] = AD(a[i], Derivative::Zero(nd));
+  std::vector<Mat3<AD>> R(nq);
+  std::vector<Vec6<AD>> V(nq + 1), A(nq + 1), F(nq + 1);
+  rneaPasses<AD>(model, qd, vd, ad, g_b, R, V, A, F, tau);
+  RneaDerivatives out;
+  out.tau.resize(nv);
+  out.dq.resize(nv, nq);
+  out.dv.resize(nv, nv);
+  for (int r = 0; r < nv; ++r) {
+    out.tau[r] = tau[r].value();
+    const Derivative& d = tau[r].derivatives();
+    if (d.size() == 0) {   // a row no input reaches (never for a connected model)
+      out.dq.row(r).setZero();
+      out.dv.row(r).setZero();
+      continue;
+    }
+    out.dq.row(r) = d.head(nq).transpose();
+    out.dv.row(r) = d.tail(nv).transpose();
+  }
+  DynamicsData data(model);
+  out.da = massMatrix(model, data, q);
+  return out;
 }
 
 Eigen::VectorXd nonlinearEffects(const RobotModel& model, DynamicsData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
@@ -143,7 +225,8 @@ Eigen::VectorXd nonlinearEffects(const RobotModel& model, DynamicsData& data, co
 
 Eigen::MatrixXd massMatrix(const RobotModel& model, DynamicsData& data, const Eigen::Ref<const Eigen::VectorXd>& q) {
   const int nq = model.nq(), nv = 6 + nq;
-  placeJoints(model, data, q);
+  if (q.size() != nq) throw std::invalid_argument("q: expected " + std::to_string(nq) + " joint angles");
+  for (int j = 0; j < nq; ++j) data.R[j] = jointRotation<double>(model.joints()[j], q[j]);
   // composite inertias, each in its body's frame, accumulated from the leaves
   std::vector<Matrix6d> Ic(nq + 1);
   Ic[0] = bodyInertia(model.baseMass(), model.baseCom(), model.baseInertia()).matrix();
@@ -151,13 +234,13 @@ Eigen::MatrixXd massMatrix(const RobotModel& model, DynamicsData& data, const Ei
   for (int j = 0; j < nq; ++j) {
     const Joint& joint = model.joints()[j];
     Ic[j + 1] = bodyInertia(joint.mass, joint.com, joint.inertia).matrix();
-    X[j] = motionMatrix(data.R[j], data.p[j]);
+    X[j] = motionMatrix(data.R[j], joint.placement.translation());
   }
   for (int j = nq - 1; j >= 0; --j) Ic[model.joints()[j].parent + 1] += X[j].transpose() * Ic[j + 1] * X[j];
   Eigen::MatrixXd M = Eigen::MatrixXd::Zero(nv, nv);
   M.topLeftCorner<6, 6>() = Ic[0];
   for (int j = 0; j < nq; ++j) {
-    Vector6d F = Ic[j + 1] * jointMotion(model.joints()[j]);   // the force that accelerates joint j alone
+    Vector6d F = Ic[j + 1] * jointMotion<double>(model.joints()[j]);   // the force that accelerates joint j alone
     M(6 + j, 6 + j) = model.joints()[j].axis.dot(F.tail<3>());
     int k = j;
     while (true) {   // up the ancestors: their columns feel the same force, moved to their frames
@@ -171,6 +254,34 @@ Eigen::MatrixXd massMatrix(const RobotModel& model, DynamicsData& data, const Ei
     M.block<1, 6>(6 + j, 0) = F.transpose();
   }
   return M;
+}
+
+void validateMotion(const Motion& motion, int nq) {
+  const Eigen::Index nv = 6 + nq;
+  for (const auto& [x, name] : {std::pair{&motion.v, "v"}, std::pair{&motion.a, "a"}}) {
+    if (x->size() != nv)
+      throw std::invalid_argument(std::string(name) + ": expected " + std::to_string(nv) +
+                                  " entries (base linear 3, angular 3, then the joints), got " + std::to_string(x->size()));
+    if (!x->allFinite()) throw std::invalid_argument(std::string(name) + ": contains NaN or infinite values");
+  }
+}
+
+Motion centroidalMotion(const RobotModel& model, DynamicsData& data, const Eigen::Ref<const Eigen::VectorXd>& q,
+                        const Eigen::Vector3d& cdd, const Eigen::Vector3d& Ldot) {
+  if (!cdd.allFinite() || !Ldot.allFinite())
+    throw std::invalid_argument("com_acceleration and angular_momentum_rate: expected finite values");
+  const int nv = 6 + model.nq();
+  const Eigen::MatrixXd M = massMatrix(model, data, q);
+  // The base block is the composite inertia about the base origin: [[m I, -m [c]x], [m [c]x, I_o]].
+  const double m = M(0, 0);
+  const Eigen::Matrix3d mc = M.block<3, 3>(3, 0);   // m [c]x
+  const Eigen::Vector3d c(mc(2, 1) / m, mc(0, 2) / m, mc(1, 0) / m);
+  const Eigen::Matrix3d Ic = M.block<3, 3>(3, 3) + mc * mc / m;   // I_o + m [c]x^2
+  Motion motion{Eigen::VectorXd::Zero(nv), Eigen::VectorXd::Zero(nv)};
+  const Eigen::Vector3d wd = Ic.ldlt().solve(Ldot);
+  motion.a.head<3>() = cdd - wd.cross(c);
+  motion.a.segment<3>(3) = wd;
+  return motion;
 }
 
 }  // namespace latentctl

@@ -186,30 +186,70 @@ StabilityResult StabilityOracle::check(KinematicsData& data, const Eigen::Ref<co
   if (options.com != nullptr) data.com = *options.com;  // G(q) keeps the legs' own masses: only the balance moves
   const bool com_from_q = options.com == nullptr;
   if (options.surfaces != nullptr) validateSurfaces(*options.surfaces, contacts);
-  const StaticsProblem problem = buildStaticsProblem(model_, data, g_b, contacts, params_, false, options.surfaces);
+  // A moving state: its inertial load d = rnea(q, v, a, 0), and with gradients d's derivatives (the same pass).
+  InertialLoad load;
+  RneaDerivatives load_derivatives;
+  const RneaDerivatives* dload = nullptr;
+  if (options.motion != nullptr) {
+    const Motion& m = *options.motion;
+    validateMotion(m, model_.nq());
+    if (options.gradient) {
+      load_derivatives = rneaDerivatives(model_, q, m.v, m.a, Eigen::Vector3d::Zero());
+      load.force = load_derivatives.tau;
+      dload = &load_derivatives;
+    } else {
+      load.force = rnea(model_, dynamicsScratch(model_), q, m.v, m.a, Eigen::Vector3d::Zero());
+    }
+  }
+  const InertialLoad* moving = options.motion != nullptr ? &load : nullptr;
+  const StaticsProblem problem = buildStaticsProblem(model_, data, g_b, contacts, params_, false, options.surfaces, moving);
   StabilityResult r;
   if (backend_ == Backend::kLp) {
     DepthSolution depth;
     r = solveLinearised(problem, options.forces, options.gradient ? &depth : nullptr, options.depth || options.gradient);
-    if (options.gradient) r.depth_gradient = depthGradient(model_, data, problem, g_b, depth, com_from_q);
+    if (options.gradient) r.depth_gradient = depthGradient(model_, data, problem, g_b, depth, com_from_q, dload);
   } else {
     r = solveIpopt(problem);
   }
   if (options.margin) {
-    const StaticsProblem free_com = freeComProblem(data, g_b, contacts, options.surfaces);
+    const StaticsProblem free_com = freeComProblem(data, g_b, contacts, options.surfaces, moving);
     const FeasibleRegion region = latentctl::feasibleRegion(free_com, data.com);
     r.margin = region.margin;
-    if (options.gradient) r.margin_gradient = marginGradient(model_, data, free_com, g_b, region, com_from_q);
+    if (options.gradient) r.margin_gradient = marginGradient(model_, data, free_com, g_b, region, com_from_q, dload);
   }
   return r;
 }
 
 StaticsProblem StabilityOracle::freeComProblem(const KinematicsData& data, const Eigen::Vector3d& g_b,
                                                const std::array<bool, kNumLegs>& contacts,
-                                               const ContactSurfaces* surfaces) const {
+                                               const ContactSurfaces* surfaces, const InertialLoad* load) const {
   StaticsParams pyramid = params_;
   pyramid.cone = ConeModel::kPyramid;  // the region is a polygon of the linearised problem
-  return buildStaticsProblem(model_, data, g_b, contacts, pyramid, /*com_free=*/true, surfaces);
+  return buildStaticsProblem(model_, data, g_b, contacts, pyramid, /*com_free=*/true, surfaces, load);
+}
+
+FeasibleRegion StabilityOracle::accelerationRegion(KinematicsData& data, const Eigen::VectorXd& q,
+                                                   const Eigen::Vector3d& g_b, const std::array<bool, kNumLegs>& contacts,
+                                                   const Eigen::Vector3d& cdd, double tolerance,
+                                                   const ContactSurfaces* surfaces) const {
+  if (!(tolerance > 0.0)) throw std::invalid_argument("tolerance must be positive [m/s^2]");
+  if (!cdd.allFinite()) throw std::invalid_argument("com_acceleration: expected finite values [m/s^2]");
+  if (surfaces != nullptr) validateSurfaces(*surfaces, contacts);
+  forwardKinematics(model_, data, q);
+  centerOfMass(model_, data);
+  // The rigid robot translating (a = (cdd, 0, 0), v = 0): its load is linear in cdd, M[:, 0:3] cdd, and the
+  // region's two variables move cdd along the ground tangents.
+  const Eigen::MatrixXd M = massMatrix(model_, dynamicsScratch(model_), q);
+  const GroundFrame frame = groundFrame(g_b);
+  InertialLoad load;
+  load.force = M.leftCols<3>() * cdd;
+  load.slope.resize(M.rows(), 2);
+  load.slope.col(0) = M.leftCols<3>() * frame.t1;
+  load.slope.col(1) = M.leftCols<3>() * frame.t2;
+  StaticsParams pyramid = params_;
+  pyramid.cone = ConeModel::kPyramid;
+  const StaticsProblem problem = buildStaticsProblem(model_, data, g_b, contacts, pyramid, false, surfaces, &load);
+  return latentctl::feasibleRegion(problem, cdd, tolerance);
 }
 
 FeasibleRegion StabilityOracle::feasibleRegion(KinematicsData& data, const Eigen::VectorXd& q, const Eigen::Vector3d& g_b,

@@ -78,9 +78,13 @@ Eigen::Vector3d gravityLeverDerivative(const RobotModel& model, const Kinematics
 
 }  // namespace
 
-StateGradient StateGradient::nan(int nq) {
+StateGradient StateGradient::nan(int nq, bool moving) {
   StateGradient g;
   g.q = Eigen::VectorXd::Constant(nq, kNaN);
+  if (moving) {
+    g.v = Eigen::VectorXd::Constant(6 + nq, kNaN);
+    g.a = Eigen::VectorXd::Constant(6 + nq, kNaN);
+  }
   g.g_b.setConstant(kNaN);
   g.com.setConstant(kNaN);
   g.degenerate = true;
@@ -93,8 +97,9 @@ namespace {
 /// (x, multiplier) pairs as needed: the gradient, and the checks that it is unique.
 class RowDerivatives {
  public:
-  RowDerivatives(const RobotModel& model, const KinematicsData& data, const StaticsProblem& p, const Eigen::Vector3d& g_b)
-      : model_(model), data_(data), p_(p), g_b_(g_b), D_(frameDerivative(p.frame, g_b)) {
+  RowDerivatives(const RobotModel& model, const KinematicsData& data, const StaticsProblem& p, const Eigen::Vector3d& g_b,
+                 const RneaDerivatives* load)
+      : model_(model), data_(data), p_(p), g_b_(g_b), D_(frameDerivative(p.frame, g_b)), load_(load) {
     const int nq = model.nq();
     for (int i = 0; i < kNumLegs; ++i)
       if (p.block[i] >= 0) J_[i] = footJacobian(model, data, i);
@@ -124,7 +129,9 @@ class RowDerivatives {
   }
 
   /// d/dtheta of  mu . (A_eq x - b_eq) + sum_r nu_r (A_r x - b_r) / s_r  at fixed x, with s_r = |A_r| when
-  /// `normalised` and 1 otherwise. `q` holds the explicit dependence only (not through the CoM).
+  /// `normalised` and 1 otherwise. `q` holds the explicit dependence only (not through the CoM). A moving
+  /// state's load d(q, v, a) enters b_eq's base rows and the torque rows' G: its part is -w . d(d)/dtheta, w
+  /// the weight of each load entry (mu on the base rows, the torque rows' multipliers on the joints).
   StateGradient contract(const Eigen::VectorXd& x, const Eigen::VectorXd& mu, const Eigen::VectorXd& nu,
                          bool normalised) const {
     const StaticsProblem& p = p_;
@@ -134,6 +141,11 @@ class RowDerivatives {
     out.g_b.setZero();
     out.com.setZero();
     out.degenerate = false;
+    Eigen::VectorXd w;
+    if (load_ != nullptr) {
+      w = Eigen::VectorXd::Zero(6 + model_.nq());
+      w.head<6>() = mu.head<6>();
+    }
     std::array<Eigen::Vector3d, kNumLegs> lambda;
     for (int i = 0; i < kNumLegs; ++i)
       if (p.block[i] >= 0) lambda[i] = x.segment<3>(3 * p.block[i]);
@@ -172,6 +184,7 @@ class RowDerivatives {
         }
         ++row;
       }
+      if (load_ != nullptr) w[6 + t.k] = along;
       if (along == 0.0 && across == 0.0) continue;
       out.g_b += along * t.lever;  // -d G_k / d g_b
       for (size_t r = 0; r < t.related.size(); ++r) {
@@ -183,6 +196,11 @@ class RowDerivatives {
         }
         out.q[t.related[r]] += along * (du - t.dG[r]) + (normalised ? across * ds / s : 0.0);
       }
+    }
+    if (load_ != nullptr) {
+      out.q -= load_->dq.transpose() * w;
+      out.v = -(load_->dv.transpose() * w);
+      out.a = -(load_->da.transpose() * w);
     }
     return out;
   }
@@ -203,6 +221,7 @@ class RowDerivatives {
   std::array<Eigen::Matrix<double, 3, Eigen::Dynamic>, kNumLegs> J_;
   std::vector<Eigen::Matrix3d> face_derivative_;
   std::vector<TorqueJoint> torque_;
+  const RneaDerivatives* load_;
 };
 
 }  // namespace
@@ -224,11 +243,13 @@ Eigen::MatrixXd nullspace(const Eigen::MatrixXd& A, double tol = 1e-9) {
 }
 
 double norm(const StateGradient& g) {
-  return std::sqrt(g.q.squaredNorm() + g.g_b.squaredNorm() + g.com.squaredNorm());
+  return std::sqrt(g.q.squaredNorm() + g.g_b.squaredNorm() + g.com.squaredNorm() + g.v.squaredNorm() +
+                   g.a.squaredNorm());
 }
 
 double distance(const StateGradient& a, const StateGradient& b) {
-  return std::sqrt((a.q - b.q).squaredNorm() + (a.g_b - b.g_b).squaredNorm() + (a.com - b.com).squaredNorm());
+  return std::sqrt((a.q - b.q).squaredNorm() + (a.g_b - b.g_b).squaredNorm() + (a.com - b.com).squaredNorm() +
+                   (a.v - b.v).squaredNorm() + (a.a - b.a).squaredNorm());
 }
 
 /// Relative change of a gradient, across the optimal set, above which the point is a kink [-].
@@ -237,8 +258,9 @@ constexpr double kUniqueTolerance = 1e-7;
 }  // namespace
 
 StateGradient depthGradient(const RobotModel& model, const KinematicsData& data, const StaticsProblem& p,
-                            const Eigen::Vector3d& g_b, const DepthSolution& sol, bool com_from_q) {
-  if (!sol.optimal) return StateGradient::nan(model.nq());
+                            const Eigen::Vector3d& g_b, const DepthSolution& sol, bool com_from_q,
+                            const RneaDerivatives* load) {
+  if (!sol.optimal) return StateGradient::nan(model.nq(), load != nullptr);
   const Eigen::Index m = p.A_in.rows();
   // Lagrangian of min t: t + mu . (A_eq x - b_eq) + sum_i nu_i ((A_i x - b_i) / s_i - t). Stationarity in
   // x gives mu; depth = -t*, so its gradient is minus the Lagrangian's partial derivative.
@@ -252,7 +274,7 @@ StateGradient depthGradient(const RobotModel& model, const KinematicsData& data,
     return qr.solve(-(p.A_in.transpose() * nu.cwiseQuotient(scale)));
   };
   const Eigen::VectorXd mu = equalityMultipliers(sol.nu);
-  const RowDerivatives rows_theta(model, data, p, g_b);
+  const RowDerivatives rows_theta(model, data, p, g_b, load);
   auto lagrangianGradient = [&](const Eigen::VectorXd& x, const Eigen::VectorXd& eq, const Eigen::VectorXd& in) {
     return rows_theta.contract(x, eq, in, /*normalised=*/true);
   };
@@ -261,11 +283,15 @@ StateGradient depthGradient(const RobotModel& model, const KinematicsData& data,
   g.q = -g.q;
   g.g_b = -g.g_b;
   g.com = -g.com;
+  g.v = -g.v;
+  g.a = -g.a;
   if (com_from_q) g.q += comJacobian(model, data).transpose() * g.com;
   if (sol.cap_active) {  // depth = kDepthCap, a constant
     g.q.setZero();
     g.g_b.setZero();
     g.com.setZero();
+    g.v.setZero();
+    g.a.setZero();
     g.degenerate = true;
     return g;
   }
@@ -391,10 +417,11 @@ bool marginWeights(const std::vector<Eigen::Vector2d>& o, std::vector<VertexWeig
 }  // namespace
 
 StateGradient marginGradient(const RobotModel& model, const KinematicsData& data, const StaticsProblem& p,
-                             const Eigen::Vector3d& g_b, const FeasibleRegion& region, bool com_from_q) {
+                             const Eigen::Vector3d& g_b, const FeasibleRegion& region, bool com_from_q,
+                             const RneaDerivatives* load) {
   const int nq = model.nq();
   const Eigen::Index nv = region.vertices.rows();
-  if (nv == 0 || static_cast<Eigen::Index>(region.lifted.size()) != nv) return StateGradient::nan(nq);
+  if (nv == 0 || static_cast<Eigen::Index>(region.lifted.size()) != nv) return StateGradient::nan(nq, load != nullptr);
   std::vector<Eigen::Vector2d> offsets(nv);
   for (Eigen::Index i = 0; i < nv; ++i) offsets[i] = region.vertices.row(i).transpose() - region.com;
   std::vector<VertexWeight> weights;
@@ -404,8 +431,12 @@ StateGradient marginGradient(const RobotModel& model, const KinematicsData& data
   g.q = Eigen::VectorXd::Zero(nq);
   g.g_b.setZero();
   g.com.setZero();
+  if (load != nullptr) {
+    g.v = Eigen::VectorXd::Zero(6 + nq);
+    g.a = Eigen::VectorXd::Zero(6 + nq);
+  }
   const Eigen::Index m = p.A_in.rows(), neq = p.A_eq.rows();
-  const RowDerivatives rows_theta(model, data, p, g_b);
+  const RowDerivatives rows_theta(model, data, p, g_b, load);
   for (const VertexWeight& vw : weights) {
     if (vw.weight.isZero(0.0)) continue;
     // The vertex x solves M x = r (balance rows and the active inequality rows); the adjoint rho solves
@@ -434,6 +465,10 @@ StateGradient marginGradient(const RobotModel& model, const KinematicsData& data
     g.q -= c.q;
     g.g_b -= c.g_b;
     g.com -= c.com;
+    if (load != nullptr) {
+      g.v -= c.v;
+      g.a -= c.a;
+    }
     // As for the depth: unique where every choice of active rows (more than needed, e.g. the faces of an
     // unloaded foot's pyramid) and every x on the optimal face give the same derivative.
     smooth = smooth && (Mt * rho - rhs).norm() <= 1e-8 * (1.0 + rhs.norm());

@@ -143,18 +143,23 @@ void addFrictionPyramid(StaticsProblem& p, int edges) {
 }
 
 namespace {
-/// The joints whose torque rows enter the LP: a finite limit and some contact force acting on them.
-std::vector<int> limitedJoints(const Eigen::MatrixXd& JT, const Eigen::VectorXd& tau_max) {
+/// Joint k's torque does not depend on the variables: no contact force acts on it, nor a free variable.
+bool constantTorque(const StaticsProblem& p, Eigen::Index k) {
+  return p.JT.row(k).isZero(0.0) && !(p.load_free && !p.load_slope.row(k).isZero(0.0));
+}
+
+/// The joints whose torque rows enter the LP: a finite limit and a torque that the variables change.
+std::vector<int> limitedJoints(const StaticsProblem& p, const Eigen::VectorXd& tau_max) {
   std::vector<int> joints;
-  joints.reserve(JT.rows());
-  for (Eigen::Index k = 0; k < JT.rows(); ++k)
-    if (!std::isinf(tau_max[k]) && !JT.row(k).isZero(0.0)) joints.push_back(static_cast<int>(k));
+  joints.reserve(p.JT.rows());
+  for (Eigen::Index k = 0; k < p.JT.rows(); ++k)
+    if (!std::isinf(tau_max[k]) && !constantTorque(p, k)) joints.push_back(static_cast<int>(k));
   return joints;
 }
 
 void addTorqueRows(StaticsProblem& p, const Eigen::VectorXd& tau_max, std::vector<int> free_rows) {
   for (Eigen::Index k = 0; k < p.G.size(); ++k)
-    if (!std::isinf(tau_max[k]) && p.JT.row(k).isZero(0.0))
+    if (!std::isinf(tau_max[k]) && constantTorque(p, k))
       p.constant_violation += std::max(0.0, std::abs(p.G[k]) - tau_max[k]);
   const Eigen::Index r = static_cast<Eigen::Index>(free_rows.size()), first = p.in_rows;
   auto rows = appendRows(p.A_in, p.b_in, p.in_rows, 2 * r, 0.0, p.nx);
@@ -164,6 +169,10 @@ void addTorqueRows(StaticsProblem& p, const Eigen::VectorXd& tau_max, std::vecto
     p.b_in[first + 2 * i + 1] = tau_max[k] + p.G[k];
     rows.row(2 * i).head(3 * p.num_contacts) = -p.JT.row(k);
     rows.row(2 * i + 1).head(3 * p.num_contacts) = p.JT.row(k);
+    if (p.load_free) {  // tau_k = G_k - JT_k lambda + slope_k (alpha, beta)
+      rows.row(2 * i).tail<2>() = p.load_slope.row(k);
+      rows.row(2 * i + 1).tail<2>() = -p.load_slope.row(k);
+    }
   }
   p.kinds.insert(p.kinds.end(), 2 * r, RowKind::kTorque);
   p.torque_joints = std::move(free_rows);
@@ -174,16 +183,20 @@ void addTorqueLimits(StaticsProblem& p, const Eigen::VectorXd& tau_max) {
   // -tau_max <= G - JT lambda <= tau_max. Joints no contact force acts on give constant rows: their excess
   // is recorded instead of adding rows an LP could not satisfy anyway. An infinite limit adds nothing; a
   // large finite one gives rows with a large right-hand side, which solveLp holds back while they are slack.
-  addTorqueRows(p, tau_max, limitedJoints(p.JT, tau_max));
+  addTorqueRows(p, tau_max, limitedJoints(p, tau_max));
 }
 
 StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData& data, const Eigen::Vector3d& g_b,
                                    const std::array<bool, kNumLegs>& contacts, const StaticsParams& params,
-                                   bool com_free, const ContactSurfaces* surfaces) {
+                                   bool com_free, const ContactSurfaces* surfaces, const InertialLoad* load) {
   StaticsProblem p;
   for (int i = 0; i < kNumLegs; ++i) p.block[i] = contacts[i] ? p.num_contacts++ : -1;
   p.com_free = com_free;
-  p.nx = 3 * p.num_contacts + (com_free ? 2 : 0);
+  p.load_free = load != nullptr && load->freeVariables();
+  if (p.com_free && p.load_free) throw std::invalid_argument("a free CoM and a free inertial load exclude each other");
+  if (load != nullptr && load->force.size() != 6 + model.nq())
+    throw std::invalid_argument("inertial load: expected " + std::to_string(6 + model.nq()) + " entries");
+  p.nx = 3 * p.num_contacts + (com_free || p.load_free ? 2 : 0);
   p.frame = groundFrame(g_b);
   p.friction = params.friction;
   p.custom_surfaces = surfaces != nullptr;
@@ -194,6 +207,8 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
   }
   p.exact_cone = params.cone == ConeModel::kExact;
   p.G = gravityTorques(model, data, g_b);
+  if (load != nullptr) p.G += load->force.tail(model.nq());
+  if (p.load_free) p.load_slope = load->slope.bottomRows(model.nq());
   // J^T of each contact foot, written in place: row j of foot i's block is (axis_j x (p_i - o_j))^T along
   // the joints of its chain (footJacobian's columns), zero elsewhere.
   p.JT = Eigen::MatrixXd::Zero(model.nq(), 3 * p.num_contacts);
@@ -206,7 +221,7 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
 
   // Every row's matrix allocated once, at its final size (the pieces fill it).
   const int friction_rows = p.exact_cone ? 0 : params.cone_edges * p.num_contacts;
-  std::vector<int> limited = limitedJoints(p.JT, params.torque_limits);
+  std::vector<int> limited = limitedJoints(p, params.torque_limits);
   const auto torque_rows = static_cast<Eigen::Index>(2 * limited.size());
   p.A_eq.resize(6, p.nx);
   p.b_eq.resize(6);
@@ -215,6 +230,10 @@ StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData
   p.kinds.reserve(friction_rows + torque_rows);
   addForceBalance(p, model.totalMass(), g_b);
   addMomentBalance(p, data.feet, data.com, model.totalMass(), g_b);
+  if (load != nullptr) {  // sum J_i^T lambda_i = d + the weight's wrench: the base rows carry the load too
+    p.b_eq.head<6>() += load->force.head<6>();
+    if (p.load_free) p.A_eq.rightCols<2>() = -load->slope.topRows<6>();
+  }
   if (!p.exact_cone) addFrictionPyramid(p, params.cone_edges);
   addTorqueRows(p, params.torque_limits, std::move(limited));  // addTorqueLimits, its joints found once
   return p;

@@ -63,6 +63,13 @@ class RobotModel:
         """h(q, v) = rnea(q, v, 0, g_b), (6 + nq,) or (N, 6 + nq)."""
     def mass_matrix(self, q: ArrayLike) -> _NDArray:
         """M(q), (6 + nq, 6 + nq) or (N, 6 + nq, 6 + nq)."""
+    def rnea_derivatives(self, q: ArrayLike, v: ArrayLike, a: ArrayLike,
+                         g_b: ArrayLike) -> tuple[_NDArray, _NDArray, _NDArray, _NDArray]:
+        """One state: (tau (6 + nq,), dtau_dq (6 + nq, nq), dtau_dv (6 + nq, 6 + nq), dtau_da = M (6 + nq, 6 + nq))."""
+    def centroidal_motion(self, q: ArrayLike, com_acceleration: ArrayLike,
+                          angular_momentum_rate: ArrayLike | None = None) -> _NDArray:
+        """The generalised acceleration a (6 + nq,) or (N, 6 + nq) of the rigid robot from rest with CoM
+        acceleration [m/s^2] and angular momentum rate about the CoM [N m] (base frame)."""
     @property
     def base_inertia(self) -> _NDArray:
         """The base body's rotational inertia about the base frame's origin (3, 3) [kg m^2]."""
@@ -94,24 +101,34 @@ class StabilityOracle:
         """One state's label alone, check(...)['stable'] (the lp backend: one LP; the fastest single call)."""
     def check(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, margin: bool = False,
               com: ArrayLike | None = None, gradient: bool = False, normals: ArrayLike | None = None,
-              friction: ArrayLike | None = None, forces: bool = True) -> dict:
+              friction: ArrayLike | None = None, forces: bool = True, v: ArrayLike | None = None,
+              a: ArrayLike | None = None, com_acceleration: ArrayLike | None = None,
+              angular_momentum_rate: ArrayLike | None = None) -> dict:
         """One state -> dict(stable, margin [m], forces (4, 3) [N], torques (nq,) [N m], depth [N], violation,
         status (int, named by SOLVER_STATUSES), iterations); gradient=True adds depth_grad_q (nq,),
         depth_grad_g (3,), depth_grad_com (3,), depth_degenerate (and margin_* with margin=True). normals
         (4, 3) unit surface normals in the base frame and friction (4,) per foot (default: -g_b/|g_b|, the
-        oracle's mu). forces=False (lp backend): label and depth by one LP, as check_batch's."""
+        oracle's mu). forces=False (lp backend): label and depth by one LP, as check_batch's. A moving state:
+        v, a (6 + nq,), or com_acceleration (3,) [m/s^2] and angular_momentum_rate (3,) [N m] (v = 0, qdd = 0);
+        with gradient=True also depth_grad_v, depth_grad_a (6 + nq,)."""
     def check_batch(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, margin: bool = False,
                     forces: bool = True, gradient: bool = False, normals: ArrayLike | None = None,
-                    friction: ArrayLike | None = None, depth: bool = True) -> dict:
+                    friction: ArrayLike | None = None, depth: bool = True, v: ArrayLike | None = None,
+                    a: ArrayLike | None = None, com_acceleration: ArrayLike | None = None,
+                    angular_momentum_rate: ArrayLike | None = None) -> dict:
         """N states -> check's keys and types with a leading batch axis (stable (N,), margin (N,), forces
         (N, 4, 3), torques (N, nq), depth, violation, status, iterations); normals (4, 3) or (N, 4, 3),
         friction (4,) or (N, 4). forces=False and depth=False: the labels alone (depth NaN where the balance-only
-        forces already hold)."""
+        forces already hold). The motion as in check, one row for all or (N, ...)."""
     def balance_forces(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike) -> tuple[_NDArray, _NDArray]:
         """Balance-only minimum-norm forces ((4, 3) or (N, 4, 3) [N]) and their torques ((nq,) or (N, nq))."""
     def feasible_region(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, tolerance: float = 1e-4,
                         normals: ArrayLike | None = None, friction: ArrayLike | None = None) -> dict:
         """dict(vertices (V, 2) [m], com (2,), margin [m], lp_calls, complete, t1 (3,), t2 (3,))."""
+    def acceleration_region(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike,
+                            com_acceleration: ArrayLike | None = None, tolerance: float = 1e-4,
+                            normals: ArrayLike | None = None, friction: ArrayLike | None = None) -> dict:
+        """dict(vertices (V, 2) [m/s^2], com_acceleration (2,), margin [m/s^2], lp_calls, complete, t1, t2)."""
 
 def ground_frame(g_b: ArrayLike) -> tuple[_NDArray, _NDArray, _NDArray]: ...
 def support_polygon(robot: RobotModel, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike,

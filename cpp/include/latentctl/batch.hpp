@@ -21,13 +21,16 @@ struct Rows {
 };
 
 /// N states: joint angles (nq per row), gravity (3), contact flags (4), and optionally each foot's surface
-/// (normals 12, friction 4; absent: the ground normal to gravity and the oracle's mu).
+/// (normals 12, friction 4; absent: the ground normal to gravity and the oracle's mu) and the state's motion:
+/// v and a (6 + nq each; one absent: zero; both: at rest), or the centroidal form's com_acceleration and
+/// angular_momentum_rate (3 each; one absent: zero), never both forms.
 struct StateRows {
   long n = 0;
   Rows q, g_b;
   const bool* contacts = nullptr;
   long contacts_stride = 0;
   Rows normals, friction;
+  Rows v, a, com_acceleration, angular_momentum_rate;
 
   std::array<bool, kNumLegs> contactsAt(long i) const {
     const bool* c = contacts + contacts_stride * i;
@@ -39,6 +42,11 @@ struct StateRows {
 /// its gravity, the oracle's mu `friction`).
 bool hasSurfaces(const StateRows& s);
 ContactSurfaces surfacesAt(const StateRows& s, long i, double friction);
+
+/// Whether the rows carry a motion (either form). \throws std::invalid_argument when they carry both forms.
+bool hasMotion(const StateRows& s);
+/// The motion of state i (hasMotion), the centroidal form resolved by centroidalMotion.
+Motion motionAt(const RobotModel& model, const StateRows& s, long i, DynamicsData& data);
 
 /// Run f(data, i) for i in [0, n) on latentctl's threads, one KinematicsData per thread. `min_chunk` as in
 /// parallelFor (n: serially, for solvers that are not thread-safe).
@@ -60,6 +68,7 @@ struct CheckRows {
   double *forces = nullptr, *torques = nullptr;  ///< 12 and nq per row
   struct Gradient {
     double *q = nullptr, *g_b = nullptr, *com = nullptr;  ///< nq, 3, 3 per row
+    double *v = nullptr, *a = nullptr;                    ///< 6 + nq per row, with a motion
     bool* degenerate = nullptr;
   } depth_gradient, margin_gradient;
 };

@@ -11,6 +11,7 @@
 #include <string>
 
 #include "latentctl/dense_solvers.hpp"
+#include "latentctl/dynamics.hpp"
 #include "latentctl/feasible_region.hpp"
 #include "latentctl/stability_gradient.hpp"
 #include "latentctl/statics.hpp"
@@ -62,6 +63,9 @@ struct CheckOptions {
   const Eigen::Vector3d* com = nullptr;
   /// The surface under each foot (normals and friction); nullptr: the ground normal to gravity, the oracle's mu.
   const ContactSurfaces* surfaces = nullptr;
+  /// The state's motion (v, a): dynamic feasibility, the balance holding the inertial load M a + C v too, and
+  /// gradients also with respect to v and a. nullptr: at rest (the static oracle; v = a = 0 gives its bits).
+  const Motion* motion = nullptr;
 };
 
 inline constexpr double kDepthCap = 1e4;
@@ -89,6 +93,15 @@ class StabilityOracle {
                                 const std::array<bool, kNumLegs>& contacts, double tolerance = 1e-4,
                                 const ContactSurfaces* surfaces = nullptr) const;
 
+  /// The acceleration region (docs/oracle.md): at a state at rest (v = 0), the CoM accelerations in the
+  /// ground plane of g_b (rigid-body translation: L_c-dot = 0, qdd = 0) for which it is feasible, as a polygon
+  /// in (t1, t2) coordinates [m/s^2] about the commanded `cdd` (3) [m/s^2], whose component along the ground
+  /// normal stays fixed. region.com is the commanded acceleration's (t1, t2) coordinates and region.margin its
+  /// acceleration margin [m/s^2]. Linearised cone, as the feasible region.
+  FeasibleRegion accelerationRegion(KinematicsData& data, const Eigen::VectorXd& q, const Eigen::Vector3d& g_b,
+                                    const std::array<bool, kNumLegs>& contacts, const Eigen::Vector3d& cdd,
+                                    double tolerance = 1e-4, const ContactSurfaces* surfaces = nullptr) const;
+
   /// Balance-only minimum-norm forces lambda_bal (the pseudo-inverse solution of the two balance equations,
   /// ignoring cones and limits) [N] and their torques tau_bal = G - sum J^T lambda_bal [N m].
   std::pair<Matrix43, Eigen::VectorXd> balanceForces(KinematicsData& data, const Eigen::VectorXd& q,
@@ -98,7 +111,8 @@ class StabilityOracle {
  private:
   /// The problem of the feasible region: the pyramid, with the CoM offset along the ground tangents free.
   StaticsProblem freeComProblem(const KinematicsData& data, const Eigen::Vector3d& g_b,
-                                const std::array<bool, kNumLegs>& contacts, const ContactSurfaces* surfaces) const;
+                                const std::array<bool, kNumLegs>& contacts, const ContactSurfaces* surfaces,
+                                const InertialLoad* load = nullptr) const;
 
   const RobotModel& model_;
   StaticsParams params_;

@@ -14,6 +14,7 @@
 /// Jacobians and their derivatives (second-order kinematics), the derivative of G(q, g_b), and of the ground
 /// frame (n, t1, t2) with respect to g_b. All are analytical.
 
+#include "latentctl/dynamics.hpp"
 #include "latentctl/feasible_region.hpp"
 #include "latentctl/statics.hpp"
 
@@ -24,6 +25,8 @@ struct StateGradient {
   Eigen::VectorXd q;        ///< d/dq (nq): through the kinematics, and through the CoM when it comes from q
   Eigen::Vector3d g_b;      ///< d/dg_b [per m/s^2]
   Eigen::Vector3d com;      ///< d/dc: the CoM of the balance (base frame) moved alone, G(q) unchanged [per m]
+  /// d/dv and d/da (6 + nq each) of a moving state (CheckOptions::motion); empty at rest.
+  Eigen::VectorXd v, a;
   /// The quantity is not differentiable here, or may not be: the derivative differs between optimal
   /// solutions of the LP (primal or dual: a change of active set; a merely degenerate LP, such as the four
   /// pyramid faces meeting at a foot on its cone's axis, is not flagged when every optimum gives the same
@@ -32,7 +35,7 @@ struct StateGradient {
   /// NaN where there is no gradient at all (depth or margin -inf, a failed solve).
   bool degenerate = true;
 
-  static StateGradient nan(int nq);
+  static StateGradient nan(int nq, bool moving = false);
 };
 
 /// The optimum of the depth LP in the full variables, as solveLinearised found it.
@@ -46,13 +49,16 @@ struct DepthSolution {
 };
 
 /// Gradient of the depth [N per unit of theta] at the solution `sol` of `problem` (built at `data`, g_b).
-/// `com_from_q`: the CoM of the balance is data.com computed from q (adds J_com^T d/dc to d/dq).
+/// `com_from_q`: the CoM of the balance is data.com computed from q (adds J_com^T d/dc to d/dq). `load`: the
+/// derivatives of a moving state's inertial load (rnea with g = 0) the problem was built with; nullptr: at rest.
 StateGradient depthGradient(const RobotModel& model, const KinematicsData& data, const StaticsProblem& problem,
-                            const Eigen::Vector3d& g_b, const DepthSolution& sol, bool com_from_q);
+                            const Eigen::Vector3d& g_b, const DepthSolution& sol, bool com_from_q,
+                            const RneaDerivatives* load = nullptr);
 
 /// Gradient of region.margin [m per unit of theta]; `problem` is the com_free problem the region was
 /// computed from (its vertices' lifted solutions are region.lifted).
 StateGradient marginGradient(const RobotModel& model, const KinematicsData& data, const StaticsProblem& problem,
-                             const Eigen::Vector3d& g_b, const FeasibleRegion& region, bool com_from_q);
+                             const Eigen::Vector3d& g_b, const FeasibleRegion& region, bool com_from_q,
+                             const RneaDerivatives* load = nullptr);
 
 }  // namespace latentctl

@@ -8,6 +8,10 @@
 ///   F lambda_i >= 0                            friction pyramid (k rows)    addFrictionPyramid
 ///   |G - sum_i J_i^T lambda_i| <= tau_max      actuation (2 nq rows)        addTorqueLimits
 ///
+/// A moving state (dynamic feasibility) adds its inertial load, the generalised force d = M(q) a + C(q, v) v
+/// (InertialLoad): the balance rows' right-hand sides gain its base rows (sum lambda = d_f - m g_b, the
+/// moment likewise) and the joints must supply G + d_j; at rest d = 0 and the problem is the static one.
+///
 /// The exact friction cone ||lambda_t|| <= mu lambda_n is not linear; it is described by the ground frame
 /// and mu, and only the Ipopt backend imposes it (in place of the pyramid rows).
 /// Variables: x = [lambda of each contact foot (3 per foot, foot order LF, LH, RF, RH)], optionally
@@ -73,6 +77,15 @@ GroundFrame surfaceFrame(const Eigen::Vector3d& n);
 using PyramidFaces = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::ColMajor, kMaxConeEdges, 3>;
 PyramidFaces pyramidFaces(const GroundFrame& frame, double mu, int k);
 
+/// The inertial side of a moving state's balance (docs/oracle.md, "Dynamic feasibility"): the generalised force
+/// d = rnea(q, v, a, 0) = M(q) a + C(q, v) v (6 + nq) that contacts and motors supply besides gravity, and, for
+/// the acceleration region, its slope in two free variables appended to x: d(x) = force + slope * x.tail(2).
+struct InertialLoad {
+  Eigen::VectorXd force;                           ///< (6 + nq): base force [N] and moment [N m], joint torques [N m]
+  Eigen::Matrix<double, Eigen::Dynamic, 2> slope;  ///< (6 + nq) x 2 per unit of the free variables; empty: none
+  bool freeVariables() const { return slope.rows() > 0; }
+};
+
 enum class RowKind : unsigned char { kFriction, kTorque };
 
 /// Linear part of the problem: A_eq x = b_eq, A_in x <= b_in.
@@ -80,6 +93,8 @@ struct StaticsProblem {
   int num_contacts = 0;
   std::array<int, kNumLegs> block{};  ///< variable block of each foot (-1: not in contact)
   bool com_free = false;              ///< two CoM-offset variables appended
+  /// Two variables appended on which the inertial load depends (InertialLoad::slope): the acceleration region.
+  bool load_free = false;
   int nx = 0;
   Eigen::MatrixXd A_eq;
   Eigen::VectorXd b_eq;
@@ -98,19 +113,27 @@ struct StaticsProblem {
   std::array<double, kNumLegs> contact_friction{};
   bool custom_surfaces = false;
   bool exact_cone = false;            ///< friction rows omitted; impose ||lambda_t|| <= mu lambda_n instead
-  Eigen::VectorXd G;                  ///< gravity torques [N m]
-  Eigen::MatrixXd JT;                 ///< tau = G - JT * lambda (nq x 3 nc)
+  /// Joint torques at zero contact force [N m]: gravity's, plus the inertial load's joint rows when moving.
+  Eigen::VectorXd G;
+  Eigen::MatrixXd JT;                 ///< tau = G - JT * lambda (+ load_slope x.tail(2)) (nq x 3 nc)
+  Eigen::Matrix<double, Eigen::Dynamic, 2> load_slope;  ///< joint rows of InertialLoad::slope (nq x 2) with load_free
 
   /// Torques (nq) for forces x (the first 3 nc entries are used) [N m].
-  Eigen::VectorXd torques(const Eigen::VectorXd& x) const { return G - JT * x.head(3 * num_contacts); }
+  Eigen::VectorXd torques(const Eigen::VectorXd& x) const {
+    Eigen::VectorXd tau = G - JT * x.head(3 * num_contacts);
+    if (load_free) tau += load_slope * x.tail<2>();
+    return tau;
+  }
   /// Forces of x as a 4 x 3 array, zero rows for feet not in contact [N].
   Matrix43 forces(const Eigen::VectorXd& x) const;
 };
 
-/// Assemble the problem at a state; `data` must hold forwardKinematics and centerOfMass of q.
+/// Assemble the problem at a state; `data` must hold forwardKinematics and centerOfMass of q. `load`: the
+/// inertial load of a moving state (nullptr: at rest); its free variables exclude com_free.
 StaticsProblem buildStaticsProblem(const RobotModel& model, const KinematicsData& data, const Eigen::Vector3d& g_b,
                                    const std::array<bool, kNumLegs>& contacts, const StaticsParams& params,
-                                   bool com_free = false, const ContactSurfaces* surfaces = nullptr);
+                                   bool com_free = false, const ContactSurfaces* surfaces = nullptr,
+                                   const InertialLoad* load = nullptr);
 
 // The pieces (each fills the next rows, growing the matrices if needed).
 void addForceBalance(StaticsProblem& p, double mass, const Eigen::Vector3d& g_b);
