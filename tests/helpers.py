@@ -33,3 +33,20 @@ def random_static_states(robot: latentctl.Robot, n: int, seed: int, spread: floa
     lifted = rng.random(n) < three_contact_fraction
     contacts[np.flatnonzero(lifted), rng.integers(0, 4, size=lifted.sum())] = False
     return q, g, contacts
+
+
+def random_dynamic_states(robot: latentctl.Robot, n: int, seed: int, **static: float
+                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """n moving states (q, g_b, contacts as random_static_states; v, a (n, 6 + nq)): each state's motion is a
+    random direction scaled by a random fraction of the issue's bounds (|qd| <= 5 rad/s, |qdd| <= 50 rad/s^2,
+    base velocities <= 1 m/s and rad/s, base accelerations <= 10 m/s^2 and rad/s^2), so that both labels and
+    every size of motion are represented."""
+    q, g, contacts = random_static_states(robot, n, seed, **static)
+    rng = np.random.default_rng(seed + 2)
+    nq = robot.nq
+    v_max = np.r_[np.full(6, 1.0), np.full(nq, 5.0)]
+    a_max = np.r_[np.full(6, 10.0), np.full(nq, 50.0)]
+    scale = rng.uniform(0.0, 1.0, (n, 1)) ** 2   # most states mildly moving, a few at the bounds
+    v = rng.uniform(-1, 1, (n, 6 + nq)) * v_max * scale
+    a = rng.uniform(-1, 1, (n, 6 + nq)) * a_max * scale
+    return q, g, contacts, v, a
