@@ -69,3 +69,34 @@ def test_hpp_loads_without_the_loaders_path():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
                          env={"PATH": "/usr/bin:/bin"})
     assert out.returncode == 0, out.stderr[-2000:]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("edges", [4, 16])
+def test_dynamic_labels_agree_with_hpp_centroidal_dynamics(anymal_b, pin_b, edges):
+    """hpp's equilibrium with a CoM acceleration against our centroidal form (L_c-dot = 0, no torque limit) on
+    2,000 states: each disagreement is the reference's verdict with hpp's pyramid orientation (the state under
+    gravity g_b - cdd, normals held at -g_b/|g_b|: the shift our known-answer test proves), none at 16 edges
+    beyond that."""
+    from helpers import random_static_states
+
+    n, mu = N_STATES, 0.5
+    q, g, contacts = random_static_states(anymal_b, n, seed=76)
+    cdd = np.random.default_rng(76).uniform(-3, 3, (n, 3))
+    normals = np.repeat((-g / np.linalg.norm(g, axis=1, keepdims=True))[:, None], 4, axis=1)
+    oracle = latentctl.StabilityOracle(anymal_b, friction=mu, torque_limit=np.inf, cone_edges=edges)
+    ours = oracle.check_batch(q, g, contacts, com_acceleration=cdd)["stable"]
+    theirs, solved = hpp_labels(HPP, anymal_b, q, g, contacts, normals, mu, edges, com_acceleration=cdd)
+    assert solved.mean() > 0.97   # hpp's qpOASES LP gives up on 1.75 % of these at 16 generators (none at 4)
+    differ = np.flatnonzero((ours != theirs) & solved)
+    explained = 0
+    for i in differ:
+        axes = np.cross(normals[i], world_axes(g[i])[1])
+        shifted = g[i] - cdd[i]
+        args = (pin_b.foot_positions(q[i]), contacts[i], pin_b.center_of_mass(q[i]), pin_b.total_mass(), shifted,
+                pin_b.foot_jacobians(q[i]), pin_b.gravity_torques(q[i], shifted))
+        verdict = ref.feasibility_lp(*args, mu=mu, tau_max=np.inf, cone_edges=edges, normals=normals[i],
+                                     tangent_axes=axes)["stable"]
+        explained += verdict == theirs[i]
+    assert explained == len(differ), (explained, len(differ))
+    assert len(differ) < 0.03 * n and 0.3 < ours.mean() < 0.9, (len(differ), ours.mean())

@@ -184,14 +184,16 @@ def world_axes(g_b: np.ndarray) -> np.ndarray:
 
 
 def hpp_labels(hpp: ModuleType, robot: Any, q: np.ndarray, g_b: np.ndarray, contacts: np.ndarray,
-               normals: np.ndarray, friction: float, edges: int) -> tuple[np.ndarray, np.ndarray]:
-    """hpp-centroidal-dynamics' static-equilibrium verdicts (its robustness LP on qpOASES, stable where the
+               normals: np.ndarray, friction: float, edges: int,
+               com_acceleration: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """hpp-centroidal-dynamics' equilibrium verdicts (its robustness LP on qpOASES, stable where the
     robustness is >= 0) for states (q (N, nq), g_b (N, 3), contacts (N, 4), normals (N, 4, 3) in the base
-    frame), friction only: ((N,) bool stable, (N,) bool solved: False where its LP gave up, at its iteration
-    limit or on an error; those count as unstable)."""
+    frame), friction only; with com_acceleration (N, 3) [m/s^2, base frame] its dynamic equilibrium
+    m (cdd - g) = sum f, c x m (cdd - g) = sum p x f (no change of angular momentum): ((N,) bool stable, (N,) bool
+    solved: False where its LP gave up, at its iteration limit or on an error; those count as unstable)."""
     feet, com = robot.foot_positions(q), robot.center_of_mass(q)
     with _quiet_stdout():  # hpp prints a DEBUG line for each LP it gives up on
-        return _hpp_loop(hpp, robot, feet, com, g_b, contacts, normals, friction, edges)
+        return _hpp_loop(hpp, robot, feet, com, g_b, contacts, normals, friction, edges, com_acceleration)
 
 
 @contextlib.contextmanager
@@ -209,14 +211,18 @@ def _quiet_stdout() -> Iterator[None]:
 
 
 def _hpp_loop(hpp: ModuleType, robot: Any, feet: np.ndarray, com: np.ndarray, g_b: np.ndarray,
-              contacts: np.ndarray, normals: np.ndarray, friction: float, edges: int) -> tuple[np.ndarray, np.ndarray]:
+              contacts: np.ndarray, normals: np.ndarray, friction: float, edges: int,
+              com_acceleration: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     eq = hpp.Equilibrium("latentctl", robot.total_mass, edges, hpp.SOLVER_LP_QPOASES, True, 10, False)
     stable, solved = np.empty(len(g_b), dtype=bool), np.empty(len(g_b), dtype=bool)
     for i in range(len(g_b)):
         R, idx = world_axes(g_b[i]), np.flatnonzero(contacts[i])
         eq.setNewContacts(np.ascontiguousarray(feet[i, idx] @ R.T), np.ascontiguousarray(normals[i, idx] @ R.T),
                           friction, hpp.EquilibriumAlgorithm.EQUILIBRIUM_ALGORITHM_LP)
-        status, robustness = eq.computeEquilibriumRobustness(R @ com[i])
+        if com_acceleration is None:
+            status, robustness = eq.computeEquilibriumRobustness(R @ com[i])
+        else:
+            status, robustness = eq.computeEquilibriumRobustness(R @ com[i], R @ com_acceleration[i])
         stable[i] = status == hpp.LP_STATUS_OPTIMAL and robustness >= 0.0
         solved[i] = status not in (hpp.LP_STATUS_MAX_ITER_REACHED, hpp.LP_STATUS_ERROR, hpp.LP_STATUS_UNKNOWN)
     return stable, solved
