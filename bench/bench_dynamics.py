@@ -58,3 +58,101 @@ def test_pinocchio_loop_crba(benchmark, pin_model, dynamic_states):
     qf = _full(dynamic_states[0])
     benchmark.extra_info.update(states=len(qf))
     benchmark(lambda: [pin.crba(model, data, x) for x in qf])
+
+
+# --- dynamic feasibility beside the static oracle (issue 37: the dynamic label <= 1.5x the static one, batch;
+# the acceleration region <= 2x the feasible region) ------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def oracle(anymal_b):
+    import latentctl
+
+    return latentctl.StabilityOracle(anymal_b)
+
+
+@pytest.fixture(scope="module")
+def moving_states(anymal_b, states):
+    """The shared states with three feet down half the time, and motions of a trot's size: |qd| <= 5 rad/s,
+    |qdd| <= 20 rad/s^2, base velocities <= 1 m/s, base accelerations <= 3 m/s^2 (half of them stable)."""
+    rng, n = np.random.default_rng(2), len(states)
+    contacts = np.ones((n, 4), dtype=bool)
+    lifted = rng.random(n) < 0.5
+    contacts[np.flatnonzero(lifted), rng.integers(0, 4, size=lifted.sum())] = False
+    v = np.hstack([rng.uniform(-1, 1, (n, 6)), rng.uniform(-5, 5, (n, anymal_b.nq))])
+    a = np.hstack([rng.uniform(-3, 3, (n, 6)), rng.uniform(-20, 20, (n, anymal_b.nq))])
+    return states, contacts, v, a
+
+
+G = np.array([0.0, 0.0, -9.81])
+
+
+@pytest.mark.benchmark(group="dynamic feasibility: label (batch)")
+def test_static_label_batch(benchmark, oracle, moving_states):
+    q, contacts, _, _ = moving_states
+    benchmark.extra_info.update(states=len(q))
+    benchmark(oracle.check_batch, q, G, contacts, forces=False, depth=False)
+
+
+@pytest.mark.benchmark(group="dynamic feasibility: label (batch)")
+def test_dynamic_label_batch(benchmark, oracle, moving_states):
+    q, contacts, v, a = moving_states
+    benchmark.extra_info.update(states=len(q), ratio_to="test_static_label_batch")
+    benchmark(oracle.check_batch, q, G, contacts, forces=False, depth=False, v=v, a=a)
+
+
+@pytest.mark.benchmark(group="dynamic feasibility: depth and gradient (batch)")
+def test_static_depth_gradient_batch(benchmark, oracle, moving_states):
+    q, contacts, _, _ = moving_states
+    benchmark.extra_info.update(states=len(q))
+    benchmark(oracle.check_batch, q, G, contacts, forces=False, gradient=True)
+
+
+@pytest.mark.benchmark(group="dynamic feasibility: depth and gradient (batch)")
+def test_dynamic_depth_gradient_batch(benchmark, oracle, moving_states):
+    q, contacts, v, a = moving_states
+    benchmark.extra_info.update(states=len(q), ratio_to="test_static_depth_gradient_batch")
+    benchmark(oracle.check_batch, q, G, contacts, forces=False, gradient=True, v=v, a=a)
+
+
+REGION_STATES = 100
+
+
+@pytest.mark.benchmark(group="dynamic feasibility: region")
+def test_feasible_region(benchmark, oracle, moving_states):
+    q = moving_states[0][:REGION_STATES]
+    benchmark.extra_info.update(states=len(q))
+    benchmark(lambda: [oracle.feasible_region(x, G, np.ones(4, dtype=bool)) for x in q])
+
+
+@pytest.mark.benchmark(group="dynamic feasibility: region")
+def test_acceleration_region(benchmark, oracle, moving_states):
+    q = moving_states[0][:REGION_STATES]
+    benchmark.extra_info.update(states=len(q), ratio_to="test_feasible_region")
+    benchmark(lambda: [oracle.acceleration_region(x, G, np.ones(4, dtype=bool)) for x in q])
+
+
+@pytest.mark.benchmark(group="dynamic feasibility: peer (single query, friction only)")
+def test_dynamic_label_single_ours(benchmark, anymal_b, moving_states):
+    import latentctl
+
+    q, contacts, _, _ = moving_states
+    cdd = np.random.default_rng(3).uniform(-3, 3, (len(q), 3))
+    friction_only = latentctl.StabilityOracle(anymal_b, torque_limit=np.inf, cone_edges=16)
+    benchmark.extra_info.update(states=len(q))
+    benchmark(lambda: [friction_only.check(q[i], G, contacts[i], com_acceleration=cdd[i], forces=False)["stable"]
+                       for i in range(len(q))])
+
+
+@pytest.mark.benchmark(group="dynamic feasibility: peer (single query, friction only)")
+def test_dynamic_label_single_hpp(benchmark, anymal_b, moving_states):
+    from latentctl.timing.solvers import hpp_labels, load_hpp
+
+    hpp = load_hpp()
+    if hpp is None:
+        pytest.skip("hpp-centroidal-dynamics is the optional [peers] extra")
+    q, contacts, _, _ = moving_states
+    cdd = np.random.default_rng(3).uniform(-3, 3, (len(q), 3))
+    normals = np.tile(-G / 9.81, (len(q), 4, 1))
+    benchmark.extra_info.update(states=len(q), ratio_to="test_dynamic_label_single_ours")
+    benchmark.pedantic(hpp_labels, args=(hpp, anymal_b, q, np.tile(G, (len(q), 1)), contacts, normals, 0.5, 16),
+                       kwargs=dict(com_acceleration=cdd), rounds=1, iterations=1)

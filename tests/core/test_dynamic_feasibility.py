@@ -269,3 +269,30 @@ def test_batch_equals_single_calls(anymal_b):
     # one motion broadcast to every state
     shared = oracle.check_batch(q, g, contacts, v=v[0], a=a[0])
     assert shared["depth"][3] == oracle.check(q[3], g[3], contacts[3], v=v[0], a=a[0])["depth"]
+
+
+@pytest.mark.parametrize("quantity", ["depth", "margin"])
+def test_torch_op_backward_is_the_core_gradient_of_a_moving_state(anymal_b, quantity):
+    """The autograd op with v and a: torch's own finite differences of the forward pass against its backward
+    (with respect to q, v and a), and the values those of check_batch."""
+    import torch
+
+    from latentctl.planning.oracle_grad import oracle_quantity
+
+    oracle = latentctl.StabilityOracle(anymal_b)
+    q, g, contacts, v, a = random_dynamic_states(anymal_b, 40, seed=12, three_contact_fraction=0.0)
+    probe = oracle.check_batch(q, g, contacts, v=v, a=a, margin=True, gradient=True)
+    keep = np.flatnonzero(np.isfinite(probe["margin"]) & ~probe["depth_degenerate"] & ~probe["margin_degenerate"])[:5]
+    q, g, contacts, v, a = q[keep], g[keep], contacts[keep], v[keep], a[keep]
+    qt, vt, at = (torch.tensor(x, requires_grad=True) for x in (q, v, a))
+    gt = torch.tensor(g)
+    assert torch.autograd.gradcheck(lambda x, y, z: oracle_quantity(oracle, x, gt, contacts, quantity, v=y, a=z),
+                                    (qt, vt, at), eps=1e-6, atol=1e-5 * (100.0 if quantity == "depth" else 1.0),
+                                    rtol=1e-5)
+    value = oracle_quantity(oracle, qt, gt, contacts, quantity, a=at)   # v absent: zero
+    value.sum().backward()
+    want = oracle.check_batch(q, g, contacts, a=a, margin=quantity == "margin", gradient=True)
+    np.testing.assert_allclose(value.detach().numpy(), want[quantity], rtol=1e-12)
+    np.testing.assert_allclose(at.grad.numpy(), want[f"{quantity}_grad_a"], rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="v: expected shape"):
+        oracle_quantity(oracle, qt, gt, contacts, quantity, v=vt[:, :12])
