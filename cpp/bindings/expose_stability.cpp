@@ -324,14 +324,15 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
 }
 
 py::tuple balanceForcesBatch(const StabilityOracle& oracle, const py::handle& q_obj, const py::handle& g_obj,
-                             const py::handle& c_obj) {
+                             const py::handle& c_obj, const py::handle& v, const py::handle& a) {
   const int nq = oracle.model().nq();
   const StateBatch s = asStates(oracle.model(), q_obj, g_obj, c_obj);
+  const MotionBatch motion = asMotion(v, a, py::none(), py::none(), s, nq);
   Array forces = makeResult(s.batched, s.n, {kNumLegs, 3}), torques = makeResult(s.batched, s.n, {nq});
   double *fo = forces.mutable_data(), *to = torques.mutable_data();
   {
     py::gil_scoped_release release;  // only around the core: the results are Python objects
-    latentctl::balanceForcesBatch(oracle, stateRows(s, nq), fo, to);
+    latentctl::balanceForcesBatch(oracle, stateRows(s, nq, nullptr, &motion), fo, to);
   }
   return py::make_tuple(forces, torques);
 }
@@ -483,8 +484,10 @@ Args:
            "the labels alone; a state whose balance-only forces already hold every row is stable without the LP (its "
            "depth NaN). v, a, com_acceleration, angular_momentum_rate as in check, each one row for all or (N, ...).")
       .def("balance_forces", &balanceForcesBatch, py::arg("q"), py::arg("g_b"), py::arg("contacts"),
+           py::arg("v") = py::none(), py::arg("a") = py::none(),
            "Balance-only minimum-norm forces (pseudo-inverse of the balance equations, no cones or limits) and their "
-           "torques: ((4, 3) [N], (nq,) [N m]) for one state, ((N, 4, 3), (N, nq)) for a batch.")
+           "torques: ((4, 3) [N], (nq,) [N m]) for one state, ((N, 4, 3), (N, nq)) for a batch; with v and a (as in check), "
+           "of the balance that also holds the inertial load.")
       .def("feasible_region", [](const StabilityOracle& o, const py::handle& q, const py::handle& g, const py::handle& c,
                                  double tolerance, const py::handle& normals, const py::handle& friction) {
              const StateBatch s = asStates(o.model(), q, g, c);

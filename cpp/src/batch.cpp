@@ -87,9 +87,13 @@ void checkBatch(const StabilityOracle& oracle, const StateRows& s, const CheckOp
 
 void balanceForcesBatch(const StabilityOracle& oracle, const StateRows& s, double* forces, double* torques) {
   const int nq = oracle.model().nq();
+  const bool moving = hasMotion(s);
   forEachState(oracle.model(), s.n, [&](KinematicsData& data, long i) {
+    Motion motion;
+    if (moving) motion = motionAt(oracle.model(), s, i, dynamicsScratch(oracle.model()));
     const auto [f, t] = oracle.balanceForces(data, Eigen::Map<const Eigen::VectorXd>(s.q.row(i), nq),
-                                             Eigen::Map<const Eigen::Vector3d>(s.g_b.row(i)), s.contactsAt(i));
+                                             Eigen::Map<const Eigen::Vector3d>(s.g_b.row(i)), s.contactsAt(i),
+                                             moving ? &motion : nullptr);
     Eigen::Map<Matrix43>(forces + 12 * i) = f;
     Eigen::Map<Eigen::VectorXd>(torques + nq * i, nq) = t;
   });

@@ -110,15 +110,19 @@ void checkSize(const RobotModel& model, Eigen::Index q, Eigen::Index v, Eigen::I
     throw std::invalid_argument("v and a: expected " + std::to_string(nv) + " entries (base 6, then the joints)");
 }
 
-/// Parent -> joint rotation of joint j at angle q: placement, then the turn about the axis (Rodrigues, which
-/// any scalar type can evaluate).
+/// Parent -> joint rotation of joint j at angle q: placement, then the turn about the unit axis u by Rodrigues'
+/// formula in closed form, c I + s [u]x + (1 - c) u u^T (any scalar type can evaluate it).
 template <class S>
 Mat3<S> jointRotation(const Joint& joint, const S& q) {
   using std::cos;
   using std::sin;
-  const Eigen::Matrix3d K = skew(joint.axis);
-  const Mat3<S> turn = Mat3<S>::Identity() + K.cast<S>() * sin(q) + (K * K).cast<S>() * (S(1.0) - cos(q));
-  return joint.placement.linear().cast<S>() * turn;
+  const S s = sin(q), c = cos(q), k = S(1.0) - c;
+  const Eigen::Vector3d& u = joint.axis;
+  Mat3<S> turn;
+  turn << c + k * (u.x() * u.x()), k * (u.x() * u.y()) - s * u.z(), k * (u.x() * u.z()) + s * u.y(),
+          k * (u.y() * u.x()) + s * u.z(), c + k * (u.y() * u.y()), k * (u.y() * u.z()) - s * u.x(),
+          k * (u.z() * u.x()) - s * u.y(), k * (u.z() * u.y()) + s * u.x(), c + k * (u.z() * u.z());
+  return joint.placement.linear() * turn;
 }
 
 template <class S>
@@ -180,31 +184,27 @@ const Eigen::VectorXd& rnea(const RobotModel& model, DynamicsData& data, const E
   return data.tau;
 }
 
-RneaDerivatives rneaDerivatives(const RobotModel& model, const Eigen::Ref<const Eigen::VectorXd>& q,
-                                const Eigen::Ref<const Eigen::VectorXd>& v, const Eigen::Ref<const Eigen::VectorXd>& a,
-                                const Eigen::Vector3d& g_b) {
-  checkSize(model, q.size(), v.size(), a.size());
-  const int nq = model.nq(), nv = 6 + nq;
-  // Forward mode: one pass carries the derivatives along the nq + nv directions of (q, v); tau is affine in a,
-  // with slope M(q).
-  using Derivative = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxDerivatives, 1>;
-  using AD = Eigen::AutoDiffScalar<Derivative>;
-  const int nd = nq + nv;
-  if (nd > kMaxDerivatives) throw std::invalid_argument("rneaDerivatives: the model has too many joints");
+namespace {
+/// rneaDerivatives with derivative vectors of type D (fixed size where the count is known: no heap, SIMD).
+template <class D>
+void differentiate(const RobotModel& model, const Eigen::Ref<const Eigen::VectorXd>& q,
+                   const Eigen::Ref<const Eigen::VectorXd>& v, const Eigen::Ref<const Eigen::VectorXd>& a,
+                   const Eigen::Vector3d& g_b, RneaDerivatives& out) {
+  using AD = Eigen::AutoDiffScalar<D>;
+  const int nq = model.nq(), nv = 6 + nq, nd = nq + nv;
   VecX<AD> qd(nq), vd(nv), ad(nv), tau(nv);
   for (int i = 0; i < nq; ++i) qd[i] = AD(q[i], nd, i);
   for (int i = 0; i < nv; ++i) vd[i] = AD(v[i], nd, nq + i);
-  for (int i = 0; i < nv; ++i) ad[i] = AD(a[i], Derivative::Zero(nd));
+  for (int i = 0; i < nv; ++i) ad[i] = AD(a[i], D::Zero(nd));
   std::vector<Mat3<AD>> R(nq);
   std::vector<Vec6<AD>> V(nq + 1), A(nq + 1), F(nq + 1);
   rneaPasses<AD>(model, qd, vd, ad, g_b, R, V, A, F, tau);
-  RneaDerivatives out;
   out.tau.resize(nv);
   out.dq.resize(nv, nq);
   out.dv.resize(nv, nv);
   for (int r = 0; r < nv; ++r) {
     out.tau[r] = tau[r].value();
-    const Derivative& d = tau[r].derivatives();
+    const auto& d = tau[r].derivatives();
     if (d.size() == 0) {   // a row no input reaches (never for a connected model)
       out.dq.row(r).setZero();
       out.dv.row(r).setZero();
@@ -213,8 +213,26 @@ RneaDerivatives rneaDerivatives(const RobotModel& model, const Eigen::Ref<const 
     out.dq.row(r) = d.head(nq).transpose();
     out.dv.row(r) = d.tail(nv).transpose();
   }
-  DynamicsData data(model);
-  out.da = massMatrix(model, data, q);
+}
+
+/// The directions of a quadruped's (q, v): 12 + 18.
+constexpr int kQuadrupedDirections = 2 * kNumLegs * kJointsPerLeg + 6;
+}  // namespace
+
+RneaDerivatives rneaDerivatives(const RobotModel& model, const Eigen::Ref<const Eigen::VectorXd>& q,
+                                const Eigen::Ref<const Eigen::VectorXd>& v, const Eigen::Ref<const Eigen::VectorXd>& a,
+                                const Eigen::Vector3d& g_b) {
+  checkSize(model, q.size(), v.size(), a.size());
+  // Forward mode: one pass carries the derivatives along the nq + nv directions of (q, v); tau is affine in a,
+  // with slope M(q).
+  const int nd = 2 * model.nq() + 6;
+  if (nd > kMaxDerivatives) throw std::invalid_argument("rneaDerivatives: the model has too many joints");
+  RneaDerivatives out;
+  if (nd == kQuadrupedDirections)
+    differentiate<Eigen::Matrix<double, kQuadrupedDirections, 1>>(model, q, v, a, g_b, out);
+  else
+    differentiate<Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxDerivatives, 1>>(model, q, v, a, g_b, out);
+  out.da = massMatrix(model, dynamicsScratch(model), q);
   return out;
 }
 

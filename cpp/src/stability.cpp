@@ -264,10 +264,17 @@ FeasibleRegion StabilityOracle::feasibleRegion(KinematicsData& data, const Eigen
 
 std::pair<Matrix43, Eigen::VectorXd> StabilityOracle::balanceForces(KinematicsData& data, const Eigen::VectorXd& q,
                                                                     const Eigen::Vector3d& g_b,
-                                                                    const std::array<bool, kNumLegs>& contacts) const {
+                                                                    const std::array<bool, kNumLegs>& contacts,
+                                                                    const Motion* motion) const {
   forwardKinematics(model_, data, q);
   centerOfMass(model_, data);
-  const StaticsProblem problem = buildStaticsProblem(model_, data, g_b, contacts, params_);
+  InertialLoad load;
+  if (motion != nullptr) {
+    validateMotion(*motion, model_.nq());
+    load.force = rnea(model_, dynamicsScratch(model_), q, motion->v, motion->a, Eigen::Vector3d::Zero());
+  }
+  const StaticsProblem problem =
+      buildStaticsProblem(model_, data, g_b, contacts, params_, false, nullptr, motion != nullptr ? &load : nullptr);
   const BalanceNullspace e = eliminateBalance(problem);
   return {problem.forces(e.x0), problem.torques(e.x0)};
 }

@@ -120,7 +120,8 @@ class StabilityOracle:
         (N, 4, 3), torques (N, nq), depth, violation, status, iterations); normals (4, 3) or (N, 4, 3),
         friction (4,) or (N, 4). forces=False and depth=False: the labels alone (depth NaN where the balance-only
         forces already hold). The motion as in check, one row for all or (N, ...)."""
-    def balance_forces(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike) -> tuple[_NDArray, _NDArray]:
+    def balance_forces(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, v: ArrayLike | None = None,
+                       a: ArrayLike | None = None) -> tuple[_NDArray, _NDArray]:
         """Balance-only minimum-norm forces ((4, 3) or (N, 4, 3) [N]) and their torques ((nq,) or (N, nq))."""
     def feasible_region(self, q: ArrayLike, g_b: ArrayLike, contacts: ArrayLike, tolerance: float = 1e-4,
                         normals: ArrayLike | None = None, friction: ArrayLike | None = None) -> dict:

@@ -350,3 +350,36 @@ def test_flat_configs_keep_their_fingerprint(small):
     """The terrain fields enter dataset.json only when set: a flat dataset's fingerprint is unchanged."""
     assert "step_height" not in small.config and "slope" not in small.config
     assert not make_config().terrain and "slope" not in make_config().to_dict()
+
+
+def test_dynamic_preset_labels_moving_states_with_the_dynamic_oracle(tmp_path):
+    """Issue 37: the `dynamic` preset's states carry v and a within its documented bounds, labelled (and their
+    forces distributed) by the dynamic oracle, with the label the same pose has at rest beside it;
+    reproducible over workers, and datasets at rest keep their fingerprints."""
+    from latentctl.data.config import DYNAMIC_FIELDS, PRESETS
+
+    ds = generate(make_config("dynamic", n=240, shard_size=120), tmp_path / "d", workers=1, progress=False)
+    assert ds.dynamic and not ds.terrain
+    bounds = PRESETS["dynamic"]
+    c = ds.columns()
+    v, a = c["v"], c["a"]
+    assert v.shape == a.shape == (240, 18)
+    for block, bound in ((v[:, :6], bounds["base_velocity"]), (v[:, 6:], bounds["joint_velocity"]),
+                         (a[:, :3], bounds["base_acceleration"]), (a[:, 3:6], bounds["base_angular_acceleration"]),
+                         (a[:, 6:], bounds["joint_acceleration"])):
+        assert np.abs(block).max() <= bound and np.abs(block).max() > 0.9 * bound
+    oracle = ds.oracle()
+    got = oracle.check_batch(c["q"], c["g_b"], c["contacts"], v=v, a=a)
+    np.testing.assert_array_equal(got["stable"], c["stable"])
+    np.testing.assert_array_equal(got["depth"], c["depth"])
+    np.testing.assert_array_equal(got["torques"], c["tau"])
+    forces_bal, _ = oracle.balance_forces(c["q"], c["g_b"], c["contacts"], v=v, a=a)
+    np.testing.assert_array_equal(forces_bal.reshape(-1, 12), c["forces_bal"])
+    at_rest = oracle.check_batch(c["q"], c["g_b"], c["contacts"])["stable"]
+    np.testing.assert_array_equal(at_rest, c["stable_at_rest"])
+    assert 0.05 < (at_rest != c["stable"]).mean() < 0.5   # the motion decides labels
+    again = generate(make_config("dynamic", n=240, shard_size=120), tmp_path / "d2", workers=2, progress=False)
+    assert _bytes(again.path) == _bytes(ds.path)
+    assert not any(k in make_config().to_dict() for k in DYNAMIC_FIELDS) and not make_config().dynamic
+    with pytest.raises(ValueError, match="joint_acceleration must be in"):
+        make_config(joint_acceleration=-1.0)

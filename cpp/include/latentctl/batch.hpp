@@ -77,7 +77,8 @@ struct CheckRows {
 void checkBatch(const StabilityOracle& oracle, const StateRows& states, const CheckOptions& options,
                 const CheckRows& out);
 
-/// StabilityOracle::balanceForces of every state: forces (12 per row) [N], torques (nq per row) [N m].
+/// StabilityOracle::balanceForces of every state (with its motion, when the rows carry one): forces (12 per
+/// row) [N], torques (nq per row) [N m].
 void balanceForcesBatch(const StabilityOracle& oracle, const StateRows& states, double* forces, double* torques);
 
 /// Signed distance [m] of each CoM's projection along gravity to its support polygon shrunk by `shrink`

@@ -103,10 +103,12 @@ class StabilityOracle {
                                     double tolerance = 1e-4, const ContactSurfaces* surfaces = nullptr) const;
 
   /// Balance-only minimum-norm forces lambda_bal (the pseudo-inverse solution of the two balance equations,
-  /// ignoring cones and limits) [N] and their torques tau_bal = G - sum J^T lambda_bal [N m].
+  /// ignoring cones and limits) [N] and their torques tau_bal = G - sum J^T lambda_bal [N m]; with a motion,
+  /// of the balance holding its inertial load too (G then includes the load's joint rows).
   std::pair<Matrix43, Eigen::VectorXd> balanceForces(KinematicsData& data, const Eigen::VectorXd& q,
                                                      const Eigen::Vector3d& g_b,
-                                                     const std::array<bool, kNumLegs>& contacts) const;
+                                                     const std::array<bool, kNumLegs>& contacts,
+                                                     const Motion* motion = nullptr) const;
 
  private:
   /// The problem of the feasible region: the pyramid, with the CoM offset along the ground tangents free.

@@ -41,9 +41,15 @@ class GenerationConfig:
     torque_limit: float | None = None       #: |tau| limit of the oracle [N m] (half the smallest URDF effort: ANYmal B 40)
     cone_edges: int = 4                     #: edges of the friction pyramid inscribed in the cone
     com_iterations: int = 3                 #: fixed-point passes placing the CoM (it moves with q)
-    preset: str = "paper"                   #: "paper", "actuation" or "terrain" (see PRESETS)
+    preset: str = "paper"                   #: "paper", "actuation", "terrain" or "dynamic" (see PRESETS)
     step_height: float = 0.0                #: terrain: each foot's ground raised by uniform [0, step_height] [m]
     slope: float = 0.0                      #: terrain: each contact's surface tilted by up to this, any direction [rad]
+    # a moving state (the `dynamic` preset): each component of v and a uniform +- its bound
+    base_velocity: float = 0.0              #: dynamic: base linear [m/s] and angular [rad/s] velocity bound
+    base_acceleration: float = 0.0          #: dynamic: base linear acceleration bound [m/s^2]
+    base_angular_acceleration: float = 0.0  #: dynamic: base angular acceleration bound [rad/s^2]
+    joint_velocity: float = 0.0             #: dynamic: joint rate bound [rad/s]
+    joint_acceleration: float = 0.0         #: dynamic: joint acceleration bound [rad/s^2]
     # a user's URDF (absent from dataset.json when unset, so bundled robots keep their fingerprints)
     srdf: str | None = None                 #: a URDF's SRDF (standing pose, disabled collision pairs)
     feet: tuple[str, ...] | None = None     #: a URDF's foot links, LF, LH, RF, RH (None: found by name)
@@ -78,6 +84,8 @@ class GenerationConfig:
             (self.test_size is None or 0 <= self.test_size <= self.n, "test_size must be in [0, n]"),
             (0.0 <= self.step_height <= 0.3, f"step_height must be in [0, 0.3] m, got {self.step_height}"),
             (0.0 <= self.slope <= 0.6, f"slope must be in [0, 0.6] rad, got {self.slope}"),
+            *[(0.0 <= getattr(self, k) <= bound, f"{k} must be in [0, {bound}], got {getattr(self, k)}")
+              for k, bound in DYNAMIC_BOUNDS.items()],
         ]
         for ok, message in checks:
             if not ok:
@@ -97,7 +105,12 @@ class GenerationConfig:
     @property
     def terrain(self) -> bool:
         """Feet on uneven ground: the states carry per-contact surface normals and friction."""
-        return self.step_height > 0.0 or self.slope > 0.0
+        return is_terrain(dataclasses.asdict(self))
+
+    @property
+    def dynamic(self) -> bool:
+        """Moving states: they carry a generalised velocity v and acceleration a, labelled by the dynamic oracle."""
+        return is_dynamic(dataclasses.asdict(self))
 
     def robot_spec(self) -> dict[str, Any]:
         """The robot's loading arguments: `load_robot(**spec)` (`robot_from`)."""
@@ -107,7 +120,7 @@ class GenerationConfig:
         """The parameters, as dataset.json records them. The terrain and user-URDF fields appear only when set,
         so a flat dataset of a bundled robot keeps the fingerprint it had before they existed."""
         values = dataclasses.asdict(self)
-        return {k: v for k, v in values.items() if not (k in TERRAIN_FIELDS and v == 0.0)
+        return {k: v for k, v in values.items() if not (k in TERRAIN_FIELDS + DYNAMIC_FIELDS and v == 0.0)
                 and not (k in ROBOT_FILE_FIELDS and v is None)}
 
     @classmethod
@@ -125,6 +138,24 @@ class GenerationConfig:
 
 #: The fields of uneven ground, absent from dataset.json (and the fingerprint) at their flat default 0
 TERRAIN_FIELDS = ("step_height", "slope")
+
+#: The bounds of a moving state's motion (GenerationConfig), each absent from dataset.json (and the fingerprint) at
+#: 0: a dataset at rest keeps its bytes. The upper end of each: a physical motion of a legged robot.
+DYNAMIC_BOUNDS: dict[str, float] = {"base_velocity": 10.0, "base_acceleration": 50.0,
+                                    "base_angular_acceleration": 100.0, "joint_velocity": 50.0,
+                                    "joint_acceleration": 1000.0}
+DYNAMIC_FIELDS = tuple(DYNAMIC_BOUNDS)
+
+
+def is_terrain(config: dict[str, Any]) -> bool:
+    """A generation config (GenerationConfig's dict or dataset.json's) of feet on uneven ground."""
+    return any(config.get(k, 0.0) > 0.0 for k in TERRAIN_FIELDS)
+
+
+def is_dynamic(config: dict[str, Any]) -> bool:
+    """A generation config of moving states (the v and a columns)."""
+    return any(config.get(k, 0.0) > 0.0 for k in DYNAMIC_FIELDS)
+
 
 #: The fields of a user's URDF, absent from dataset.json (and the fingerprint) when unset
 ROBOT_FILE_FIELDS = ("srdf", "feet", "standing")
@@ -192,6 +223,11 @@ PRESETS: dict[str, dict[str, Any]] = {
     "actuation": {"torque_limit": 20.0, "base_height_range": (-0.12, 0.03)},
     # uneven ground: footholds on steps up to 8 cm, each contact on a surface tilted by up to 30 degrees
     "terrain": {"step_height": 0.08, "slope": 0.5236},
+    # moving states, sized for a trot (the anchor of the dynamic gaits: 1.4 Hz, duty 0.65, up to about 1 m/s):
+    # the base bobbing +-1 cm at the step rate 2.8 Hz accelerates by (2 pi 2.8)^2 0.01 = 3.1 m/s^2, pitching and
+    # rolling a few degrees by ~6 rad/s^2; swing legs reach ~5 rad/s and turn around within ~0.15 s (30 rad/s^2)
+    "dynamic": {"base_velocity": 1.0, "base_acceleration": 3.0, "base_angular_acceleration": 6.0,
+                "joint_velocity": 5.0, "joint_acceleration": 30.0},
 }
 
 

@@ -21,6 +21,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from latentctl.data.config import is_dynamic, is_terrain
 from latentctl.io import atomic_path
 
 if TYPE_CHECKING:
@@ -67,13 +68,22 @@ TERRAIN_COLUMNS: dict[str, tuple[int, pa.DataType]] = {
 }
 
 
-def columns_of(terrain: bool) -> dict[str, tuple[int, pa.DataType]]:
-    return {**COLUMNS, **TERRAIN_COLUMNS} if terrain else COLUMNS
+#: The extra columns of a dynamic dataset: each state's generalised velocity v = (v_b, w_b, qd) and acceleration
+#: a = (a_b, wd_b, qdd), base frame (docs/oracle.md, "Dynamic feasibility") [m/s, rad/s; m/s^2, rad/s^2]
+DYNAMIC_COLUMNS: dict[str, tuple[int, pa.DataType]] = {
+    "v": (18, pa.float64()),
+    "a": (18, pa.float64()),
+    "stable_at_rest": (0, pa.bool_()),   #: the static oracle's label of the same pose (v = a = 0)
+}
 
 
-def schema(terrain: bool = False) -> pa.Schema:
+def columns_of(terrain: bool, dynamic: bool = False) -> dict[str, tuple[int, pa.DataType]]:
+    return {**COLUMNS, **(TERRAIN_COLUMNS if terrain else {}), **(DYNAMIC_COLUMNS if dynamic else {})}
+
+
+def schema(terrain: bool = False, dynamic: bool = False) -> pa.Schema:
     return pa.schema([pa.field(name, pa.list_(t, width) if width else t)
-                      for name, (width, t) in columns_of(terrain).items()])
+                      for name, (width, t) in columns_of(terrain, dynamic).items()])
 
 
 def shard_name(k: int) -> str:
@@ -100,15 +110,15 @@ def content_sha256(table: pa.Table) -> str:
 def write_shard(path: Path, columns: dict[str, np.ndarray], meta: dict[str, Any]) -> None:
     """Write one shard atomically (a temporary file, fsync, rename), with its content's sha256 in `meta`."""
     arrays = []
-    terrain = "normals" in columns
-    for name, (width, t) in columns_of(terrain).items():
+    terrain, dynamic = "normals" in columns, "v" in columns
+    for name, (width, t) in columns_of(terrain, dynamic).items():
         values = np.asarray(columns[name])
         if width:
             flat = pa.array(values.reshape(len(values), width).ravel(), type=t)
             arrays.append(pa.FixedSizeListArray.from_arrays(flat, width))
         else:
             arrays.append(pa.array(values, type=t))
-    table = pa.Table.from_arrays(arrays, schema=schema(terrain))
+    table = pa.Table.from_arrays(arrays, schema=schema(terrain, dynamic))
     meta = {**meta, "sha256": content_sha256(table)}
     table = table.replace_schema_metadata({META_KEY: json.dumps(meta, sort_keys=True)})
     with atomic_path(path) as tmp:
@@ -122,7 +132,7 @@ class ShardProblem:
 
 
 def read_shard(path: Path, fingerprint_: str, expected_rows: int, shard: int, checksum: bool = True,
-               terrain: bool = False) -> pa.Table:
+               terrain: bool = False, dynamic: bool = False) -> pa.Table:
     """Read and validate one shard. Raises ValueError naming the shard when it is corrupt, truncated or
     belongs to another dataset. `checksum`: its content must match the sha256 it stores (False only for
     datasets written before shards carried one)."""
@@ -147,7 +157,7 @@ def read_shard(path: Path, fingerprint_: str, expected_rows: int, shard: int, ch
         raise ValueError(f"shard {name} holds shard {meta.get('shard')}, expected {shard}")
     if table.num_rows != expected_rows or meta.get("rows") != expected_rows:
         raise ValueError(f"shard {name} has {table.num_rows} rows, expected {expected_rows}")
-    if not table.schema.remove_metadata().equals(schema(terrain)):
+    if not table.schema.remove_metadata().equals(schema(terrain, dynamic)):
         raise ValueError(f"shard {name} has an unexpected schema")
     if checksum and meta.get("sha256") != content_sha256(table):
         raise ValueError(f"shard {name} is corrupt: its content does not match the sha256 it stores")
@@ -179,10 +189,10 @@ def load_metadata(path: Path) -> dict[str, Any]:
     for key, kind in (("fingerprint", str), ("config", dict), ("robot", dict)):
         if not isinstance(meta.get(key), kind):
             raise ValueError(f"'{meta_path}': '{key}' is missing or not a JSON {'string' if kind is str else 'object'}")
-    from latentctl.data.config import ROBOT_FILE_FIELDS, TERRAIN_FIELDS
+    from latentctl.data.config import DYNAMIC_FIELDS, ROBOT_FILE_FIELDS, TERRAIN_FIELDS
 
     missing = sorted({f.name for f in dataclasses.fields(GenerationConfig)} - set(meta["config"]) - set(TERRAIN_FIELDS)
-                     - set(ROBOT_FILE_FIELDS))
+                     - set(DYNAMIC_FIELDS) - set(ROBOT_FILE_FIELDS))
     if missing:
         raise ValueError(f"'{meta_path}': the config lacks {missing}")
     try:
@@ -208,7 +218,9 @@ class Dataset:
         #: shards carry a content sha256 (every dataset written since; older ones are read unverified)
         self.checksums: bool = self.metadata.get("shard_checksums") is True
         #: uneven ground: the normals and friction columns (TERRAIN_COLUMNS)
-        self.terrain: bool = self.config.get("step_height", 0.0) > 0.0 or self.config.get("slope", 0.0) > 0.0
+        self.terrain: bool = is_terrain(self.config)
+        #: moving states: the v and a columns (DYNAMIC_COLUMNS)
+        self.dynamic: bool = is_dynamic(self.config)
         self._columns: dict[str, np.ndarray] | None = None  # all columns, read once (shards never change)
 
     def robot(self) -> "latentctl.Robot":
@@ -253,7 +265,8 @@ class Dataset:
         path = self.shard_path(k)
         if not path.is_file():
             raise ValueError(f"shard {path.name} is missing (the dataset is incomplete: rerun generate to finish it)")
-        return read_shard(path, self.fingerprint, self.shard_rows(k), k, checksum=self.checksums, terrain=self.terrain)
+        return read_shard(path, self.fingerprint, self.shard_rows(k), k, checksum=self.checksums, terrain=self.terrain,
+                          dynamic=self.dynamic)
 
     def validate(self, keep_columns: bool = False) -> list[ShardProblem]:
         """Problems of every shard (empty when the dataset is complete and intact). keep_columns: when there
@@ -274,7 +287,7 @@ class Dataset:
 
     def _numpy_columns(self, table: pa.Table) -> dict[str, np.ndarray]:
         columns = {}
-        for name, (width, _) in columns_of(self.terrain).items():
+        for name, (width, _) in columns_of(self.terrain, self.dynamic).items():
             col = table.column(name).combine_chunks()
             columns[name] = np.asarray(col.flatten()).reshape(-1, width) if width else np.asarray(col)
         return columns

@@ -107,6 +107,13 @@ class ShardSampler:
             tilt, azimuth = rng.uniform(0.0, c.slope, size=(m, 4)), rng.uniform(0.0, 2 * np.pi, size=(m, 4))
             cand["normals_w"] = np.stack([np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth),
                                           np.cos(tilt)], axis=2)  # (m, 4, 3) in the world
+        if c.dynamic:  # drawn last: datasets at rest keep their random stream
+            nq = self.robot.nq
+            v_max = np.r_[np.full(6, c.base_velocity), np.full(nq, c.joint_velocity)]
+            a_max = np.r_[np.full(3, c.base_acceleration), np.full(3, c.base_angular_acceleration),
+                          np.full(nq, c.joint_acceleration)]
+            cand["v"] = rng.uniform(-1.0, 1.0, size=(m, 6 + nq)) * v_max
+            cand["a"] = rng.uniform(-1.0, 1.0, size=(m, 6 + nq)) * a_max
         return cand
 
     def _solve_pose(self, cand: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -167,8 +174,11 @@ class ShardSampler:
             R = _rotation(np.array([s["roll"] for s in states]), np.array([s["pitch"] for s in states]))
             normals_b = np.einsum("nji,nkj->nki", R, np.stack([s["normals_w"] for s in states]))
             surfaces = {"normals": normals_b, "friction": np.full((len(states), 4), self.config.friction)}
-        res = self.oracle.check_batch(q, g_b, contacts, margin=True, **surfaces)
-        forces_bal, tau_bal = self.oracle.balance_forces(q, g_b, contacts)
+        motion: dict[str, np.ndarray] = {}
+        if self.config.dynamic:  # the dynamic oracle: the balance holds the inertial load M a + C v too
+            motion = {k: np.stack([s[k] for s in states]) for k in ("v", "a")}
+        res = self.oracle.check_batch(q, g_b, contacts, margin=True, **surfaces, **motion)
+        forces_bal, tau_bal = self.oracle.balance_forces(q, g_b, contacts, **motion)
         return {
             "index": indices,
             "stance": stance,
@@ -195,6 +205,9 @@ class ShardSampler:
             "test": np.isin(indices, self.test_indices),
             **({"normals": surfaces["normals"].reshape(len(states), 12), "friction": surfaces["friction"]}
                if surfaces else {}),
+            **motion,
+            **({"stable_at_rest": self.oracle.check_batch(q, g_b, contacts, forces=False, depth=False,
+                                                          **surfaces)["stable"]} if motion else {}),
         }
 
 
@@ -286,7 +299,8 @@ def _generate(config: GenerationConfig, out: Path, workers: int, progress: bool,
         path = dataset.shard_path(k)
         if path.is_file():
             try:
-                read_shard(path, fp, dataset.shard_rows(k), k, checksum=dataset.checksums, terrain=dataset.terrain)
+                read_shard(path, fp, dataset.shard_rows(k), k, checksum=dataset.checksums, terrain=dataset.terrain,
+                           dynamic=dataset.dynamic)
                 continue
             except ValueError as e:
                 log(f"regenerating {path.name}: {e}")

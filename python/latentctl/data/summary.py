@@ -1,5 +1,6 @@
 """The summary of a dataset (`latentctl inspect`, summary.json): counts and stable fractions per stance,
-rejections by reason, the fraction of labels the torque limits decide."""
+rejections by reason, the fraction of labels the torque limits decide; of moving states, the fraction the motion
+decides."""
 
 from __future__ import annotations
 
@@ -37,6 +38,10 @@ def summarise(dataset: Dataset) -> dict[str, Any]:
             "torque_decided_fraction": float(decided[m].mean()) if m.any() else float("nan"),
         })
     attempts = len(stable) + sum(rejections.values())
+    moving = {}
+    if dataset.dynamic:  # what the motion does: the labels the same poses would have at rest
+        moving = {"stable_at_rest_fraction": float(cols["stable_at_rest"].mean()),
+                  "motion_decided_fraction": float((cols["stable_at_rest"] != stable).mean())}
     return {
         "states": int(len(stable)),
         "train": int((~cols["test"]).sum()),
@@ -47,6 +52,7 @@ def summarise(dataset: Dataset) -> dict[str, Any]:
         "rejections": rejections,
         "acceptance_rate": float(len(stable) / attempts) if attempts else float("nan"),
         "per_stance": per_stance,
+        **moving,
     }
 
 
@@ -59,6 +65,9 @@ def format_summary(summary: dict[str, Any]) -> str:
         + f"  (acceptance {100 * summary['acceptance_rate']:.1f} %); troubled solves {summary['troubled_solves']}",
         f"{'stance':>6s} {'swing':>6s} {'count':>7s} {'stable %':>9s} {'torque-decided %':>17s}",
     ]
+    if "motion_decided_fraction" in summary:
+        lines.insert(1, f"moving states: stable at rest {100 * summary['stable_at_rest_fraction']:.1f} %, labels the motion "
+                        f"changes {100 * summary['motion_decided_fraction']:.2f} %")
     for row in summary["per_stance"]:
         lines.append(f"{row['stance']:6d} {row['swing_foot'] or '-':>6s} {row['count']:7d} "
                      f"{100 * row['stable_fraction']:9.1f} {100 * row['torque_decided_fraction']:17.2f}")
