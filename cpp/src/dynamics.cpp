@@ -37,16 +37,6 @@ struct Inertia {
   Eigen::Vector3d h = Eigen::Vector3d::Zero();
   Eigen::Matrix3d I = Eigen::Matrix3d::Zero();
 
-  /// The momentum (m v - h x w, I w + h x v) of a body moving with V = (v, w).
-  template <class S>
-  Vec6<S> operator*(const Vec6<S>& V) const {
-    const Vec3<S> v = V.template head<3>(), w = V.template tail<3>();
-    const Vec3<S> hs = h.cast<S>();
-    Vec6<S> out;
-    out.template head<3>() = v * S(m) - hs.cross(w);
-    out.template tail<3>() = I.cast<S>() * w + hs.cross(v);
-    return out;
-  }
   Matrix6d matrix() const {
     Matrix6d M;
     M << m * Eigen::Matrix3d::Identity(), -skew(h), skew(h), I;
@@ -58,43 +48,8 @@ Inertia bodyInertia(double mass, const Eigen::Vector3d& com, const Eigen::Matrix
   return Inertia{mass, mass * com, I_origin};
 }
 
-/// V x W for motion vectors.
-template <class S>
-Vec6<S> crossMotion(const Vec6<S>& V, const Vec6<S>& W) {
-  Vec6<S> out;
-  out.template head<3>() = V.template tail<3>().cross(W.template head<3>()) + V.template head<3>().cross(W.template tail<3>());
-  out.template tail<3>() = V.template tail<3>().cross(W.template tail<3>());
-  return out;
-}
-
-/// V x* F for a force F = (f, n).
-template <class S>
-Vec6<S> crossForce(const Vec6<S>& V, const Vec6<S>& F) {
-  Vec6<S> out;
-  out.template head<3>() = V.template tail<3>().cross(F.template head<3>());
-  out.template tail<3>() = V.template tail<3>().cross(F.template tail<3>()) + V.template head<3>().cross(F.template head<3>());
-  return out;
-}
-
-/// A motion vector of the parent's frame in the child's (E: child axes in the parent, r: child origin).
-template <class S>
-Vec6<S> motionToChild(const Mat3<S>& E, const Eigen::Vector3d& r, const Vec6<S>& V) {
-  Vec6<S> out;
-  out.template head<3>() = E.transpose() * (V.template head<3>() + V.template tail<3>().cross(r.cast<S>()));
-  out.template tail<3>() = E.transpose() * V.template tail<3>();
-  return out;
-}
-
-/// A force of the child's frame in the parent's.
-template <class S>
-Vec6<S> forceToParent(const Mat3<S>& E, const Eigen::Vector3d& r, const Vec6<S>& F) {
-  Vec6<S> out;
-  out.template head<3>() = E * F.template head<3>();
-  out.template tail<3>() = E * F.template tail<3>() + r.cast<S>().cross(out.template head<3>());
-  return out;
-}
-
-/// The 6 x 6 matrix of motionToChild.
+/// The 6 x 6 matrix that takes a motion vector of the parent's frame to the child's (E: child axes in the
+/// parent, r: child origin).
 Matrix6d motionMatrix(const Eigen::Matrix3d& E, const Eigen::Vector3d& r) {
   Matrix6d X = Matrix6d::Zero();
   X.topLeftCorner<3, 3>() = E.transpose();
@@ -122,14 +77,27 @@ Mat3<S> jointRotation(const Joint& joint, const S& q) {
   turn << c + k * (u.x() * u.x()), k * (u.x() * u.y()) - s * u.z(), k * (u.x() * u.z()) + s * u.y(),
           k * (u.y() * u.x()) + s * u.z(), c + k * (u.y() * u.y()), k * (u.y() * u.z()) - s * u.x(),
           k * (u.z() * u.x()) - s * u.y(), k * (u.z() * u.y()) + s * u.x(), c + k * (u.z() * u.z());
-  return joint.placement.linear() * turn;
+  return joint.placement.linear() * turn;   // double times S
 }
 
+/// A revolute joint's motion subspace (0, u).
+Vector6d jointMotion(const Joint& joint) {
+  Vector6d S;
+  S << Eigen::Vector3d::Zero(), joint.axis;
+  return S;
+}
+
+/// The force (f, n) = I A + V x* (I V) that moves a body of inertia I with velocity V = (vel, omega) and
+/// acceleration A = (acc, domega), with its momentum (p, L) = (m vel - h x omega, I omega + h x vel); 3-vectors
+/// throughout, which the compiler keeps in registers.
 template <class S>
-Vec6<S> jointMotion(const Joint& joint) {
-  Vec6<S> out;
-  out << S(0.0), S(0.0), S(0.0), S(joint.axis.x()), S(joint.axis.y()), S(joint.axis.z());
-  return out;
+Vec6<S> bodyForce(const Inertia& I, const Vec3<S>& vel, const Vec3<S>& omega, const Vec3<S>& acc, const Vec3<S>& domega) {
+  const Vec3<S> h = I.h.template cast<S>();
+  const Vec3<S> p = vel * I.m - h.cross(omega);
+  const Vec3<S> L = I.I * omega + h.cross(vel);   // double times S: no derivative arithmetic on constants
+  Vec6<S> F;
+  F << acc * I.m - h.cross(domega) + omega.cross(p), I.I * domega + h.cross(acc) + omega.cross(L) + vel.cross(p);
+  return F;
 }
 
 /// The recursive Newton-Euler passes for any scalar type (double, or forward-mode derivatives): tau (6 + nq).
@@ -144,23 +112,32 @@ void rneaPasses(const RobotModel& model, const Q& q, const V6& v, const A6& a, c
   V[0] = v.template head<6>();
   A[0] = a.template head<6>();
   A[0].template head<3>() -= g_b.cast<S>();
-  const Inertia base = bodyInertia(model.baseMass(), model.baseCom(), model.baseInertia());
-  F[0] = base * A[0] + crossForce<S>(V[0], base * V[0]);
+  F[0] = bodyForce<S>(bodyInertia(model.baseMass(), model.baseCom(), model.baseInertia()), V[0].template head<3>(),
+                      V[0].template tail<3>(), A[0].template head<3>(), A[0].template tail<3>());
   for (int j = 0; j < nq; ++j) {   // parents precede children
     const Joint& joint = model.joints()[j];
     const int parent = joint.parent + 1, body = j + 1;
-    const Vec6<S> S_j = jointMotion<S>(joint);
-    const Vec6<S> vj = S_j * v[6 + j];
-    const Eigen::Vector3d& r = joint.placement.translation();
-    V[body] = motionToChild<S>(R[j], r, V[parent]) + vj;
-    A[body] = motionToChild<S>(R[j], r, A[parent]) + S_j * a[6 + j] + crossMotion<S>(V[body], vj);
-    const Inertia I = bodyInertia(joint.mass, joint.com, joint.inertia);
-    F[body] = I * A[body] + crossForce<S>(V[body], I * V[body]);
+    // The parent's motion moved into this body's frame, plus the joint's turn about u: its motion subspace is
+    // (0, u), and V x (0, w) = (v x w, omega x w).
+    const Mat3<S> Et = R[j].transpose();
+    const Vec3<S> r = joint.placement.translation().template cast<S>();
+    const Vec3<S> wp = V[parent].template tail<3>(), dwp = A[parent].template tail<3>();
+    const Vec3<S> turn = joint.axis * v[6 + j];
+    const Vec3<S> omega = Et * wp + turn;
+    const Vec3<S> vel = Et * (V[parent].template head<3>() + wp.cross(r));
+    const Vec3<S> domega = Et * dwp + joint.axis * a[6 + j] + omega.cross(turn);
+    const Vec3<S> acc = Et * (A[parent].template head<3>() + dwp.cross(r)) + vel.cross(turn);
+    V[body] << vel, omega;
+    A[body] << acc, domega;
+    F[body] = bodyForce<S>(bodyInertia(joint.mass, joint.com, joint.inertia), vel, omega, acc, domega);
   }
-  for (int j = nq - 1; j >= 0; --j) {
+  for (int j = nq - 1; j >= 0; --j) {   // children's forces to their parents: (E f, E n + r x E f)
     const Joint& joint = model.joints()[j];
     tau[6 + j] = joint.axis.cast<S>().dot(F[j + 1].template tail<3>());
-    F[joint.parent + 1] += forceToParent<S>(R[j], joint.placement.translation(), F[j + 1]);
+    const Vec3<S> f = R[j] * F[j + 1].template head<3>();
+    const Vec3<S> n = R[j] * F[j + 1].template tail<3>() + joint.placement.translation().template cast<S>().cross(f);
+    F[joint.parent + 1].template head<3>() += f;
+    F[joint.parent + 1].template tail<3>() += n;
   }
   tau.template head<6>() = F[0];
 }
@@ -258,7 +235,7 @@ Eigen::MatrixXd massMatrix(const RobotModel& model, DynamicsData& data, const Ei
   Eigen::MatrixXd M = Eigen::MatrixXd::Zero(nv, nv);
   M.topLeftCorner<6, 6>() = Ic[0];
   for (int j = 0; j < nq; ++j) {
-    Vector6d F = Ic[j + 1] * jointMotion<double>(model.joints()[j]);   // the force that accelerates joint j alone
+    Vector6d F = Ic[j + 1] * jointMotion(model.joints()[j]);   // the force that accelerates joint j alone
     M(6 + j, 6 + j) = model.joints()[j].axis.dot(F.tail<3>());
     int k = j;
     while (true) {   // up the ancestors: their columns feel the same force, moved to their frames
