@@ -59,7 +59,8 @@ def summarise(dataset: Dataset) -> dict[str, Any]:
 def format_summary(summary: dict[str, Any]) -> str:
     lines = [
         f"{summary['states']} states ({summary['train']} train / {summary['test']} test), "
-        f"stable {100 * summary['stable_fraction']:.1f} %, labels decided by the torque limits "
+        f"stable {100 * summary['stable_fraction']:.1f} %, labels decided by the torque limits"
+        f"{' and the motion' if 'motion_decided_fraction' in summary else ''} "
         f"(differ from the support-polygon test) {100 * summary['torque_decided_fraction']:.2f} %",
         "rejected: " + ", ".join(f"{k} {v}" for k, v in summary["rejections"].items())
         + f"  (acceptance {100 * summary['acceptance_rate']:.1f} %); troubled solves {summary['troubled_solves']}",
