@@ -296,3 +296,22 @@ def test_torch_op_backward_is_the_core_gradient_of_a_moving_state(anymal_b, quan
     np.testing.assert_allclose(at.grad.numpy(), want[f"{quantity}_grad_a"], rtol=1e-12, atol=1e-12)
     with pytest.raises(ValueError, match="v: expected shape"):
         oracle_quantity(oracle, qt, gt, contacts, quantity, v=vt[:, :12])
+
+
+def test_moving_states_on_uneven_ground_use_each_contacts_surface(anymal_b):
+    """Per-contact normals and friction carry over: a base translation on tilted surfaces is the static check
+    under g_b - a_b on the same surfaces, and the batch equals single calls."""
+    oracle = latentctl.StabilityOracle(anymal_b)
+    q, g, contacts = random_static_states(anymal_b, 100, seed=13)
+    rng = np.random.default_rng(13)
+    normals = rng.normal(size=(100, 4, 3)) * 0.3 + np.array([0.0, 0.0, 1.0])
+    normals /= np.linalg.norm(normals, axis=2, keepdims=True)
+    friction = rng.uniform(0.3, 0.9, (100, 4))
+    a = np.zeros((100, 6 + anymal_b.nq))
+    a[:, :3] = rng.uniform(-3, 3, (100, 3))
+    moving = oracle.check_batch(q, g, contacts, a=a, normals=normals, friction=friction)
+    shifted = oracle.check_batch(q, g - a[:, :3], contacts, normals=normals, friction=friction)
+    np.testing.assert_array_equal(moving["stable"], shifted["stable"])
+    np.testing.assert_allclose(moving["depth"], shifted["depth"], atol=1e-9)
+    one = oracle.check(q[7], g[7], contacts[7], a=a[7], normals=normals[7], friction=friction[7])
+    assert one["depth"] == moving["depth"][7]

@@ -16,7 +16,7 @@ from reference.pinocchio_ref import PinocchioReference
 
 G0 = np.array([0.0, 0.0, -9.81])
 ALL = np.ones(4, dtype=bool)
-N_REFERENCE = 3000  # per robot: 6,000 states over both
+N_REFERENCE = 1500  # per robot: 3,000 states over both (the dynamic reference adds 2,400 moving ones)
 TOY_URDF = Path(__file__).resolve().parents[2] / "cpp" / "tests" / "data" / "toy_quadruped.urdf"
 
 

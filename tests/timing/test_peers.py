@@ -80,7 +80,8 @@ def test_dynamic_labels_agree_with_hpp_centroidal_dynamics(anymal_b, pin_b, edge
     beyond that."""
     from helpers import random_static_states
 
-    n, mu = N_STATES, 0.5
+    # 2,000 states at 4 generators; 1,000 at 16, where hpp's LP takes 5 ms a query (docs/dynamics.md: 2,000)
+    n, mu = (N_STATES if edges == 4 else N_STATES // 2), 0.5
     q, g, contacts = random_static_states(anymal_b, n, seed=76)
     cdd = np.random.default_rng(76).uniform(-3, 3, (n, 3))
     normals = np.repeat((-g / np.linalg.norm(g, axis=1, keepdims=True))[:, None], 4, axis=1)
