@@ -1,0 +1,194 @@
+"""A centroidal model-predictive controller on the single-rigid-body model (the convex MPC of Di Carlo et al.,
+IROS 2018, as Quadruped-PyMPC and the MIT Cheetah use it), for dynamic gaits (docs/gaits.md).
+
+The body is one rigid body of the robot's mass m and composite inertia about its CoM, I_c (from the core's
+mass matrix at the standing pose). Its state, in the world frame:
+
+    x = (Θ, c, ω, ċ) ∈ R¹²     Θ = (roll, pitch, yaw) [rad], c the CoM [m], ω the angular velocity [rad/s], ċ [m/s]
+
+and its inputs are the ground forces f_i on the feet (world frame, 3 each). Linearised about small roll and
+pitch (Θ̇ = R_z(ψ)ᵀ ω) and about the yaw ψ of the reference, with the feet at p_i:
+
+    ċ̇ = Σ f_i / m + g,     ω̇ = I_w⁻¹ Σ (p_i − c) × f_i,     I_w = R_z(ψ) I_c R_z(ψ)ᵀ
+
+discretised by forward Euler over N steps of dt. The horizon's states are eliminated (condensed): the QP is in
+the forces U ∈ R^(12 N) alone,
+
+    min ½ Uᵀ H U + gᵀ U,    H = 2 (Γᵀ Q̄ Γ + R̄),   g = 2 Γᵀ Q̄ (Φ x₀ + Δ − X_ref)
+
+with each stance foot's force in the oracle's friction pyramid (`pyramid_faces`: the same inscribed pyramid,
+edges at π/4 + 2πj/k from t1) and its normal part in [f_min, f_max]; a swing foot's force is zero (its faces'
+rows pinned at zero: four faces spanning R³). Solved by proxsuite's dense ProxQP, warm-started.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from latentctl.constants import G_WORLD
+
+STATE = 12  #: the state's size
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """The MPC's horizon, weights and limits (defaults: Quadruped-PyMPC's and the MIT Cheetah's, scaled by mass
+    where they are forces)."""
+
+    horizon: int = 12              #: steps N
+    dt: float = 0.025              #: [s] step: a 0.3 s horizon
+    #: state weights, per component of (Θ, c, ω, ċ)
+    weights: tuple[float, ...] = (25.0, 25.0, 10.0, 2.0, 2.0, 50.0, 0.5, 0.5, 0.3, 4.0, 4.0, 1.0)
+    force_weight: float = 0.5      #: weight on each force component's (f / m g)^2: scale-free across robots
+    friction: float = 0.5          #: μ of the pyramids (the oracle's)
+    cone_edges: int = 4            #: edges of the inscribed pyramid (the oracle's)
+    min_normal: float = 0.05       #: stance foot's least normal force, a share of the weight
+    max_normal: float = 1.5        #: stance foot's largest normal force, a share of the weight
+
+    def __post_init__(self) -> None:
+        if self.horizon < 1 or not self.dt > 0:
+            raise ValueError(f"horizon >= 1 and dt > 0 expected, got {self.horizon}, {self.dt}")
+        if len(self.weights) != STATE or min(self.weights) < 0:
+            raise ValueError(f"weights: {STATE} nonnegative values expected, got {self.weights}")
+        if not (self.friction > 0 and self.cone_edges >= 3 and 0 <= self.min_normal < self.max_normal):
+            raise ValueError("friction > 0, cone_edges >= 3 and 0 <= min_normal < max_normal expected")
+
+
+def pyramid_faces(mu: float, edges: int, normal: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
+    """(edges, 3) unit inward face normals F of the oracle's pyramid inscribed in the cone of `mu` about `normal`
+    (t1 = world x projected on the plane): a force f is inside iff F f >= 0 (the core's pyramidFaces)."""
+    n = normal / np.linalg.norm(normal)
+    t1 = np.array([1.0, 0.0, 0.0]) - n[0] * n
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(n, t1)
+    a_n = mu * np.cos(np.pi / edges)
+    scale = 1.0 / np.hypot(1.0, a_n)
+    angles = np.pi / 4 + np.pi * (2 * np.arange(edges) + 1) / edges
+    w = np.cos(angles)[:, None] * t1 + np.sin(angles)[:, None] * t2
+    return scale * (a_n * n[None] - w)
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _rot_z(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass
+class MPCSolution:
+    """forces (N, 4, 3) [N] over the horizon (world frame; zero rows for swing feet), states (N, 12) predicted
+    after each step, status (proxsuite's), iterations, seconds (the solve alone and the whole call)."""
+
+    forces: np.ndarray
+    states: np.ndarray
+    solved: bool
+    iterations: int
+    solve_seconds: float
+    seconds: float
+
+
+class CentroidalMPC:
+    """The MPC of the module docstring for a body of `mass` [kg] and composite inertia `inertia` (3, 3) about its
+    CoM [kg m^2], body frame."""
+
+    def __init__(self, mass: float, inertia: np.ndarray, config: MPCConfig = MPCConfig()) -> None:
+        self.mass, self.inertia, self.config = float(mass), np.asarray(inertia, dtype=float), config
+        self.faces = pyramid_faces(config.friction, config.cone_edges)
+        self._qp = None
+        self._warm: np.ndarray | None = None
+
+    def qp(self, x0: np.ndarray, reference: np.ndarray, feet: np.ndarray, contacts: np.ndarray
+           ) -> tuple[np.ndarray, ...]:
+        """The condensed QP (H, g, C, l, u) and the prediction (Φ, Γ, Δ) for the initial state x0 (12,), the
+        reference states X_ref (N, 12), the feet (N, 4, 3) [m, world] and the contacts (N, 4) bool at each step."""
+        c, m = self.config, self.mass
+        N, dt = c.horizon, c.dt
+        x0, reference = np.asarray(x0, float), np.asarray(reference, float)
+        feet, contacts = np.asarray(feet, float), np.asarray(contacts, bool)
+        if x0.shape != (STATE,) or reference.shape != (N, STATE) or feet.shape != (N, 4, 3) or contacts.shape != (N, 4):
+            raise ValueError(f"x0 (12,), reference ({N}, 12), feet ({N}, 4, 3), contacts ({N}, 4) expected, got "
+                             f"{x0.shape}, {reference.shape}, {feet.shape}, {contacts.shape}")
+        yaw = float(np.mean(reference[:, 2]))
+        Rz = _rot_z(yaw)
+        I_inv = np.linalg.inv(Rz @ self.inertia @ Rz.T)
+        A = np.eye(STATE)
+        A[0:3, 6:9] = Rz.T * dt
+        A[3:6, 9:12] = np.eye(3) * dt
+        drift = np.zeros(STATE)
+        drift[9:12] = G_WORLD * dt
+        # B_k (12, 12): the forces of the four feet at step k
+        B = np.zeros((N, STATE, 12))
+        for k in range(N):
+            lever = feet[k] - reference[k, 3:6]  # about the reference CoM: the linearisation point
+            for i in range(4):
+                B[k, 6:9, 3 * i:3 * i + 3] = I_inv @ _skew(lever[i]) * dt
+                B[k, 9:12, 3 * i:3 * i + 3] = np.eye(3) * dt / m
+        # Φ (N 12, 12), Γ (N 12, 12 N), Δ (N 12): X = Φ x0 + Γ U + Δ
+        powers = [np.eye(STATE)]
+        for _ in range(N):
+            powers.append(A @ powers[-1])
+        Phi = np.vstack(powers[1:])
+        Gamma = np.zeros((N * STATE, 12 * N))
+        Delta = np.zeros(N * STATE)
+        acc = np.zeros(STATE)
+        for k in range(N):
+            acc = A @ acc + drift
+            Delta[k * STATE:(k + 1) * STATE] = acc
+            for j in range(k + 1):
+                Gamma[k * STATE:(k + 1) * STATE, 12 * j:12 * j + 12] = powers[k - j] @ B[j]
+        Q = np.tile(np.asarray(c.weights), N)
+        weight = m * abs(G_WORLD[2])
+        r = c.force_weight / weight ** 2  # [1/N^2]
+        H = 2.0 * (Gamma.T @ (Q[:, None] * Gamma) + r * np.eye(12 * N))
+        g = 2.0 * Gamma.T @ (Q * (Phi @ x0 + Delta - reference.reshape(-1)))
+        # constraints: per foot-step, its faces (>= 0) and its normal force (in [f_min, f_max] m g); swing: 0
+        k_faces = len(self.faces)
+        rows = k_faces + 1
+        C = np.zeros((4 * N * rows, 12 * N))
+        lo = np.zeros(4 * N * rows)
+        hi = np.zeros(4 * N * rows)
+        for k in range(N):
+            for i in range(4):
+                r0, col = (4 * k + i) * rows, 12 * k + 3 * i
+                C[r0:r0 + k_faces, col:col + 3] = self.faces
+                C[r0 + k_faces, col + 2] = 1.0
+                if contacts[k, i]:
+                    hi[r0:r0 + k_faces] = np.inf
+                    lo[r0 + k_faces] = c.min_normal * weight
+                    hi[r0 + k_faces] = c.max_normal * weight
+        return H, g, C, lo, hi, Phi, Gamma, Delta
+
+    def solve(self, x0: np.ndarray, reference: np.ndarray, feet: np.ndarray, contacts: np.ndarray) -> MPCSolution:
+        """The forces over the horizon (MPCSolution) for the arguments of `qp`."""
+        import time
+
+        import proxsuite
+
+        start = time.perf_counter()
+        H, g, C, lo, hi, Phi, Gamma, Delta = self.qp(x0, reference, feet, contacts)
+        n = H.shape[0]
+        qp = proxsuite.proxqp.dense.QP(n, 0, C.shape[0])
+        qp.settings.eps_abs = 1e-6
+        qp.settings.verbose = False
+        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START if self._warm is not None \
+            else proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
+        qp.init(H, g, None, None, C, lo, hi)
+        t_solve = time.perf_counter()
+        if self._warm is not None:
+            qp.solve(self._warm, None, None)
+        else:
+            qp.solve()
+        solve_seconds = time.perf_counter() - t_solve
+        U = np.array(qp.results.x)
+        solved = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        # warm start the next solve with this plan shifted by one step (the last step repeated)
+        self._warm = np.concatenate([U[12:], U[-12:]]) if solved else None
+        states = (Phi @ x0 + Gamma @ U + Delta).reshape(-1, STATE)
+        return MPCSolution(forces=U.reshape(-1, 4, 3), states=states, solved=bool(solved),
+                           iterations=int(qp.results.info.iter), solve_seconds=solve_seconds,
+                           seconds=time.perf_counter() - start)

@@ -1,0 +1,215 @@
+"""A dynamic-gait controller for the plant (docs/gaits.md): the centroidal MPC (latentctl.control.mpc) re-planned
+at `replan_hz` chooses the stance feet's ground forces; each physics step the stance legs make them,
+τ = h_j(q, v) − Jᵀ f (h_j: the joint rows of the floating base's h from the core's inverse dynamics), and the
+swing legs follow a smooth arc to Raibert's foothold by joint PD on the leg IK plus the same h_j. The gait's
+schedule (latentctl.gait.Gait) decides which legs stand; velocity commands are forward, lateral and yaw rate.
+
+It implements `latentctl.sim.controllers.Controller`; the plan arguments of `torque` (sample, q_ref, tau_ff)
+are not used: the gait starts with the first tracked sample (after the plant's settling, when the robot
+stands on all four feet)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from latentctl import gait as gaits
+from latentctl.constants import G_WORLD
+from latentctl.control.mpc import STATE, CentroidalMPC, MPCConfig
+from latentctl.control.swing import foothold, swing_point
+
+if TYPE_CHECKING:
+    import latentctl
+    from latentctl.sim.mujoco_sim import Simulation
+
+
+@dataclass(frozen=True)
+class LocomotionConfig:
+    """The gait, the command and the controller's gains."""
+
+    gait: str = "trot"                 #: a name of latentctl.gait.GAITS
+    cycle: float | None = None         #: [s] the gait's cycle (None: its default, trot 0.7 s)
+    duty: float | None = None          #: stance fraction (None: the gait's default)
+    speed: float = 0.5                 #: [m/s] forward command (base heading)
+    lateral: float = 0.0               #: [m/s] lateral command
+    yaw_rate: float = 0.0              #: [rad/s]
+    ramp: float = 1.0                  #: [s] the command rises linearly to its value over this time
+    swing_height: float = 0.08         #: [m] ANYmal B's; scaled with the standing height
+    replan_hz: float = 100.0           #: MPC re-planning rate [Hz]
+    swing_kp: float | None = None      #: [N m/rad] swing legs' joint PD (None: the robot's pd_gains)
+    swing_kd: float | None = None      #: [N m s/rad]
+    mpc: MPCConfig = field(default_factory=MPCConfig)
+
+    def make_gait(self) -> gaits.Gait:
+        timing = {k: v for k, v in (("cycle", self.cycle), ("duty", self.duty)) if v is not None}
+        return gaits.gait_from_name(self.gait, **timing)
+
+
+def _rpy(R: np.ndarray) -> np.ndarray:
+    return np.array([np.arctan2(R[2, 1], R[2, 2]), np.arcsin(-np.clip(R[2, 0], -1, 1)), np.arctan2(R[1, 0], R[0, 0])])
+
+
+class GaitController:
+    """The controller of the module docstring for `robot` under `config`."""
+
+    def __init__(self, robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig()) -> None:
+        from latentctl.robots import relative_size
+        from latentctl.sim.controllers import pd_gains
+
+        self.robot, self.config, self.gait = robot, config, config.make_gait()
+        M = robot.mass_matrix(robot.standing)
+        mass = M[0, 0]
+        mc = M[3:6, 0:3]
+        com = np.array([mc[2, 1], mc[0, 2], mc[1, 0]]) / mass
+        inertia = M[3:6, 3:6] + mc @ mc / mass   # about the CoM: I_o + m [c]x^2
+        self.mpc = CentroidalMPC(mass, inertia, config.mpc)
+        self.mass, self.com_b = mass, com
+        kp, kd = pd_gains(robot)
+        self.kp = kp if config.swing_kp is None else config.swing_kp
+        self.kd = kd if config.swing_kd is None else config.swing_kd
+        self.swing_height = config.swing_height * relative_size(robot)["z"]
+        self.hips = np.array([robot.foot_positions(robot.standing)[i] for i in range(4)])  # standing feet, base frame
+        self.leg_joints = [np.asarray(robot.leg_joints(i)) for i in range(4)]
+        self.log: dict[str, list] = {"time": [], "solve_seconds": [], "seconds": [], "solved": [], "forces": [],
+                                     "contacts": [], "com_acceleration": [], "angular_momentum_rate": [], "q": [],
+                                     "g_b": []}
+
+    # --- the plant's state ---------------------------------------------------------------------------------
+    def _measure(self, sim: Simulation) -> dict[str, np.ndarray]:
+        import mujoco
+
+        d, m = sim.data, sim.model
+        mujoco.mj_subtreeVel(m, d)
+        R = d.xmat[sim.base].reshape(3, 3).copy()
+        feet = np.array([d.xpos[b] for b in sim.foot_bodies]) - np.array([0.0, 0.0, 1.0])[None] * self.radius[:, None]
+        return dict(R=R, base=d.qpos[:3].copy(), com=d.subtree_com[sim.base].copy(),
+                    com_velocity=d.subtree_linvel[sim.base].copy(), omega=R @ d.qvel[3:6], rpy=_rpy(R),
+                    q=d.qpos[sim.qadr].copy(), qd=d.qvel[sim.dadr].copy(), v_base=R.T @ d.qvel[:3],
+                    omega_b=d.qvel[3:6].copy(), feet=feet)
+
+    def reset(self, sim: Simulation) -> None:
+        import mujoco
+
+        m = sim.model
+        self.radius = np.zeros(4)
+        for g in sim.foot_geoms:
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE and m.geom_bodyid[g] in sim.foot_bodies:
+                self.radius[sim.foot_bodies.index(m.geom_bodyid[g])] = m.geom_size[g][0]
+        s = self._measure(sim)
+        self.height = float(s["com"][2] - s["feet"][:, 2].mean())  # CoM above the ground, standing
+        self.yaw0 = float(s["rpy"][2])
+        self.jacobian = np.zeros((3, m.nv))
+        self.start: float | None = None        # when the gait starts (the first tracked sample)
+        self.next_plan = -np.inf
+        self.forces = np.zeros((4, 3))
+        self.lift = s["feet"].copy()           # each foot's position at its last lift-off
+        self.target = s["feet"].copy()         # each swing foot's touch-down point
+        self.was_contact = np.ones(4, dtype=bool)
+        self.ground = float(s["feet"][:, 2].mean())
+        self.replan_steps = max(1, int(round(1.0 / (self.config.replan_hz * m.opt.timestep))))
+        self._steps = 0
+
+    # --- the command and the schedule -----------------------------------------------------------------------
+    def _command(self, t: float, yaw: float) -> tuple[np.ndarray, float]:
+        """The world velocity command (3,) and yaw rate at gait time t (ramped)."""
+        c = self.config
+        k = min(1.0, t / c.ramp) if c.ramp > 0 else 1.0
+        heading = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+        v = np.zeros(3)
+        v[:2] = heading @ np.array([c.speed, c.lateral]) * k
+        return v, c.yaw_rate * k
+
+    def _contacts(self, t: float | np.ndarray) -> np.ndarray:
+        return self.gait.contacts_at(t) if self.start is not None else np.ones(np.shape(t) + (4,), dtype=bool)
+
+    def _plan(self, sim: Simulation, s: dict, t: float) -> None:
+        c = self.config.mpc
+        N, dt = c.horizon, c.dt
+        times = t + dt * np.arange(1, N + 1)
+        contacts = self._contacts(times)
+        v_cmd, yaw_rate = self._command(t, s["rpy"][2])
+        x0 = np.concatenate([s["rpy"], s["com"], s["omega"], s["com_velocity"]])
+        ref = np.zeros((N, STATE))
+        ref[:, 2] = s["rpy"][2] + yaw_rate * dt * np.arange(1, N + 1)
+        ref[:, 3:6] = s["com"] + v_cmd * dt * np.arange(1, N + 1)[:, None]
+        ref[:, 5] = self.ground + self.height
+        ref[:, 8] = yaw_rate
+        ref[:, 9:12] = v_cmd
+        feet = np.repeat(s["feet"][None], N, axis=0)
+        now = self._contacts(t)
+        for i in range(4):   # a foot that lands within the horizon stands on its touch-down point
+            if not now[i]:
+                feet[:, i] = self.target[i]
+        sol = self.mpc.solve(x0, ref, feet, contacts)
+        self.forces = sol.forces[0] if sol.solved else self.forces
+        f = self.forces
+        self.log["time"].append(t)
+        self.log["solve_seconds"].append(sol.solve_seconds)
+        self.log["seconds"].append(sol.seconds)
+        self.log["solved"].append(sol.solved)
+        self.log["forces"].append(f.copy())
+        self.log["contacts"].append(contacts[0])
+        self.log["com_acceleration"].append(f.sum(axis=0) / self.mass + G_WORLD)
+        self.log["angular_momentum_rate"].append(np.cross(s["feet"] - s["com"], f).sum(axis=0))
+        self.log["q"].append(s["q"])
+        self.log["g_b"].append(s["R"].T @ G_WORLD)
+
+    # --- the torques ----------------------------------------------------------------------------------------
+    def torque(self, sim: Simulation, sample: int, q_ref: np.ndarray, tau_ff: np.ndarray) -> np.ndarray:
+        import mujoco
+
+        d = sim.data
+        if self.start is None and sample >= 1:
+            self.start = float(d.time)
+        t = float(d.time - self.start) if self.start is not None else 0.0
+        s = self._measure(sim)
+        contact = self._contacts(t)
+        if self._steps % self.replan_steps == 0:
+            self._update_targets(s, t, contact)
+            self._plan(sim, s, t)
+        self._steps += 1
+        # the legs' own dynamics: the joint rows of the floating base's h(q, v) (the core's RNEA), no accelerations
+        v = np.concatenate([s["v_base"], s["omega_b"], s["qd"]])
+        g_b = s["R"].T @ G_WORLD
+        tau = self.robot.rnea(s["q"], v, np.zeros_like(v), g_b)[6:]
+        swing_feet = s["feet"].copy()
+        for i in range(4):
+            if contact[i]:
+                mujoco.mj_jac(sim.model, d, self.jacobian, None, s["feet"][i], sim.foot_bodies[i])
+                tau -= self.jacobian[:, sim.dadr].T @ self.forces[i]
+            else:
+                phase = self.gait.swing_phase(t / self.gait.cycle)[i]
+                swing_feet[i], _ = swing_point(self.lift[i], self.target[i], 0.0 if np.isnan(phase) else phase,
+                                               self.swing_height)
+        swing = ~contact
+        if swing.any():
+            local = (swing_feet - s["base"]) @ s["R"]            # world -> base frame
+            local[:, 2] += self.radius                           # the foot's centre, above its contact point
+            q_ik, _, _ = self.robot.inverse_kinematics(local, s["q"])
+            for i in np.flatnonzero(swing):
+                j = self.leg_joints[i]
+                tau[j] += self.kp * (q_ik[j] - s["q"][j]) - self.kd * s["qd"][j]
+        return tau
+
+    def _update_targets(self, s: dict, t: float, contact: np.ndarray) -> None:
+        """Each swing foot's touch-down point, from where its hip will be at touch-down."""
+        lifted = self.was_contact & ~contact
+        self.lift[lifted] = s["feet"][lifted]
+        self.was_contact = contact.copy()
+        if self.start is None:
+            return
+        v_cmd, _ = self._command(t, s["rpy"][2])
+        stance_time = self.gait.duty * self.gait.cycle
+        phase = self.gait.swing_phase(t / self.gait.cycle)
+        swing_time = (1.0 - self.gait.duty) * self.gait.cycle
+        for i in np.flatnonzero(~contact):
+            remaining = (1.0 - phase[i]) * swing_time
+            hip = s["base"] + s["R"] @ self.hips[i] + s["com_velocity"] * remaining
+            self.target[i] = foothold(hip, s["com_velocity"], v_cmd, stance_time, self.height)
+            self.target[i, 2] = self.ground
+
+    def summary(self) -> dict[str, np.ndarray]:
+        """The re-plans' log as arrays."""
+        return {k: np.asarray(v) for k, v in self.log.items()}
