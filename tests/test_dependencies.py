@@ -31,17 +31,19 @@ ALLOWED: dict[str, set[str]] = {
     "data": set(),
     "models": set(),
     "judge": set(),
-    "sim": set(),
+    "control": set(),                     # locomotion control (the MPC, the swing legs): simulator-free
+    "sim": {"control"},
     "planning": {"models", "judge"},
     "runs": {"data", "models"},
     "export": {"models"},
     "training": {"data", "models", "runs", "planning", "judge"},   # oracle-in-the-loop rounds mine AM states
     "analysis": {"data", "models", "runs", "judge"},
     "timing": {"data", "models", "runs", "export"},
-    "experiments": {"data", "models", "runs", "export", "planning", "judge", "sim", "training", "analysis", "timing"},
+    "experiments": {"data", "models", "runs", "export", "planning", "judge", "sim", "training", "analysis", "timing",
+                    "control"},
     "flags": set(),
     "cli": {"data", "models", "runs", "export", "planning", "judge", "sim", "training", "analysis", "timing",
-            "experiments", "flags"},
+            "experiments", "flags", "control"},
 }
 
 #: Pairs that must not import each other, in either direction (what the map above is for)

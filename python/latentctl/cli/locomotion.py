@@ -1,5 +1,6 @@
 """Commands of walking: ``walk`` (plan in latent space, open loop or closed in MuJoCo), ``simulate`` (track a
-planned walk in MuJoCo) and ``stand`` (hold the standing pose on a terrain)."""
+planned walk in MuJoCo), ``locomote`` (a dynamic gait under the centroidal MPC) and ``stand`` (hold the
+standing pose on a terrain)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from latentctl.flags import add_config_flags, config_from_args, output_dir, span
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from latentctl.gait import GAITS
     from latentctl.planning.walk.plan import WalkConfig
     from latentctl.planning.walk.plan import ROBOT_SCALED
     from latentctl.planning.walk.terms import TERMS
@@ -65,6 +67,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--transition-seconds", type=float, default=None, metavar="S",
                    help="time per stance transition: the plan played at this pace (default: as planned, 2 s)")
     p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("locomote", help="a dynamic gait in MuJoCo under the centroidal-MPC controller (docs/gaits.md)")
+    p.add_argument("--robot", default="anymal_b", help="a bundled robot (default anymal_b)")
+    p.add_argument("--gait", default="trot", choices=sorted(GAITS), help="the footfall schedule (default trot)")
+    p.add_argument("--cycle", type=float, default=None, metavar="S", help="the gait's cycle [s] (default: the gait's)")
+    p.add_argument("--duty", type=float, default=None, help="the stance fraction (default: the gait's)")
+    p.add_argument("--speed", type=float, default=0.5, help="forward velocity command [m/s] (default 0.5)")
+    p.add_argument("--lateral", type=float, default=0.0, help="lateral velocity command [m/s] (default 0)")
+    p.add_argument("--yaw-rate", type=float, default=0.0, help="yaw rate command [rad/s] (default 0)")
+    p.add_argument("--seconds", type=float, default=20.0, help="how long it runs [s] (default 20)")
+    p.add_argument("--friction", type=float, default=0.5, help="ground friction, also the MPC's μ (default 0.5)")
+    p.add_argument("--terrain", default="flat", metavar="flat|ramp:DEG|step:HEIGHT", help="the ground (default flat)")
+    p.add_argument("--push", action="append", default=[], metavar="T:NEWTONS:AXIS[:SECONDS]",
+                   help="an external force on the base at T s after the gait starts (default 0.1 s); repeatable")
+    p.add_argument("--payload", type=float, default=0.0, metavar="KG", help="extra mass on the base [kg]")
+    p.add_argument("--out", type=output_dir, default=None,
+                   help="where locomotion.json, locomotion.npz and locomotion.gif go (default: none written)")
+    p.add_argument("--no-render", action="store_true", help="skip the GIF")
+    p.add_argument("--gif-seconds", type=span, default=None, metavar="T0:T1", help="the GIF shows only this part [s]")
+    p.set_defaults(func=_cmd_locomote)
 
     p = sub.add_parser("stand", help="hold the standing pose in MuJoCo on a terrain, beside the oracle's verdict")
     p.add_argument("--robot", default="anymal_b", help="a bundled robot (default anymal_b)")
@@ -149,6 +171,28 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
                            gif_seconds=args.gif_seconds, terrain=Terrain.parse(args.terrain), out=args.out)
     print(format_walk(report))
     for f in report["files"]:
+        print(f"wrote {f}")
+    return 0
+
+
+def _cmd_locomote(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from latentctl import load_robot
+    from latentctl.control.mpc import MPCConfig
+    from latentctl.experiments.locomote import format_locomotion, locomote
+    from latentctl.sim.locomotion import LocomotionConfig
+    from latentctl.sim.mujoco_sim import Push
+    from latentctl.sim.terrain import Terrain
+
+    config = LocomotionConfig(gait=args.gait, cycle=args.cycle, duty=args.duty, speed=args.speed,
+                              lateral=args.lateral, yaw_rate=args.yaw_rate,
+                              mpc=replace(MPCConfig(), friction=args.friction))
+    report = locomote(load_robot(args.robot), config, seconds=args.seconds, friction=args.friction,
+                      terrain=Terrain.parse(args.terrain), pushes=[Push.parse(p) for p in args.push],
+                      payload=args.payload, out=args.out, render=not args.no_render, gif_seconds=args.gif_seconds)
+    print(format_locomotion(report))
+    for f in report.get("files", []):
         print(f"wrote {f}")
     return 0
 

@@ -73,8 +73,7 @@ class GaitController:
         self.hips = np.array([robot.foot_positions(robot.standing)[i] for i in range(4)])  # standing feet, base frame
         self.leg_joints = [np.asarray(robot.leg_joints(i)) for i in range(4)]
         self.log: dict[str, list] = {"time": [], "solve_seconds": [], "seconds": [], "solved": [], "forces": [],
-                                     "contacts": [], "com_acceleration": [], "angular_momentum_rate": [], "q": [],
-                                     "g_b": []}
+                                     "contacts": [], "rotation": [], "q": [], "g_b": []}   # per re-plan; forces in the world
 
     # --- the plant's state ---------------------------------------------------------------------------------
     def _measure(self, sim: Simulation) -> dict[str, np.ndarray]:
@@ -110,6 +109,7 @@ class GaitController:
         self.ground = float(s["feet"][:, 2].mean())
         self.replan_steps = max(1, int(round(1.0 / (self.config.replan_hz * m.opt.timestep))))
         self._steps = 0
+        self.energy = 0.0                      # [J] sum |tau . qd| dt of the gait (the cost of transport's)
 
     # --- the command and the schedule -----------------------------------------------------------------------
     def _command(self, t: float, yaw: float) -> tuple[np.ndarray, float]:
@@ -127,8 +127,7 @@ class GaitController:
     def _plan(self, sim: Simulation, s: dict, t: float) -> None:
         c = self.config.mpc
         N, dt = c.horizon, c.dt
-        times = t + dt * np.arange(1, N + 1)
-        contacts = self._contacts(times)
+        contacts = self._contacts(t + dt * np.arange(N))   # the feet that carry step k's forces, from its start
         v_cmd, yaw_rate = self._command(t, s["rpy"][2])
         x0 = np.concatenate([s["rpy"], s["com"], s["omega"], s["com_velocity"]])
         ref = np.zeros((N, STATE))
@@ -151,8 +150,7 @@ class GaitController:
         self.log["solved"].append(sol.solved)
         self.log["forces"].append(f.copy())
         self.log["contacts"].append(contacts[0])
-        self.log["com_acceleration"].append(f.sum(axis=0) / self.mass + G_WORLD)
-        self.log["angular_momentum_rate"].append(np.cross(s["feet"] - s["com"], f).sum(axis=0))
+        self.log["rotation"].append(s["R"])
         self.log["q"].append(s["q"])
         self.log["g_b"].append(s["R"].T @ G_WORLD)
 
@@ -191,6 +189,8 @@ class GaitController:
             for i in np.flatnonzero(swing):
                 j = self.leg_joints[i]
                 tau[j] += self.kp * (q_ik[j] - s["q"][j]) - self.kd * s["qd"][j]
+        if self.start is not None:
+            self.energy += float(np.abs(np.clip(tau, -sim.effort, sim.effort) @ s["qd"])) * sim.model.opt.timestep
         return tau
 
     def _update_targets(self, s: dict, t: float, contact: np.ndarray) -> None:
