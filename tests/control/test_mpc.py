@@ -1,0 +1,158 @@
+"""The centroidal MPC (latentctl.control.mpc) against an independent formulation: the sparse problem over states
+and forces, its dynamics written from the rigid-body equations, solved by a different solver (Clarabel's
+interior point); its pyramids against the static reference's; the swing legs' footholds and arcs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from latentctl.constants import G_WORLD
+from latentctl.control.mpc import STATE, CentroidalMPC, MPCConfig, pyramid_faces
+from latentctl.control.swing import foothold, swing_point
+from reference.statics import surface_faces
+
+clarabel = pytest.importorskip("clarabel")
+
+
+def _random_problem(rng: np.random.Generator, config: MPCConfig):
+    """A trot-like problem: the CoM near 0.45 m, diagonal pairs in stance, a velocity reference."""
+    N = config.horizon
+    x0 = np.concatenate([rng.uniform(-0.05, 0.05, 3), [0.0, 0.0, 0.45] + rng.uniform(-0.02, 0.02, 3),
+                         rng.uniform(-0.3, 0.3, 3), rng.uniform(-0.5, 0.5, 3)])
+    ref = np.zeros((N, STATE))
+    ref[:, 2] = rng.uniform(-0.3, 0.3)
+    ref[:, 3:6] = x0[3:6] + np.outer(np.arange(1, N + 1) * config.dt, [0.6, 0.0, 0.0])
+    ref[:, 5] = 0.45
+    ref[:, 9] = 0.6
+    feet = np.array([[0.35, 0.2, 0.0], [-0.35, 0.2, 0.0], [0.35, -0.2, 0.0], [-0.35, -0.2, 0.0]])
+    feet = np.repeat(feet[None], N, axis=0) + rng.uniform(-0.03, 0.03, (N, 4, 3)) * [1, 1, 0]
+    contacts = np.ones((N, 4), dtype=bool)
+    half = rng.integers(1, N)
+    contacts[:half, [0, 3]] = False   # LF + RH in the air, then all down
+    return x0, ref, feet, contacts
+
+
+def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts) -> tuple[np.ndarray, float]:
+    """The same MPC as a sparse QP over z = (x_1..x_N, u_0..u_(N-1)), dynamics from the rigid-body equations
+    (forward Euler), the pyramids of the static reference; solved by Clarabel. Returns (U, cost)."""
+    from scipy import sparse
+
+    c, m = mpc.config, mpc.mass
+    N, dt, nx, nu = c.horizon, c.dt, STATE, 12
+    yaw = ref[:, 2].mean()
+    Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
+    I_world_inv = np.linalg.inv(Rz @ mpc.inertia @ Rz.T)
+    n = N * (nx + nu)
+    xi = lambda k: slice(k * nx, (k + 1) * nx)                      # x_(k+1)
+    ui = lambda k: slice(N * nx + k * nu, N * nx + (k + 1) * nu)    # u_k
+    # equalities x_(k+1) - x_k - dt f(x_k, u_k) = 0, f linear: rows of (rpy, c, omega, v)
+    Aeq, beq = np.zeros((N * nx, n)), np.zeros(N * nx)
+    for k in range(N):
+        r = slice(k * nx, (k + 1) * nx)
+        Aeq[r, xi(k)] = np.eye(nx)
+        prev = np.eye(nx)           # d x_(k+1) / d x_k
+        prev[0:3, 6:9] += Rz.T * dt            # rpy' = Rz^T omega
+        prev[3:6, 9:12] += np.eye(3) * dt      # c' = v
+        if k > 0:
+            Aeq[r, xi(k - 1)] = -prev
+        for i in range(4):
+            lever = feet[k, i] - ref[k, 3:6]
+            lever_cross = np.array([[0, -lever[2], lever[1]], [lever[2], 0, -lever[0]], [-lever[1], lever[0], 0]])
+            Aeq[r.start + 6:r.start + 9, ui(k).start + 3 * i:ui(k).start + 3 * i + 3] = -I_world_inv @ lever_cross * dt
+            Aeq[r.start + 9:r.start + 12, ui(k).start + 3 * i:ui(k).start + 3 * i + 3] = -np.eye(3) * dt / m
+        beq[r.start + 9:r.start + 12] = G_WORLD * dt
+        if k == 0:
+            beq[r] += prev @ x0
+    weight = m * 9.81
+    P = np.zeros((n, n))
+    q = np.zeros(n)
+    for k in range(N):
+        P[xi(k), xi(k)] = 2 * np.diag(c.weights)
+        q[xi(k)] = -2 * np.asarray(c.weights) * ref[k]
+        P[ui(k), ui(k)] = 2 * c.force_weight / weight ** 2 * np.eye(nu)
+    # inequalities G z <= h: -faces f <= 0 and f_min <= f_z <= f_max in stance; f = 0 in swing (equalities)
+    faces = surface_faces([0, 0, 1], c.friction, c.cone_edges)
+    G, h, swing_rows = [], [], []
+    for k in range(N):
+        for i in range(4):
+            cols = slice(ui(k).start + 3 * i, ui(k).start + 3 * i + 3)
+            if contacts[k, i]:
+                for face in faces:
+                    row = np.zeros(n)
+                    row[cols] = -face
+                    G.append(row), h.append(0.0)
+                for sign, bound in ((1.0, c.max_normal * weight), (-1.0, -c.min_normal * weight)):
+                    row = np.zeros(n)
+                    row[cols.start + 2] = sign
+                    G.append(row), h.append(bound)
+            else:
+                for j in range(3):
+                    row = np.zeros(n)
+                    row[cols.start + j] = 1.0
+                    swing_rows.append(row)
+    A_all = np.vstack([Aeq] + ([np.array(swing_rows)] if swing_rows else []) + [np.array(G)])
+    b_all = np.concatenate([beq, np.zeros(len(swing_rows)), np.array(h)])
+    cones = [clarabel.ZeroConeT(len(beq) + len(swing_rows)), clarabel.NonnegativeConeT(len(h))]
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-10
+    sol = clarabel.DefaultSolver(sparse.csc_matrix(np.triu(P)), q, sparse.csc_matrix(A_all), b_all, cones, settings).solve()
+    z = np.array(sol.x)
+    return z[N * nx:], float(0.5 * z @ P @ z + q @ z)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_condensed_qp_matches_the_sparse_problem_solved_by_clarabel(seed):
+    rng = np.random.default_rng(seed)
+    config = MPCConfig()
+    mpc = CentroidalMPC(30.0, np.diag([0.6, 1.8, 2.0]) + 0.05 * rng.normal(size=(3, 3)) * np.eye(3), config)
+    x0, ref, feet, contacts = _random_problem(rng, config)
+    ours = mpc.solve(x0, ref, feet, contacts)
+    assert ours.solved
+    theirs, _ = _sparse_solution(mpc, x0, ref, feet, contacts)
+    scale = 30.0 * 9.81
+    np.testing.assert_allclose(ours.forces.reshape(-1), theirs, atol=2e-3 * scale)
+    # the predicted states are the forces' consequences under the same dynamics
+    H, g, C, lo, hi, Phi, Gamma, Delta = mpc.qp(x0, ref, feet, contacts)
+    np.testing.assert_allclose(ours.states.reshape(-1), Phi @ x0 + Gamma @ ours.forces.reshape(-1) + Delta, atol=1e-9)
+    # and the forces respect the pyramids, the bounds and the swing legs
+    f = ours.forces
+    assert np.all(np.abs(f[~contacts]) <= 1e-5 * scale)
+    assert np.all(f[contacts] @ mpc.faces.T >= -1e-5 * scale)
+    assert np.all(f[contacts][:, 2] <= config.max_normal * scale * (1 + 1e-6))
+
+
+def test_pyramid_faces_are_the_oracles():
+    for mu, k in ((0.5, 4), (0.8, 8), (0.3, 16)):
+        np.testing.assert_allclose(pyramid_faces(mu, k), surface_faces([0, 0, 1], mu, k), atol=1e-12)
+
+
+def test_bad_shapes_are_refused():
+    mpc = CentroidalMPC(30.0, np.eye(3))
+    with pytest.raises(ValueError, match="x0 \\(12,\\)"):
+        mpc.qp(np.zeros(11), np.zeros((12, 12)), np.zeros((12, 4, 3)), np.ones((12, 4), bool))
+    with pytest.raises(ValueError, match="horizon"):
+        MPCConfig(horizon=0)
+
+
+def test_swing_arc_and_foothold():
+    start, end = np.array([0.0, 0.0, 0.0]), np.array([0.2, 0.05, 0.02])
+    p0, v0 = swing_point(start, end, 0.0, 0.08)
+    p1, v1 = swing_point(start, end, 1.0, 0.08)
+    mid, _ = swing_point(start, end, 0.5, 0.08)
+    np.testing.assert_allclose(p0, start)
+    np.testing.assert_allclose(p1, end)
+    np.testing.assert_allclose(v0, 0.0, atol=1e-12)
+    np.testing.assert_allclose(v1, 0.0, atol=1e-12)
+    assert mid[2] == pytest.approx(0.01 + 0.08)
+    # the derivative by s against differences
+    s, h = 0.3, 1e-6
+    _, dv = swing_point(start, end, s, 0.08)
+    fd = (swing_point(start, end, s + h, 0.08)[0] - swing_point(start, end, s - h, 0.08)[0]) / (2 * h)
+    np.testing.assert_allclose(dv, fd, atol=1e-7)
+    hip = np.array([1.0, 0.2, 0.5])
+    # at the commanded velocity, half a stance ahead; a velocity error adds sqrt(h/g) of it
+    np.testing.assert_allclose(foothold(hip, [0.5, 0, 0], [0.5, 0, 0], 0.4, 0.45)[:2], [1.1, 0.2])
+    ahead = foothold(hip, [0.7, 0, 0], [0.5, 0, 0], 0.4, 0.45)
+    assert ahead[0] - 1.1 == pytest.approx(np.sqrt(0.45 / 9.81) * 0.2)

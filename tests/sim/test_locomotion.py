@@ -1,0 +1,58 @@
+"""The dynamic-gait controller in MuJoCo (latentctl.sim.locomotion, `latentctl locomote`): a short trot that
+does not fall and moves at its command, a trot in place that stays put, the controller protocol, the command
+line and its files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from latentctl.experiments.locomote import locomote
+from latentctl.sim.locomotion import GaitController, LocomotionConfig
+
+pytest.importorskip("mujoco")
+
+
+@pytest.fixture(scope="module")
+def trot(anymal_b):
+    return locomote(anymal_b, LocomotionConfig(speed=0.5), seconds=3.0, render=False)
+
+
+def test_a_short_trot_moves_at_its_command_without_falling(trot):
+    m = trot["metrics"]
+    assert not m["fell"]
+    assert m["speed_m_s"] == pytest.approx(0.5, rel=0.2)
+    assert m["contacts_as_scheduled"] > 0.85
+    assert m["mpc"]["solved"] > 0.99 and m["mpc"]["replans"] >= 300   # 100 Hz over 3 s
+    assert m["oracle"]["feasible"] > 0.8          # the plans' forces hold by the dynamic oracle
+
+
+def test_trotting_in_place_stays_put(anymal_b):
+    m = locomote(anymal_b, LocomotionConfig(speed=0.0), seconds=2.0, render=False)["metrics"]
+    assert not m["fell"] and abs(m["forward_distance_m"]) < 0.05 and abs(m["lateral_drift_m"]) < 0.05
+
+
+def test_the_controller_keeps_the_protocol(anymal_b):
+    """The plant's Controller protocol (reset(sim), torque(sim, sample, q_ref, tau_ff)); the trots above ran
+    through Simulation.run."""
+    controller = GaitController(anymal_b, LocomotionConfig(gait="pace"))
+    assert controller.gait.name == "pace" and callable(controller.reset) and callable(controller.torque)
+    with pytest.raises(ValueError, match="gait"):
+        GaitController(anymal_b, LocomotionConfig(gait="gallop"))
+
+
+def test_locomote_command_writes_its_files(tmp_path, capsys):
+    from latentctl.cli import main
+
+    out = tmp_path / "w"
+    assert main(["locomote", "--seconds", "1", "--speed", "0.3", "--no-render", "--out", str(out)]) == 0
+    report = json.loads((out / "locomotion.json").read_text())
+    assert report["gait"]["name"] == "trot" and report["config"]["speed"] == 0.3
+    with np.load(out / "locomotion.npz") as z:
+        assert z["base_position"].shape[1] == 3 and z["mpc_forces"].shape[1:] == (4, 3)
+    assert "speed" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as bad:
+        main(["locomote", "--gait", "gallop"])
+    assert bad.value.code == 2
