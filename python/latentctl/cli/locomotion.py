@@ -12,7 +12,6 @@ from latentctl.flags import add_config_flags, config_from_args, output_dir, span
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from latentctl.gait import GAITS
     from latentctl.planning.walk.plan import WalkConfig
     from latentctl.planning.walk.plan import ROBOT_SCALED
     from latentctl.planning.walk.terms import TERMS
@@ -68,6 +67,24 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="time per stance transition: the plan played at this pace (default: as planned, 2 s)")
     p.set_defaults(func=_cmd_simulate)
 
+    _register_locomote(sub)
+
+    p = sub.add_parser("stand", help="hold the standing pose in MuJoCo on a terrain, beside the oracle's verdict")
+    p.add_argument("--robot", default="anymal_b", help="a bundled robot (default anymal_b)")
+    p.add_argument("--terrain", default="flat", metavar="flat|ramp:DEG|step:HEIGHT",
+                   help="the ground: a ramp inclined by DEG degrees (the robot faces uphill), or a step HEIGHT [m] "
+                        "high under the front feet; default flat")
+    p.add_argument("--seconds", type=float, default=2.0, help="how long the pose is held [s] (default 2)")
+    p.add_argument("--friction", type=float, default=0.5, help="ground friction, also the oracle's (default 0.5)")
+    p.add_argument("--torque-limit", type=float, default=None,
+                   help="the oracle's torque limit [N m] (default: half the robot's smallest effort limit, ANYmal B 40)")
+    p.add_argument("--out", type=output_dir, default=None, help="where stand.json goes")
+    p.set_defaults(func=_cmd_stand)
+
+
+def _register_locomote(sub: argparse._SubParsersAction) -> None:
+    from latentctl.gait import GAITS
+
     p = sub.add_parser("locomote", help="a dynamic gait in MuJoCo under the centroidal-MPC controller (docs/gaits.md)")
     p.add_argument("--robot", default="anymal_b", help="a bundled robot (default anymal_b)")
     p.add_argument("--gait", default="trot", choices=sorted(GAITS), help="the footfall schedule (default trot)")
@@ -87,18 +104,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-render", action="store_true", help="skip the GIF")
     p.add_argument("--gif-seconds", type=span, default=None, metavar="T0:T1", help="the GIF shows only this part [s]")
     p.set_defaults(func=_cmd_locomote)
-
-    p = sub.add_parser("stand", help="hold the standing pose in MuJoCo on a terrain, beside the oracle's verdict")
-    p.add_argument("--robot", default="anymal_b", help="a bundled robot (default anymal_b)")
-    p.add_argument("--terrain", default="flat", metavar="flat|ramp:DEG|step:HEIGHT",
-                   help="the ground: a ramp inclined by DEG degrees (the robot faces uphill), or a step HEIGHT [m] "
-                        "high under the front feet; default flat")
-    p.add_argument("--seconds", type=float, default=2.0, help="how long the pose is held [s] (default 2)")
-    p.add_argument("--friction", type=float, default=0.5, help="ground friction, also the oracle's (default 0.5)")
-    p.add_argument("--torque-limit", type=float, default=None,
-                   help="the oracle's torque limit [N m] (default: half the robot's smallest effort limit, ANYmal B 40)")
-    p.add_argument("--out", type=output_dir, default=None, help="where stand.json goes")
-    p.set_defaults(func=_cmd_stand)
 
 
 def _add_simulation_flags(p: Any) -> None:
