@@ -25,6 +25,10 @@ if TYPE_CHECKING:
     from latentctl.sim.mujoco_sim import Simulation
 
 
+#: [m] the swing arc ends this far below the ground, so that a foot lagging its arc still lands on schedule
+TOUCHDOWN_DEPTH = 0.005
+
+
 @dataclass(frozen=True)
 class LocomotionConfig:
     """The gait, the command and the controller's gains."""
@@ -172,23 +176,32 @@ class GaitController:
         v = np.concatenate([s["v_base"], s["omega_b"], s["qd"]])
         g_b = s["R"].T @ G_WORLD
         tau = self.robot.rnea(s["q"], v, np.zeros_like(v), g_b)[6:]
-        swing_feet = s["feet"].copy()
+        swing_feet, swing_velocity = s["feet"].copy(), np.zeros((4, 3))
+        swing_time = (1.0 - self.gait.duty) * self.gait.cycle
         for i in range(4):
             if contact[i]:
                 mujoco.mj_jac(sim.model, d, self.jacobian, None, s["feet"][i], sim.foot_bodies[i])
                 tau -= self.jacobian[:, sim.dadr].T @ self.forces[i]
             else:
                 phase = self.gait.swing_phase(t / self.gait.cycle)[i]
-                swing_feet[i], _ = swing_point(self.lift[i], self.target[i], 0.0 if np.isnan(phase) else phase,
-                                               self.swing_height)
+                swing_feet[i], ds = swing_point(self.lift[i], self.target[i], 0.0 if np.isnan(phase) else phase,
+                                                self.swing_height)
+                swing_velocity[i] = ds / swing_time
         swing = ~contact
         if swing.any():
             local = (swing_feet - s["base"]) @ s["R"]            # world -> base frame
             local[:, 2] += self.radius                           # the foot's centre, above its contact point
             q_ik, _, _ = self.robot.inverse_kinematics(local, s["q"])
+            # the joint rates that move the foot at the arc's world velocity (the body moves under it): without
+            # them the damping carries the foot along with the body, and it lands skidding
+            omega_w = s["R"] @ s["omega_b"]
+            relative = (swing_velocity - s["R"] @ s["v_base"] - np.cross(omega_w, swing_feet - s["base"])) @ s["R"]
+            jac = self.robot.foot_jacobians(s["q"])               # (4, 3, nq), base frame
             for i in np.flatnonzero(swing):
                 j = self.leg_joints[i]
-                tau[j] += self.kp * (q_ik[j] - s["q"][j]) - self.kd * s["qd"][j]
+                qd_ref = np.linalg.solve(jac[i][:, j], relative[i]) if abs(np.linalg.det(jac[i][:, j])) > 1e-9 \
+                    else np.zeros(3)
+                tau[j] += self.kp * (q_ik[j] - s["q"][j]) + self.kd * (qd_ref - s["qd"][j])
         if self.start is not None:
             self.energy += float(np.abs(np.clip(tau, -sim.effort, sim.effort) @ s["qd"])) * sim.model.opt.timestep
         return tau
@@ -208,7 +221,7 @@ class GaitController:
             remaining = (1.0 - phase[i]) * swing_time
             hip = s["base"] + s["R"] @ self.hips[i] + s["com_velocity"] * remaining
             self.target[i] = foothold(hip, s["com_velocity"], v_cmd, stance_time, self.height)
-            self.target[i, 2] = self.ground
+            self.target[i, 2] = self.ground - TOUCHDOWN_DEPTH   # a little below: the foot lands on time
 
     def summary(self) -> dict[str, np.ndarray]:
         """The re-plans' log as arrays."""
