@@ -13,6 +13,7 @@ from latentctl.control.swing import foothold, swing_point
 from reference.statics import surface_faces
 
 clarabel = pytest.importorskip("clarabel")
+pytest.importorskip("proxsuite")
 
 
 def _random_problem(rng: np.random.Generator, config: MPCConfig):

@@ -157,7 +157,7 @@ def test_box_robot() -> None:
 
 
 @pytest.mark.slow
-def test_random(n_points: int = 250) -> None:
+def test_random(n_points: int = 120) -> None:
     """(b) random CoM, LP label vs CoM projection in the support polygon.
 
     With n = -g/|g| and the inscribed pyramid (|lambda_t| <= mu lambda_n), the

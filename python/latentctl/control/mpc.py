@@ -18,7 +18,8 @@ the forces U ∈ R^(12 N) alone,
 
 with each stance foot's force in the oracle's friction pyramid (`pyramid_faces`: the same inscribed pyramid,
 edges at π/4 + 2πj/k from t1) and its normal part in [f_min, f_max]; a swing foot's force is zero (its faces'
-rows pinned at zero: four faces spanning R³). Solved by proxsuite's dense ProxQP, warm-started.
+rows pinned at zero: four faces spanning R³; `solve` drops those variables and rows). Solved by proxsuite's
+dense ProxQP, warm-started with the last plan shifted by a step.
 """
 
 from __future__ import annotations
@@ -99,13 +100,15 @@ class CentroidalMPC:
     def __init__(self, mass: float, inertia: np.ndarray, config: MPCConfig = MPCConfig()) -> None:
         self.mass, self.inertia, self.config = float(mass), np.asarray(inertia, dtype=float), config
         self.faces = pyramid_faces(config.friction, config.cone_edges)
-        self._qp = None
+        # every foot-step's rows: its faces (>= 0) and its normal force; the same for every problem
+        self._constraints = np.kron(np.eye(4 * config.horizon), np.vstack([self.faces, [0.0, 0.0, 1.0]]))
         self._warm: np.ndarray | None = None
 
-    def qp(self, x0: np.ndarray, reference: np.ndarray, feet: np.ndarray, contacts: np.ndarray
-           ) -> tuple[np.ndarray, ...]:
+    def qp(self, x0: np.ndarray, reference: np.ndarray, feet: np.ndarray, contacts: np.ndarray,
+           reduced: bool = False) -> tuple[np.ndarray, ...]:
         """The condensed QP (H, g, C, l, u) and the prediction (Φ, Γ, Δ) for the initial state x0 (12,), the
-        reference states X_ref (N, 12), the feet (N, 4, 3) [m, world] and the contacts (N, 4) bool at each step."""
+        reference states X_ref (N, 12), the feet (N, 4, 3) [m, world] and the contacts (N, 4) bool at each step.
+        `reduced`: without the swing feet's variables and rows (their forces are zero), Γ's columns likewise."""
         c, m = self.config, self.mass
         N, dt = c.horizon, c.dt
         x0, reference = np.asarray(x0, float), np.asarray(reference, float)
@@ -141,17 +144,19 @@ class CentroidalMPC:
             Phi[rows], Gamma[rows], Delta[rows] = phi, gam, delta
         Q = np.tile(np.asarray(c.weights), N)
         weight = m * abs(G_WORLD[2])
+        stance = contacts.reshape(-1)                                           # (4 N,) in step-major order
+        C = self._constraints
+        if reduced:
+            keep, rows = np.repeat(stance, 3), np.repeat(stance, len(self.faces) + 1)
+            Gamma, C, stance = Gamma[:, keep], C[np.ix_(rows, keep)], stance[stance]
         QG = Q[:, None] * Gamma
         H = 2.0 * (Gamma.T @ QG)
         H[np.diag_indices_from(H)] += 2.0 * c.force_weight / weight ** 2   # [1/N^2]
         g = 2.0 * QG.T @ (Phi @ x0 + Delta - reference.reshape(-1))
         # constraints: per foot-step its faces (>= 0) and its normal force (in [f_min, f_max] m g); swing: all 0
-        block = np.vstack([self.faces, [0.0, 0.0, 1.0]])                      # (k + 1, 3)
-        C = np.kron(np.eye(4 * N), block)
-        stance = contacts.reshape(-1)                                           # (4 N,) in step-major order
         k_faces = len(self.faces)
-        lo = np.zeros((4 * N, k_faces + 1))
-        hi = np.zeros((4 * N, k_faces + 1))
+        lo = np.zeros((len(stance), k_faces + 1))
+        hi = np.zeros((len(stance), k_faces + 1))
         hi[stance, :k_faces] = np.inf
         lo[stance, k_faces] = c.min_normal * weight
         hi[stance, k_faces] = c.max_normal * weight
@@ -162,28 +167,34 @@ class CentroidalMPC:
         """The forces over the horizon (MPCSolution) for the arguments of `qp`."""
         import time
 
-        import proxsuite
+        try:
+            import proxsuite
+        except ImportError:
+            raise ImportError("the MPC's QP solver is proxsuite: pip install 'latentctl[solvers]'") from None
 
         start = time.perf_counter()
-        H, g, C, lo, hi, Phi, Gamma, Delta = self.qp(x0, reference, feet, contacts)
-        n = H.shape[0]
-        qp = proxsuite.proxqp.dense.QP(n, 0, C.shape[0])
+        # a swing foot's force is zero: its variables and rows leave the QP (a trot's is half the size)
+        H, g, C, lo, hi, Phi, Gamma, Delta = self.qp(x0, reference, feet, contacts, reduced=True)
+        keep = np.repeat(np.asarray(contacts, dtype=bool).reshape(-1), 3)
+        qp = proxsuite.proxqp.dense.QP(H.shape[0], 0, C.shape[0])
         qp.settings.eps_abs = 1e-6
         qp.settings.verbose = False
-        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START if self._warm is not None \
+        warm = self._warm is not None
+        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START if warm \
             else proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
         qp.init(H, g, None, None, C, lo, hi, compute_preconditioner=False)   # measured: 2x faster, same optimum
         t_solve = time.perf_counter()
-        if self._warm is not None:
-            qp.solve(self._warm, None, None)
+        if warm:
+            qp.solve(self._warm[keep], None, None)
         else:
             qp.solve()
         solve_seconds = time.perf_counter() - t_solve
-        U = np.array(qp.results.x)
+        U = np.zeros(keep.size)
+        U[keep] = qp.results.x
         solved = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
         # warm start the next solve with this plan shifted by one step (the last step repeated)
         self._warm = np.concatenate([U[12:], U[-12:]]) if solved else None
-        states = (Phi @ x0 + Gamma @ U + Delta).reshape(-1, STATE)
+        states = (Phi @ x0 + Gamma @ U[keep] + Delta).reshape(-1, STATE)
         return MPCSolution(forces=U.reshape(-1, 4, 3), states=states, solved=bool(solved),
                            iterations=int(qp.results.info.iter), solve_seconds=solve_seconds,
                            seconds=time.perf_counter() - start)

@@ -108,14 +108,20 @@ def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig
     controller = GaitController(robot, config)
     sim = Simulation(robot, friction=friction, payload=payload, terrain=terrain)
     T = int(round(seconds * RATE_HZ))
-    result = sim.run(np.tile(robot.standing, (T, 1)), controller, pushes=pushes)
+    from threadpoolctl import threadpool_limits
+
+    # the MPC's matrices are small (144 x 144): a second BLAS thread only contends with the simulation
+    with threadpool_limits(1, user_api="blas"):
+        result = sim.run(np.tile(robot.standing, (T, 1)), controller, pushes=pushes)
     metrics = locomotion_metrics(result, controller, config, robot)
     metrics["oracle"] = check_plans(controller, robot, config.mpc.friction)
     metrics["pushes"] = [{**dataclasses.asdict(p), "impulse_N_s": p.force * p.duration,
                           "delta_v_m_s": p.force * p.duration / controller.mass,
                           "survived": None if result.fell and result.fall_time < p.time else not result.fell}
                          for p in pushes]
-    report = {"robot": robot.name, "gait": dataclasses.asdict(controller.gait), "seconds": float(seconds),
+    from latentctl.data.generate import robot_description
+
+    report = {"robot": robot_description(robot), "gait": dataclasses.asdict(controller.gait), "seconds": float(seconds),
               "friction": float(friction), "terrain": str(terrain), "payload_kg": float(payload),
               "config": dataclasses.asdict(config), "latentctl_version": latentctl.__version__, "metrics": metrics}
     if out is not None:
@@ -141,7 +147,7 @@ def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig
 
 def format_locomotion(report: dict[str, Any]) -> str:
     m = report["metrics"]
-    lines = [f"{report['robot']} {report['gait']['name']} ({report['gait']['cycle']:g} s cycle, duty "
+    lines = [f"{Path(report['robot']['urdf']).stem} {report['gait']['name']} ({report['gait']['cycle']:g} s cycle, duty "
              f"{report['gait']['duty']:g}), command {m['command_m_s']:g} m/s, {report['seconds']:g} s, "
              f"μ {report['friction']:g}, terrain {report['terrain']}",
              f"  {'FELL at %.2f s' % m['fall_time_s'] if m['fell'] else 'no fall'}; speed {m['speed_m_s']:.3f} m/s "
