@@ -69,8 +69,8 @@ def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts) -> tuple[np.nd
     P = np.zeros((n, n))
     q = np.zeros(n)
     for k in range(N):
-        P[xi(k), xi(k)] = 2 * np.diag(c.weights)
-        q[xi(k)] = -2 * np.asarray(c.weights) * ref[k]
+        P[xi(k), xi(k)] = 2 * np.diag(mpc.weights)
+        q[xi(k)] = -2 * mpc.weights * ref[k]
         P[ui(k), ui(k)] = 2 * c.force_weight / weight ** 2 * np.eye(nu)
     # inequalities G z <= h: -faces f <= 0 and f_min <= f_z <= f_max in stance; f = 0 in swing (equalities)
     faces = surface_faces([0, 0, 1], c.friction, c.cone_edges)
@@ -122,6 +122,17 @@ def test_condensed_qp_matches_the_sparse_problem_solved_by_clarabel(seed):
     assert np.all(np.abs(f[~contacts]) <= 1e-5 * scale)
     assert np.all(f[contacts] @ mpc.faces.T >= -1e-5 * scale)
     assert np.all(f[contacts][:, 2] <= config.max_normal * scale * (1 + 1e-6))
+
+
+def test_reference_weights_are_anymal_bs(anymal_b):
+    """The weights' reference body is ANYmal B's, from the core's mass matrix; its own weights are unscaled."""
+    from latentctl.control.mpc import REFERENCE_INERTIA, REFERENCE_MASS
+    from latentctl.sim.locomotion import GaitController
+
+    mpc = GaitController(anymal_b).mpc
+    assert mpc.mass == pytest.approx(REFERENCE_MASS, abs=1e-4)
+    np.testing.assert_allclose(np.diag(mpc.inertia), REFERENCE_INERTIA, atol=1e-4)
+    np.testing.assert_allclose(mpc.weights, MPCConfig().weights, rtol=1e-4)
 
 
 def test_pyramid_faces_are_the_oracles():

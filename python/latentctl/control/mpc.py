@@ -31,6 +31,13 @@ import numpy as np
 from latentctl.constants import G_WORLD
 
 STATE = 12  #: the state's size
+#: ANYmal B's mass [kg] and composite inertia about its CoM at standing (diagonal) [kg m^2], from the core's mass
+#: matrix (tests/control/test_mpc.py checks them): MPCConfig.weights are ANYmal B's, and another robot's are
+#: scaled by its mass (position and velocity) and inertia (attitude and angular velocity), so that every robot
+#: gets the closed-loop bandwidths ANYmal B's weights give (with them unscaled A1's 7x smaller inertia oscillated
+#: in roll within 0.2 s)
+REFERENCE_MASS = 30.4754
+REFERENCE_INERTIA = (1.0044, 2.0782, 2.0818)
 
 
 @dataclass(frozen=True)
@@ -40,7 +47,7 @@ class MPCConfig:
 
     horizon: int = 12              #: steps N
     dt: float = 0.025              #: [s] step: a 0.3 s horizon
-    #: state weights, per component of (Θ, c, ω, ċ)
+    #: state weights, per component of (Θ, c, ω, ċ), ANYmal B's (scaled to the robot: REFERENCE_MASS)
     weights: tuple[float, ...] = (25.0, 25.0, 10.0, 2.0, 2.0, 50.0, 0.5, 0.5, 0.3, 4.0, 4.0, 1.0)
     force_weight: float = 0.5      #: weight on each force component's (f / m g)^2: scale-free across robots
     friction: float = 0.5          #: μ of the pyramids (the oracle's)
@@ -100,6 +107,9 @@ class CentroidalMPC:
     def __init__(self, mass: float, inertia: np.ndarray, config: MPCConfig = MPCConfig()) -> None:
         self.mass, self.inertia, self.config = float(mass), np.asarray(inertia, dtype=float), config
         self.faces = pyramid_faces(config.friction, config.cone_edges)
+        angular = np.diag(self.inertia) / np.asarray(REFERENCE_INERTIA)
+        linear = np.full(3, self.mass / REFERENCE_MASS)
+        self.weights = np.asarray(config.weights) * np.concatenate([angular, linear, angular, linear])
         # every foot-step's rows: its faces (>= 0) and its normal force; the same for every problem
         self._constraints = np.kron(np.eye(4 * config.horizon), np.vstack([self.faces, [0.0, 0.0, 1.0]]))
         self._warm: np.ndarray | None = None
@@ -142,7 +152,7 @@ class CentroidalMPC:
             gam[:, 12 * k:12 * k + 12] = B[k]
             rows = slice(k * STATE, (k + 1) * STATE)
             Phi[rows], Gamma[rows], Delta[rows] = phi, gam, delta
-        Q = np.tile(np.asarray(c.weights), N)
+        Q = np.tile(self.weights, N)
         weight = m * abs(G_WORLD[2])
         stance = contacts.reshape(-1)                                           # (4 N,) in step-major order
         C = self._constraints

@@ -112,7 +112,13 @@ def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig
 
     # the MPC's matrices are small (144 x 144): a second BLAS thread only contends with the simulation
     with threadpool_limits(1, user_api="blas"):
-        result = sim.run(np.tile(robot.standing, (T, 1)), controller, pushes=pushes)
+        sim.start(robot.standing, controller, pushes=pushes)
+        second = int(RATE_HZ)
+        for first in range(0, T, second):   # a second at a time: a fall ends the run (what follows is no gait)
+            sim.track(np.tile(robot.standing, (min(second, T - first), 1)))
+            if sim.fell:
+                break
+        result = sim.result()
     metrics = locomotion_metrics(result, controller, config, robot)
     metrics["oracle"] = check_plans(controller, robot, config.mpc.friction)
     metrics["pushes"] = [{**dataclasses.asdict(p), "impulse_N_s": p.force * p.duration,

@@ -44,6 +44,7 @@ class LocomotionConfig:
     replan_hz: float = 100.0           #: MPC re-planning rate [Hz]
     swing_kp: float | None = None      #: [N m/rad] swing legs' joint PD (None: the robot's pd_gains)
     swing_kd: float | None = None      #: [N m s/rad]
+    stance_kd: float | None = None     #: [N m s/rad] stance legs' joint damping (None: the swing legs' kd x 0.5)
     mpc: MPCConfig = field(default_factory=MPCConfig)
 
     def make_gait(self) -> gaits.Gait:
@@ -73,6 +74,7 @@ class GaitController:
         kp, kd = pd_gains(robot)
         self.kp = kp if config.swing_kp is None else config.swing_kp
         self.kd = kd if config.swing_kd is None else config.swing_kd
+        self.stance_kd = 0.5 * self.kd if config.stance_kd is None else config.stance_kd
         self.swing_height = config.swing_height * relative_size(robot)["z"]
         self.hips = np.array([robot.foot_positions(robot.standing)[i] for i in range(4)])  # standing feet, base frame
         self.leg_joints = [np.asarray(robot.leg_joints(i)) for i in range(4)]
@@ -182,6 +184,7 @@ class GaitController:
             if contact[i]:
                 mujoco.mj_jac(sim.model, d, self.jacobian, None, s["feet"][i], sim.foot_bodies[i])
                 tau -= self.jacobian[:, sim.dadr].T @ self.forces[i]
+                tau[self.leg_joints[i]] -= self.stance_kd * s["qd"][self.leg_joints[i]]
             else:
                 phase = self.gait.swing_phase(t / self.gait.cycle)[i]
                 swing_feet[i], ds = swing_point(self.lift[i], self.target[i], 0.0 if np.isnan(phase) else phase,
