@@ -44,7 +44,7 @@ class LocomotionConfig:
     replan_hz: float = 100.0           #: MPC re-planning rate [Hz]
     swing_kp: float | None = None      #: [N m/rad] swing legs' joint PD (None: the robot's pd_gains)
     swing_kd: float | None = None      #: [N m s/rad]
-    stance_kd: float | None = None     #: [N m s/rad] stance legs' joint damping (None: the swing legs' kd x 0.5)
+    stance_kd: float | None = None     #: [N m s/rad] stance legs' damping of foot slip (None: half the swing kd)
     mpc: MPCConfig = field(default_factory=MPCConfig)
 
     def make_gait(self) -> gaits.Gait:
@@ -184,27 +184,34 @@ class GaitController:
             if contact[i]:
                 mujoco.mj_jac(sim.model, d, self.jacobian, None, s["feet"][i], sim.foot_bodies[i])
                 tau -= self.jacobian[:, sim.dadr].T @ self.forces[i]
-                tau[self.leg_joints[i]] -= self.stance_kd * s["qd"][self.leg_joints[i]]
             else:
                 phase = self.gait.swing_phase(t / self.gait.cycle)[i]
                 swing_feet[i], ds = swing_point(self.lift[i], self.target[i], 0.0 if np.isnan(phase) else phase,
                                                 self.swing_height)
                 swing_velocity[i] = ds / swing_time
+        # Joint rates of a reference foot motion, through the leg Jacobian (the body moves under the feet): a swing
+        # foot at its arc's world velocity (without it the damping carries the foot along with the body, and it
+        # lands skidding); a stance foot at rest in the world, its damping only resisting slip (a light robot's
+        # legs, undamped, let the forces ring: A1 diverged in roll within 0.2 s)
+        omega_w = s["R"] @ s["omega_b"]
+        relative = (swing_velocity - s["R"] @ s["v_base"] - np.cross(omega_w, swing_feet - s["base"])) @ s["R"]
+        jac = self.robot.foot_jacobians(s["q"])                   # (4, 3, nq), base frame
+        qd_ref = np.zeros_like(s["qd"])
+        for i in range(4):
+            j = self.leg_joints[i]
+            if abs(np.linalg.det(jac[i][:, j])) > 1e-9:
+                qd_ref[j] = np.linalg.solve(jac[i][:, j], relative[i])
+        for i in np.flatnonzero(contact):
+            j = self.leg_joints[i]
+            tau[j] += self.stance_kd * (qd_ref[j] - s["qd"][j])
         swing = ~contact
         if swing.any():
             local = (swing_feet - s["base"]) @ s["R"]            # world -> base frame
             local[:, 2] += self.radius                           # the foot's centre, above its contact point
             q_ik, _, _ = self.robot.inverse_kinematics(local, s["q"])
-            # the joint rates that move the foot at the arc's world velocity (the body moves under it): without
-            # them the damping carries the foot along with the body, and it lands skidding
-            omega_w = s["R"] @ s["omega_b"]
-            relative = (swing_velocity - s["R"] @ s["v_base"] - np.cross(omega_w, swing_feet - s["base"])) @ s["R"]
-            jac = self.robot.foot_jacobians(s["q"])               # (4, 3, nq), base frame
             for i in np.flatnonzero(swing):
                 j = self.leg_joints[i]
-                qd_ref = np.linalg.solve(jac[i][:, j], relative[i]) if abs(np.linalg.det(jac[i][:, j])) > 1e-9 \
-                    else np.zeros(3)
-                tau[j] += self.kp * (q_ik[j] - s["q"][j]) + self.kd * (qd_ref - s["qd"][j])
+                tau[j] += self.kp * (q_ik[j] - s["q"][j]) + self.kd * (qd_ref[j] - s["qd"][j])
         if self.start is not None:
             self.energy += float(np.abs(np.clip(tau, -sim.effort, sim.effort) @ s["qd"])) * sim.model.opt.timestep
         return tau
