@@ -13,7 +13,7 @@ from latentctl.control.swing import foothold, swing_point
 from reference.statics import surface_faces
 
 clarabel = pytest.importorskip("clarabel")
-pytest.importorskip("proxsuite")
+pytest.importorskip("daqp")
 
 
 def _random_problem(rng: np.random.Generator, config: MPCConfig):
@@ -103,10 +103,12 @@ def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts) -> tuple[np.nd
     return z[N * nx:], float(0.5 * z @ P @ z + q @ z)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_condensed_qp_matches_the_sparse_problem_solved_by_clarabel(seed):
+@pytest.mark.parametrize("seed,solver", [(0, "daqp"), (1, "daqp"), (2, "proxqp")])
+def test_condensed_qp_matches_the_sparse_problem_solved_by_clarabel(seed, solver):
+    if solver == "proxqp":
+        pytest.importorskip("proxsuite")
     rng = np.random.default_rng(seed)
-    config = MPCConfig()
+    config = MPCConfig(solver=solver)
     mpc = CentroidalMPC(30.0, np.diag([0.6, 1.8, 2.0]) + 0.05 * rng.normal(size=(3, 3)) * np.eye(3), config)
     x0, ref, feet, contacts = _random_problem(rng, config)
     ours = mpc.solve(x0, ref, feet, contacts)
@@ -146,6 +148,8 @@ def test_bad_shapes_are_refused():
         mpc.qp(np.zeros(11), np.zeros((12, 12)), np.zeros((12, 4, 3)), np.ones((12, 4), bool))
     with pytest.raises(ValueError, match="horizon"):
         MPCConfig(horizon=0)
+    with pytest.raises(ValueError, match="solver must be one of"):
+        MPCConfig(solver="cplex")
 
 
 def test_swing_arc_and_foothold():

@@ -18,7 +18,8 @@ the forces U ∈ R^(12 N) alone,
 
 with each stance foot's force in the oracle's friction pyramid (`pyramid_faces`: the same inscribed pyramid,
 edges at π/4 + 2πj/k from t1) and its normal part in [f_min, f_max]; a swing foot's force is zero (its faces'
-rows pinned at zero: four faces spanning R³; `solve` drops those variables and rows). Solved by proxsuite's
+rows pinned at zero: four faces spanning R³; `solve` drops those variables and rows). Solved by DAQP's dual
+active-set method (the fastest of four maintained solvers on this problem, bench/bench_mpc.py) or proxsuite's
 dense ProxQP, warm-started with the last plan shifted by a step.
 """
 
@@ -31,6 +32,7 @@ import numpy as np
 from latentctl.constants import G_WORLD
 
 STATE = 12  #: the state's size
+SOLVERS = ("daqp", "proxqp")  #: the QP solvers the MPC can use (the `solvers` extra)
 #: ANYmal B's mass [kg] and composite inertia about its CoM at standing (diagonal) [kg m^2], from the core's mass
 #: matrix (tests/control/test_mpc.py checks them): MPCConfig.weights are ANYmal B's, and another robot's are
 #: scaled by its mass (position and velocity) and inertia (attitude and angular velocity), so that every robot
@@ -54,12 +56,16 @@ class MPCConfig:
     cone_edges: int = 4            #: edges of the inscribed pyramid (the oracle's)
     min_normal: float = 0.05       #: stance foot's least normal force, a share of the weight
     max_normal: float = 1.5        #: stance foot's largest normal force, a share of the weight
+    #: the QP solver: 'daqp' (dual active set; the fastest on this problem, bench/bench_mpc.py) or 'proxqp'
+    solver: str = "daqp"
 
     def __post_init__(self) -> None:
         if self.horizon < 1 or not self.dt > 0:
             raise ValueError(f"horizon >= 1 and dt > 0 expected, got {self.horizon}, {self.dt}")
         if len(self.weights) != STATE or min(self.weights) < 0:
             raise ValueError(f"weights: {STATE} nonnegative values expected, got {self.weights}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got '{self.solver}'")
         if not (self.friction > 0 and self.cone_edges >= 3 and 0 <= self.min_normal < self.max_normal):
             raise ValueError("friction > 0, cone_edges >= 3 and 0 <= min_normal < max_normal expected")
 
@@ -174,37 +180,55 @@ class CentroidalMPC:
         return H, g, C, lo, hi, Phi, Gamma, Delta
 
     def solve(self, x0: np.ndarray, reference: np.ndarray, feet: np.ndarray, contacts: np.ndarray) -> MPCSolution:
-        """The forces over the horizon (MPCSolution) for the arguments of `qp`."""
+        """The forces over the horizon (MPCSolution) for the arguments of `qp`, by MPCConfig.solver."""
         import time
-
-        try:
-            import proxsuite
-        except ImportError:
-            raise ImportError("the MPC's QP solver is proxsuite: pip install 'latentctl[solvers]'") from None
 
         start = time.perf_counter()
         # a swing foot's force is zero: its variables and rows leave the QP (a trot's is half the size)
         H, g, C, lo, hi, Phi, Gamma, Delta = self.qp(x0, reference, feet, contacts, reduced=True)
         keep = np.repeat(np.asarray(contacts, dtype=bool).reshape(-1), 3)
-        qp = proxsuite.proxqp.dense.QP(H.shape[0], 0, C.shape[0])
-        qp.settings.eps_abs = 1e-6
-        qp.settings.verbose = False
-        warm = self._warm is not None
-        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START if warm \
-            else proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
-        qp.init(H, g, None, None, C, lo, hi, compute_preconditioner=False)   # measured: 2x faster, same optimum
         t_solve = time.perf_counter()
-        if warm:
-            qp.solve(self._warm[keep], None, None)
-        else:
-            qp.solve()
+        x, solved, iterations = (_solve_daqp if self.config.solver == "daqp" else self._solve_proxqp)(
+            H, g, C, lo, hi, None if self._warm is None else self._warm[keep])
         solve_seconds = time.perf_counter() - t_solve
         U = np.zeros(keep.size)
-        U[keep] = qp.results.x
-        solved = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        U[keep] = x
         # warm start the next solve with this plan shifted by one step (the last step repeated)
         self._warm = np.concatenate([U[12:], U[-12:]]) if solved else None
         states = (Phi @ x0 + Gamma @ U[keep] + Delta).reshape(-1, STATE)
         return MPCSolution(forces=U.reshape(-1, 4, 3), states=states, solved=bool(solved),
-                           iterations=int(qp.results.info.iter), solve_seconds=solve_seconds,
+                           iterations=iterations, solve_seconds=solve_seconds,
                            seconds=time.perf_counter() - start)
+
+    @staticmethod
+    def _solve_proxqp(H, g, C, lo, hi, warm):
+        """proxsuite's dense ProxQP, warm-started (x, solved, iterations)."""
+        proxsuite = _require("proxsuite")
+        qp = proxsuite.proxqp.dense.QP(H.shape[0], 0, C.shape[0])
+        qp.settings.eps_abs = 1e-6
+        qp.settings.verbose = False
+        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START if warm is not None \
+            else proxsuite.proxqp.InitialGuess.NO_INITIAL_GUESS
+        qp.init(H, g, None, None, C, lo, hi, compute_preconditioner=False)   # measured: 2x faster, same optimum
+        if warm is not None:
+            qp.solve(warm, None, None)
+        else:
+            qp.solve()
+        solved = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        return np.array(qp.results.x), bool(solved), int(qp.results.info.iter)
+
+
+def _solve_daqp(H, g, C, lo, hi, warm):
+    """DAQP's dual active-set method (x, solved, iterations); it takes no warm start."""
+    daqp = _require("daqp")
+    x, _, flag, info = daqp.solve(H, g, C, np.minimum(hi, 1e30), lo, np.zeros(len(lo), dtype=np.int32))
+    return np.asarray(x), flag == 1, int(info.get("iterations", 0)) if isinstance(info, dict) else 0
+
+
+def _require(name: str):
+    import importlib
+
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        raise ImportError(f"the MPC's QP solver {name} is not installed: pip install 'latentctl[solvers]'") from None
