@@ -45,8 +45,13 @@ def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts) -> tuple[np.nd
     Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
     I_world_inv = np.linalg.inv(Rz @ mpc.inertia @ Rz.T)
     n = N * (nx + nu)
-    xi = lambda k: slice(k * nx, (k + 1) * nx)                      # x_(k+1)
-    ui = lambda k: slice(N * nx + k * nu, N * nx + (k + 1) * nu)    # u_k
+
+    def xi(k: int) -> slice:   # x_(k+1)
+        return slice(k * nx, (k + 1) * nx)
+
+    def ui(k: int) -> slice:   # u_k
+        return slice(N * nx + k * nu, N * nx + (k + 1) * nu)
+
     # equalities x_(k+1) - x_k - dt f(x_k, u_k) = 0, f linear: rows of (rpy, c, omega, v)
     Aeq, beq = np.zeros((N * nx, n)), np.zeros(N * nx)
     for k in range(N):
