@@ -66,11 +66,10 @@ class GaitController:
         self.robot, self.config, self.gait = robot, config, config.make_gait()
         M = robot.mass_matrix(robot.standing)
         mass = M[0, 0]
-        mc = M[3:6, 0:3]
-        com = np.array([mc[2, 1], mc[0, 2], mc[1, 0]]) / mass
+        mc = M[3:6, 0:3]                          # m [c]x: the base block of M is the composite inertia at the base
         inertia = M[3:6, 3:6] + mc @ mc / mass   # about the CoM: I_o + m [c]x^2
         self.mpc = CentroidalMPC(mass, inertia, config.mpc)
-        self.mass, self.com_b = mass, com
+        self.mass = mass
         kp, kd = pd_gains(robot)
         self.kp = kp if config.swing_kp is None else config.swing_kp
         self.kd = kd if config.swing_kd is None else config.swing_kd
@@ -104,10 +103,8 @@ class GaitController:
                 self.radius[sim.foot_bodies.index(m.geom_bodyid[g])] = m.geom_size[g][0]
         s = self._measure(sim)
         self.height = float(s["com"][2] - s["feet"][:, 2].mean())  # CoM above the ground, standing
-        self.yaw0 = float(s["rpy"][2])
         self.jacobian = np.zeros((3, m.nv))
         self.start: float | None = None        # when the gait starts (the first tracked sample)
-        self.next_plan = -np.inf
         self.forces = np.zeros((4, 3))
         self.lift = s["feet"].copy()           # each foot's position at its last lift-off
         self.target = s["feet"].copy()         # each swing foot's touch-down point
