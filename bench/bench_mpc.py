@@ -1,9 +1,13 @@
 """The centroidal MPC's QP (latentctl.control.mpc) on maintained solvers, on the same 40 trot-like problems
 (12 steps of 25 ms, two feet down: 72 forces and 120 rows, as the controller solves them): proxsuite's dense ProxQP (the controller's), OSQP, Clarabel and
 DAQP, each solve from scratch; and the QP's assembly (condensing) beside them. Times per problem; the ratios
-are to ProxQP. Each solver's optimum is checked against ProxQP's (the bench fails on a wrong answer)."""
+are to ProxQP. Each solver's answer is checked: feasible, its cost within 1e-5 of the optimum (the bench fails
+on a wrong answer)."""
 
 from __future__ import annotations
+
+import contextlib
+import io
 
 import numpy as np
 import pytest
@@ -68,10 +72,11 @@ def _osqp(H, g, C, lo, hi):
     prob = osqp.OSQP()
     prob.setup(sparse.triu(sparse.csc_matrix(H), format="csc"), g, sparse.csc_matrix(C), lo,
                np.minimum(hi, 1e30), verbose=False, eps_abs=1e-6, eps_rel=1e-6, polishing=True)
-    return np.array(prob.solve().x)
+    with contextlib.redirect_stdout(io.StringIO()):   # "Polishing not needed ..." on every solve
+        return np.array(prob.solve(raise_error=True).x)
 
 
-def _clarabel(H, g, C, lo, hi):
+def _clarabel(H, g, C, lo, hi, tolerance: float | None = None):
     import clarabel
     from scipy import sparse
 
@@ -80,6 +85,8 @@ def _clarabel(H, g, C, lo, hi):
     b = np.concatenate([hi[upper], -lo])
     settings = clarabel.DefaultSettings()
     settings.verbose = False
+    if tolerance is not None:
+        settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = tolerance
     return np.array(clarabel.DefaultSolver(sparse.csc_matrix(np.triu(H)), g, sparse.csc_matrix(A), b,
                                            [clarabel.NonnegativeConeT(len(b))], settings).solve().x)
 
@@ -102,9 +109,14 @@ def test_mpc(benchmark, problems, name):
     solve = SOLVERS[name]
     benchmark.extra_info.update(states=len(qps), ratio_to=REF)
     xs = benchmark.pedantic(lambda: [solve(*qp) for qp in qps], rounds=3, iterations=1)
-    # the same optimum as ProxQP's, to the solvers' tolerances (forces of ~150 N)
-    for x, qp in zip(xs, qps):
-        np.testing.assert_allclose(x, _proxqp(*qp), atol=0.5)
+    # the optimum: feasible, and its cost within 1e-5 of Clarabel's interior point run to 1e-10 (the QP is
+    # nearly flat along internal forces, so equally good force distributions differ by newtons; ProxQP at its
+    # 1e-6 residual tolerance stops 4.5e-6 short in cost, up to 4.7 N away)
+    for x, (H, g, C, lo, hi) in zip(xs, qps):
+        best = _clarabel(H, g, C, lo, hi, tolerance=1e-10)
+        cost = lambda z: 0.5 * z @ H @ z + g @ z   # noqa: E731
+        assert cost(x) - cost(best) <= 1e-5 * abs(cost(best)), (name, cost(x), cost(best))
+        assert np.all(C @ x >= lo - 1e-4) and np.all(C @ x <= hi + 1e-4)
 
 
 @pytest.mark.benchmark(group="mpc: the QP on maintained solvers")
