@@ -83,7 +83,8 @@ Mat3<S> jointRotation(const Joint& joint, const S& q) {
 /// A revolute joint's motion subspace (0, u).
 Vector6d jointMotion(const Joint& joint) {
   Vector6d S;
-  S << Eigen::Vector3d::Zero(), joint.axis;
+  S.head<3>().setZero();
+  S.tail<3>() = joint.axis;
   return S;
 }
 
@@ -96,7 +97,9 @@ Vec6<S> bodyForce(const Inertia& I, const Vec3<S>& vel, const Vec3<S>& omega, co
   const Vec3<S> p = vel * I.m - h.cross(omega);
   const Vec3<S> L = I.I * omega + h.cross(vel);   // double times S: no derivative arithmetic on constants
   Vec6<S> F;
-  F << acc * I.m - h.cross(domega) + omega.cross(p), I.I * domega + h.cross(acc) + omega.cross(L) + vel.cross(p);
+  // by halves, not a comma initializer: GCC 12 flags that one's AVX path (-Warray-bounds, a false positive)
+  F.template head<3>() = acc * I.m - h.cross(domega) + omega.cross(p);
+  F.template tail<3>() = I.I * domega + h.cross(acc) + omega.cross(L) + vel.cross(p);
   return F;
 }
 
@@ -127,8 +130,10 @@ void rneaPasses(const RobotModel& model, const Q& q, const V6& v, const A6& a, c
     const Vec3<S> vel = Et * (V[parent].template head<3>() + wp.cross(r));
     const Vec3<S> domega = Et * dwp + joint.axis * a[6 + j] + omega.cross(turn);
     const Vec3<S> acc = Et * (A[parent].template head<3>() + dwp.cross(r)) + vel.cross(turn);
-    V[body] << vel, omega;
-    A[body] << acc, domega;
+    V[body].template head<3>() = vel;
+    V[body].template tail<3>() = omega;
+    A[body].template head<3>() = acc;
+    A[body].template tail<3>() = domega;
     F[body] = bodyForce<S>(bodyInertia(joint.mass, joint.com, joint.inertia), vel, omega, acc, domega);
   }
   for (int j = nq - 1; j >= 0; --j) {   // children's forces to their parents: (E f, E n + r x E f)
