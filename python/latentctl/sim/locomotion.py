@@ -109,7 +109,7 @@ class GaitController:
         self.lift = s["feet"].copy()           # each foot's position at its last lift-off
         self.target = s["feet"].copy()         # each swing foot's touch-down point
         self.was_contact = np.ones(4, dtype=bool)
-        self.ground = float(s["feet"][:, 2].mean())
+        self.touched = s["feet"].copy()        # each foot's last stance position: the ground under the robot
         self.replan_steps = max(1, int(round(1.0 / (self.config.replan_hz * m.opt.timestep))))
         self._steps = 0
         self.energy = 0.0                      # [J] sum |tau . qd| dt of the gait (the cost of transport's)
@@ -136,7 +136,13 @@ class GaitController:
         ref = np.zeros((N, STATE))
         ref[:, 2] = s["rpy"][2] + yaw_rate * dt * np.arange(1, N + 1)
         ref[:, 3:6] = s["com"] + v_cmd * dt * np.arange(1, N + 1)[:, None]
-        ref[:, 5] = self.ground + self.height
+        # the ground plane through the feet's last stance positions: the body follows its slope and height
+        a, b, c0 = self._ground_plane()
+        yaw = s["rpy"][2]
+        along = a * np.cos(yaw) + b * np.sin(yaw)          # slope along the heading, and across it
+        across = -a * np.sin(yaw) + b * np.cos(yaw)
+        ref[:, 0], ref[:, 1] = np.arctan(across), -np.arctan(along)
+        ref[:, 5] = a * ref[:, 3] + b * ref[:, 4] + c0 + self.height * np.sqrt(1 + a * a + b * b)
         ref[:, 8] = yaw_rate
         ref[:, 9:12] = v_cmd
         feet = np.repeat(s["feet"][None], N, axis=0)
@@ -213,10 +219,20 @@ class GaitController:
             self.energy += float(np.abs(np.clip(tau, -sim.effort, sim.effort) @ s["qd"])) * sim.model.opt.timestep
         return tau
 
+    def _ground_plane(self) -> tuple[float, float, float]:
+        """(a, b, c) of the plane z = a x + b y + c through the feet's last stance positions (least squares; a
+        flat plane at their mean height when they are collinear)."""
+        A = np.column_stack([self.touched[:, :2], np.ones(4)])
+        if np.linalg.matrix_rank(A, tol=1e-3) < 3:
+            return 0.0, 0.0, float(self.touched[:, 2].mean())
+        coef, *_ = np.linalg.lstsq(A, self.touched[:, 2], rcond=None)
+        return float(coef[0]), float(coef[1]), float(coef[2])
+
     def _update_targets(self, s: dict, t: float, contact: np.ndarray) -> None:
         """Each swing foot's touch-down point, from where its hip will be at touch-down."""
         lifted = self.was_contact & ~contact
         self.lift[lifted] = s["feet"][lifted]
+        self.touched[contact] = s["feet"][contact]
         self.was_contact = contact.copy()
         if self.start is None:
             return
@@ -228,7 +244,9 @@ class GaitController:
             remaining = (1.0 - phase[i]) * swing_time
             hip = s["base"] + s["R"] @ self.hips[i] + s["com_velocity"] * remaining
             self.target[i] = foothold(hip, s["com_velocity"], v_cmd, stance_time, self.height)
-            self.target[i, 2] = self.ground - TOUCHDOWN_DEPTH   # a little below: the foot lands on time
+            a, b, c0 = self._ground_plane()
+            # on the ground plane, a little below it: the foot lands on time
+            self.target[i, 2] = a * self.target[i, 0] + b * self.target[i, 1] + c0 - TOUCHDOWN_DEPTH
 
     def summary(self) -> dict[str, np.ndarray]:
         """The re-plans' log as arrays."""
