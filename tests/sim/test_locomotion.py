@@ -56,3 +56,14 @@ def test_locomote_command_writes_its_files(tmp_path, capsys):
     with pytest.raises(SystemExit) as bad:
         main(["locomote", "--gait", "gallop"])
     assert bad.value.code == 2
+
+
+def test_the_ground_plane_follows_the_feet(anymal_b):
+    """The plane through the feet's last stance positions (ramps, steps): exact for feet on a plane, flat at their
+    mean height when they are collinear."""
+    controller = GaitController(anymal_b)
+    xy = np.array([[0.35, 0.2], [-0.35, 0.2], [0.35, -0.2], [-0.35, -0.2]])
+    controller.touched = np.column_stack([xy, 0.1 + 0.17 * xy[:, 0] - 0.05 * xy[:, 1]])
+    np.testing.assert_allclose(controller._ground_plane(), (0.17, -0.05, 0.1), atol=1e-12)
+    controller.touched = np.column_stack([np.linspace(0, 1, 4), np.zeros(4), [0.0, 0.1, 0.2, 0.3]])
+    assert controller._ground_plane() == (0.0, 0.0, pytest.approx(0.15))
