@@ -104,7 +104,7 @@ SOLVERS = {"proxqp": _proxqp, "osqp": _osqp, "clarabel": _clarabel, "daqp": _daq
 @pytest.mark.parametrize("name", sorted(SOLVERS))
 @pytest.mark.benchmark(group="mpc: the QP on maintained solvers")
 def test_mpc(benchmark, problems, name):
-    pytest.importorskip(name if name != "proxqp" else "proxsuite")
+    pytest.importorskip(name if name != "proxqp" else "proxsuite", reason="the QP solvers are the optional [solvers] extra")
     _, qps = problems
     solve = SOLVERS[name]
     benchmark.extra_info.update(states=len(qps), ratio_to=REF)

@@ -323,6 +323,21 @@ py::dict checkBatch(const StabilityOracle& oracle, const py::handle& q_obj, cons
   return d;
 }
 
+/// A region (feasible or acceleration) as the bindings return it; `point` names region.com (the CoM's or the
+/// commanded acceleration's ground coordinates).
+py::dict regionDict(const FeasibleRegion& region, const Eigen::Vector3d& g_b, const char* point) {
+  const GroundFrame frame = groundFrame(g_b);
+  py::dict d;
+  d["vertices"] = Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>(region.vertices);
+  d[point] = region.com;
+  d["margin"] = region.margin;
+  d["lp_calls"] = region.lp_calls;
+  d["complete"] = region.complete;
+  d["t1"] = frame.t1;
+  d["t2"] = frame.t2;
+  return d;
+}
+
 py::tuple balanceForcesBatch(const StabilityOracle& oracle, const py::handle& q_obj, const py::handle& g_obj,
                              const py::handle& c_obj, const py::handle& v, const py::handle& a) {
   const int nq = oracle.model().nq();
@@ -498,16 +513,7 @@ Args:
              const FeasibleRegion region = o.feasibleRegion(data, Map<const VectorXd>(s.q.data(), o.model().nq()),
                                                             gravityAt(s.g, 0), s.contacts.at(0), tolerance,
                                                             surfaces.given() ? &surface : nullptr);
-             const GroundFrame frame = groundFrame(gravityAt(s.g, 0));
-             py::dict d;
-             d["vertices"] = Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>(region.vertices);
-             d["com"] = region.com;
-             d["margin"] = region.margin;
-             d["lp_calls"] = region.lp_calls;
-             d["complete"] = region.complete;
-             d["t1"] = frame.t1;
-             d["t2"] = frame.t2;
-             return d;
+             return regionDict(region, gravityAt(s.g, 0), "com");
            }, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("tolerance") = 1e-4, py::arg("normals") = py::none(),
            py::arg("friction") = py::none(),
            "Feasible region of the CoM projection along gravity (linearised cone, Jacobians frozen at q) by iterative "
@@ -530,19 +536,10 @@ Args:
              const FeasibleRegion region = o.accelerationRegion(data, Map<const VectorXd>(s.q.data(), o.model().nq()),
                                                                 gravityAt(s.g, 0), s.contacts.at(0), command, tolerance,
                                                                 surfaces.given() ? &surface : nullptr);
-             const GroundFrame frame = groundFrame(gravityAt(s.g, 0));
-             py::dict d;
-             d["vertices"] = Eigen::Matrix<double, Eigen::Dynamic, 2, Eigen::RowMajor>(region.vertices);
-             d["com_acceleration"] = region.com;
-             d["margin"] = region.margin;
-             d["lp_calls"] = region.lp_calls;
-             d["complete"] = region.complete;
-             d["t1"] = frame.t1;
-             d["t2"] = frame.t2;
-             return d;
+             return regionDict(region, gravityAt(s.g, 0), "com_acceleration");
            }, py::arg("q"), py::arg("g_b"), py::arg("contacts"), py::arg("com_acceleration") = py::none(),
            py::arg("tolerance") = 1e-4, py::arg("normals") = py::none(), py::arg("friction") = py::none(),
-           "The acceleration region of a state at rest (docs/oracle.md): the CoM accelerations in the ground plane of "
+           "The acceleration region of a state at rest (docs/dynamics.md): the CoM accelerations in the ground plane of "
            "g_b (the robot translating rigidly: no angular momentum change, qdd = 0) for which it is feasible, by "
            "iterative projection (linearised cone). com_acceleration (3,) [m/s^2] (default 0): the commanded one; its "
            "component along the ground normal stays fixed. Returns a dict: vertices (V, 2) CCW [m/s^2] in (t1, t2) "

@@ -12,8 +12,8 @@ from latentctl.control.mpc import STATE, CentroidalMPC, MPCConfig, pyramid_faces
 from latentctl.control.swing import foothold, swing_point
 from reference.statics import surface_faces
 
-clarabel = pytest.importorskip("clarabel")
-pytest.importorskip("daqp")
+clarabel = pytest.importorskip("clarabel", reason="Clarabel, the independent solver, is the optional [solvers] extra")
+pytest.importorskip("daqp", reason="DAQP, the MPC's solver, is the optional [solvers] extra")
 
 
 def _random_problem(rng: np.random.Generator, config: MPCConfig):
@@ -111,7 +111,7 @@ def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts) -> tuple[np.nd
 @pytest.mark.parametrize("seed,solver", [(0, "daqp"), (1, "daqp"), (2, "proxqp")])
 def test_condensed_qp_matches_the_sparse_problem_solved_by_clarabel(seed, solver):
     if solver == "proxqp":
-        pytest.importorskip("proxsuite")
+        pytest.importorskip("proxsuite", reason="proxsuite is the optional [solvers] extra")
     rng = np.random.default_rng(seed)
     config = MPCConfig(solver=solver)
     mpc = CentroidalMPC(30.0, np.diag([0.6, 1.8, 2.0]) + 0.05 * rng.normal(size=(3, 3)) * np.eye(3), config)

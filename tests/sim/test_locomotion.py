@@ -12,7 +12,7 @@ import pytest
 from latentctl.experiments.locomote import locomote
 from latentctl.sim.locomotion import GaitController, LocomotionConfig
 
-pytest.importorskip("mujoco")
+pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra (scripts/setup.sh installs it)")
 
 
 @pytest.fixture(scope="module")

@@ -93,7 +93,7 @@ class StabilityOracle {
                                 const std::array<bool, kNumLegs>& contacts, double tolerance = 1e-4,
                                 const ContactSurfaces* surfaces = nullptr) const;
 
-  /// The acceleration region (docs/oracle.md): at a state at rest (v = 0), the CoM accelerations in the
+  /// The acceleration region (docs/dynamics.md): at a state at rest (v = 0), the CoM accelerations in the
   /// ground plane of g_b (rigid-body translation: L_c-dot = 0, qdd = 0) for which it is feasible, as a polygon
   /// in (t1, t2) coordinates [m/s^2] about the commanded `cdd` (3) [m/s^2], whose component along the ground
   /// normal stays fixed. region.com is the commanded acceleration's (t1, t2) coordinates and region.margin its

@@ -77,7 +77,7 @@ GroundFrame surfaceFrame(const Eigen::Vector3d& n);
 using PyramidFaces = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::ColMajor, kMaxConeEdges, 3>;
 PyramidFaces pyramidFaces(const GroundFrame& frame, double mu, int k);
 
-/// The inertial side of a moving state's balance (docs/oracle.md, "Dynamic feasibility"): the generalised force
+/// The inertial side of a moving state's balance (docs/dynamics.md): the generalised force
 /// d = rnea(q, v, a, 0) = M(q) a + C(q, v) v (6 + nq) that contacts and motors supply besides gravity, and, for
 /// the acceleration region, its slope in two free variables appended to x: d(x) = force + slope * x.tail(2).
 struct InertialLoad {

@@ -69,7 +69,7 @@ TERRAIN_COLUMNS: dict[str, tuple[int, pa.DataType]] = {
 
 
 #: The extra columns of a dynamic dataset: each state's generalised velocity v = (v_b, w_b, qd) and acceleration
-#: a = (a_b, wd_b, qdd), base frame (docs/oracle.md, "Dynamic feasibility") [m/s, rad/s; m/s^2, rad/s^2]
+#: a = (a_b, wd_b, qdd), base frame (docs/dynamics.md) [m/s, rad/s; m/s^2, rad/s^2]
 DYNAMIC_COLUMNS: dict[str, tuple[int, pa.DataType]] = {
     "v": (18, pa.float64()),
     "a": (18, pa.float64()),
