@@ -34,9 +34,10 @@ def _random_problem(rng: np.random.Generator, config: MPCConfig):
     return x0, ref, feet, contacts
 
 
-def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts) -> tuple[np.ndarray, float]:
+def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts, applied=None) -> tuple[np.ndarray, float]:
     """The same MPC as a sparse QP over z = (x_1..x_N, u_0..u_(N-1)), dynamics from the rigid-body equations
-    (forward Euler), the pyramids of the static reference; solved by Clarabel. Returns (U, cost)."""
+    (forward Euler), the pyramids of the static reference, the force changes of a foot that stays down written
+    term by term; solved by Clarabel. Returns (U, cost) (the cost without its constant part)."""
     from scipy import sparse
 
     c, m = mpc.config, mpc.mass
@@ -77,6 +78,20 @@ def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts) -> tuple[np.nd
         P[xi(k), xi(k)] = 2 * np.diag(mpc.weights)
         q[xi(k)] = -2 * mpc.weights * ref[k]
         P[ui(k), ui(k)] = 2 * c.force_weight / weight ** 2 * np.eye(nu)
+    # w ||(u_k,i - u_(k-1),i) / m g||^2 for a foot down at both steps; at k = 0 the change from the applied force
+    w = c.force_rate_weight / weight ** 2
+    for k in range(N):
+        for i in range(4):
+            now = slice(ui(k).start + 3 * i, ui(k).start + 3 * i + 3)
+            if k == 0 and contacts[0, i] and applied is not None and np.any(applied[i]):
+                P[now, now] += 2 * w * np.eye(3)
+                q[now] -= 2 * w * applied[i]
+            elif k > 0 and contacts[k, i] and contacts[k - 1, i]:
+                before = slice(ui(k - 1).start + 3 * i, ui(k - 1).start + 3 * i + 3)
+                P[now, now] += 2 * w * np.eye(3)
+                P[before, before] += 2 * w * np.eye(3)
+                P[now, before] -= 2 * w * np.eye(3)
+                P[before, now] -= 2 * w * np.eye(3)
     # inequalities G z <= h: -faces f <= 0 and f_min <= f_z <= f_max in stance; f = 0 in swing (equalities)
     faces = surface_faces([0, 0, 1], c.friction, c.cone_edges)
     G, h, swing_rows = [], [], []
@@ -108,21 +123,24 @@ def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts) -> tuple[np.nd
     return z[N * nx:], float(0.5 * z @ P @ z + q @ z)
 
 
-@pytest.mark.parametrize("seed,solver", [(0, "daqp"), (1, "daqp"), (2, "proxqp")])
-def test_condensed_qp_matches_the_sparse_problem_solved_by_clarabel(seed, solver):
+@pytest.mark.parametrize("seed,solver,rate", [(0, "daqp", 0.0), (1, "daqp", 1.0), (2, "proxqp", 1.0), (3, "daqp", 20.0)])
+def test_condensed_qp_matches_the_sparse_problem_solved_by_clarabel(seed, solver, rate):
     if solver == "proxqp":
         pytest.importorskip("proxsuite", reason="proxsuite is the optional [solvers] extra")
     rng = np.random.default_rng(seed)
-    config = MPCConfig(solver=solver)
+    config = MPCConfig(solver=solver, force_rate_weight=rate)
     mpc = CentroidalMPC(30.0, np.diag([0.6, 1.8, 2.0]) + 0.05 * rng.normal(size=(3, 3)) * np.eye(3), config)
     x0, ref, feet, contacts = _random_problem(rng, config)
-    ours = mpc.solve(x0, ref, feet, contacts)
+    # the forces applied now: the feet down at step 0 carry some, one of them none (no change weighed)
+    applied = np.where(contacts[0][:, None], [0.0, 0.0, 70.0] + rng.uniform(-10, 10, (4, 3)), 0.0)
+    applied[np.flatnonzero(contacts[0])[0]] = 0.0
+    ours = mpc.solve(x0, ref, feet, contacts, applied=applied)
     assert ours.solved
-    theirs, _ = _sparse_solution(mpc, x0, ref, feet, contacts)
+    theirs, _ = _sparse_solution(mpc, x0, ref, feet, contacts, applied)
     scale = 30.0 * 9.81
     np.testing.assert_allclose(ours.forces.reshape(-1), theirs, atol=2e-3 * scale)
     # the predicted states are the forces' consequences under the same dynamics
-    H, g, C, lo, hi, Phi, Gamma, Delta = mpc.qp(x0, ref, feet, contacts)
+    H, g, C, lo, hi, Phi, Gamma, Delta = mpc.qp(x0, ref, feet, contacts, applied=applied)
     np.testing.assert_allclose(ours.states.reshape(-1), Phi @ x0 + Gamma @ ours.forces.reshape(-1) + Delta, atol=1e-9)
     # and the forces respect the pyramids, the bounds and the swing legs
     f = ours.forces
@@ -157,21 +175,29 @@ def test_bad_shapes_are_refused():
         MPCConfig(solver="cplex")
 
 
-def test_swing_arc_and_foothold():
-    start, end = np.array([0.0, 0.0, 0.0]), np.array([0.2, 0.05, 0.02])
-    p0, v0 = swing_point(start, end, 0.0, 0.08)
-    p1, v1 = swing_point(start, end, 1.0, 0.08)
-    mid, _ = swing_point(start, end, 0.5, 0.08)
+@pytest.mark.parametrize("lift,land", [(0.0, 0.0), (3.0, 2.0)])
+def test_swing_arc_and_foothold(lift, land):
+    start, end, h = np.array([0.0, 0.0, 0.0]), np.array([0.2, 0.05, 0.02]), 0.08
+
+    def arc(s):
+        return swing_point(start, end, s, h, lift, land)
+
+    (p0, v0, _), (p1, v1, _), (mid, _, _) = arc(0.0), arc(1.0), arc(0.5)
     np.testing.assert_allclose(p0, start)
     np.testing.assert_allclose(p1, end)
-    np.testing.assert_allclose(v0, 0.0, atol=1e-12)
-    np.testing.assert_allclose(v1, 0.0, atol=1e-12)
-    assert mid[2] == pytest.approx(0.01 + 0.08)
-    # the derivative by s against differences
-    s, h = 0.3, 1e-6
-    _, dv = swing_point(start, end, s, 0.08)
-    fd = (swing_point(start, end, s + h, 0.08)[0] - swing_point(start, end, s - h, 0.08)[0]) / (2 * h)
-    np.testing.assert_allclose(dv, fd, atol=1e-7)
+    # horizontally at rest at both ends; vertically rising and falling with the given slopes (heights per swing)
+    np.testing.assert_allclose(v0, [0.0, 0.0, lift * h], atol=1e-12)
+    np.testing.assert_allclose(v1, [0.0, 0.0, -land * h], atol=1e-12)
+    assert mid[2] == pytest.approx(0.01 + h)
+    assert max(arc(s)[0][2] for s in np.linspace(0, 1, 101)) == pytest.approx(0.01 + h, abs=2e-3)
+    # both derivatives by s against differences, on each half
+    for s in (0.3, 0.8):
+        d = 1e-5
+        _, dv, ddv = arc(s)
+        np.testing.assert_allclose(dv, (arc(s + d)[0] - arc(s - d)[0]) / (2 * d), atol=1e-7)
+        np.testing.assert_allclose(ddv, (arc(s + d)[1] - arc(s - d)[1]) / (2 * d), atol=1e-5)
+    with pytest.raises(ValueError, match="lift_slope"):
+        swing_point(start, end, 0.5, h, 7.0, 0.0)
     hip = np.array([1.0, 0.2, 0.5])
     # at the commanded velocity, half a stance ahead; a velocity error adds sqrt(h/g) of it
     np.testing.assert_allclose(foothold(hip, [0.5, 0, 0], [0.5, 0, 0], 0.4, 0.45)[:2], [1.1, 0.2])

@@ -67,3 +67,15 @@ def test_the_ground_plane_follows_the_feet(anymal_b):
     np.testing.assert_allclose(controller._ground_plane(), (0.17, -0.05, 0.1), atol=1e-12)
     controller.touched = np.column_stack([np.linspace(0, 1, 4), np.zeros(4), [0.0, 0.1, 0.2, 0.3]])
     assert controller._ground_plane() == (0.0, 0.0, pytest.approx(0.15))
+
+
+def test_the_ground_under_loaded_feet_is_the_floor(anymal_b):
+    """MuJoCo's soft contacts let ANYmal B's loaded feet sink by millimetres; the controller's ground (footholds'
+    heights, the body's reference) is the floor's surface under them, not the sunk feet."""
+    from latentctl.sim.mujoco_sim import Simulation
+
+    sim, controller = Simulation(anymal_b), GaitController(anymal_b)
+    sim.start(anymal_b.standing, controller)       # settles on all four feet
+    feet = controller._measure(sim)["feet"]
+    assert np.all(feet[:, 2] < -1e-3)              # the spheres' lowest points, sunk into the floor
+    np.testing.assert_allclose(controller._ground_points(sim, feet)[:, 2], 0.0, atol=2e-4)

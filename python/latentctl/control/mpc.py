@@ -52,6 +52,10 @@ class MPCConfig:
     #: state weights, per component of (Θ, c, ω, ċ), ANYmal B's (scaled to the robot: REFERENCE_MASS)
     weights: tuple[float, ...] = (25.0, 25.0, 10.0, 2.0, 2.0, 50.0, 0.5, 0.5, 0.3, 4.0, 4.0, 1.0)
     force_weight: float = 0.5      #: weight on each force component's (f / m g)^2: scale-free across robots
+    #: weight on each stance foot's force change between steps, ((f_k - f_(k-1)) / m g)^2, the first step's from
+    #: the force applied now: it damps the plan-to-plan oscillation of a light robot's forces (A1's grew, period
+    #: two re-plans, until it fell)
+    force_rate_weight: float = 1.0
     friction: float = 0.5          #: μ of the pyramids (the oracle's)
     cone_edges: int = 4            #: edges of the inscribed pyramid (the oracle's)
     min_normal: float = 0.05       #: stance foot's least normal force, a share of the weight
@@ -121,10 +125,12 @@ class CentroidalMPC:
         self._warm: np.ndarray | None = None
 
     def qp(self, x0: np.ndarray, reference: np.ndarray, feet: np.ndarray, contacts: np.ndarray,
-           reduced: bool = False) -> tuple[np.ndarray, ...]:
+           reduced: bool = False, applied: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
         """The condensed QP (H, g, C, l, u) and the prediction (Φ, Γ, Δ) for the initial state x0 (12,), the
         reference states X_ref (N, 12), the feet (N, 4, 3) [m, world] and the contacts (N, 4) bool at each step.
-        `reduced`: without the swing feet's variables and rows (their forces are zero), Γ's columns likewise."""
+        `reduced`: without the swing feet's variables and rows (their forces are zero), Γ's columns likewise.
+        `applied` (4, 3) [N]: the forces applied now, from which the first step's change is weighed
+        (MPCConfig.force_rate_weight; None: no change is weighed at the first step)."""
         c, m = self.config, self.mass
         N, dt = c.horizon, c.dt
         x0, reference = np.asarray(x0, float), np.asarray(reference, float)
@@ -161,14 +167,20 @@ class CentroidalMPC:
         Q = np.tile(self.weights, N)
         weight = m * abs(G_WORLD[2])
         stance = contacts.reshape(-1)                                           # (4 N,) in step-major order
+        # the force changes: D U - e, one row per force component of a foot standing at step k and at k - 1
+        # (at k = 0: standing now, with a force applied)
+        D, e = self._force_changes(contacts, applied)
         C = self._constraints
         if reduced:
             keep, rows = np.repeat(stance, 3), np.repeat(stance, len(self.faces) + 1)
-            Gamma, C, stance = Gamma[:, keep], C[np.ix_(rows, keep)], stance[stance]
+            Gamma, C, D, stance = Gamma[:, keep], C[np.ix_(rows, keep)], D[:, keep], stance[stance]
         QG = Q[:, None] * Gamma
         H = 2.0 * (Gamma.T @ QG)
         H[np.diag_indices_from(H)] += 2.0 * c.force_weight / weight ** 2   # [1/N^2]
         g = 2.0 * QG.T @ (Phi @ x0 + Delta - reference.reshape(-1))
+        if c.force_rate_weight > 0 and len(D):
+            H += 2.0 * c.force_rate_weight / weight ** 2 * (D.T @ D)
+            g -= 2.0 * c.force_rate_weight / weight ** 2 * (D.T @ e)
         # constraints: per foot-step its faces (>= 0) and its normal force (in [f_min, f_max] m g); swing: all 0
         k_faces = len(self.faces)
         lo = np.zeros((len(stance), k_faces + 1))
@@ -179,13 +191,31 @@ class CentroidalMPC:
         lo, hi = lo.reshape(-1), hi.reshape(-1)
         return H, g, C, lo, hi, Phi, Gamma, Delta
 
-    def solve(self, x0: np.ndarray, reference: np.ndarray, feet: np.ndarray, contacts: np.ndarray) -> MPCSolution:
+    def _force_changes(self, contacts: np.ndarray, applied: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """(D, e): the rows (3 per foot and step, 12 N columns) of the weighed force changes D U - e: a foot
+        standing at step k and at k - 1, or at step 0 and now (with a force applied)."""
+        N = contacts.shape[0]
+        pairs = np.zeros((N, 4), dtype=bool)
+        pairs[1:] = contacts[1:] & contacts[:-1]
+        if applied is not None:
+            pairs[0] = contacts[0] & np.any(np.asarray(applied) != 0, axis=1)
+        k, i = np.nonzero(pairs)
+        k, i, a = np.repeat(k, 3), np.repeat(i, 3), np.tile(np.arange(3), len(k))
+        D = np.zeros((len(k), 12 * N))
+        D[np.arange(len(k)), 12 * k + 3 * i + a] = 1.0
+        later = k > 0
+        D[np.flatnonzero(later), 12 * (k[later] - 1) + 3 * i[later] + a[later]] = -1.0
+        e = np.where(later, 0.0, np.asarray(applied)[i, a] if applied is not None else 0.0)
+        return D, e
+
+    def solve(self, x0: np.ndarray, reference: np.ndarray, feet: np.ndarray, contacts: np.ndarray,
+              applied: np.ndarray | None = None) -> MPCSolution:
         """The forces over the horizon (MPCSolution) for the arguments of `qp`, by MPCConfig.solver."""
         import time
 
         start = time.perf_counter()
         # a swing foot's force is zero: its variables and rows leave the QP (a trot's is half the size)
-        H, g, C, lo, hi, Phi, Gamma, Delta = self.qp(x0, reference, feet, contacts, reduced=True)
+        H, g, C, lo, hi, Phi, Gamma, Delta = self.qp(x0, reference, feet, contacts, reduced=True, applied=applied)
         keep = np.repeat(np.asarray(contacts, dtype=bool).reshape(-1), 3)
         t_solve = time.perf_counter()
         x, solved, iterations = (_solve_daqp if self.config.solver == "daqp" else self._solve_proxqp)(

@@ -19,16 +19,34 @@ def foothold(hip: np.ndarray, velocity: np.ndarray, command: np.ndarray, stance_
     return out
 
 
-def swing_point(start: np.ndarray, end: np.ndarray, s: float, height: float) -> tuple[np.ndarray, np.ndarray]:
-    """The swing foot's position (3,) and its derivative by s (3,) at progress s in [0, 1] from `start` to
-    `end` (3,) [m]: horizontally and vertically a smoothstep (3 s^2 - 2 s^3: zero velocity at both ends), plus a
-    lift of `height` [m] at mid-swing, 16 h s^2 (1 - s)^2 (zero velocity at both ends too)."""
+def swing_point(start: np.ndarray, end: np.ndarray, s: float, height: float, lift_slope: float = 0.0,
+                land_slope: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The swing foot's position (3,) and its first and second derivatives by s (3,) at progress s in [0, 1]
+    from `start` to `end` (3,) [m].
+
+    Horizontally (and the line from start to end vertically) a smoothstep 3 s^2 - 2 s^3, at rest at both ends.
+    On top, a lift peaking at `height` [m] at mid-swing: two cubic Hermite halves, rising with slope
+    `lift_slope` * height per unit s at lift-off and falling with slope `land_slope` * height at touch-down (0:
+    at rest; in [0, 6], where each half stays monotonic). A foot that leaves and meets the ground with some
+    vertical speed lifts off and lands within a few milliseconds of its schedule despite tracking lag."""
+    if not (0.0 <= lift_slope <= 6.0 and 0.0 <= land_slope <= 6.0):
+        raise ValueError(f"lift_slope and land_slope in [0, 6] expected, got {lift_slope}, {land_slope}")
     s = float(np.clip(s, 0.0, 1.0))
     start, end = np.asarray(start, float), np.asarray(end, float)
-    blend, dblend = 3 * s * s - 2 * s ** 3, 6 * s - 6 * s * s
-    lift, dlift = 16.0 * height * s * s * (1 - s) ** 2, 16.0 * height * (2 * s * (1 - s) ** 2 - 2 * s * s * (1 - s))
-    position = start + (end - start) * blend
-    velocity = (end - start) * dblend
+    blend, dblend, ddblend = 3 * s * s - 2 * s ** 3, 6 * s - 6 * s * s, 6 - 12 * s
+    # Hermite basis on each half, u in [0, 1] over a half of length 1/2: d/ds = 2 d/du
+    if s < 0.5:
+        u = 2 * s      # from 0 (slope lift_slope h) to h (slope 0)
+        lift = height * ((3 * u * u - 2 * u ** 3) + 0.5 * lift_slope * (u ** 3 - 2 * u * u + u))
+        dlift = 2 * height * ((6 * u - 6 * u * u) + 0.5 * lift_slope * (3 * u * u - 4 * u + 1))
+        ddlift = 4 * height * ((6 - 12 * u) + 0.5 * lift_slope * (6 * u - 4))
+    else:
+        u = 2 * s - 1  # from h (slope 0) to 0 (slope -land_slope h)
+        lift = height * ((2 * u ** 3 - 3 * u * u + 1) - 0.5 * land_slope * (u ** 3 - u * u))
+        dlift = 2 * height * ((6 * u * u - 6 * u) - 0.5 * land_slope * (3 * u * u - 2 * u))
+        ddlift = 4 * height * ((12 * u - 6) - 0.5 * land_slope * (6 * u - 2))
+    position, velocity, acceleration = start + (end - start) * blend, (end - start) * dblend, (end - start) * ddblend
     position[2] += lift
     velocity[2] += dlift
-    return position, velocity
+    acceleration[2] += ddlift
+    return position, velocity, acceleration

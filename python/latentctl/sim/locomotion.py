@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
 
 #: [m] the swing arc ends this far below the ground, so that a foot lagging its arc still lands on schedule
-TOUCHDOWN_DEPTH = 0.005
+TOUCHDOWN_DEPTH = 0.002
 
 
 @dataclass(frozen=True)
@@ -45,6 +45,10 @@ class LocomotionConfig:
     swing_kp: float | None = None      #: [N m/rad] swing legs' joint PD (None: the robot's pd_gains)
     swing_kd: float | None = None      #: [N m s/rad]
     stance_kd: float | None = None     #: [N m s/rad] stance legs' damping of foot slip (None: half the swing kd)
+    lift_slope: float = 3.0            #: the swing arc's rise at lift-off, in swing heights per swing (swing_point)
+    land_slope: float = 2.0            #: its fall at touch-down, likewise
+    swing_feedforward: bool = True     #: the arc's acceleration through the legs' inverse dynamics
+    foothold_freeze: float = 0.75      #: the swing's progress after which its touch-down point stays fixed
     mpc: MPCConfig = field(default_factory=MPCConfig)
 
     def make_gait(self) -> gaits.Gait:
@@ -87,7 +91,9 @@ class GaitController:
         d, m = sim.data, sim.model
         mujoco.mj_subtreeVel(m, d)
         R = d.xmat[sim.base].reshape(3, 3).copy()
-        feet = np.array([d.xpos[b] for b in sim.foot_bodies]) - np.array([0.0, 0.0, 1.0])[None] * self.radius[:, None]
+        # each foot's lowest point: its sphere's centre less the radius (ANYmal's foot frames sit on the sphere's
+        # axis, below its centre: their height over the ground changes with the shank's tilt, up to 5 mm)
+        feet = d.geom_xpos[self.sphere] - np.array([0.0, 0.0, 1.0])[None] * self.radius[:, None]
         return dict(R=R, base=d.qpos[:3].copy(), com=d.subtree_com[sim.base].copy(),
                     com_velocity=d.subtree_linvel[sim.base].copy(), omega=R @ d.qvel[3:6], rpy=_rpy(R),
                     q=d.qpos[sim.qadr].copy(), qd=d.qvel[sim.dadr].copy(), v_base=R.T @ d.qvel[:3],
@@ -97,10 +103,12 @@ class GaitController:
         import mujoco
 
         m = sim.model
-        self.radius = np.zeros(4)
+        self.radius, self.sphere = np.zeros(4), np.array([m.body_geomadr[b] for b in sim.foot_bodies])
         for g in sim.foot_geoms:
             if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_SPHERE and m.geom_bodyid[g] in sim.foot_bodies:
-                self.radius[sim.foot_bodies.index(m.geom_bodyid[g])] = m.geom_size[g][0]
+                k = sim.foot_bodies.index(m.geom_bodyid[g])
+                self.radius[k], self.sphere[k] = m.geom_size[g][0], g
+        self.sphere_offset = m.geom_pos[self.sphere].copy()   # (4, 3) the spheres' centres in the foot frames
         s = self._measure(sim)
         self.height = float(s["com"][2] - s["feet"][:, 2].mean())  # CoM above the ground, standing
         self.jacobian = np.zeros((3, m.nv))
@@ -109,7 +117,8 @@ class GaitController:
         self.lift = s["feet"].copy()           # each foot's position at its last lift-off
         self.target = s["feet"].copy()         # each swing foot's touch-down point
         self.was_contact = np.ones(4, dtype=bool)
-        self.touched = s["feet"].copy()        # each foot's last stance position: the ground under the robot
+        ground = self._ground_points(sim, s["feet"])
+        self.touched = np.where(np.isnan(ground), s["feet"], ground)   # under each foot's last stance: the ground
         self.replan_steps = max(1, int(round(1.0 / (self.config.replan_hz * m.opt.timestep))))
         self._steps = 0
         self.energy = 0.0                      # [J] sum |tau . qd| dt of the gait (the cost of transport's)
@@ -150,7 +159,7 @@ class GaitController:
         for i in range(4):   # a foot that lands within the horizon stands on its touch-down point
             if not now[i]:
                 feet[:, i] = self.target[i]
-        sol = self.mpc.solve(x0, ref, feet, contacts)
+        sol = self.mpc.solve(x0, ref, feet, contacts, applied=self.forces)
         self.forces = sol.forces[0] if sol.solved else self.forces
         f = self.forces
         self.log["time"].append(t)
@@ -174,24 +183,17 @@ class GaitController:
         s = self._measure(sim)
         contact = self._contacts(t)
         if self._steps % self.replan_steps == 0:
-            self._update_targets(s, t, contact)
+            self._update_targets(sim, s, t, contact)
             self._plan(sim, s, t)
         self._steps += 1
-        # the legs' own dynamics: the joint rows of the floating base's h(q, v) (the core's RNEA), no accelerations
-        v = np.concatenate([s["v_base"], s["omega_b"], s["qd"]])
-        g_b = s["R"].T @ G_WORLD
-        tau = self.robot.rnea(s["q"], v, np.zeros_like(v), g_b)[6:]
-        swing_feet, swing_velocity = s["feet"].copy(), np.zeros((4, 3))
+        swing_feet, swing_velocity, swing_acceleration = s["feet"].copy(), np.zeros((4, 3)), np.zeros((4, 3))
         swing_time = (1.0 - self.gait.duty) * self.gait.cycle
-        for i in range(4):
-            if contact[i]:
-                mujoco.mj_jac(sim.model, d, self.jacobian, None, s["feet"][i], sim.foot_bodies[i])
-                tau -= self.jacobian[:, sim.dadr].T @ self.forces[i]
-            else:
-                phase = self.gait.swing_phase(t / self.gait.cycle)[i]
-                swing_feet[i], ds = swing_point(self.lift[i], self.target[i], 0.0 if np.isnan(phase) else phase,
-                                                self.swing_height)
-                swing_velocity[i] = ds / swing_time
+        cfg = self.config
+        for i in np.flatnonzero(~contact):
+            phase = self.gait.swing_phase(t / self.gait.cycle)[i]
+            swing_feet[i], ds, dds = swing_point(self.lift[i], self.target[i], 0.0 if np.isnan(phase) else phase,
+                                                 self.swing_height, cfg.lift_slope, cfg.land_slope)
+            swing_velocity[i], swing_acceleration[i] = ds / swing_time, dds / swing_time ** 2
         # Joint rates of a reference foot motion, through the leg Jacobian (the body moves under the feet): a swing
         # foot at its arc's world velocity (without it the damping carries the foot along with the body, and it
         # lands skidding); a stance foot at rest in the world, its damping only resisting slip (a light robot's
@@ -199,18 +201,35 @@ class GaitController:
         omega_w = s["R"] @ s["omega_b"]
         relative = (swing_velocity - s["R"] @ s["v_base"] - np.cross(omega_w, swing_feet - s["base"])) @ s["R"]
         jac = self.robot.foot_jacobians(s["q"])                   # (4, 3, nq), base frame
-        qd_ref = np.zeros_like(s["qd"])
+        qd_ref, qdd_ref = np.zeros_like(s["qd"]), np.zeros_like(s["qd"])
+        if cfg.swing_feedforward and not contact.all():
+            # the arc's acceleration relative to the base (the base's own neglected), less the legs' J' qd
+            eps = 1e-6
+            jdot_qd = np.einsum("fij,j->fi", self.robot.foot_jacobians(s["q"] + eps * s["qd"]) - jac, s["qd"]) / eps
+            relative_acc = swing_acceleration @ s["R"] - jdot_qd
         for i in range(4):
             j = self.leg_joints[i]
             if abs(np.linalg.det(jac[i][:, j])) > 1e-9:
                 qd_ref[j] = np.linalg.solve(jac[i][:, j], relative[i])
+                if cfg.swing_feedforward and not contact[i]:
+                    qdd_ref[j] = np.linalg.solve(jac[i][:, j], relative_acc[i])
+        # the legs' own dynamics: the joint rows of the floating base's inverse dynamics (the core's RNEA) with the
+        # swing legs' reference accelerations (the stance legs' and the base's taken as zero)
+        v = np.concatenate([s["v_base"], s["omega_b"], s["qd"]])
+        g_b = s["R"].T @ G_WORLD
+        tau = self.robot.rnea(s["q"], v, np.concatenate([np.zeros(6), qdd_ref]), g_b)[6:]
         for i in np.flatnonzero(contact):
+            mujoco.mj_jac(sim.model, d, self.jacobian, None, s["feet"][i], sim.foot_bodies[i])
+            tau -= self.jacobian[:, sim.dadr].T @ self.forces[i]
             j = self.leg_joints[i]
             tau[j] += self.stance_kd * (qd_ref[j] - s["qd"][j])
         swing = ~contact
         if swing.any():
-            local = (swing_feet - s["base"]) @ s["R"]            # world -> base frame
-            local[:, 2] += self.radius                           # the foot's centre, above its contact point
+            # the foot frame's target: the sphere's centre above the arc's point, less the centre's offset in the
+            # foot frame (at the foot's present orientation)
+            centre = swing_feet + self.radius[:, None] * np.array([0.0, 0.0, 1.0])
+            offset = np.einsum("fij,fj->fi", d.xmat[sim.foot_bodies].reshape(4, 3, 3), self.sphere_offset)
+            local = (centre - offset - s["base"]) @ s["R"]      # world -> base frame
             q_ik, _, _ = self.robot.inverse_kinematics(local, s["q"])
             for i in np.flatnonzero(swing):
                 j = self.leg_joints[i]
@@ -228,11 +247,27 @@ class GaitController:
         coef, *_ = np.linalg.lstsq(A, self.touched[:, 2], rcond=None)
         return float(coef[0]), float(coef[1]), float(coef[2])
 
-    def _update_targets(self, s: dict, t: float, contact: np.ndarray) -> None:
+    def _ground_points(self, sim: Simulation, feet: np.ndarray) -> np.ndarray:
+        """(4, 3) the ground's surface under the feet (4, 3): each foot's lowest point raised by its penetration
+        into the ground (MuJoCo's soft contacts let a loaded foot sink, ANYmal B's by up to 8 mm: footholds set
+        on the sunk feet would land the swing feet a few centimetres of arc early); NaN rows for feet not
+        touching the ground."""
+        d = sim.data
+        out = np.full((4, 3), np.nan)
+        for c in d.contact[: d.ncon]:
+            for g, other in ((c.geom1, c.geom2), (c.geom2, c.geom1)):
+                if other in sim.ground and g in self.sphere:
+                    k = int(np.flatnonzero(self.sphere == g)[0])
+                    out[k] = feet[k] + max(0.0, -float(c.dist)) * np.array([0.0, 0.0, 1.0])
+        return out
+
+    def _update_targets(self, sim: Simulation, s: dict, t: float, contact: np.ndarray) -> None:
         """Each swing foot's touch-down point, from where its hip will be at touch-down."""
         lifted = self.was_contact & ~contact
         self.lift[lifted] = s["feet"][lifted]
-        self.touched[contact] = s["feet"][contact]
+        ground = self._ground_points(sim, s["feet"])
+        on = contact & ~np.isnan(ground[:, 0])
+        self.touched[on] = ground[on]
         self.was_contact = contact.copy()
         if self.start is None:
             return
@@ -240,7 +275,9 @@ class GaitController:
         stance_time = self.gait.duty * self.gait.cycle
         phase = self.gait.swing_phase(t / self.gait.cycle)
         swing_time = (1.0 - self.gait.duty) * self.gait.cycle
-        for i in np.flatnonzero(~contact):
+        # the touch-down point is fixed over the swing's last part: the arc's end, moving, would carry the foot
+        # with it into the ground
+        for i in np.flatnonzero(~contact & (phase < self.config.foothold_freeze)):
             remaining = (1.0 - phase[i]) * swing_time
             hip = s["base"] + s["R"] @ self.hips[i] + s["com_velocity"] * remaining
             self.target[i] = foothold(hip, s["com_velocity"], v_cmd, stance_time, self.height)
