@@ -49,6 +49,9 @@ class LocomotionConfig:
     land_slope: float = 2.0            #: its fall at touch-down, likewise
     swing_feedforward: bool = True     #: the arc's acceleration through the legs' inverse dynamics
     foothold_freeze: float = 0.75      #: the swing's progress after which its touch-down point stays fixed
+    #: [1/s] integral gain on the horizontal velocity error: the MPC's reference velocity is the command plus
+    #: this times the integrated error (the single rigid body's model errs by a few percent on the speed)
+    velocity_ki: float = 1.0
     mpc: MPCConfig = field(default_factory=MPCConfig)
 
     def make_gait(self) -> gaits.Gait:
@@ -114,6 +117,7 @@ class GaitController:
         self.jacobian = np.zeros((3, m.nv))
         self.start: float | None = None        # when the gait starts (the first tracked sample)
         self.forces = np.zeros((4, 3))
+        self.velocity_error = np.zeros(3)      # [m] the integrated horizontal velocity error (world)
         self.lift = s["feet"].copy()           # each foot's position at its last lift-off
         self.target = s["feet"].copy()         # each swing foot's touch-down point
         self.was_contact = np.ones(4, dtype=bool)
@@ -141,6 +145,12 @@ class GaitController:
         N, dt = c.horizon, c.dt
         contacts = self._contacts(t + dt * np.arange(N))   # the feet that carry step k's forces, from its start
         v_cmd, yaw_rate = self._command(t, s["rpy"][2])
+        if self.start is not None:   # the integral of the velocity error, bounded (no wind-up in a push)
+            dt_plan = self.replan_steps * sim.model.opt.timestep
+            self.velocity_error[:2] += (v_cmd[:2] - s["com_velocity"][:2]) * dt_plan
+            bound = 0.25 / max(self.config.velocity_ki, 1e-9)       # at most 0.25 m/s of correction
+            self.velocity_error[:2] = np.clip(self.velocity_error[:2], -bound, bound)
+            v_cmd = v_cmd + self.config.velocity_ki * self.velocity_error
         x0 = np.concatenate([s["rpy"], s["com"], s["omega"], s["com_velocity"]])
         ref = np.zeros((N, STATE))
         ref[:, 2] = s["rpy"][2] + yaw_rate * dt * np.arange(1, N + 1)
