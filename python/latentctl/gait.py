@@ -191,13 +191,16 @@ def trot(cycle: float = 0.7, duty: float = 0.6) -> Gait:
     return Gait("trot", (0.0, 0.5, 0.5, 0.0), duty, cycle)
 
 
-def pace(cycle: float = 0.7, duty: float = 0.6) -> Gait:
-    """Lateral pairs: the left legs lift off at phase 0, the right at 1/2."""
+def pace(cycle: float = 0.35, duty: float = 0.65) -> Gait:
+    """Lateral pairs: the left legs lift off at phase 0, the right at 1/2. A short swing (0.12 s): on one side's
+    feet the body cannot resist rolling towards the other, and ANYmal B fell within 0.5 s at 0.5 and 0.7 s
+    cycles (docs/gaits.md)."""
     return Gait("pace", (0.0, 0.0, 0.5, 0.5), duty, cycle)
 
 
-def bound(cycle: float = 0.5, duty: float = 0.6) -> Gait:
-    """Front and hind pairs: the front legs lift off at phase 0, the hind at 1/2."""
+def bound(cycle: float = 0.3, duty: float = 0.6) -> Gait:
+    """Front and hind pairs: the front legs lift off at phase 0, the hind at 1/2. A short swing (0.12 s), for
+    the pitch as the pace's for the roll (docs/gaits.md)."""
     return Gait("bound", (0.0, 0.5, 0.0, 0.5), duty, cycle)
 
 

@@ -67,7 +67,10 @@ def locomotion_metrics(result: SimulationResult, controller: GaitController, con
                 "solve_ms": {"median": 1e3 * float(np.median(mpc["solve_seconds"])),
                              "p99": 1e3 * float(np.percentile(mpc["solve_seconds"], 99))},
                 "replan_ms": {"median": 1e3 * float(np.median(mpc["seconds"])),
-                              "p99": 1e3 * float(np.percentile(mpc["seconds"], 99))}},
+                              "p99": 1e3 * float(np.percentile(mpc["seconds"], 99))},
+                "control_step_ms": {"median": 1e3 * float(np.median(controller.step_seconds)),
+                                    "p99": 1e3 * float(np.percentile(controller.step_seconds, 99)),
+                                    "mean": 1e3 * float(np.mean(controller.step_seconds))}},
     }
 
 
@@ -111,15 +114,22 @@ def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig
     from threadpoolctl import threadpool_limits
 
     # the MPC's matrices are small (144 x 144): a second BLAS thread only contends with the simulation
+    import time
+
     with threadpool_limits(1, user_api="blas"):
         sim.start(robot.standing, controller, pushes=pushes)
+        wall = time.perf_counter()
         second = int(RATE_HZ)
         for first in range(0, T, second):   # a second at a time: a fall ends the run (what follows is no gait)
             sim.track(np.tile(robot.standing, (min(second, T - first), 1)))
             if sim.fell:
                 break
+        wall = time.perf_counter() - wall
         result = sim.result()
     metrics = locomotion_metrics(result, controller, config, robot)
+    simulated = float(result.time[-1] - result.time[0]) if len(result.time) > 1 else 0.0
+    metrics["wall_s"] = wall     # the gait's simulation and control, the settling excluded
+    metrics["real_time_factor"] = simulated / wall if wall > 0 else float("nan")
     metrics["oracle"] = check_plans(controller, robot, config.mpc.friction)
     metrics["pushes"] = [{**dataclasses.asdict(p), "impulse_N_s": p.force * p.duration,
                           "delta_v_m_s": p.force * p.duration / controller.mass,
@@ -165,7 +175,9 @@ def format_locomotion(report: dict[str, Any]) -> str:
              f"{m['cost_of_transport']:.2f}",
              f"  MPC: {m['mpc']['replans']} re-plans, solve {m['mpc']['solve_ms']['median']:.2f} ms median "
              f"({m['mpc']['solve_ms']['p99']:.2f} p99), whole re-plan {m['mpc']['replan_ms']['median']:.2f} ms; "
-             f"plans feasible by the dynamic oracle {100 * m['oracle']['feasible']:.1f} %"]
+             f"plans feasible by the dynamic oracle {100 * m['oracle']['feasible']:.1f} %",
+             f"  control per 1 ms step {m['mpc']['control_step_ms']['median']:.3f} ms median "
+             f"({m['mpc']['control_step_ms']['p99']:.2f} p99); {m['real_time_factor']:.2f}x real time"]
     for p in m["pushes"]:
         lines.append(f"  push {p['force']:g} N along {p['axis']} at {p['time']:g} s for {p['duration']:g} s "
                      f"({p['impulse_N_s']:g} N s, Δv {p['delta_v_m_s']:.2f} m/s): "

@@ -52,6 +52,10 @@ class LocomotionConfig:
     #: [1/s] integral gain on the horizontal velocity error: the MPC's reference velocity is the command plus
     #: this times the integrated error (the single rigid body's model errs by a few percent on the speed)
     velocity_ki: float = 1.0
+    #: [m] the farthest a foothold lands from its hip's point below, forward and sideways (the body's heading
+    #: frame; an ellipse): ANYmal B's legs, scaled with the standing height. Beyond it the capture-point step
+    #: of a hard push leaves the leg's workspace, the IK fails, and the leg flails
+    reach: tuple[float, float] = (0.35, 0.3)
     mpc: MPCConfig = field(default_factory=MPCConfig)
 
     def make_gait(self) -> gaits.Gait:
@@ -82,6 +86,7 @@ class GaitController:
         self.kd = kd if config.swing_kd is None else config.swing_kd
         self.stance_kd = 0.5 * self.kd if config.stance_kd is None else config.stance_kd
         self.swing_height = config.swing_height * relative_size(robot)["z"]
+        self.reach = np.asarray(config.reach) * relative_size(robot)["z"]
         self.hips = np.array([robot.foot_positions(robot.standing)[i] for i in range(4)])  # standing feet, base frame
         self.leg_joints = [np.asarray(robot.leg_joints(i)) for i in range(4)]
         self.log: dict[str, list] = {"time": [], "solve_seconds": [], "seconds": [], "solved": [], "forces": [],
@@ -126,6 +131,7 @@ class GaitController:
         self.replan_steps = max(1, int(round(1.0 / (self.config.replan_hz * m.opt.timestep))))
         self._steps = 0
         self.energy = 0.0                      # [J] sum |tau . qd| dt of the gait (the cost of transport's)
+        self.step_seconds: list[float] = []    # [s] each physics step's whole control (re-plans included)
 
     # --- the command and the schedule -----------------------------------------------------------------------
     def _command(self, t: float, yaw: float) -> tuple[np.ndarray, float]:
@@ -184,8 +190,11 @@ class GaitController:
 
     # --- the torques ----------------------------------------------------------------------------------------
     def torque(self, sim: Simulation, sample: int, q_ref: np.ndarray, tau_ff: np.ndarray) -> np.ndarray:
+        import time
+
         import mujoco
 
+        started = time.perf_counter()
         d = sim.data
         if self.start is None and sample >= 1:
             self.start = float(d.time)
@@ -246,6 +255,7 @@ class GaitController:
                 tau[j] += self.kp * (q_ik[j] - s["q"][j]) + self.kd * (qd_ref[j] - s["qd"][j])
         if self.start is not None:
             self.energy += float(np.abs(np.clip(tau, -sim.effort, sim.effort) @ s["qd"])) * sim.model.opt.timestep
+        self.step_seconds.append(time.perf_counter() - started)
         return tau
 
     def _ground_plane(self) -> tuple[float, float, float]:
@@ -291,6 +301,13 @@ class GaitController:
             remaining = (1.0 - phase[i]) * swing_time
             hip = s["base"] + s["R"] @ self.hips[i] + s["com_velocity"] * remaining
             self.target[i] = foothold(hip, s["com_velocity"], v_cmd, stance_time, self.height)
+            # within reach: the offset from the hip, in the heading frame, scaled onto the ellipse
+            yaw = s["rpy"][2]
+            heading = np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])
+            offset = heading @ (self.target[i, :2] - hip[:2])
+            size = np.hypot(*(offset / self.reach))
+            if size > 1.0:
+                self.target[i, :2] = hip[:2] + heading.T @ (offset / size)
             a, b, c0 = self._ground_plane()
             # on the ground plane, a little below it: the foot lands on time
             self.target[i, 2] = a * self.target[i, 0] + b * self.target[i, 1] + c0 - TOUCHDOWN_DEPTH
