@@ -9,7 +9,7 @@ import pytest
 
 from latentctl.constants import G_WORLD
 from latentctl.control.mpc import STATE, CentroidalMPC, MPCConfig, pyramid_faces
-from latentctl.control.swing import foothold, swing_point
+from latentctl.control.swing import foothold, swing_point, within_reach
 from reference.statics import surface_faces
 
 clarabel = pytest.importorskip("clarabel", reason="Clarabel, the independent solver, is the optional [solvers] extra")
@@ -203,3 +203,21 @@ def test_swing_arc_and_foothold(lift, land):
     np.testing.assert_allclose(foothold(hip, [0.5, 0, 0], [0.5, 0, 0], 0.4, 0.45)[:2], [1.1, 0.2])
     ahead = foothold(hip, [0.7, 0, 0], [0.5, 0, 0], 0.4, 0.45)
     assert ahead[0] - 1.1 == pytest.approx(np.sqrt(0.45 / 9.81) * 0.2)
+
+
+def test_footholds_stay_within_reach():
+    hip, reach = np.array([1.0, 2.0, 0.5]), np.array([0.35, 0.3])
+    inside = np.array([1.2, 2.1, 0.0])
+    np.testing.assert_array_equal(within_reach(inside, hip, 0.3, reach), inside)
+    # straight sideways in a body turned by 90 degrees: world -x is the body's left
+    far = within_reach(np.array([0.0, 2.0, -0.01]), hip, np.pi / 2, reach)
+    np.testing.assert_allclose(far, [1.0 - 0.3, 2.0, -0.01], atol=1e-12)
+    # any point outside lands on the ellipse, along the same direction from the hip
+    rng = np.random.default_rng(0)
+    for yaw, p in zip(rng.uniform(-np.pi, np.pi, 20), rng.uniform(-2, 2, (20, 3))):
+        q = within_reach(p, hip, yaw, reach)
+        c, s = np.cos(yaw), np.sin(yaw)
+        local = np.array([[c, s], [-s, c]]) @ (q[:2] - hip[:2])
+        assert np.hypot(*(local / reach)) <= 1.0 + 1e-12
+        a, b = q[:2] - hip[:2], p[:2] - hip[:2]
+        assert a[0] * b[1] - a[1] * b[0] == pytest.approx(0.0, abs=1e-9) and a @ b >= 0

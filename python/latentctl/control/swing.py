@@ -19,6 +19,19 @@ def foothold(hip: np.ndarray, velocity: np.ndarray, command: np.ndarray, stance_
     return out
 
 
+def within_reach(point: np.ndarray, hip: np.ndarray, yaw: float, reach: np.ndarray) -> np.ndarray:
+    """`point` (3,) [m, world] moved horizontally onto the ellipse of half-axes `reach` (2,) [m] (forward and
+    sideways in the heading frame of `yaw` [rad]) about `hip` (3,), when it lies outside; z unchanged."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    heading = np.array([[c, s], [-s, c]])                  # world -> heading frame
+    out = np.asarray(point, float).copy()
+    offset = heading @ (out[:2] - np.asarray(hip, float)[:2])
+    size = float(np.hypot(*(offset / np.asarray(reach, float))))
+    if size > 1.0:
+        out[:2] = np.asarray(hip, float)[:2] + heading.T @ (offset / size)
+    return out
+
+
 def swing_point(start: np.ndarray, end: np.ndarray, s: float, height: float, lift_slope: float = 0.0,
                 land_slope: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The swing foot's position (3,) and its first and second derivatives by s (3,) at progress s in [0, 1]

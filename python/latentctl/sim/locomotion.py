@@ -18,7 +18,7 @@ import numpy as np
 from latentctl import gait as gaits
 from latentctl.constants import G_WORLD
 from latentctl.control.mpc import STATE, CentroidalMPC, MPCConfig
-from latentctl.control.swing import foothold, swing_point
+from latentctl.control.swing import foothold, swing_point, within_reach
 
 if TYPE_CHECKING:
     import latentctl
@@ -301,13 +301,7 @@ class GaitController:
             remaining = (1.0 - phase[i]) * swing_time
             hip = s["base"] + s["R"] @ self.hips[i] + s["com_velocity"] * remaining
             self.target[i] = foothold(hip, s["com_velocity"], v_cmd, stance_time, self.height)
-            # within reach: the offset from the hip, in the heading frame, scaled onto the ellipse
-            yaw = s["rpy"][2]
-            heading = np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])
-            offset = heading @ (self.target[i, :2] - hip[:2])
-            size = np.hypot(*(offset / self.reach))
-            if size > 1.0:
-                self.target[i, :2] = hip[:2] + heading.T @ (offset / size)
+            self.target[i] = within_reach(self.target[i], hip, s["rpy"][2], self.reach)
             a, b, c0 = self._ground_plane()
             # on the ground plane, a little below it: the foot lands on time
             self.target[i, 2] = a * self.target[i, 0] + b * self.target[i, 1] + c0 - TOUCHDOWN_DEPTH
