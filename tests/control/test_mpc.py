@@ -34,7 +34,8 @@ def _random_problem(rng: np.random.Generator, config: MPCConfig):
     return x0, ref, feet, contacts
 
 
-def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts, applied=None) -> tuple[np.ndarray, float]:
+def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts, applied=None,
+                     normal=(0.0, 0.0, 1.0)) -> tuple[np.ndarray, float]:
     """The same MPC as a sparse QP over z = (x_1..x_N, u_0..u_(N-1)), dynamics from the rigid-body equations
     (forward Euler), the pyramids of the static reference, the force changes of a foot that stays down written
     term by term; solved by Clarabel. Returns (U, cost) (the cost without its constant part)."""
@@ -45,7 +46,7 @@ def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts, applied=None) 
     yaw = ref[:, 2].mean()
     Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]])
     I_world_inv = np.linalg.inv(Rz @ mpc.inertia @ Rz.T)
-    n = N * (nx + nu)
+    nz = N * (nx + nu)
 
     def xi(k: int) -> slice:   # x_(k+1)
         return slice(k * nx, (k + 1) * nx)
@@ -54,7 +55,7 @@ def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts, applied=None) 
         return slice(N * nx + k * nu, N * nx + (k + 1) * nu)
 
     # equalities x_(k+1) - x_k - dt f(x_k, u_k) = 0, f linear: rows of (rpy, c, omega, v)
-    Aeq, beq = np.zeros((N * nx, n)), np.zeros(N * nx)
+    Aeq, beq = np.zeros((N * nx, nz)), np.zeros(N * nx)
     for k in range(N):
         r = slice(k * nx, (k + 1) * nx)
         Aeq[r, xi(k)] = np.eye(nx)
@@ -72,8 +73,8 @@ def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts, applied=None) 
         if k == 0:
             beq[r] += prev @ x0
     weight = m * 9.81
-    P = np.zeros((n, n))
-    q = np.zeros(n)
+    P = np.zeros((nz, nz))
+    q = np.zeros(nz)
     for k in range(N):
         P[xi(k), xi(k)] = 2 * np.diag(mpc.weights)
         q[xi(k)] = -2 * mpc.weights * ref[k]
@@ -93,23 +94,24 @@ def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts, applied=None) 
                 P[now, before] -= 2 * w * np.eye(3)
                 P[before, now] -= 2 * w * np.eye(3)
     # inequalities G z <= h: -faces f <= 0 and f_min <= f_z <= f_max in stance; f = 0 in swing (equalities)
-    faces = surface_faces([0, 0, 1], c.friction, c.cone_edges)
+    n = np.asarray(normal, float) / np.linalg.norm(normal)
+    faces = surface_faces(n, c.friction, c.cone_edges)
     G, h, swing_rows = [], [], []
     for k in range(N):
         for i in range(4):
             cols = slice(ui(k).start + 3 * i, ui(k).start + 3 * i + 3)
             if contacts[k, i]:
                 for face in faces:
-                    row = np.zeros(n)
+                    row = np.zeros(nz)
                     row[cols] = -face
                     G.append(row), h.append(0.0)
                 for sign, bound in ((1.0, c.max_normal * weight), (-1.0, -c.min_normal * weight)):
-                    row = np.zeros(n)
-                    row[cols.start + 2] = sign
+                    row = np.zeros(nz)
+                    row[cols] = sign * n
                     G.append(row), h.append(bound)
             else:
                 for j in range(3):
-                    row = np.zeros(n)
+                    row = np.zeros(nz)
                     row[cols.start + j] = 1.0
                     swing_rows.append(row)
     A_all = np.vstack([Aeq] + ([np.array(swing_rows)] if swing_rows else []) + [np.array(G)])
@@ -123,8 +125,9 @@ def _sparse_solution(mpc: CentroidalMPC, x0, ref, feet, contacts, applied=None) 
     return z[N * nx:], float(0.5 * z @ P @ z + q @ z)
 
 
-@pytest.mark.parametrize("seed,solver,rate", [(0, "daqp", 0.0), (1, "daqp", 1.0), (2, "proxqp", 1.0), (3, "daqp", 20.0)])
-def test_condensed_qp_matches_the_sparse_problem_solved_by_clarabel(seed, solver, rate):
+@pytest.mark.parametrize("seed,solver,rate,normal", [(0, "daqp", 0.0, None), (1, "daqp", 1.0, None),
+                                                     (2, "proxqp", 1.0, None), (3, "daqp", 20.0, (0.17, -0.05, 1.0))])
+def test_condensed_qp_matches_the_sparse_problem_solved_by_clarabel(seed, solver, rate, normal):
     if solver == "proxqp":
         pytest.importorskip("proxsuite", reason="proxsuite is the optional [solvers] extra")
     rng = np.random.default_rng(seed)
@@ -134,9 +137,11 @@ def test_condensed_qp_matches_the_sparse_problem_solved_by_clarabel(seed, solver
     # the forces applied now: the feet down at step 0 carry some, one of them none (no change weighed)
     applied = np.where(contacts[0][:, None], [0.0, 0.0, 70.0] + rng.uniform(-10, 10, (4, 3)), 0.0)
     applied[np.flatnonzero(contacts[0])[0]] = 0.0
+    if normal is not None:   # a ramp's: the pyramids and the normal forces' bounds about it
+        mpc.set_normal(np.asarray(normal))
     ours = mpc.solve(x0, ref, feet, contacts, applied=applied)
     assert ours.solved
-    theirs, _ = _sparse_solution(mpc, x0, ref, feet, contacts, applied)
+    theirs, _ = _sparse_solution(mpc, x0, ref, feet, contacts, applied, normal if normal is not None else (0, 0, 1))
     scale = 30.0 * 9.81
     np.testing.assert_allclose(ours.forces.reshape(-1), theirs, atol=2e-3 * scale)
     # the predicted states are the forces' consequences under the same dynamics
@@ -146,7 +151,7 @@ def test_condensed_qp_matches_the_sparse_problem_solved_by_clarabel(seed, solver
     f = ours.forces
     assert np.all(np.abs(f[~contacts]) <= 1e-5 * scale)
     assert np.all(f[contacts] @ mpc.faces.T >= -1e-5 * scale)
-    assert np.all(f[contacts][:, 2] <= config.max_normal * scale * (1 + 1e-6))
+    assert np.all(f[contacts] @ mpc.normal <= config.max_normal * scale * (1 + 1e-6))
 
 
 def test_reference_weights_are_anymal_bs(anymal_b):
@@ -173,6 +178,8 @@ def test_bad_shapes_are_refused():
         MPCConfig(horizon=0)
     with pytest.raises(ValueError, match="solver must be one of"):
         MPCConfig(solver="cplex")
+    with pytest.raises(ValueError, match="normal"):
+        mpc.set_normal(np.array([0.0, 0.0, -1.0]))
 
 
 @pytest.mark.parametrize("lift,land", [(0.0, 0.0), (3.0, 2.0)])

@@ -205,7 +205,7 @@ def test_standing_on_terrain_in_mujoco_agrees_with_the_oracle(anymal_b, terrain,
 
 
 @pytest.mark.parametrize("text, match", [
-    ("ramp:90", r"the angle must be in \[0, 60\) degrees"), ("step:1", r"the height must be in \(0, 0.3\] m"),
+    ("ramp:90", r"the angle must be in \(-60, 60\) degrees"), ("ramp:-61", "-60, 60"), ("step:1", r"the height must be in \(0, 0.3\] m"),
     ("hill:3", "expected flat, ramp:DEG or step:HEIGHT"), ("ramp:steep", "got 'ramp:steep'"),
 ])
 def test_bad_terrain_is_refused(text, match):

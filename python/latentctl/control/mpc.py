@@ -17,7 +17,8 @@ the forces U ∈ R^(12 N) alone,
     min ½ Uᵀ H U + gᵀ U,    H = 2 (Γᵀ Q̄ Γ + R̄),   g = 2 Γᵀ Q̄ (Φ x₀ + Δ − X_ref)
 
 with each stance foot's force in the oracle's friction pyramid (`pyramid_faces`: the same inscribed pyramid,
-edges at π/4 + 2πj/k from t1) and its normal part in [f_min, f_max]; a swing foot's force is zero (its faces'
+edges at π/4 + 2πj/k from t1) about the ground's normal (`set_normal`: vertical, or a ramp's) and its normal
+part in [f_min, f_max]; a swing foot's force is zero (its faces'
 rows pinned at zero: four faces spanning R³; `solve` drops those variables and rows). Solved by DAQP's dual
 active-set method (the fastest of four maintained solvers on this problem, bench/bench_mpc.py) or proxsuite's
 dense ProxQP, warm-started with the last plan shifted by a step.
@@ -117,12 +118,26 @@ class CentroidalMPC:
     def __init__(self, mass: float, inertia: np.ndarray, config: MPCConfig = MPCConfig()) -> None:
         self.mass, self.inertia, self.config = float(mass), np.asarray(inertia, dtype=float), config
         self.faces = pyramid_faces(config.friction, config.cone_edges)
+        self.normal = np.array([0.0, 0.0, 1.0])   # the ground's normal, of the pyramids and the normal forces
         angular = np.diag(self.inertia) / np.asarray(REFERENCE_INERTIA)
         linear = np.full(3, self.mass / REFERENCE_MASS)
         self.weights = np.asarray(config.weights) * np.concatenate([angular, linear, angular, linear])
         # every foot-step's rows: its faces (>= 0) and its normal force; the same for every problem
         self._constraints = np.kron(np.eye(4 * config.horizon), np.vstack([self.faces, [0.0, 0.0, 1.0]]))
         self._warm: np.ndarray | None = None
+
+    def set_normal(self, normal: np.ndarray) -> None:
+        """Set the ground's normal (3,) (world; normalised here): the pyramids and the normal forces' bounds of the
+        next QPs are about it (a ramp's; default vertical)."""
+        n = np.asarray(normal, dtype=float)
+        if n.shape != (3,) or not np.all(np.isfinite(n)) or n[2] <= 0:
+            raise ValueError(f"normal: a finite (3,) vector with a positive z expected, got {normal}")
+        n = n / np.linalg.norm(n)
+        if np.allclose(n, self.normal, atol=1e-9):
+            return
+        self.normal = n
+        self.faces = pyramid_faces(self.config.friction, self.config.cone_edges, n)
+        self._constraints = np.kron(np.eye(4 * self.config.horizon), np.vstack([self.faces, n]))
 
     def qp(self, x0: np.ndarray, reference: np.ndarray, feet: np.ndarray, contacts: np.ndarray,
            reduced: bool = False, applied: np.ndarray | None = None) -> tuple[np.ndarray, ...]:

@@ -78,8 +78,8 @@ def check_plans(controller: GaitController, robot: latentctl.Robot, friction: fl
     """Every MPC plan's first step by the dynamic oracle: the measured pose with the CoM acceleration and angular
     momentum rate its forces make (the centroidal form: Σf = m(c̈ - g), Σ (p_i - c) × f_i = L̇, about the
     oracle's own CoM and feet, in the base frame; with two feet down the balance is exact only on one geometry),
-    its contacts, the motors' effort limits and the MPC's μ and pyramid. Returns the fraction feasible and the
-    least acceleration margin [m/s^2]."""
+    its contacts, the motors' effort limits and the MPC's μ, pyramid and ground normal. Returns the fraction
+    feasible and the least acceleration margin [m/s^2] over the plans on three or four feet (L_c' = 0)."""
     log = controller.summary()
     contacts = log["contacts"]
     forces = np.einsum("nji,nfj->nfi", log["rotation"], log["forces"])        # base frame
@@ -89,12 +89,15 @@ def check_plans(controller: GaitController, robot: latentctl.Robot, friction: fl
     keep = contacts.any(axis=1)
     oracle = latentctl.StabilityOracle(robot, friction=friction, torque_limit=np.minimum(robot.effort_limits, 1e6),
                                        cone_edges=controller.config.mpc.cone_edges)
+    normals = np.repeat(log["normal"][:, None], 4, axis=1)                   # the MPC's ground, every foot
     res = oracle.check_batch(log["q"][keep], log["g_b"][keep], contacts[keep], forces=False,
                              com_acceleration=log["com_acceleration"][keep],
-                             angular_momentum_rate=log["angular_momentum_rate"][keep])
-    margins = [oracle.acceleration_region(log["q"][i], log["g_b"][i], contacts[i],
+                             angular_momentum_rate=log["angular_momentum_rate"][keep], normals=normals[keep])
+    # the acceleration region holds L_c' = 0: on two feet it is a line's (no margin); every tenth plan on three or
+    # four feet (a region is slow)
+    margins = [oracle.acceleration_region(log["q"][i], log["g_b"][i], contacts[i], normals=normals[i],
                                           com_acceleration=log["com_acceleration"][i])["margin"]
-               for i in np.flatnonzero(keep & (contacts.sum(axis=1) >= 2))[::10]]   # every tenth: a region is slow
+               for i in np.flatnonzero(keep & (contacts.sum(axis=1) >= 3))[::10]]
     return {"plans": int(keep.sum()), "feasible": float(np.mean(res["stable"])) if keep.any() else float("nan"),
             "least_acceleration_margin_m_s2": float(np.min(margins)) if margins else None,
             "median_depth_N": float(np.median(res["depth"])) if keep.any() else float("nan")}
@@ -148,7 +151,9 @@ def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig
             from latentctl.experiments.walk_sim import RenderingUnavailable, render_gif
 
             try:
-                files.append(str(render_gif(sim, result, out / "locomotion.gif", seconds=gif_seconds)))
+                # a trot steps at 1.4 Hz: 20 frames a second, in real time (the walk's GIFs: 10, twice real time)
+                files.append(str(render_gif(sim, result, out / "locomotion.gif", fps=20.0, speedup=1.0,
+                                            seconds=gif_seconds)))
             except RenderingUnavailable as exc:
                 print(f"warning: no GIF rendered: {exc}", file=sys.stderr)
         report["files"] = files

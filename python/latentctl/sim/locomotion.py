@@ -56,6 +56,9 @@ class LocomotionConfig:
     #: frame; an ellipse): ANYmal B's legs, scaled with the standing height. Beyond it the capture-point step
     #: of a hard push leaves the leg's workspace, the IK fails, and the leg flails
     reach: tuple[float, float] = (0.35, 0.3)
+    #: 'joint': PD on the leg IK (at the foot through J^T where the IK fails); 'cartesian': at the foot always
+    swing_control: str = "joint"
+    ground_pyramids: bool = True       #: the MPC's pyramids about the ground plane's normal (False: the vertical)
     mpc: MPCConfig = field(default_factory=MPCConfig)
 
     def make_gait(self) -> gaits.Gait:
@@ -87,10 +90,14 @@ class GaitController:
         self.stance_kd = 0.5 * self.kd if config.stance_kd is None else config.stance_kd
         self.swing_height = config.swing_height * relative_size(robot)["z"]
         self.reach = np.asarray(config.reach) * relative_size(robot)["z"]
+        if config.swing_control not in ("joint", "cartesian"):
+            raise ValueError(f"swing_control must be 'joint' or 'cartesian', got '{config.swing_control}'")
+        leg = float(abs(robot.foot_positions(robot.standing)[0, 2]))   # [m] about the hip's height at standing
+        self.cartesian_kp, self.cartesian_kd = self.kp / leg ** 2, self.kd / leg ** 2
         self.hips = np.array([robot.foot_positions(robot.standing)[i] for i in range(4)])  # standing feet, base frame
         self.leg_joints = [np.asarray(robot.leg_joints(i)) for i in range(4)]
         self.log: dict[str, list] = {"time": [], "solve_seconds": [], "seconds": [], "solved": [], "forces": [],
-                                     "contacts": [], "rotation": [], "q": [], "g_b": []}   # per re-plan; forces in the world
+                                     "contacts": [], "rotation": [], "q": [], "g_b": [], "normal": []}   # per re-plan; forces in the world
 
     # --- the plant's state ---------------------------------------------------------------------------------
     def _measure(self, sim: Simulation) -> dict[str, np.ndarray]:
@@ -151,9 +158,12 @@ class GaitController:
         N, dt = c.horizon, c.dt
         contacts = self._contacts(t + dt * np.arange(N))   # the feet that carry step k's forces, from its start
         v_cmd, yaw_rate = self._command(t, s["rpy"][2])
-        if self.start is not None:   # the integral of the velocity error, bounded (no wind-up in a push)
+        error = v_cmd[:2] - s["com_velocity"][:2]
+        # the integral of the velocity error, bounded, and held while the error is large (a push, a stumble: no
+        # wind-up)
+        if self.start is not None and np.linalg.norm(error) < 0.3:
             dt_plan = self.replan_steps * sim.model.opt.timestep
-            self.velocity_error[:2] += (v_cmd[:2] - s["com_velocity"][:2]) * dt_plan
+            self.velocity_error[:2] += error * dt_plan
             bound = 0.25 / max(self.config.velocity_ki, 1e-9)       # at most 0.25 m/s of correction
             self.velocity_error[:2] = np.clip(self.velocity_error[:2], -bound, bound)
             v_cmd = v_cmd + self.config.velocity_ki * self.velocity_error
@@ -168,6 +178,9 @@ class GaitController:
         across = -a * np.sin(yaw) + b * np.cos(yaw)
         ref[:, 0], ref[:, 1] = np.arctan(across), -np.arctan(along)
         ref[:, 5] = a * ref[:, 3] + b * ref[:, 4] + c0 + self.height * np.sqrt(1 + a * a + b * b)
+        normal = np.array([-a, -b, 1.0]) / np.sqrt(1 + a * a + b * b) if self.config.ground_pyramids \
+            else np.array([0.0, 0.0, 1.0])
+        self.mpc.set_normal(normal)
         ref[:, 8] = yaw_rate
         ref[:, 9:12] = v_cmd
         feet = np.repeat(s["feet"][None], N, axis=0)
@@ -187,6 +200,7 @@ class GaitController:
         self.log["rotation"].append(s["R"])
         self.log["q"].append(s["q"])
         self.log["g_b"].append(s["R"].T @ G_WORLD)
+        self.log["normal"].append(s["R"].T @ normal)    # base frame, the oracle's
 
     # --- the torques ----------------------------------------------------------------------------------------
     def torque(self, sim: Simulation, sample: int, q_ref: np.ndarray, tau_ff: np.ndarray) -> np.ndarray:
@@ -249,10 +263,23 @@ class GaitController:
             centre = swing_feet + self.radius[:, None] * np.array([0.0, 0.0, 1.0])
             offset = np.einsum("fij,fj->fi", d.xmat[sim.foot_bodies].reshape(4, 3, 3), self.sphere_offset)
             local = (centre - offset - s["base"]) @ s["R"]      # world -> base frame
-            q_ik, _, _ = self.robot.inverse_kinematics(local, s["q"])
+            # joint PD on the leg IK; where the IK does not converge or jumps branch (the target beyond an
+            # outstretched leg's reach, after a hard push) a spring and damper at the foot through J^T instead, which cannot flip
+            # the knee ('cartesian': always; gains: the joint gains over the leg's length squared)
+            converged = np.zeros(4, dtype=bool)
+            if self.config.swing_control != "cartesian":
+                q_ik, converged, _ = self.robot.inverse_kinematics(local, s["q"])
+                # a solution half a radian from the leg's joints is another branch (a flipped knee), not a step
+                converged = converged & np.array([np.abs(q_ik[j] - s["q"][j]).max() < 0.5 for j in self.leg_joints])
+            here = self.robot.foot_positions(s["q"])
             for i in np.flatnonzero(swing):
                 j = self.leg_joints[i]
-                tau[j] += self.kp * (q_ik[j] - s["q"][j]) + self.kd * (qd_ref[j] - s["qd"][j])
+                if converged[i]:
+                    tau[j] += self.kp * (q_ik[j] - s["q"][j]) + self.kd * (qd_ref[j] - s["qd"][j])
+                else:
+                    Jl = jac[i][:, j]
+                    force = self.cartesian_kp * (local[i] - here[i]) + self.cartesian_kd * (relative[i] - Jl @ s["qd"][j])
+                    tau[j] += Jl.T @ force
         if self.start is not None:
             self.energy += float(np.abs(np.clip(tau, -sim.effort, sim.effort) @ s["qd"])) * sim.model.opt.timestep
         self.step_seconds.append(time.perf_counter() - started)

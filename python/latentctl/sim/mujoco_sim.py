@@ -215,8 +215,8 @@ class Simulation:
     the joint torques of a controller (any `latentctl.sim.controllers.Controller`, given to `run` or `start`;
     the plant builds none), clipped to the URDF effort limits.
 
-    A fall: the base lower than `min_height` [m] (default: ANYmal B's FALL_HEIGHT, scaled with the robot's
-    standing height) or |roll|, |pitch| above `max_tilt` [rad]. `payload` [kg]: a point mass added to the base
+    A fall: the base lower than `min_height` [m] above the floor's plane (default: ANYmal B's FALL_HEIGHT,
+    scaled with the robot's standing height; on a ramp, its distance from the inclined plane) or |roll|, |pitch| above `max_tilt` [rad]. `payload` [kg]: a point mass added to the base
     at its origin (a carried load the plan does not know of)."""
 
     def __init__(self, robot: latentctl.Robot, friction: float = 1.0, min_height: float | None = None,
@@ -231,6 +231,7 @@ class Simulation:
         self.robot, self.friction = robot, float(friction)
         self.min_height, self.max_tilt, self.payload = min_height, max_tilt, float(payload)
         self.terrain = terrain
+        self._floor_normal = terrain.rotation()[:, 2]   # the floor's plane passes through the world origin
         self.model, self.qadr, self.dadr = load_model(robot, friction, timestep, terrain)
         self.base = self.model.body(robot.base_link).id
         if payload > 0:  # a point mass at the base origin: the base's mass grows, its CoM moves towards the origin
@@ -376,7 +377,7 @@ class Simulation:
         rows["points"].append(points)
         rows["feet"].append(np.array([d.xpos[b] for b in self.foot_bodies]))
         rows["rot"].append(np.array([d.xmat[b].reshape(3, 3) for b in self.foot_bodies]))
-        if not self.fell and (d.qpos[2] < self.min_height or abs(rpy[0]) > self.max_tilt or abs(rpy[1]) > self.max_tilt):
+        if not self.fell and (d.qpos[:3] @ self._floor_normal < self.min_height or abs(rpy[0]) > self.max_tilt or abs(rpy[1]) > self.max_tilt):
             self.fell, self.fall_time = True, float(d.time - self._t0)
 
     def result(self) -> SimulationResult:

@@ -9,8 +9,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class Terrain:
-    """The ground of a scene: 'flat'; 'ramp' inclined by `value` degrees, rising along world +x (the robot is
-    placed on it with its base parallel to it, facing uphill); or 'step', a box `value` [m] high under the
+    """The ground of a scene: 'flat'; 'ramp' inclined by `value` degrees, rising along world +x (negative: falling
+    along +x; the robot is placed on it with its base parallel to it, facing +x, up or down the ramp); or 'step', a box `value` [m] high under the
     front feet, from halfway between the base and its front feet on (the `--terrain` flag: 'flat',
     'ramp:DEG', 'step:HEIGHT')."""
 
@@ -20,8 +20,8 @@ class Terrain:
     def __post_init__(self) -> None:
         if self.kind not in ("flat", "ramp", "step"):
             raise ValueError(f"--terrain: expected flat, ramp:DEG or step:HEIGHT, got '{self.kind}'")
-        if self.kind == "ramp" and not (np.isfinite(self.value) and 0.0 <= self.value < 60.0):
-            raise ValueError(f"--terrain ramp: the angle must be in [0, 60) degrees, got {self.value}")
+        if self.kind == "ramp" and not (np.isfinite(self.value) and abs(self.value) < 60.0):
+            raise ValueError(f"--terrain ramp: the angle must be in (-60, 60) degrees, got {self.value}")
         if self.kind == "step" and not (np.isfinite(self.value) and 0.0 < self.value <= 0.3):
             raise ValueError(f"--terrain step: the height must be in (0, 0.3] m, got {self.value}")
 
@@ -38,7 +38,7 @@ class Terrain:
 
     def rotation(self) -> np.ndarray:
         """World-from-base rotation (3, 3) of a robot placed on this ground: about world y by -angle on a
-        ramp (base z = the ramp's normal, base x uphill), the identity elsewhere."""
+        ramp (base z = the ramp's normal, base x along world +x on the ramp), the identity elsewhere."""
         a = -np.radians(self.value) if self.kind == "ramp" else 0.0
         return np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
 
