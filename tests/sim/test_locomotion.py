@@ -24,9 +24,19 @@ def test_a_short_trot_moves_at_its_command_without_falling(trot):
     m = trot["metrics"]
     assert not m["fell"]
     assert m["speed_m_s"] == pytest.approx(0.5, rel=0.2)
-    assert m["contacts_as_scheduled"] > 0.85
+    assert m["contacts_as_scheduled"] > 0.95      # the feet lift off and land within milliseconds of schedule
+    assert m["slip_per_contact_phase_m"]["median"] < 0.005
     assert m["mpc"]["solved"] > 0.99 and m["mpc"]["replans"] >= 300   # 100 Hz over 3 s
-    assert m["oracle"]["feasible"] > 0.8          # the plans' forces hold by the dynamic oracle
+    assert m["oracle"]["feasible"] > 0.9          # the plans' forces hold by the dynamic oracle
+    assert m["mpc"]["control_step_ms"]["median"] > 0 and m["real_time_factor"] > 0
+
+
+@pytest.mark.parametrize("gait", ["pace", "bound"])
+def test_pace_and_bound_run_at_their_short_cycles(anymal_b, gait):
+    """On two lateral (pace) or two end (bound) feet the body cannot resist rolling (pitching): their defaults swing
+    0.12 s; at the trot's 0.28 s both fell within 0.5 s."""
+    m = locomote(anymal_b, LocomotionConfig(gait=gait, speed=0.3), seconds=1.5, render=False)["metrics"]
+    assert not m["fell"] and m["forward_distance_m"] > 0.1
 
 
 def test_trotting_in_place_stays_put(anymal_b):

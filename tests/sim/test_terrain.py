@@ -229,3 +229,21 @@ def test_stand_is_its_own_command(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         main(["simulate", "--terrain", "ramp:10"])
     assert e.value.code == 2
+
+
+def test_a_fall_is_measured_from_the_floors_plane(anymal_b):
+    """Down a ramp the base goes below the flat floor's fall height without falling: the fall test measures the
+    base's distance from the inclined plane (a robot lying on the ramp does fall)."""
+    pytest.importorskip("mujoco", reason="MuJoCo is the optional [sim] extra")
+    from latentctl.sim.controllers import PDController
+    from latentctl.sim.mujoco_sim import Simulation
+    from latentctl.sim.terrain import Terrain
+
+    angle = np.radians(20.0)
+    for drop, falls in ((0.0, False), (0.35, True)):   # standing 0.47 m above the ramp; then 0.12 m above it
+        sim = Simulation(anymal_b, terrain=Terrain("ramp", -20.0))
+        sim.start(anymal_b.standing, PDController(), settle=0.01)
+        # 3 m down the ramp, at the same distance from it (less `drop`): its world height is below 0
+        sim.data.qpos[:3] += 3.0 * np.array([np.cos(angle), 0.0, -np.sin(angle)]) - drop * sim._floor_normal
+        sim._record()
+        assert sim.data.qpos[2] < 0.0 and sim.fell is falls

@@ -25,6 +25,9 @@ if TYPE_CHECKING:
     from latentctl.sim.mujoco_sim import Simulation
 
 
+#: [m] a swing leg whose IK leaves the target farther than this is beyond its reach: its foot is then driven
+#: through J^T (at 1 m/s on flat ground the outstretched hind legs at lift-off, too)
+IK_RESIDUAL = 0.005
 #: [m] the swing arc ends this far below the ground, so that a foot lagging its arc still lands on schedule
 TOUCHDOWN_DEPTH = 0.002
 
@@ -58,6 +61,7 @@ class LocomotionConfig:
     reach: tuple[float, float] = (0.35, 0.3)
     #: 'joint': PD on the leg IK (at the foot through J^T where the IK fails); 'cartesian': at the foot always
     swing_control: str = "joint"
+    branch_jump: float = 0.5           #: [rad] an IK solution this far from a leg's joints is another branch
     ground_pyramids: bool = True       #: the MPC's pyramids about the ground plane's normal (False: the vertical)
     mpc: MPCConfig = field(default_factory=MPCConfig)
 
@@ -268,9 +272,11 @@ class GaitController:
             # the knee ('cartesian': always; gains: the joint gains over the leg's length squared)
             converged = np.zeros(4, dtype=bool)
             if self.config.swing_control != "cartesian":
-                q_ik, converged, _ = self.robot.inverse_kinematics(local, s["q"])
+                q_ik, _, residual = self.robot.inverse_kinematics(local, s["q"])
+                converged = residual < IK_RESIDUAL
                 # a solution half a radian from the leg's joints is another branch (a flipped knee), not a step
-                converged = converged & np.array([np.abs(q_ik[j] - s["q"][j]).max() < 0.5 for j in self.leg_joints])
+                converged = converged & np.array([np.abs(q_ik[j] - s["q"][j]).max() < self.config.branch_jump
+                                                  for j in self.leg_joints])
             here = self.robot.foot_positions(s["q"])
             for i in np.flatnonzero(swing):
                 j = self.leg_joints[i]
