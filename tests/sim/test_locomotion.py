@@ -51,6 +51,10 @@ def test_the_controller_keeps_the_protocol(anymal_b):
     assert controller.gait.name == "pace" and callable(controller.reset) and callable(controller.torque)
     with pytest.raises(ValueError, match="gait"):
         GaitController(anymal_b, LocomotionConfig(gait="gallop"))
+    for bad, match in ((dict(lift_slope=7.0), "lift_slope"), (dict(speed=float("nan")), "finite"),
+                       (dict(swing_control="ik"), "swing_control"), (dict(reach=(0.3, 0.0)), "reach")):
+        with pytest.raises(ValueError, match=match):
+            LocomotionConfig(**bad)
 
 
 def test_locomote_command_writes_its_files(tmp_path, capsys):

@@ -60,7 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("walk", help="walk directory of `latentctl walk`")
     _add_simulation_flags(p)
     p.add_argument("--terrain", default="flat", metavar="flat|ramp:DEG",
-                   help="the ground: a ramp inclined by DEG degrees (the robot faces uphill); default flat")
+                   help="the ground: a ramp inclined by DEG degrees, rising along +x (negative: falling; the robot faces +x); default flat")
     p.add_argument("--out", type=output_dir, default=None,
                    help="where simulation.json, .npz, the figures and walk.gif go (default: the walk directory)")
     p.add_argument("--transition-seconds", type=float, default=None, metavar="S",
@@ -72,7 +72,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("stand", help="hold the standing pose in MuJoCo on a terrain, beside the oracle's verdict")
     p.add_argument("--robot", default="anymal_b", help="a bundled robot (default anymal_b)")
     p.add_argument("--terrain", default="flat", metavar="flat|ramp:DEG|step:HEIGHT",
-                   help="the ground: a ramp inclined by DEG degrees (the robot faces uphill), or a step HEIGHT [m] "
+                   help="the ground: a ramp inclined by DEG degrees, rising along +x (negative: falling; the robot faces +x), or a step HEIGHT [m] "
                         "high under the front feet; default flat")
     p.add_argument("--seconds", type=float, default=2.0, help="how long the pose is held [s] (default 2)")
     p.add_argument("--friction", type=float, default=0.5, help="ground friction, also the oracle's (default 0.5)")
@@ -95,7 +95,8 @@ def _register_locomote(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--yaw-rate", type=float, default=0.0, help="yaw rate command [rad/s] (default 0)")
     p.add_argument("--seconds", type=float, default=20.0, help="how long it runs [s] (default 20)")
     p.add_argument("--friction", type=float, default=0.5, help="ground friction, also the MPC's μ (default 0.5)")
-    p.add_argument("--terrain", default="flat", metavar="flat|ramp:DEG|step:HEIGHT", help="the ground (default flat)")
+    p.add_argument("--terrain", default="flat", metavar="flat|ramp:DEG|step:HEIGHT",
+                   help="the ground: a ramp rising (DEG > 0) or falling along +x, or a step (default flat)")
     p.add_argument("--push", action="append", default=[], metavar="T:NEWTONS:AXIS[:SECONDS]",
                    help="an external force on the base at T s after the gait starts (default 0.1 s); repeatable")
     p.add_argument("--payload", type=float, default=0.0, metavar="KG", help="extra mass on the base [kg]")

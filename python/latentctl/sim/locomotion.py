@@ -1,8 +1,11 @@
 """A dynamic-gait controller for the plant (docs/gaits.md): the centroidal MPC (latentctl.control.mpc) re-planned
 at `replan_hz` chooses the stance feet's ground forces; each physics step the stance legs make them,
-τ = h_j(q, v) − Jᵀ f (h_j: the joint rows of the floating base's h from the core's inverse dynamics), and the
-swing legs follow a smooth arc to Raibert's foothold by joint PD on the leg IK plus the same h_j. The gait's
-schedule (latentctl.gait.Gait) decides which legs stand; velocity commands are forward, lateral and yaw rate.
+τ = h_j(q, v) − Jᵀ f (h_j: the joint rows of the floating base's inverse dynamics from the core's RNEA), and the
+swing legs follow an arc (latentctl.control.swing) to Raibert's foothold by joint PD on the leg IK (at the foot
+through Jᵀ where the IK fails), the arc's acceleration through the same inverse dynamics. The feet are their
+contact spheres' lowest points, the ground the plane through their last contacts with the floor (its
+penetration undone). The gait's schedule (latentctl.gait.Gait) decides which legs stand; velocity commands are
+forward, lateral and yaw rate.
 
 It implements `latentctl.sim.controllers.Controller`; the plan arguments of `torque` (sample, q_ref, tau_ff)
 are not used: the gait starts with the first tracked sample (after the plant's settling, when the robot
@@ -65,6 +68,21 @@ class LocomotionConfig:
     ground_pyramids: bool = True       #: the MPC's pyramids about the ground plane's normal (False: the vertical)
     mpc: MPCConfig = field(default_factory=MPCConfig)
 
+    def __post_init__(self) -> None:
+        numbers = (self.speed, self.lateral, self.yaw_rate, self.ramp, self.swing_height, self.replan_hz,
+                   self.velocity_ki, self.branch_jump, *self.reach)
+        if not np.all(np.isfinite(numbers)):
+            raise ValueError(f"LocomotionConfig: finite numbers expected, got {self}")
+        if not (self.ramp >= 0 and self.swing_height > 0 and self.replan_hz > 0 and self.velocity_ki >= 0
+                and self.branch_jump > 0 and min(self.reach) > 0 and len(self.reach) == 2):
+            raise ValueError("LocomotionConfig: ramp >= 0, swing_height > 0, replan_hz > 0, velocity_ki >= 0, "
+                             "branch_jump > 0 and two positive reach half-axes expected")
+        if not (0.0 <= self.lift_slope <= 6.0 and 0.0 <= self.land_slope <= 6.0 and 0.0 <= self.foothold_freeze <= 1.0):
+            raise ValueError(f"LocomotionConfig: lift_slope and land_slope in [0, 6] and foothold_freeze in [0, 1] "
+                             f"expected, got {self.lift_slope}, {self.land_slope}, {self.foothold_freeze}")
+        if self.swing_control not in ("joint", "cartesian"):
+            raise ValueError(f"swing_control must be 'joint' or 'cartesian', got '{self.swing_control}'")
+
     def make_gait(self) -> gaits.Gait:
         timing = {k: v for k, v in (("cycle", self.cycle), ("duty", self.duty)) if v is not None}
         return gaits.gait_from_name(self.gait, **timing)
@@ -94,8 +112,6 @@ class GaitController:
         self.stance_kd = 0.5 * self.kd if config.stance_kd is None else config.stance_kd
         self.swing_height = config.swing_height * relative_size(robot)["z"]
         self.reach = np.asarray(config.reach) * relative_size(robot)["z"]
-        if config.swing_control not in ("joint", "cartesian"):
-            raise ValueError(f"swing_control must be 'joint' or 'cartesian', got '{config.swing_control}'")
         leg = float(abs(robot.foot_positions(robot.standing)[0, 2]))   # [m] about the hip's height at standing
         self.cartesian_kp, self.cartesian_kd = self.kp / leg ** 2, self.kd / leg ** 2
         self.hips = np.array([robot.foot_positions(robot.standing)[i] for i in range(4)])  # standing feet, base frame
