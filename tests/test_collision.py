@@ -55,3 +55,24 @@ def test_batch_check_without_an_srdf(anymal_b):
     loop = np.array([bare.collision.check(qi) for qi in q])
     assert 0.05 < loop.mean() < 0.95
     np.testing.assert_array_equal(bare.self_collision(q), loop)
+
+
+def test_a_batch_check_leaves_openmps_thread_count(anymal_b):
+    """Pinocchio's parallel check sets OpenMP's process-wide thread count to the core's threads; torch shares that
+    runtime, so a process that chose one thread for training found two after a check (10-20x slower on a busy
+    2-core machine). The batch check puts the count back."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    def openmp_threads() -> list[int]:
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "openmp"]
+
+    before = latentctl.num_threads()
+    latentctl.set_num_threads(2)
+    try:
+        with threadpool_limits(limits=1, user_api="openmp"):
+            if not openmp_threads():
+                pytest.skip("no OpenMP runtime loaded in this process")
+            anymal_b.self_collision(random_configurations(anymal_b, 200, seed=5))
+            assert openmp_threads() and set(openmp_threads()) == {1}
+    finally:
+        latentctl.set_num_threads(before)

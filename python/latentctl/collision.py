@@ -96,7 +96,13 @@ class SelfCollision:
         if self._pool is None or self._pool_threads != threads:
             self._pool = self._pin.BroadPhaseManagerPool_DynamicAABBTreeCollisionManager(self.model, self.geom, threads)
             self._pool_threads = threads
-        hits = self._pin.computeCollisionsInParallel(threads, self._pool, np.asfortranarray(q.T), True)
+        from threadpoolctl import threadpool_limits
+
+        # Pinocchio sets OpenMP's process-wide thread count to `threads` and leaves it there: torch shares that
+        # runtime, and after one check a process that had chosen one torch thread ran on two (10-20x slower
+        # training on a busy 2-core machine). The context puts the count back.
+        with threadpool_limits(limits=threads, user_api="openmp"):
+            hits = self._pin.computeCollisionsInParallel(threads, self._pool, np.asfortranarray(q.T), True)
         return np.asarray(hits, dtype=bool)
 
     def _compute(self, q: np.ndarray, stop_at_first: bool) -> bool:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -252,17 +254,34 @@ def test_stabilisation_figures(tiny_runs, tmp_path):
     assert all(p.read_bytes()[:4] == b"\x89PNG" for p in paths)
 
 
-def test_ablation_table(tiny_runs, tmp_path):
+def test_ablation_table(tiny_runs, tmp_path, monkeypatch):
+    import dataclasses
+
+    import latentctl.training.robustify as robustify_module
     from latentctl.experiments.ablations import ablate
     from latentctl.training import TrainConfig
     from latentctl.training.sweep import sweep
 
+    # The derived runs' fits in 200 optimiser steps instead of min_steps' 2000 (three fine-tunings of the input
+    # classifier were most of this test's time): ablate() has no knob for it besides mining_episodes, and what
+    # is under test here is the table (its rows, the runs it derives once, its cache), not the fits
+    # (tests/training/test_robustify.py). Each robustify() call is recorded.
+    derived, robustify = [], robustify_module.robustify
+
+    def short_fits(run, data, out, config, progress=True):
+        derived.append(Path(out).name)
+        return robustify(run, data, out, dataclasses.replace(config, min_steps=200), progress=progress)
+
+    monkeypatch.setattr(robustify_module, "robustify", short_fits)
     data, _ = tiny_runs
     sweep(data.path, tmp_path / "sweep", betas=[0.3], forces=["star"], base=TrainConfig(epochs=2), progress=False)
     rows = ablate(tmp_path / "sweep", data.path, tmp_path / "abl", episodes=8, steps=6, mining_episodes=8)
     settings = [r["setting"] for r in rows]
     assert "beta 0.3, delta decoding, alpha 1e-2" in settings and "input-AM, alpha 0.001" in settings
+    # the rows on robustified runs use them: each derived once (its pose head; oracle rounds)
+    assert sorted(derived) == ["input-forces=star-rounds-project", "latent-beta=0.3-forces=star-pose"]
+    assert {r["run"] for r in rows} >= set(derived)
     assert all(0 <= r["strict_success_and_feasible"] <= r["strict_success"] <= 1 for r in rows)
     assert (tmp_path / "abl" / "ablations.md").read_text().count("\n") == len(rows) + 4
     again = ablate(tmp_path / "sweep", data.path, tmp_path / "abl", episodes=8, steps=6, mining_episodes=8)  # cached
-    assert again == rows
+    assert again == rows and len(derived) == 2  # nothing derived again

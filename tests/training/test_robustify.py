@@ -151,7 +151,9 @@ def test_oracle_rounds_lower_the_fooled_rate(tiny_runs, tmp_path):
     from latentctl.training.robustify import RobustifyConfig, robustify
 
     data, root = tiny_runs
-    cfg = RobustifyConfig(rounds=2, episodes=150, stabilise=dict(contact="free"))
+    # 500 fine-tuning steps a round instead of the 2000 of min_steps' default (the fits were most of this test's
+    # time): over config seeds 0-5 the rounds still go 3/150 fooled -> 1/150, as with 2000, and never lose accuracy
+    cfg = RobustifyConfig(rounds=2, episodes=150, min_steps=500, stabilise=dict(contact="free"))
     rec = robustify(root / "latent", data, tmp_path / "r", cfg, progress=False)
     fooled = [r["fooled"] for r in rec["rounds"]]
     assert rec["head"] == "pose" and len(fooled) >= 2 and fooled[0] > 0
@@ -259,11 +261,15 @@ def test_robustify_cli(tiny_runs, tmp_path, capsys):
     from latentctl.cli import main
 
     data, root = tiny_runs
+    # --min-steps 100: the round's fine-tuning in 100 steps, not 2000 (what the CLI prints is under test, not the
+    # fit), and one more flag whose plumbing the run's record shows
     args = ["robustify", str(root / "latent"), "--data", str(data.path), "--out", str(tmp_path / "r"), "--rounds", "1",
-            "--episodes", "20", "--quiet"]
+            "--episodes", "20", "--min-steps", "100", "--quiet"]
     assert main(args) == 0
     out = capsys.readouterr().out
     assert "robustified pose head" in out and "round 0: fooled" in out and "pose head:" in out
+    record = json.loads((tmp_path / "r" / "run.json").read_text())["robustify"]
+    assert (record["config"]["rounds"], record["config"]["episodes"], record["config"]["min_steps"]) == (1, 20, 100)
     other = tmp_path / "other"
     from latentctl.data import generate, make_config
 

@@ -239,33 +239,9 @@ class GaitController:
             self._update_targets(sim, s, t, contact)
             self._plan(sim, s, t)
         self._steps += 1
-        swing_feet, swing_velocity, swing_acceleration = s["feet"].copy(), np.zeros((4, 3)), np.zeros((4, 3))
-        swing_time = (1.0 - self.gait.duty) * self.gait.cycle
-        cfg = self.config
-        for i in np.flatnonzero(~contact):
-            phase = self.gait.swing_phase(t / self.gait.cycle)[i]
-            swing_feet[i], ds, dds = swing_point(self.lift[i], self.target[i], 0.0 if np.isnan(phase) else phase,
-                                                 self.swing_height, cfg.lift_slope, cfg.land_slope)
-            swing_velocity[i], swing_acceleration[i] = ds / swing_time, dds / swing_time ** 2
-        # Joint rates of a reference foot motion, through the leg Jacobian (the body moves under the feet): a swing
-        # foot at its arc's world velocity (without it the damping carries the foot along with the body, and it
-        # lands skidding); a stance foot at rest in the world, its damping only resisting slip (a light robot's
-        # legs, undamped, let the forces ring: A1 diverged in roll within 0.2 s)
-        omega_w = s["R"] @ s["omega_b"]
-        relative = (swing_velocity - s["R"] @ s["v_base"] - np.cross(omega_w, swing_feet - s["base"])) @ s["R"]
+        swing_feet, swing_velocity, swing_acceleration = self._swing_references(s, t, contact)
         jac = self.robot.foot_jacobians(s["q"])                   # (4, 3, nq), base frame
-        qd_ref, qdd_ref = np.zeros_like(s["qd"]), np.zeros_like(s["qd"])
-        if cfg.swing_feedforward and not contact.all():
-            # the arc's acceleration relative to the base (the base's own neglected), less the legs' J' qd
-            eps = 1e-6
-            jdot_qd = np.einsum("fij,j->fi", self.robot.foot_jacobians(s["q"] + eps * s["qd"]) - jac, s["qd"]) / eps
-            relative_acc = swing_acceleration @ s["R"] - jdot_qd
-        for i in range(4):
-            j = self.leg_joints[i]
-            if abs(np.linalg.det(jac[i][:, j])) > 1e-9:
-                qd_ref[j] = np.linalg.solve(jac[i][:, j], relative[i])
-                if cfg.swing_feedforward and not contact[i]:
-                    qdd_ref[j] = np.linalg.solve(jac[i][:, j], relative_acc[i])
+        qd_ref, qdd_ref, relative = self._leg_rates(s, contact, jac, swing_feet, swing_velocity, swing_acceleration)
         # the legs' own dynamics: the joint rows of the floating base's inverse dynamics (the core's RNEA) with the
         # swing legs' reference accelerations (the stance legs' and the base's taken as zero)
         v = np.concatenate([s["v_base"], s["omega_b"], s["qd"]])
@@ -276,35 +252,77 @@ class GaitController:
             tau -= self.jacobian[:, sim.dadr].T @ self.forces[i]
             j = self.leg_joints[i]
             tau[j] += self.stance_kd * (qd_ref[j] - s["qd"][j])
-        swing = ~contact
-        if swing.any():
-            # the foot frame's target: the sphere's centre above the arc's point, less the centre's offset in the
-            # foot frame (at the foot's present orientation)
-            centre = swing_feet + self.radius[:, None] * np.array([0.0, 0.0, 1.0])
-            offset = np.einsum("fij,fj->fi", d.xmat[sim.foot_bodies].reshape(4, 3, 3), self.sphere_offset)
-            local = (centre - offset - s["base"]) @ s["R"]      # world -> base frame
-            # joint PD on the leg IK; where the IK does not converge or jumps branch (the target beyond an
-            # outstretched leg's reach, after a hard push) a spring and damper at the foot through J^T instead, which cannot flip
-            # the knee ('cartesian': always; gains: the joint gains over the leg's length squared)
-            converged = np.zeros(4, dtype=bool)
-            if self.config.swing_control != "cartesian":
-                q_ik, _, residual = self.robot.inverse_kinematics(local, s["q"])
-                converged = residual < IK_RESIDUAL
-                # a solution half a radian from the leg's joints is another branch (a flipped knee), not a step
-                converged = converged & np.array([np.abs(q_ik[j] - s["q"][j]).max() < self.config.branch_jump
-                                                  for j in self.leg_joints])
-            here = self.robot.foot_positions(s["q"])
-            for i in np.flatnonzero(swing):
-                j = self.leg_joints[i]
-                if converged[i]:
-                    tau[j] += self.kp * (q_ik[j] - s["q"][j]) + self.kd * (qd_ref[j] - s["qd"][j])
-                else:
-                    Jl = jac[i][:, j]
-                    force = self.cartesian_kp * (local[i] - here[i]) + self.cartesian_kd * (relative[i] - Jl @ s["qd"][j])
-                    tau[j] += Jl.T @ force
+        if not contact.all():
+            tau += self._swing_torques(sim, s, ~contact, jac, swing_feet, relative, qd_ref)
         if self.start is not None:
             self.energy += float(np.abs(np.clip(tau, -sim.effort, sim.effort) @ s["qd"])) * sim.model.opt.timestep
         self.step_seconds.append(time.perf_counter() - started)
+        return tau
+
+    def _swing_references(self, s: dict, t: float, contact: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The swing feet's arc points (4, 3) [m], velocities [m/s] and accelerations [m/s^2], world frame (the
+        stance feet's rows: where they are, at rest)."""
+        cfg = self.config
+        swing_feet, swing_velocity, swing_acceleration = s["feet"].copy(), np.zeros((4, 3)), np.zeros((4, 3))
+        swing_time = (1.0 - self.gait.duty) * self.gait.cycle
+        phases = self.gait.swing_phase(t / self.gait.cycle)
+        for i in np.flatnonzero(~contact):
+            swing_feet[i], ds, dds = swing_point(self.lift[i], self.target[i], 0.0 if np.isnan(phases[i]) else phases[i],
+                                                 self.swing_height, cfg.lift_slope, cfg.land_slope)
+            swing_velocity[i], swing_acceleration[i] = ds / swing_time, dds / swing_time ** 2
+        return swing_feet, swing_velocity, swing_acceleration
+
+    def _leg_rates(self, s: dict, contact: np.ndarray, jac: np.ndarray, swing_feet: np.ndarray,
+                   swing_velocity: np.ndarray, swing_acceleration: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Joint rates (nq,) and swing accelerations (nq,) of the reference foot motions, through the leg Jacobians
+        jac (4, 3, nq) (the body moves under the feet), and the feet's velocities relative to the base (4, 3), base
+        frame. A swing foot moves at its arc's world velocity (without it the damping carries the foot along with
+        the body, and it lands skidding); a stance foot rests in the world, its damping only resisting slip (a
+        light robot's legs, undamped, let the forces ring: A1 diverged in roll within 0.2 s)."""
+        omega_w = s["R"] @ s["omega_b"]
+        relative = (swing_velocity - s["R"] @ s["v_base"] - np.cross(omega_w, swing_feet - s["base"])) @ s["R"]
+        qd_ref, qdd_ref = np.zeros_like(s["qd"]), np.zeros_like(s["qd"])
+        feedforward = self.config.swing_feedforward and not contact.all()
+        if feedforward:
+            # the arc's acceleration relative to the base (the base's own neglected), less the legs' J' qd
+            eps = 1e-6
+            jdot_qd = np.einsum("fij,j->fi", self.robot.foot_jacobians(s["q"] + eps * s["qd"]) - jac, s["qd"]) / eps
+            relative_acc = swing_acceleration @ s["R"] - jdot_qd
+        for i in range(4):
+            j = self.leg_joints[i]
+            if abs(np.linalg.det(jac[i][:, j])) > 1e-9:
+                qd_ref[j] = np.linalg.solve(jac[i][:, j], relative[i])
+                if feedforward and not contact[i]:
+                    qdd_ref[j] = np.linalg.solve(jac[i][:, j], relative_acc[i])
+        return qd_ref, qdd_ref, relative
+
+    def _swing_torques(self, sim: Simulation, s: dict, swing: np.ndarray, jac: np.ndarray, swing_feet: np.ndarray,
+                       relative: np.ndarray, qd_ref: np.ndarray) -> np.ndarray:
+        """The swing legs' feedback torques (nq,): joint PD on the leg IK; where the IK leaves its target (beyond an
+        outstretched leg's reach, after a hard push) or jumps branch, a spring and damper at the foot through J^T,
+        which cannot flip the knee ('cartesian': always; gains: the joint gains over the leg's length squared)."""
+        d = sim.data
+        # the foot frame's target: the sphere's centre above the arc's point, less the centre's offset in the foot
+        # frame (at the foot's present orientation)
+        centre = swing_feet + self.radius[:, None] * np.array([0.0, 0.0, 1.0])
+        offset = np.einsum("fij,fj->fi", d.xmat[sim.foot_bodies].reshape(4, 3, 3), self.sphere_offset)
+        local = (centre - offset - s["base"]) @ s["R"]      # world -> base frame
+        converged = np.zeros(4, dtype=bool)
+        if self.config.swing_control != "cartesian":
+            q_ik, _, residual = self.robot.inverse_kinematics(local, s["q"])
+            # a solution half a radian from the leg's joints is another branch (a flipped knee), not a step
+            converged = (residual < IK_RESIDUAL) & np.array(
+                [np.abs(q_ik[j] - s["q"][j]).max() < self.config.branch_jump for j in self.leg_joints])
+        here = self.robot.foot_positions(s["q"])
+        tau = np.zeros_like(s["qd"])
+        for i in np.flatnonzero(swing):
+            j = self.leg_joints[i]
+            if converged[i]:
+                tau[j] = self.kp * (q_ik[j] - s["q"][j]) + self.kd * (qd_ref[j] - s["qd"][j])
+            else:
+                leg = jac[i][:, j]
+                force = self.cartesian_kp * (local[i] - here[i]) + self.cartesian_kd * (relative[i] - leg @ s["qd"][j])
+                tau[j] = leg.T @ force
         return tau
 
     def _ground_plane(self) -> tuple[float, float, float]:
