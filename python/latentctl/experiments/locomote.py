@@ -79,14 +79,15 @@ def check_plans(controller: GaitController, robot: latentctl.Robot, friction: fl
     momentum rate its forces make (the centroidal form: Σf = m(c̈ - g), Σ (p_i - c) × f_i = L̇, about the
     oracle's own CoM and feet, in the base frame; with two feet down the balance is exact only on one geometry),
     its contacts, the motors' effort limits and the MPC's μ, pyramid and ground normal. Returns the fraction
-    feasible and the least acceleration margin [m/s^2] over the plans on three or four feet (L_c' = 0)."""
+    feasible and the least acceleration margin [m/s^2] over the plans on three or four feet (L_c' = 0; None for a
+    gait that never has three down), the gait's plans alone (not the settling's)."""
     log = controller.summary()
     contacts = log["contacts"]
     forces = np.einsum("nji,nfj->nfi", log["rotation"], log["forces"])        # base frame
     feet, com = robot.foot_positions(log["q"]), robot.center_of_mass(log["q"])
     log["com_acceleration"] = forces.sum(axis=1) / controller.mass + log["g_b"]
     log["angular_momentum_rate"] = np.cross(feet - com[:, None], forces).sum(axis=1)
-    keep = contacts.any(axis=1)
+    keep = contacts.any(axis=1) & log["walking"]      # the gait's plans (not the settling's, on four feet)
     oracle = latentctl.StabilityOracle(robot, friction=friction, torque_limit=np.minimum(robot.effort_limits, 1e6),
                                        cone_edges=controller.config.mpc.cone_edges)
     normals = np.repeat(log["normal"][:, None], 4, axis=1)                   # the MPC's ground, every foot

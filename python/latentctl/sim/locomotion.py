@@ -28,9 +28,6 @@ if TYPE_CHECKING:
     from latentctl.sim.mujoco_sim import Simulation
 
 
-#: [m] a swing leg whose IK leaves the target farther than this is beyond its reach: its foot is then driven
-#: through J^T (at 1 m/s on flat ground the outstretched hind legs at lift-off, too)
-IK_RESIDUAL = 0.005
 #: [m] the swing arc ends this far below the ground, so that a foot lagging its arc still lands on schedule
 TOUCHDOWN_DEPTH = 0.002
 
@@ -117,7 +114,8 @@ class GaitController:
         self.hips = np.array([robot.foot_positions(robot.standing)[i] for i in range(4)])  # standing feet, base frame
         self.leg_joints = [np.asarray(robot.leg_joints(i)) for i in range(4)]
         self.log: dict[str, list] = {"time": [], "solve_seconds": [], "seconds": [], "solved": [], "forces": [],
-                                     "contacts": [], "rotation": [], "q": [], "g_b": [], "normal": []}   # per re-plan; forces in the world
+                                     "contacts": [], "rotation": [], "q": [], "g_b": [], "normal": [],
+                                     "walking": []}   # per re-plan; forces in the world
 
     # --- the plant's state ---------------------------------------------------------------------------------
     def _measure(self, sim: Simulation) -> dict[str, np.ndarray]:
@@ -221,6 +219,7 @@ class GaitController:
         self.log["q"].append(s["q"])
         self.log["g_b"].append(s["R"].T @ G_WORLD)
         self.log["normal"].append(s["R"].T @ normal)    # base frame, the oracle's
+        self.log["walking"].append(self.start is not None)   # False while the plant settles, before the gait
 
     # --- the torques ----------------------------------------------------------------------------------------
     def torque(self, sim: Simulation, sample: int, q_ref: np.ndarray, tau_ff: np.ndarray) -> np.ndarray:
@@ -309,9 +308,12 @@ class GaitController:
         local = (centre - offset - s["base"]) @ s["R"]      # world -> base frame
         converged = np.zeros(4, dtype=bool)
         if self.config.swing_control != "cartesian":
-            q_ik, _, residual = self.robot.inverse_kinematics(local, s["q"])
-            # a solution half a radian from the leg's joints is another branch (a flipped knee), not a step
-            converged = (residual < IK_RESIDUAL) & np.array(
+            # the IK's own convergence (a residual below 1e-10 m: on flat ground at 1 m/s the outstretched hind
+            # legs at lift-off miss it too; with 5 mm instead, the trots kept their numbers and survived fewer
+            # pushes, 13 of 28 at 56 and 70 N s against 17); a solution half a radian from the leg's joints is
+            # another branch (a flipped knee), not a step
+            q_ik, converged, _ = self.robot.inverse_kinematics(local, s["q"])
+            converged = converged & np.array(
                 [np.abs(q_ik[j] - s["q"][j]).max() < self.config.branch_jump for j in self.leg_joints])
         here = self.robot.foot_positions(s["q"])
         tau = np.zeros_like(s["qd"])
