@@ -2,7 +2,7 @@
 at `replan_hz` chooses the stance feet's ground forces; each physics step the stance legs make them,
 τ = h_j(q, v) − Jᵀ f (h_j: the joint rows of the floating base's inverse dynamics from the core's RNEA), and the
 swing legs follow an arc (latentctl.control.swing) to Raibert's foothold by joint PD on the leg IK (at the foot
-through Jᵀ where the IK fails), the arc's acceleration through the same inverse dynamics. The feet are their
+through Jᵀ where the IK jumps branch after a push), the arc's acceleration through the same inverse dynamics. The feet are their
 contact spheres' lowest points, the ground the plane through their last contacts with the floor (its
 penetration undone). The gait's schedule (latentctl.gait.Gait) decides which legs stand; velocity commands are
 forward, lateral and yaw rate.
@@ -28,6 +28,9 @@ if TYPE_CHECKING:
     from latentctl.sim.mujoco_sim import Simulation
 
 
+#: [m/s] a horizontal velocity error beyond this is a disturbance (a push): the velocity integral holds, and a
+#: swing leg whose IK jumps branch is driven at the foot
+RECOVERY_ERROR = 0.3
 #: [m] the swing arc ends this far below the ground, so that a foot lagging its arc still lands on schedule
 TOUCHDOWN_DEPTH = 0.002
 
@@ -59,7 +62,8 @@ class LocomotionConfig:
     #: frame; an ellipse): ANYmal B's legs, scaled with the standing height. Beyond it the capture-point step
     #: of a hard push leaves the leg's workspace, the IK fails, and the leg flails
     reach: tuple[float, float] = (0.35, 0.3)
-    #: 'joint': PD on the leg IK (at the foot through J^T where the IK fails); 'cartesian': at the foot always
+    #: 'joint': PD on the leg IK (after a push at the foot through J^T where the IK jumps branch); 'cartesian': at
+    #: the foot always
     swing_control: str = "joint"
     branch_jump: float = 0.5           #: [rad] an IK solution this far from a leg's joints is another branch
     ground_pyramids: bool = True       #: the MPC's pyramids about the ground plane's normal (False: the vertical)
@@ -148,6 +152,7 @@ class GaitController:
         self.start: float | None = None        # when the gait starts (the first tracked sample)
         self.forces = np.zeros((4, 3))
         self.velocity_error = np.zeros(3)      # [m] the integrated horizontal velocity error (world)
+        self.recovering = False                # the velocity error beyond RECOVERY_ERROR (a push)
         self.lift = s["feet"].copy()           # each foot's position at its last lift-off
         self.target = s["feet"].copy()         # each swing foot's touch-down point
         self.was_contact = np.ones(4, dtype=bool)
@@ -179,7 +184,8 @@ class GaitController:
         error = v_cmd[:2] - s["com_velocity"][:2]
         # the integral of the velocity error, bounded, and held while the error is large (a push, a stumble: no
         # wind-up)
-        if self.start is not None and np.linalg.norm(error) < 0.3:
+        self.recovering = self.start is not None and bool(np.linalg.norm(error) >= RECOVERY_ERROR)
+        if self.start is not None and not self.recovering:
             dt_plan = self.replan_steps * sim.model.opt.timestep
             self.velocity_error[:2] += error * dt_plan
             bound = 0.25 / max(self.config.velocity_ki, 1e-9)       # at most 0.25 m/s of correction
@@ -297,9 +303,9 @@ class GaitController:
 
     def _swing_torques(self, sim: Simulation, s: dict, swing: np.ndarray, jac: np.ndarray, swing_feet: np.ndarray,
                        relative: np.ndarray, qd_ref: np.ndarray) -> np.ndarray:
-        """The swing legs' feedback torques (nq,): joint PD on the leg IK; where the IK leaves its target (beyond an
-        outstretched leg's reach, after a hard push) or jumps branch, a spring and damper at the foot through J^T,
-        which cannot flip the knee ('cartesian': always; gains: the joint gains over the leg's length squared)."""
+        """The swing legs' feedback torques (nq,): joint PD on the leg IK; recovering from a push, where the IK
+        jumps branch (an outstretched leg), a spring and damper at the foot through J^T, which cannot flip the
+        knee ('cartesian': always; gains: the joint gains over the leg's length squared)."""
         d = sim.data
         # the foot frame's target: the sphere's centre above the arc's point, less the centre's offset in the foot
         # frame (at the foot's present orientation)
@@ -308,13 +314,13 @@ class GaitController:
         local = (centre - offset - s["base"]) @ s["R"]      # world -> base frame
         converged = np.zeros(4, dtype=bool)
         if self.config.swing_control != "cartesian":
-            # the IK's own convergence (a residual below 1e-10 m: on flat ground at 1 m/s the outstretched hind
-            # legs at lift-off miss it too; with 5 mm instead, the trots kept their numbers and survived fewer
-            # pushes, 13 of 28 at 56 and 70 N s against 17); a solution half a radian from the leg's joints is
-            # another branch (a flipped knee), not a step
-            q_ik, converged, _ = self.robot.inverse_kinematics(local, s["q"])
-            converged = converged & np.array(
-                [np.abs(q_ik[j] - s["q"][j]).max() < self.config.branch_jump for j in self.leg_joints])
+            # recovering (the velocity error beyond 0.3 m/s: a push), a solution half a radian from the leg's
+            # joints is another branch (a flipped knee), not a step. In a steady trot the joint PD stays on the
+            # IK's answer even so: at 1 m/s the outstretched hind legs' IK jumps at lift-off, and at the foot
+            # instead ANYmal C slid 6.2 mm a contact phase against 3.5 and spent two thirds more energy
+            q_ik, _, _ = self.robot.inverse_kinematics(local, s["q"])
+            converged = np.array([not self.recovering or np.abs(q_ik[j] - s["q"][j]).max() < self.config.branch_jump
+                                  for j in self.leg_joints])
         here = self.robot.foot_positions(s["q"])
         tau = np.zeros_like(s["qd"])
         for i in np.flatnonzero(swing):
