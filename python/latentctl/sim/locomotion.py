@@ -240,8 +240,12 @@ class GaitController:
         t = float(d.time - self.start) if self.start is not None else 0.0
         s = self._measure(sim)
         contact = self._contacts(t)
-        if self._steps % self.replan_steps == 0:
+        replan = self._steps % self.replan_steps == 0
+        if replan or np.any(contact != self.was_contact):
+            # at once when a leg lifts off: its arc starts where the foot is now (a re-plan up to 10 ms later left
+            # the arc starting at the last lift-off, a cycle behind, and the leg lunging back and forth)
             self._update_targets(sim, s, t, contact)
+        if replan:
             self._plan(sim, s, t)
         self._steps += 1
         swing_feet, swing_velocity, swing_acceleration = self._swing_references(s, t, contact)
