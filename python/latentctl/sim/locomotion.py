@@ -61,7 +61,7 @@ class LocomotionConfig:
     #: [m] the farthest a foothold lands from its hip's point below, forward and sideways (the body's heading
     #: frame; an ellipse): ANYmal B's legs, scaled with the standing height. Beyond it the capture-point step
     #: of a hard push leaves the leg's workspace, the IK fails, and the leg flails
-    reach: tuple[float, float] = (0.35, 0.3)
+    reach: tuple[float, float] = (0.45, 0.3)
     #: 'joint': PD on the leg IK (after a push at the foot through J^T where the IK jumps branch); 'cartesian': at
     #: the foot always
     swing_control: str = "joint"
