@@ -1,6 +1,6 @@
 """The centroidal MPC's QP (latentctl.control.mpc) on maintained solvers, on the same 40 trot-like problems
-(12 steps of 25 ms, two feet down: 72 forces and 120 rows, as the controller solves them): proxsuite's dense ProxQP (the controller's), OSQP, Clarabel and
-DAQP, each solve from scratch; and the QP's assembly (condensing) beside them. Times per problem; the ratios
+(12 steps of 25 ms, two feet down: 72 forces and 120 rows, as the controller solves them): DAQP (the
+controller's default), proxsuite's dense ProxQP, OSQP and Clarabel, each solve from scratch; and the QP's assembly (condensing) beside them. Times per problem; the ratios
 are to ProxQP. Each solver's answer is checked: feasible, its cost within 1e-5 of the optimum (the bench fails
 on a wrong answer)."""
 
@@ -110,8 +110,8 @@ def test_mpc(benchmark, problems, name):
     benchmark.extra_info.update(states=len(qps), ratio_to=REF)
     xs = benchmark.pedantic(lambda: [solve(*qp) for qp in qps], rounds=3, iterations=1)
     # the optimum: feasible, and its cost within 1e-5 of Clarabel's interior point run to 1e-10 (the QP is
-    # nearly flat along internal forces, so equally good force distributions differ by newtons; ProxQP at its
-    # 1e-6 residual tolerance stops 4.5e-6 short in cost, up to 4.7 N away)
+    # nearly flat along internal forces, so equally good force distributions differ by newtons; ProxQP stops
+    # at its 1e-6 residual tolerance, a little short in cost)
     for x, (H, g, C, lo, hi) in zip(xs, qps):
         best = _clarabel(H, g, C, lo, hi, tolerance=1e-10)
         cost = lambda z: 0.5 * z @ H @ z + g @ z   # noqa: E731

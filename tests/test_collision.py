@@ -71,7 +71,7 @@ def test_a_batch_check_leaves_openmps_thread_count(anymal_b):
     try:
         with threadpool_limits(limits=1, user_api="openmp"):
             if not openmp_threads():
-                pytest.skip("no OpenMP runtime loaded in this process")
+                pytest.skip("this Pinocchio runs its batch check without OpenMP: no thread count to leak")
             anymal_b.self_collision(random_configurations(anymal_b, 200, seed=5))
             assert openmp_threads() and set(openmp_threads()) == {1}
     finally:

@@ -14,9 +14,10 @@ pitch (Θ̇ = R_z(ψ)ᵀ ω) and about the yaw ψ of the reference, with the fee
 discretised by forward Euler over N steps of dt. The horizon's states are eliminated (condensed): the QP is in
 the forces U ∈ R^(12 N) alone,
 
-    min ½ Uᵀ H U + gᵀ U,    H = 2 (Γᵀ Q̄ Γ + R̄),   g = 2 Γᵀ Q̄ (Φ x₀ + Δ − X_ref)
+    min ½ Uᵀ H U + gᵀ U,    H = 2 (Γᵀ Q̄ Γ + R̄ + w Dᵀ D),   g = 2 Γᵀ Q̄ (Φ x₀ + Δ − X_ref) − 2 w Dᵀ e
 
-with each stance foot's force in the oracle's friction pyramid (`pyramid_faces`: the same inscribed pyramid,
+(D U − e: each standing foot's force change from the step before, the first step's from the force applied
+now; w = MPCConfig.force_rate_weight / (m g)²), with each stance foot's force in the oracle's friction pyramid (`pyramid_faces`: the same inscribed pyramid,
 edges at π/4 + 2πj/k from t1) about the ground's normal (`set_normal`: vertical, or a ramp's) and its normal
 part in [f_min, f_max]; a swing foot's force is zero (its faces'
 rows pinned at zero: four faces spanning R³; `solve` drops those variables and rows). Solved by DAQP's dual
@@ -133,8 +134,8 @@ class CentroidalMPC:
         if n.shape != (3,) or not np.all(np.isfinite(n)) or n[2] <= 0:
             raise ValueError(f"normal: a finite (3,) vector with a positive z expected, got {normal}")
         n = n / np.linalg.norm(n)
-        if np.allclose(n, self.normal, atol=1e-9):
-            return
+        if np.allclose(n, self.normal, atol=1e-6):   # the plane through the feet wobbles by less on flat ground:
+            return                                   # the constraints stay (rebuilt, they cost a re-plan 0.1 ms)
         self.normal = n
         self.faces = pyramid_faces(self.config.friction, self.config.cone_edges, n)
         self._constraints = np.kron(np.eye(4 * self.config.horizon), np.vstack([self.faces, n]))

@@ -113,9 +113,9 @@ class GaitController:
         self.stance_kd = 0.5 * self.kd if config.stance_kd is None else config.stance_kd
         self.swing_height = config.swing_height * relative_size(robot)["z"]
         self.reach = np.asarray(config.reach) * relative_size(robot)["z"]
-        leg = float(abs(robot.foot_positions(robot.standing)[0, 2]))   # [m] about the hip's height at standing
+        self.hips = np.array(robot.foot_positions(robot.standing))   # (4, 3) the feet at standing, below the hips
+        leg = float(abs(self.hips[0, 2]))                             # [m] about the hip's height at standing
         self.cartesian_kp, self.cartesian_kd = self.kp / leg ** 2, self.kd / leg ** 2
-        self.hips = np.array([robot.foot_positions(robot.standing)[i] for i in range(4)])  # standing feet, base frame
         self.leg_joints = [np.asarray(robot.leg_joints(i)) for i in range(4)]
         self.log: dict[str, list] = {"time": [], "solve_seconds": [], "seconds": [], "solved": [], "forces": [],
                                      "contacts": [], "rotation": [], "q": [], "g_b": [], "normal": [],
