@@ -55,7 +55,7 @@ def tiny_runs(tiny_data, tmp_path_factory):
 
 
 #: Fixtures that train a model or run a pipeline: every test using one is `slow` (outside the fast loop)
-SLOW_FIXTURES = {"tiny_runs", "loco_run", "latent_run", "tiny_pipeline"}
+SLOW_FIXTURES = {"tiny_runs", "loco_run", "latent_run", "tiny_pipeline", "motion_run"}
 
 
 def pytest_collection_modifyitems(config, items):

@@ -80,7 +80,8 @@ class Run:
 
     def arrays(self, split: str = "test") -> dict[str, np.ndarray]:
         """The dataset's arrays of `split` in the model's x layout (Dataset.arrays); x is (N, input_dim)."""
-        arrays = self.dataset.arrays(split, forces=self.config["forces"], locomotion=self.config["locomotion"])
+        arrays = self.dataset.arrays(split, forces=self.config["forces"], locomotion=self.config["locomotion"],
+                                     motion=self.config.get("motion", False))
         if arrays["x"].shape[1] != self.config["input_dim"]:
             raise ValueError(f"the dataset gives x of width {arrays['x'].shape[1]}, the model of '{self.path}' "
                              f"expects {self.config['input_dim']}")
@@ -123,5 +124,6 @@ def check_dataset_layout(info: dict[str, Any], dataset: Dataset) -> None:
     if trained.get("robot") != dataset.config["robot"]:
         raise ValueError(f"the run was trained on robot '{trained.get('robot')}', the dataset is for "
                          f"'{dataset.config['robot']}'")
-    if [list(b) for b in x_layout(model["forces"], model["locomotion"])] != trained.get("x_layout"):
+    if [list(b) for b in x_layout(model["forces"], model["locomotion"], model.get("motion", False))] \
+            != trained.get("x_layout"):
         raise ValueError("the run's x layout does not match its recorded dataset layout")

@@ -42,6 +42,21 @@ def test_am_descends_each_episode_separately():
     np.testing.assert_allclose(one["variables"][-1, 0].numpy(), activation_maximisation(torch.zeros(2, 2), lambda v: {}, terms, 5)["variables"][-1, 0].numpy())
 
 
+def test_am_max_step_bounds_each_episodes_step_and_skips_a_non_finite_gradient():
+    target = torch.tensor([[100.0, 0.0], [0.3, 0.4]])
+    terms = [AMTerm("bowl", lambda v, out: ((v - target) ** 2).sum(1), 0.1)]
+    res = activation_maximisation(torch.zeros(2, 2), lambda v: {}, terms, steps=3, max_step=0.5)
+    steps = torch.linalg.norm(torch.diff(res["variables"], dim=0), dim=2)
+    np.testing.assert_allclose(steps[:, 0].numpy(), 0.5, rtol=1e-6)           # the far bowl: clipped
+    np.testing.assert_allclose(res["variables"][1, 1].numpy(), (0.2 * target[1]).numpy(), rtol=1e-6)  # 0.1: free
+    # episode 1's gradient is NaN (the square root of -1 and its derivative), episode 0's finite
+    nan_at_one = [AMTerm("nan", lambda v, out: (v ** 2).sum(1) - v[:, 0]
+                         + torch.sqrt(v[:, 1] + torch.tensor([1.0, -1.0])), 0.1)]
+    res = activation_maximisation(torch.zeros(2, 2), lambda v: {}, nan_at_one, steps=2, max_step=1.0)
+    assert torch.isfinite(res["variables"]).all() and torch.equal(res["variables"][-1, 1], torch.zeros(2))
+    assert res["variables"][-1, 0, 0] > 0
+
+
 def test_am_stops_at_its_deadline_with_the_steps_it_took(monkeypatch):
     """A deadline already passed: the first forward is recorded and the variables stay at v0. One reached
     mid-descent (a clock that ticks once per reading, so each step takes 1 s) stops before the step that

@@ -74,3 +74,45 @@ def test_static_torque_feedforward_carries_the_knees(sim):
     assert fed < 0.8 * plain and reversed_ > 2 * plain
     with pytest.raises(ValueError, match="feedforward"):
         sim.run(q_ref, PDController(), feedforward=np.zeros((3, 12)))
+
+
+def test_motion_in_the_core_convention_satisfies_free_flight_dynamics(sim):
+    """In free flight (no contact, no torque) M a + h = 0: the recorded motion, in the core's convention, gives
+    zero inverse dynamics by the core's RNEA; MuJoCo's classical linear acceleration (no ω × v_b) does not."""
+    import mujoco
+
+    from latentctl.sim.mujoco_sim import pinocchio_motion
+
+    m, d, robot = sim.model, sim.data, sim.robot
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:3] = [0.0, 0.0, 3.0]
+        quat = rng.normal(size=4)
+        d.qpos[3:7] = quat / np.linalg.norm(quat)
+        d.qpos[sim.qadr] = robot.standing + rng.uniform(-0.3, 0.3, robot.nq)
+        d.qvel[:] = 2.0 * rng.normal(size=m.nv)
+        mujoco.mj_forward(m, d)
+        assert d.ncon == 0
+        q, v, a, g_b = pinocchio_motion(d.qpos, d.qvel, d.qacc, sim.qadr, sim.dadr)
+        scale = np.abs(robot.rnea(q, v, np.zeros_like(v), g_b)).max()          # the load the motion balances
+        # (MuJoCo diagonalises each body's inertia: ANYmal C's base moments differ by 5e-5 of the load)
+        assert np.abs(robot.rnea(q, v, a, g_b)).max() < 2e-4 * scale
+        classical = a.copy()
+        classical[:3] += np.cross(v[3:6], v[:3])
+        assert np.abs(robot.rnea(q, v, classical, g_b)).max() > 1e-2 * scale
+
+
+def test_recorded_motion_is_the_state_before_each_sample(sim):
+    """SimulationResult.motion: one physics step before each sample, its velocity integrating to the sample's
+    (semi-implicit Euler: v(t + dt) = v(t) + dt a(t)), its joint angles the sample's less one step."""
+    robot = sim.robot
+    res = sim.run(np.tile(robot.standing, (40, 1)), PDController())
+    motion = res.motion
+    dt = sim.model.opt.timestep
+    assert motion["q"].shape == (40, robot.nq) and motion["v"].shape == motion["a"].shape == (40, 6 + robot.nq)
+    np.testing.assert_allclose(motion["time"], res.time - dt, atol=1e-9)
+    np.testing.assert_allclose(motion["g_b"][:, 2], -9.81, atol=0.01)
+    # the joints' velocity integrates the acceleration over the step to the sample's: q(t + dt) = q + dt (v + dt a)
+    qd_next = motion["v"][:, 6:] + dt * motion["a"][:, 6:]
+    np.testing.assert_allclose(res.q, motion["q"] + dt * qd_next, atol=1e-9)

@@ -1,4 +1,5 @@
-"""Commands of the learned models: ``train``, ``evaluate``, ``sweep``, ``robustify``, ``export``, ``bench``."""
+"""Commands of the learned models: ``train``, ``evaluate``, ``sweep``, ``robustify``, ``predictor``, ``export``,
+``bench``."""
 
 from __future__ import annotations
 
@@ -59,6 +60,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     }, choices={"head": HEADS})
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_robustify)
+
+    from latentctl.training.predictor import PredictorConfig
+
+    p = sub.add_parser("predictor", help="the dynamic constraint predictor of a model of motion: the motion head "
+                                         "fitted, and the three forms compared (accuracy, plans fooled)")
+    p.add_argument("run", help="run directory (a latent model trained on a dynamic dataset)")
+    p.add_argument("--data", default=None, help="dataset directory (default: the one the run records)")
+    p.add_argument("--refit", action="store_true", help="fit the motion head again (default: the run's, if fitted)")
+    add_config_flags(p, PredictorConfig, types={"max_train_states": positive_int})
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_predictor)
 
     p = sub.add_parser("export", help="export a run's stability path to the C++ network oracle file")
     p.add_argument("run", help="run directory")
@@ -121,6 +133,15 @@ def _cmd_robustify(args: argparse.Namespace) -> int:
     record = robustify(args.run, args.data, out, config_from_args(RobustifyConfig, args), progress=not args.quiet)
     print(f"robustified {record['head']} head into {out} in {format_robustify(record)}")
     print(format_evaluation(evaluate_run(out, args.data)))
+    return 0
+
+
+def _cmd_predictor(args: argparse.Namespace) -> int:
+    from latentctl.training.predictor import PredictorConfig, evaluate_predictor, format_predictor
+
+    record = evaluate_predictor(args.run, args.data, config_from_args(PredictorConfig, args), progress=not args.quiet,
+                                refit=args.refit)
+    print(format_predictor(record))
     return 0
 
 

@@ -50,6 +50,15 @@ class GenerationConfig:
     base_angular_acceleration: float = 0.0  #: dynamic: base angular acceleration bound [rad/s^2]
     joint_velocity: float = 0.0             #: dynamic: joint rate bound [rad/s]
     joint_acceleration: float = 0.0         #: dynamic: joint acceleration bound [rad/s^2]
+    # states along the reference controller's gaits (the `gait` preset; latentctl.data.gait_states): the bounds
+    # above perturb their motion
+    motion_source: str = "sampler"          #: "sampler" (poses drawn, motions uniform) or "gaits" (simulated runs)
+    gait_seconds: float = 4.0               #: gaits: each shard's run [s]
+    gait_speed: float = 1.2                 #: gaits: the trots' largest forward command [m/s]
+    push_delta_v: float = 0.6               #: gaits: the pushes' largest change of the base's velocity [m/s]
+    #: [m] moving states on two feet: the feet's contact patch resists a moment about their line up to this times
+    #: the contact force (latentctl.support_line; 0: point feet, the strict oracle)
+    patch_radius: float = 0.0
     # a user's URDF (absent from dataset.json when unset, so bundled robots keep their fingerprints)
     srdf: str | None = None                 #: a URDF's SRDF (standing pose, disabled collision pairs)
     feet: tuple[str, ...] | None = None     #: a URDF's foot links, LF, LH, RF, RH (None: found by name)
@@ -86,6 +95,12 @@ class GenerationConfig:
             (0.0 <= self.slope <= 0.6, f"slope must be in [0, 0.6] rad, got {self.slope}"),
             *[(0.0 <= getattr(self, k) <= bound, f"{k} must be in [0, {bound}], got {getattr(self, k)}")
               for k, bound in DYNAMIC_BOUNDS.items()],
+            (self.motion_source in ("sampler", "gaits"),
+             f"motion_source must be 'sampler' or 'gaits', got '{self.motion_source}'"),
+            (1.0 <= self.gait_seconds <= 60.0, f"gait_seconds must be in [1, 60] s, got {self.gait_seconds}"),
+            (0.0 <= self.gait_speed <= 2.0, f"gait_speed must be in [0, 2] m/s, got {self.gait_speed}"),
+            (0.0 <= self.push_delta_v <= 2.0, f"push_delta_v must be in [0, 2] m/s, got {self.push_delta_v}"),
+            (0.0 <= self.patch_radius <= 0.05, f"patch_radius must be in [0, 0.05] m, got {self.patch_radius}"),
         ]
         for ok, message in checks:
             if not ok:
@@ -120,8 +135,10 @@ class GenerationConfig:
         """The parameters, as dataset.json records them. The terrain and user-URDF fields appear only when set,
         so a flat dataset of a bundled robot keeps the fingerprint it had before they existed."""
         values = dataclasses.asdict(self)
+        gaits = values["motion_source"] == "gaits"
         return {k: v for k, v in values.items() if not (k in TERRAIN_FIELDS + DYNAMIC_FIELDS and v == 0.0)
-                and not (k in ROBOT_FILE_FIELDS and v is None)}
+                and not (k in ROBOT_FILE_FIELDS and v is None) and (gaits or k not in GAIT_FIELDS)
+                and not (k == "patch_radius" and v == 0.0)}
 
     @classmethod
     def from_dict(cls, values: dict[str, Any]) -> "GenerationConfig":
@@ -138,6 +155,8 @@ class GenerationConfig:
 
 #: The fields of uneven ground, absent from dataset.json (and the fingerprint) at their flat default 0
 TERRAIN_FIELDS = ("step_height", "slope")
+#: The fields of states along gaits, absent from dataset.json unless motion_source is "gaits"
+GAIT_FIELDS = ("motion_source", "gait_seconds", "gait_speed", "push_delta_v")
 
 #: The bounds of a moving state's motion (GenerationConfig), each absent from dataset.json (and the fingerprint) at
 #: 0: a dataset at rest keeps its bytes. The upper end of each: a physical motion of a legged robot.
@@ -159,6 +178,8 @@ def is_dynamic(config: dict[str, Any]) -> bool:
 
 #: The fields of a user's URDF, absent from dataset.json (and the fingerprint) when unset
 ROBOT_FILE_FIELDS = ("srdf", "feet", "standing")
+#: The fields dataset.json may leave out (at their defaults): older datasets keep their files and fingerprints
+OPTIONAL_FIELDS = TERRAIN_FIELDS + DYNAMIC_FIELDS + ROBOT_FILE_FIELDS + GAIT_FIELDS + ("patch_radius",)
 
 
 def _bundled() -> dict:
@@ -199,6 +220,7 @@ SCALED: dict[str, tuple[Any, str]] = {
     "base_height_range": ((-0.03, 0.03), "z"),
     "torque_limit": (40.0, "effort"),
     "step_height": (0.0, "z"),
+    "patch_radius": (0.0, "z"),
 }
 
 
@@ -228,6 +250,11 @@ PRESETS: dict[str, dict[str, Any]] = {
     # rolling a few degrees by ~6 rad/s^2; swing legs reach ~5 rad/s and turn around within ~0.15 s (30 rad/s^2)
     "dynamic": {"base_velocity": 1.0, "base_acceleration": 3.0, "base_angular_acceleration": 6.0,
                 "joint_velocity": 5.0, "joint_acceleration": 30.0},
+    # states along the reference controller's trots and fast crawls in MuJoCo, their motion perturbed within the
+    # dynamic preset's bounds; the motors' whole effort (the controller's limit; ANYmal B: 80 N m), not half
+    # patch_radius: 5 mm of ANYmal's rubber foot resist the moment about a trot's diagonal (latentctl.support_line)
+    "gait": {"motion_source": "gaits", "torque_limit": 80.0, "patch_radius": 0.005, "base_velocity": 1.0, "base_acceleration": 3.0,
+             "base_angular_acceleration": 6.0, "joint_velocity": 5.0, "joint_acceleration": 30.0},
 }
 
 

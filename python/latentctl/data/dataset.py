@@ -189,10 +189,9 @@ def load_metadata(path: Path) -> dict[str, Any]:
     for key, kind in (("fingerprint", str), ("config", dict), ("robot", dict)):
         if not isinstance(meta.get(key), kind):
             raise ValueError(f"'{meta_path}': '{key}' is missing or not a JSON {'string' if kind is str else 'object'}")
-    from latentctl.data.config import DYNAMIC_FIELDS, ROBOT_FILE_FIELDS, TERRAIN_FIELDS
+    from latentctl.data.config import OPTIONAL_FIELDS
 
-    missing = sorted({f.name for f in dataclasses.fields(GenerationConfig)} - set(meta["config"]) - set(TERRAIN_FIELDS)
-                     - set(DYNAMIC_FIELDS) - set(ROBOT_FILE_FIELDS))
+    missing = sorted({f.name for f in dataclasses.fields(GenerationConfig)} - set(meta["config"]) - set(OPTIONAL_FIELDS))
     if missing:
         raise ValueError(f"'{meta_path}': the config lacks {missing}")
     try:
@@ -246,6 +245,18 @@ class Dataset:
         from latentctl.gait import CRAWL
 
         return CRAWL
+
+    @property
+    def gaits(self) -> bool:
+        """States along the reference controller's gaits (data.gait_states): `stance` is the contact set's code."""
+        return self.config.get("motion_source") == "gaits"
+
+    def stance_patterns(self) -> np.ndarray:
+        """(K, 4) the stance labels stance k has: the crawl's eight (one-/two-hot), or for states along gaits the
+        contact flags of each of the 16 contact sets (stance = its code, data.gait_states.contact_code)."""
+        if self.gaits:
+            return ((np.arange(16)[:, None] >> np.arange(4)) & 1).astype(np.float32)
+        return self.gait.stance_labels(np.arange(self.gait.num_stances)).astype(np.float32)
 
     @property
     def num_shards(self) -> int:
@@ -304,12 +315,17 @@ class Dataset:
             out = {k: v[keep] for k, v in out.items()}
         return out
 
-    def arrays(self, split: str = "train", forces: str = "star", locomotion: bool = False) -> dict[str, np.ndarray]:
+    def arrays(self, split: str = "train", forces: str = "star", locomotion: bool = False,
+               motion: bool = False) -> dict[str, np.ndarray]:
         """Torch-ready float32 arrays: x (N, 51) = [q, feet, tau, lambda, g_b] with lambda* ('star') or the
         balance-only lambda_bal ('bal'), or x (N, 27) = [q, feet, g_b] ('none'); the locomotion variant appends
-        the CoM (3). y (N,) stability label, s (N, 4) stance label, stance (N,) index."""
+        the CoM (3), `motion` the velocity v and acceleration a (18 each) of a dynamic dataset. y (N,) stability
+        label, s (N, 4) stance label, stance (N,) index (into `stance_patterns`)."""
         if forces not in FORCE_SOURCES:
             raise ValueError(f"forces must be one of {FORCE_SOURCES}, got '{forces}'")
+        if motion and not self.dynamic:
+            raise ValueError(f"'{self.path}' holds states at rest (no v, a columns): a model of motion needs a "
+                             "dynamic dataset (latentctl generate --preset dynamic or gait)")
         c = self.columns(split)
         blocks = [c["q"], c["feet"]]
         if forces == "star":
@@ -319,6 +335,8 @@ class Dataset:
         blocks.append(c["g_b"])
         if locomotion:
             blocks.append(c["com"])
+        if motion:
+            blocks += [c["v"], c["a"]]
         return {
             "x": np.hstack(blocks).astype(np.float32),
             "y": c["stable"].astype(np.float32),

@@ -165,24 +165,38 @@ class ShardSampler:
         return self._label([accepted[i] for i in indices], indices), rejections
 
     def _label(self, states: list[dict[str, Any]], indices: np.ndarray) -> dict[str, np.ndarray]:
-        q = np.stack([s["q"] for s in states])
-        g_b = np.stack([s["g_b"] for s in states])
-        stance = np.array([s["stance"] for s in states], dtype=np.int8)
-        contacts = np.stack([self.gait.contacts(int(s)) for s in stance])
-        surfaces: dict[str, np.ndarray] = {}
+        rows = {k: np.stack([s[k] for s in states]) for k in states[0] if k != "feet_w"}
+        stance = rows["stance"].astype(np.int8)
+        rows["contacts"] = np.stack([self.gait.contacts(int(s)) for s in stance])
         if self.config.terrain:  # the surfaces in the base frame: n_b = R^T n_w
-            R = _rotation(np.array([s["roll"] for s in states]), np.array([s["pitch"] for s in states]))
-            normals_b = np.einsum("nji,nkj->nki", R, np.stack([s["normals_w"] for s in states]))
-            surfaces = {"normals": normals_b, "friction": np.full((len(states), 4), self.config.friction)}
+            R = _rotation(rows["roll"], rows["pitch"])
+            rows["normals"] = np.einsum("nji,nkj->nki", R, rows.pop("normals_w"))
+        return self.label_states(rows, indices, stance, self.gait.stance_labels(stance))
+
+    def label_states(self, rows: dict[str, np.ndarray], indices: np.ndarray, stance: np.ndarray,
+                     stance_label: np.ndarray) -> dict[str, np.ndarray]:
+        """The columns of states `rows` (q, g_b, contacts (N, 4), swing_height, base_height, roll, pitch; the
+        normals (N, 4, 3) of a terrain dataset, v and a of a dynamic one) with indices (N,), labelled by the
+        oracle: one labelling for every source of states."""
+        q, g_b, contacts = rows["q"], rows["g_b"], rows["contacts"]
+        surfaces: dict[str, np.ndarray] = {}
+        if self.config.terrain:
+            surfaces = {"normals": rows["normals"], "friction": np.full((len(q), 4), self.config.friction)}
         motion: dict[str, np.ndarray] = {}
         if self.config.dynamic:  # the dynamic oracle: the balance holds the inertial load M a + C v too
-            motion = {k: np.stack([s[k] for s in states]) for k in ("v", "a")}
-        res = self.oracle.check_batch(q, g_b, contacts, margin=True, **surfaces, **motion)
+            motion = {k: rows[k] for k in ("v", "a")}
+        if motion and self.config.patch_radius > 0:   # two feet down: their line's moment resisted by the patches
+            from latentctl.support_line import check_dynamic
+
+            res = check_dynamic(self.oracle, self.robot, q, g_b, contacts, motion["v"], motion["a"],
+                                self.config.patch_radius, margin=True, **surfaces)
+        else:
+            res = self.oracle.check_batch(q, g_b, contacts, margin=True, **surfaces, **motion)
         forces_bal, tau_bal = self.oracle.balance_forces(q, g_b, contacts, **motion)
         return {
             "index": indices,
-            "stance": stance,
-            "stance_label": self.gait.stance_labels(stance),
+            "stance": np.asarray(stance, dtype=np.int8),
+            "stance_label": stance_label,
             "contacts": contacts,
             "q": q,
             "feet": self.robot.foot_positions(q).reshape(len(q), 12),
@@ -198,12 +212,12 @@ class ShardSampler:
             "depth": res["depth"],
             "violation": res["violation"],
             "status": res["status"].astype(np.int8),
-            "swing_height": np.array([s["swing_height"] for s in states]),
-            "base_height": np.array([s["base_height"] for s in states]),
-            "roll": np.array([s["roll"] for s in states]),
-            "pitch": np.array([s["pitch"] for s in states]),
+            "swing_height": rows["swing_height"],
+            "base_height": rows["base_height"],
+            "roll": rows["roll"],
+            "pitch": rows["pitch"],
             "test": np.isin(indices, self.test_indices),
-            **({"normals": surfaces["normals"].reshape(len(states), 12), "friction": surfaces["friction"]}
+            **({"normals": surfaces["normals"].reshape(len(q), 12), "friction": surfaces["friction"]}
                if surfaces else {}),
             **motion,
             **({"stable_at_rest": self.oracle.check_batch(q, g_b, contacts, forces=False, depth=False,
@@ -213,7 +227,16 @@ class ShardSampler:
 
 # --- the task: one shard --------------------------------------------------------------------------------
 
-_SAMPLER: tuple[str, ShardSampler] | None = None  # (fingerprint, sampler) last used in this process
+_SAMPLER: tuple[str, Any] | None = None  # (fingerprint, sampler) last used in this process
+
+
+def make_sampler(config: GenerationConfig) -> Any:
+    """The shard sampler of `config`'s source of states: the sampler of poses, or the gait controller's runs."""
+    if config.motion_source == "gaits":
+        from latentctl.data.gait_states import GaitStateSampler
+
+        return GaitStateSampler(config)
+    return ShardSampler(config)
 
 
 def _shard_task(config_dict: dict[str, Any], shard: int, out: str, fp: str) -> tuple[int, dict[str, int]]:
@@ -221,14 +244,15 @@ def _shard_task(config_dict: dict[str, Any], shard: int, out: str, fp: str) -> t
     process and dataset."""
     global _SAMPLER
     if _SAMPLER is None or _SAMPLER[0] != fp:
-        _SAMPLER = (fp, ShardSampler(GenerationConfig.from_dict(config_dict)))
+        _SAMPLER = (fp, make_sampler(GenerationConfig.from_dict(config_dict)))
     return _produce(_SAMPLER[1], shard, Path(out), fp)
 
 
-def _produce(sampler: ShardSampler, shard: int, out: Path, fp: str) -> tuple[int, dict[str, int]]:
+def _produce(sampler: Any, shard: int, out: Path, fp: str) -> tuple[int, dict[str, int]]:
     columns, rejections = sampler.sample(shard)
     meta = {"fingerprint": fp, "shard": shard, "rows": len(columns["index"]), "rejections": rejections,
-            "latentctl_version": latentctl.__version__}
+            "latentctl_version": latentctl.__version__,
+            **({"run": sampler.last_run} if getattr(sampler, "last_run", None) is not None else {})}
     write_shard(out / shard_name(shard), columns, meta)
     return shard, rejections
 

@@ -7,6 +7,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
+import numpy as np
+
 from latentctl.gait import LEGS
 from latentctl.data.dataset import Dataset
 from latentctl.data.generate import REJECTION_REASONS
@@ -27,9 +29,12 @@ def summarise(dataset: Dataset) -> dict[str, Any]:
     decided = stable != polygon
     per_stance = []
     gait = dataset.gait
-    for s in range(gait.num_stances):
+    if dataset.config.get("motion_source") == "gaits":   # stance: the contact set's code (data.gait_states)
+        rows = [(int(s), [f for f in range(4) if not (int(s) >> f) & 1]) for s in np.unique(cols["stance"])]
+    else:
+        rows = [(s, list(gait.swing_feet(s))) for s in range(gait.num_stances)]
+    for s, swing in rows:
         m = cols["stance"] == s
-        swing = gait.swing_feet(s)
         per_stance.append({
             "stance": s,
             "swing_foot": "+".join(LEGS[f] for f in swing) if len(swing) else None,

@@ -33,6 +33,7 @@ class ModelConfig:
     head_hidden: int = 64      #: head width (three layers each)
     forces: str = "star"       #: force source in x: 'star' (lambda*), 'bal' (lambda_bal) or 'none'
     locomotion: bool = False   #: CoM appended to x
+    motion: bool = False       #: the velocity v and acceleration a (18 each) appended to x (moving states)
     pose_head: bool = False    #: also a stability head on the decoded pose's kinematics (models.pose_head)
 
     def __post_init__(self) -> None:
@@ -149,11 +150,15 @@ def stance_patterns(of: gait.Gait = gait.CRAWL) -> torch.Tensor:
 STANCE_PATTERNS = stance_patterns(gait.CRAWL)
 
 
-def stance_from_logits(logits: torch.Tensor, of: gait.Gait = gait.CRAWL) -> torch.Tensor:
-    """The stance index (B,) of gait `of` whose label pattern is most likely under independent sigmoids."""
+def stance_from_logits(logits: torch.Tensor, of: gait.Gait = gait.CRAWL,
+                       patterns: torch.Tensor | None = None) -> torch.Tensor:
+    """The stance index (B,) of gait `of` whose label pattern is most likely under independent sigmoids; of the
+    rows of `patterns` (K, 4) when given (a dataset's `stance_patterns`)."""
     logp = F.logsigmoid(logits)
     log1mp = F.logsigmoid(-logits)
-    pattern = (STANCE_PATTERNS if of is gait.CRAWL else stance_patterns(of)).to(logits.device)
+    if patterns is None:
+        patterns = STANCE_PATTERNS if of is gait.CRAWL else stance_patterns(of)
+    pattern = torch.as_tensor(patterns, dtype=logits.dtype).to(logits.device)
     score = logp @ pattern.T + log1mp @ (1 - pattern).T
     return score.argmax(dim=1)
 

@@ -32,7 +32,7 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
                             terms: list[AMTerm], steps: int,
                             record: Callable[[int, torch.Tensor, dict[str, torch.Tensor]], torch.Tensor | None] | None = None,
                             history: str = "full", deadline: float | None = None,
-                            keep_best: bool = False) -> dict[str, torch.Tensor]:
+                            keep_best: bool = False, max_step: float | None = None) -> dict[str, torch.Tensor]:
     """Run `steps` AM steps from v0 (B, D): v <- v - sum_k alpha_k grad L_k(v).
 
     history 'full' returns the trajectory of the variables (steps + 1, B, D) and of each term's per-episode
@@ -46,6 +46,8 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
     plan): the descent stops at the first iterate whose weighted loss sum_k (alpha_k / alpha_0) L_k is
     non-finite or more than DIVERGED times the lowest so far (more than (DIVERGED - 1) |lowest| above it;
     a step too long for the curvature there, growing), and the variables returned are those of the lowest loss, not the last.
+    `max_step`: each episode's step is at most this long (Euclidean, in the variables' units), and a non-finite
+    gradient takes no step (a trust region for losses whose gradients can blow up, such as inverse dynamics').
     """
     if steps < 0:
         raise ValueError("steps must be nonnegative")
@@ -92,7 +94,14 @@ def activation_maximisation(v0: torch.Tensor, forward: Callable[[torch.Tensor], 
                 break
             checked = now
         (g,) = torch.autograd.grad(weighted, v)
-        v = (v.detach() - scale * g * (~stopped).to(g.dtype).reshape(-1, *([1] * (g.ndim - 1)))).detach()
+        step = scale * g
+        if max_step is not None:
+            flat = step.reshape(len(step), -1)
+            norm = torch.linalg.norm(flat, dim=1)
+            factor = torch.where(torch.isfinite(norm), (max_step / norm.clamp_min(1e-30)).clamp(max=1.0),
+                                 torch.zeros_like(norm))
+            step = torch.nan_to_num(flat * factor[:, None], nan=0.0, posinf=0.0, neginf=0.0).reshape(step.shape)
+        v = (v.detach() - step * (~stopped).to(g.dtype).reshape(-1, *([1] * (g.ndim - 1)))).detach()
         if history == "full":
             path.append(v.clone())
     variables = torch.stack(path) if history == "full" else (best if keep_best else v).detach()[None]

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 import latentctl
-from latentctl.constants import RATE_HZ
+from latentctl.constants import G_WORLD, RATE_HZ
 from latentctl.sim.terrain import Terrain
 from latentctl.robots import relative_size
 
@@ -127,6 +127,25 @@ def load_model(robot: latentctl.Robot, friction: float = 1.0, timestep: float = 
     return model, np.array(qadr), np.array(dadr)
 
 
+def pinocchio_motion(qpos: np.ndarray, qvel: np.ndarray, qacc: np.ndarray, qadr: np.ndarray, dadr: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """MuJoCo's state of a free-floating robot (qpos, qvel, qacc; free joint first) in the core's (Pinocchio's
+    free-flyer) convention: joint angles q (nq,) in the core's order, v = (v_b, ω_b, q̇) and a = (a_b, ω̇_b, q̈)
+    (6 + nq,) in the base frame, and gravity g_b (3,) [m/s^2].
+
+    MuJoCo's free joint holds the base's world linear velocity and its body-frame angular velocity; the core's
+    v_b = Rᵀ ṗ is the linear velocity in the (moving) base frame, so a_b = d(Rᵀ ṗ)/dt = Rᵀ p̈ − ω_b × v_b."""
+    import mujoco
+
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(qpos[3:7], dtype=float))
+    R = R.reshape(3, 3)
+    v_b, omega = R.T @ qvel[:3], np.asarray(qvel[3:6], dtype=float)
+    v = np.concatenate([v_b, omega, qvel[dadr]])
+    a = np.concatenate([R.T @ qacc[:3] - np.cross(omega, v_b), qacc[3:6], qacc[dadr]])
+    return np.asarray(qpos[qadr], dtype=float), v, a, R.T @ G_WORLD
+
+
 @dataclass(frozen=True)
 class Push:
     """An external force on the base: `force` [N] along world axis `axis` ('x', 'y' or 'z'; negative force
@@ -168,7 +187,9 @@ class SimulationResult:
     """Signals sampled at the trajectory's rate: time (T,), base position (T, 3) [m], roll/pitch/yaw (T, 3)
     [rad], joint angles (T, nq), foot contact flags (T, 4), foot positions in the world (T, 4, 3) [m], base
     orientation quaternion (T, 4) (w, x, y, z), contact points with the floor (T, 4, 3) [m] (NaN: no contact),
-    foot body orientations (T, 4, 3, 3)."""
+    foot body orientations (T, 4, 3, 3); `motion`: the robot's state one physics step before each sample with
+    the acceleration MuJoCo integrated from it, in the core's convention (`pinocchio_motion`): "time" (T,) [s],
+    "q" (T, nq), "v" and "a" (T, 6 + nq), "g_b" (T, 3)."""
 
     def contact_slip(self) -> np.ndarray:
         """(T-1, 4, 3) [m] sliding of each foot at its contact between consecutive samples: the displacement
@@ -192,6 +213,7 @@ class SimulationResult:
     fell: bool = False
     fall_time: float | None = None
     info: dict = field(default_factory=dict)
+    motion: dict | None = None
 
     @property
     def forward_distance(self) -> float:
@@ -323,10 +345,11 @@ class Simulation:
         self.touch_height = float(self.data.qpos[2])  # base height of the first pose with its feet just on the floor
         self._t0 = None
         self._rows: dict[str, list] = {k: [] for k in ("time", "base", "rpy", "q", "contacts", "feet", "quat", "points",
-                                                       "rot")}
+                                                       "rot", "motion")}
         self.fell, self.fall_time = False, None
         self._ref, self._ff = q0s[0], ff0s[0]
         self._sample = 0
+        self._before = (self.data.time, self.data.qpos.copy(), self.data.qvel.copy())   # (no step yet: settle 0)
         for _ in range(int(settle / self.model.opt.timestep)):
             self._step(self._ref, self._ff)
         self._t0 = self.data.time
@@ -362,10 +385,13 @@ class Simulation:
         if self.pushes:  # none while settling (no trajectory time yet)
             t = d.time - self._t0 if self._t0 is not None else -1.0
             d.xfrc_applied[self.base, :3] = sum((p.wrench(t) for p in self.pushes), np.zeros(3))
+        self._before = (d.time, d.qpos.copy(), d.qvel.copy())   # the state the step's acceleration belongs to
         mujoco.mj_step(self.model, d)
 
     def _record(self) -> None:
         d, rows = self.data, self._rows
+        t, qpos, qvel = self._before
+        rows["motion"].append((t - self._t0, *pinocchio_motion(qpos, qvel, d.qacc, self.qadr, self.dadr)))
         rpy = _rpy(d.qpos[3:7])
         rows["time"].append(d.time - self._t0)
         rows["base"].append(d.qpos[:3].copy())
@@ -388,5 +414,7 @@ class Simulation:
                                 contacts=np.array(rows["contacts"]), feet_world=np.array(rows["feet"]),
                                 quaternion=np.array(rows["quat"]), contact_points=np.array(rows["points"]),
                                 feet_rotation=np.array(rows["rot"]), fell=self.fell, fall_time=self.fall_time,
+                                motion={k: np.array([m[i] for m in rows["motion"]])
+                                        for i, k in enumerate(("time", "q", "v", "a", "g_b"))},
                                 info={"controller": type(self.controller).__name__, "rate": self.rate,
                                       "settle": self.settle, "touch_height": self.touch_height})

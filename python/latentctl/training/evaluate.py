@@ -16,7 +16,8 @@ from latentctl.io import write_json_atomic
 from latentctl.models import ACTIVE_VARIANCE, LatentModel, model_outputs, stance_from_logits
 from latentctl.runs import open_run
 
-UNITS = {"q": "rad", "feet": "m", "tau": "N m", "forces": "N", "g_b": "m/s^2", "com": "m"}
+UNITS = {"q": "rad", "feet": "m", "tau": "N m", "forces": "N", "g_b": "m/s^2", "com": "m",
+         "v": "m/s, rad/s", "a": "m/s^2, rad/s^2"}
 def calibration(p: np.ndarray, y: np.ndarray, bins: int = 10) -> dict[str, Any]:
     """Expected calibration error and the reliability table (equal-width bins of predicted probability)."""
     edges = np.linspace(0, 1, bins + 1)
@@ -43,7 +44,8 @@ def evaluate_run(run: str | os.PathLike, data: str | os.PathLike | Dataset, spli
     y = arrays["y"].astype(bool)
     pred = out["p_stable"] > 0.5
     tp, fp, fn = int((pred & y).sum()), int((pred & ~y).sum()), int((~pred & y).sum())
-    stance_pred = stance_from_logits(torch.as_tensor(out["stance_logits"])).numpy()
+    stance_pred = stance_from_logits(torch.as_tensor(out["stance_logits"]),
+                                     patterns=torch.as_tensor(dataset.stance_patterns())).numpy()
     metrics: dict[str, Any] = {
         "split": split,
         "states": int(len(y)),
@@ -58,7 +60,7 @@ def evaluate_run(run: str | os.PathLike, data: str | os.PathLike | Dataset, spli
     if "x_rec" in out:
         err = out["x_rec"] - arrays["x"]
         blocks = {}
-        for name, cols in layout_slices(x_layout(cfg["forces"], cfg["locomotion"])).items():
+        for name, cols in layout_slices(x_layout(cfg["forces"], cfg["locomotion"], cfg.get("motion", False))).items():
             e = err[:, cols]
             blocks[name] = {"unit": UNITS[name], "mae": float(np.abs(e).mean()), "rmse": float(np.sqrt((e ** 2).mean()))}
         joint_max = np.abs(err[:, :12]).max(axis=1)

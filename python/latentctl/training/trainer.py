@@ -32,6 +32,7 @@ class TrainConfig:
     model: str = "latent"          #: 'latent' or 'input'
     forces: str = "star"           #: force source in x: 'star', 'bal', 'none'
     locomotion: bool = False       #: append the CoM to x
+    motion: bool | None = None     #: append the motion v, a to x; None: for a dynamic dataset
     beta: float | None = None      #: KL weight; None: 1e-3 (an accurate decoder), 0.3 for the locomotion variant
     beta_warmup: int = 0           #: epochs of linear beta annealing from 0 (0 = none)
     mu1: float = 1.0               #: stability BCE weight
@@ -127,7 +128,11 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
     if config.threads:
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    arrays = dataset.arrays("train", forces=config.forces, locomotion=config.locomotion)
+    if config.motion is None:
+        from dataclasses import replace
+
+        config = replace(config, motion=dataset.dynamic)
+    arrays = dataset.arrays("train", forces=config.forces, locomotion=config.locomotion, motion=config.motion)
     rng = np.random.default_rng(config.seed)
     order = rng.permutation(len(arrays["x"]))
     if config.max_train_states is not None:
@@ -140,7 +145,8 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
     va = {k: v[val_idx].to(dev) for k, v in tensors.items()}
 
     model_cfg = ModelConfig(kind=config.model, input_dim=arrays["x"].shape[1], forces=config.forces,
-                            locomotion=config.locomotion)
+                            locomotion=config.locomotion, motion=config.motion)
+    patterns = torch.as_tensor(dataset.stance_patterns())
     model = build_model(model_cfg).to(dev)
     mean, std = tr["x"].mean(0), tr["x"].std(0)
     model.standardizer.set(mean, std)
@@ -148,7 +154,7 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
     info = {
         "train": asdict(config),
         "dataset": {"path": str(dataset.path), "fingerprint": dataset.fingerprint, "robot": dataset.config["robot"],
-                    "x_layout": [list(b) for b in x_layout(config.forces, config.locomotion)],
+                    "x_layout": [list(b) for b in x_layout(config.forces, config.locomotion, config.motion)],
                     "train_states": int(len(train_idx)), "val_states": int(len(val_idx))},
         "normalisation": {"mean": mean.cpu().tolist(), "std": model.standardizer.std.cpu().tolist()},
     }
@@ -168,7 +174,7 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
         except ValueError:
             bar.close()
             raise
-        val = evaluate_split(model, va, config)
+        val = evaluate_split(model, va, config, patterns)
         record = {"epoch": epoch, "beta": beta, "seconds": round(time.perf_counter() - t0, 3),
                   **{f"train_{k}": v / batches for k, v in sums.items()}, **{f"val_{k}": v for k, v in val.items()}}
         with open(metrics_path, "a") as f:
@@ -209,13 +215,14 @@ def _oracle_rounds(dataset: Dataset, out: Path, config: TrainConfig, summary: di
 
 @torch.no_grad()
 def evaluate_split(model: torch.nn.Module, data: dict[str, torch.Tensor], config: TrainConfig,
-                   batch: int = 8192) -> dict[str, float]:
-    """Validation loss (posterior means, final beta) and accuracies."""
+                   patterns: torch.Tensor | None = None, batch: int = 8192) -> dict[str, float]:
+    """Validation loss (posterior means, final beta) and accuracies; stances among `patterns` (K, 4) (default:
+    the crawl's)."""
     model.eval()
     sums: dict[str, float] = {}
     correct_y = correct_s = 0
     n = len(data["x"])
-    stance_true = stance_from_labels(data["s"])
+    stance_true = stance_from_labels(data["s"], patterns)
     for start in range(0, n, batch):
         x, y, s = (data[k][start:start + batch] for k in ("x", "y", "s"))
         out = model(x, sample=False)
@@ -224,15 +231,16 @@ def evaluate_split(model: torch.nn.Module, data: dict[str, torch.Tensor], config
         for k, v in terms.items():
             sums[k] = sums.get(k, 0.0) + float(v) * len(x)
         correct_y += int(((out["stability"] > 0).float() == y).sum())
-        correct_s += int((stance_from_logits(out["stance"]) == stance_true[start:start + batch]).sum())
+        correct_s += int((stance_from_logits(out["stance"], patterns=patterns) == stance_true[start:start + batch]).sum())
     res = {k: v / n for k, v in sums.items()}
     res["stability_accuracy"] = correct_y / n
     res["stance_accuracy"] = correct_s / n
     return res
 
 
-def stance_from_labels(s: torch.Tensor) -> torch.Tensor:
-    """Stance indices (B,) of exact one-/two-hot labels (B, 4)."""
+def stance_from_labels(s: torch.Tensor, patterns: torch.Tensor | None = None) -> torch.Tensor:
+    """Stance indices (B,) of exact labels (B, 4) among `patterns` (K, 4) (default: the crawl's one-/two-hot)."""
     from latentctl.models.latent import STANCE_PATTERNS
 
-    return (s[:, None, :] == STANCE_PATTERNS.to(s.device)[None]).all(-1).float().argmax(1)
+    patterns = STANCE_PATTERNS if patterns is None else patterns
+    return (s[:, None, :] == patterns.to(s.device)[None]).all(-1).float().argmax(1)

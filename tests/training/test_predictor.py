@@ -1,0 +1,66 @@
+"""The dynamic constraint predictor end to end on a small gait dataset (`latentctl predictor`): a model of motion
+trains on x with v and a and predicts contact sets, the motion head is fitted and saved, the three forms are
+compared on the held-out split and along plans (every fraction consistent with its definition, the oracle's
+plans judged by itself), and a model at rest is refused."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco", reason="the gait preset simulates in MuJoCo (the [sim] extra)")
+
+from latentctl.data import generate, make_config  # noqa: E402
+from latentctl.layout import x_layout  # noqa: E402
+from latentctl.training import TrainConfig, train  # noqa: E402
+from latentctl.training.predictor import HEAD_FILE, PredictorConfig, evaluate_predictor, format_predictor  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def motion_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("predictor")
+    data = generate(make_config("gait", n=800, shard_size=400, gait_seconds=2.0), root / "data", workers=1,
+                    progress=False)
+    summary = train(data, root / "run", TrainConfig(forces="none", locomotion=True, beta=1e-3, epochs=30, patience=30, threads=1),
+                    progress=False)
+    return data, root / "run", summary
+
+
+def test_a_model_of_motion_reads_v_and_a_and_predicts_contact_sets(motion_run):
+    data, run, _ = motion_run
+    info = json.loads((run / "run.json").read_text())
+    assert info["model"]["motion"] is True and info["model"]["input_dim"] == 66
+    assert info["dataset"]["x_layout"] == [list(b) for b in x_layout("none", True, True)]
+    assert info["val"]["stance_accuracy"] > 0.8        # contact flags among 16 sets (a trot's three, a crawl's five)
+
+
+def test_predictor_compares_the_three_forms(motion_run):
+    data, run, _ = motion_run
+    config = PredictorConfig(epochs=3, episodes=20, steps=20, alphas=(0.03,), oracle_alphas=(1e-3,), rounds=1,
+                             mining_episodes=20)
+    record = evaluate_predictor(run, data, config, progress=False)
+    assert (run / HEAD_FILE).is_file() and json.loads((run / "predictor.json").read_text()) == json.loads(
+        json.dumps(record))
+    t = record["test"]
+    for name in ("latent", "motion"):
+        for value in (*t["accuracy"][name].values(), *t["accuracy_on_reconstructions"][name].values()):
+            assert 0.0 <= value <= 1.0
+    assert t["accuracy"]["motion"]["all"] > 0.8
+    for name, plans in record["plans"].items():
+        p = plans["test"]
+        assert p["fooled"] <= p["head_says_feasible"] + 1e-12 and 0.0 <= p["success"] <= 1.0
+        if name == "oracle":          # judged by its own labels: never fooled
+            assert p["fooled"] == 0.0 and p["fooled_along"] == 0.0
+    assert len(record["fit"]["fits"]) == 2 and record["fit"]["rounds_mined"]
+    assert "motion" in format_predictor(record)
+    # the fitted head is reused unless asked to refit
+    again = evaluate_predictor(run, data, config, progress=False)
+    assert again["fit"] == record["fit"]
+
+
+def test_predictor_refuses_a_model_at_rest(tiny_runs):
+    data, root = tiny_runs
+    with pytest.raises(ValueError, match="not a latent model of motion"):
+        evaluate_predictor(root / "latent", data, PredictorConfig(episodes=2, steps=1), progress=False)
