@@ -104,6 +104,44 @@ def check_plans(controller: GaitController, robot: latentctl.Robot, friction: fl
             "median_depth_N": float(np.median(res["depth"])) if keep.any() else float("nan")}
 
 
+#: [m] ANYmal B's contact patch (the gait dataset's: data.config.PRESETS["gait"]), scaled with the standing height
+PATCH_RADIUS = 0.005
+
+
+def check_states(result: SimulationResult, controller: GaitController, robot: latentctl.Robot,
+                 friction: float) -> dict[str, Any]:
+    """The simulated robot's own states by the dynamic oracle (latentctl.support_line.check_dynamic): every 200 Hz
+    sample of the gait after its first half second (and before any fall) with the acceleration MuJoCo
+    integrated from it, on the gait's scheduled contacts, with the motors' effort limits, the MPC's μ and pyramid
+    and ANYmal B's 5 mm contact patches (scaled). Impacts (a joint accelerating beyond 300 rad/s², the base's
+    rotation beyond 60 rad/s²: touch-down spikes of MuJoCo's soft contacts, no rigid-contact model's) are counted
+    apart. Returns the fractions feasible, of all such states and on two feet."""
+    from latentctl.data.gait_states import BEFORE_FALL, IMPACT, WARMUP
+    from latentctl.data.config import PRESETS
+    from latentctl.robots import relative_size
+    from latentctl.support_line import check_dynamic
+
+    m = result.motion
+    end = result.fall_time - BEFORE_FALL if result.fell else np.inf
+    keep = (m["time"] >= WARMUP) & (m["time"] < end)
+    bounds = PRESETS["dynamic"]
+    impact = (np.abs(m["a"][:, 6:]).max(axis=1) > IMPACT * bounds["joint_acceleration"]) \
+        | (np.abs(m["a"][:, 3:6]).max(axis=1) > IMPACT * bounds["base_angular_acceleration"])
+    rows = keep & ~impact
+    if not rows.any():
+        return {"states": 0, "feasible": float("nan"), "two_feet_feasible": float("nan"),
+                "impacts": float(impact[keep].mean()) if keep.any() else float("nan")}
+    contacts = controller.gait.contacts_at(m["time"][rows])
+    oracle = latentctl.StabilityOracle(robot, friction=friction, torque_limit=np.minimum(robot.effort_limits, 1e6),
+                                       cone_edges=controller.config.mpc.cone_edges)
+    res = check_dynamic(oracle, robot, m["q"][rows], m["g_b"][rows], contacts, m["v"][rows], m["a"][rows],
+                        PATCH_RADIUS * relative_size(robot)["z"], forces=False, depth=False)
+    two = contacts.sum(axis=1) == 2
+    return {"states": int(rows.sum()), "feasible": float(res["stable"].mean()),
+            "two_feet_feasible": float(res["stable"][two].mean()) if two.any() else None,
+            "impacts": float(impact[keep].mean())}
+
+
 def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig(), seconds: float = 20.0,
              friction: float = 0.5, terrain: Terrain = Terrain(), pushes: Sequence[Push] = (), payload: float = 0.0,
              out: str | Path | None = None, render: bool = True,
@@ -135,6 +173,7 @@ def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig
     metrics["wall_s"] = wall     # the gait's simulation and control, the settling excluded
     metrics["real_time_factor"] = simulated / wall if wall > 0 else float("nan")
     metrics["oracle"] = check_plans(controller, robot, config.mpc.friction)
+    metrics["oracle"]["simulated_states"] = check_states(result, controller, robot, config.mpc.friction)
     metrics["pushes"] = [{**dataclasses.asdict(p), "impulse_N_s": p.force * p.duration,
                           "delta_v_m_s": p.force * p.duration / controller.mass,
                           "survived": None if result.fell and result.fall_time < p.time else not result.fell}
@@ -182,6 +221,9 @@ def format_locomotion(report: dict[str, Any]) -> str:
              f"  MPC: {m['mpc']['replans']} re-plans, solve {m['mpc']['solve_ms']['median']:.2f} ms median "
              f"({m['mpc']['solve_ms']['p99']:.2f} p99), whole re-plan {m['mpc']['replan_ms']['median']:.2f} ms; "
              f"plans feasible by the dynamic oracle {100 * m['oracle']['feasible']:.1f} %",
+             f"  the simulated states by the dynamic oracle (5 mm patches): {100 * m['oracle']['simulated_states']['feasible']:.1f} "
+             f"% feasible of {m['oracle']['simulated_states']['states']} (impacts apart: "
+             f"{100 * m['oracle']['simulated_states']['impacts']:.1f} %)",
              f"  control per 1 ms step {m['mpc']['control_step_ms']['median']:.3f} ms median "
              f"({m['mpc']['control_step_ms']['p99']:.2f} p99); {m['real_time_factor']:.2f}x real time"]
     for p in m["pushes"]:
