@@ -156,3 +156,46 @@ def test_dynamic_label_single_hpp(benchmark, anymal_b, moving_states):
     benchmark.extra_info.update(states=len(q), ratio_to="test_dynamic_label_single_ours")
     benchmark.pedantic(hpp_labels, args=(hpp, anymal_b, q, np.tile(G, (len(q), 1)), contacts, normals, 0.5, 16),
                        kwargs=dict(com_acceleration=cdd), rounds=1, iterations=1)
+
+
+# --- the dynamic constraint predictor's forms, on the same states (half on a trot's diagonal) ------------------
+PREDICTOR_REF = "test_check_dynamic_with_patches"
+
+
+@pytest.fixture(scope="module")
+def moving_contacts(dynamic_states):
+    n = len(dynamic_states[0])
+    return np.where((np.arange(n) % 2 == 0)[:, None], [True, False, False, True], [True, True, True, True])
+
+
+@pytest.mark.benchmark(group="dynamics: predictor")
+def test_check_dynamic_with_patches(benchmark, anymal_b, dynamic_states, moving_contacts):
+    import latentctl
+    from latentctl.support_line import check_dynamic
+
+    q, v, a = dynamic_states
+    g = np.tile([0.0, 0.0, -9.81], (len(q), 1))
+    oracle = latentctl.StabilityOracle(anymal_b, torque_limit=80.0)
+    benchmark.extra_info.update(states=len(q))
+    benchmark(check_dynamic, oracle, anymal_b, q, g, moving_contacts, v, a, 0.005, forces=False, depth=False)
+
+
+@pytest.mark.benchmark(group="dynamics: predictor")
+@pytest.mark.parametrize("gradient", [False, True], ids=["forward", "gradient"])
+def test_motion_head(benchmark, anymal_b, dynamic_states, moving_contacts, gradient):
+    import torch
+
+    from latentctl.models.motion_head import MotionHead, motion_features
+
+    q, v, a = (torch.tensor(x, requires_grad=gradient) for x in dynamic_states)
+    g = torch.tensor(np.tile([0.0, 0.0, -9.81], (len(q), 1)))
+    contacts = torch.as_tensor(moving_contacts)
+    head = MotionHead()
+
+    def run():
+        logit = head(motion_features(anymal_b, 80.0, 0.005, q, g, v, a, contacts).float())
+        if gradient:
+            logit.sum().backward()
+
+    benchmark.extra_info.update(states=len(q), ratio_to=PREDICTOR_REF)
+    benchmark(run)

@@ -28,6 +28,9 @@ def test_a_short_trot_moves_at_its_command_without_falling(trot):
     assert m["slip_per_contact_phase_m"]["median"] < 0.005
     assert m["mpc"]["solved"] > 0.99 and m["mpc"]["replans"] >= 300   # 100 Hz over 3 s
     assert m["oracle"]["feasible"] > 0.9          # the plans' forces hold by the dynamic oracle
+    states = m["oracle"]["simulated_states"]       # and the simulated motion itself, on 5 mm patches
+    assert states["states"] > 300 and states["feasible"] > 0.95 and states["two_feet_feasible"] > 0.95
+    assert states["impacts"] < 0.1
     assert m["mpc"]["control_step_ms"]["median"] > 0 and m["real_time_factor"] > 0
 
 
