@@ -56,10 +56,18 @@ class Run:
             check_dataset_layout(self.info, self._dataset)
         return self._dataset
 
+    def require_static(self, what: str) -> None:
+        """A ValueError for a model of motion (x with v and a) where `what` plans or judges poses at rest."""
+        if self.config.get("motion", False):
+            raise ValueError(f"'{self.path}' is a model of motion (its x carries v and a): {what} plans and judges "
+                             "poses at rest; its dynamic constraint predictor is `latentctl predictor "
+                             f"{self.path}`")
+
     def workspace(self) -> Workspace:
         """The run's model with its world: the dataset's robot, its oracle (the dataset's friction, torque
         limit and cone edges), the model's x layout, the dataset's gait and step length; its provenance names
-        the run, the robot, the dataset and the oracle's parameters."""
+        the run, the robot, the dataset and the oracle's parameters. Refuses a model of motion."""
+        self.require_static("a workspace (stabilisation, walking)")
         dataset, cfg = self.dataset, self.dataset.config
         robot = dataset.robot()
         weights = self.path / "weights.pt"

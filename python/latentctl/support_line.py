@@ -31,11 +31,11 @@ COLLINEAR = 1e-3
 
 
 def project_line_motion(robot: "latentctl.Robot", q: np.ndarray, g_b: np.ndarray, contacts: np.ndarray,
-                        v: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                        v: np.ndarray, a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """For states (N,) with joint angles q (N, nq), gravity g_b (N, 3) [m/s^2], contacts (N, 4), v and a
     (N, 6 + nq) (base frame, the core's convention): the accelerations (N, 6 + nq) whose load lacks the moment
-    about each line of support (module docstring), that moment m (N,) [N m] (0 off a line), and the contacts'
-    total force |F| (N,) [N] the motion needs."""
+    about each line of support (module docstring), that moment m (N,) [N m] (0 off a line), the contacts' total
+    force |F| (N,) [N] the motion needs, and which states stand on a line (N,) bool."""
     q, g_b, contacts = np.atleast_2d(q), np.atleast_2d(g_b), np.atleast_2d(contacts).astype(bool)
     v, a = np.atleast_2d(v), np.atleast_2d(a)
     n = len(q)
@@ -43,7 +43,7 @@ def project_line_motion(robot: "latentctl.Robot", q: np.ndarray, g_b: np.ndarray
         raise ValueError(f"project_line_motion: q ({n}, {robot.nq}), g_b ({n}, 3), contacts ({n}, 4) and v, a "
                          f"({n}, {6 + robot.nq}) expected, got {q.shape}, {g_b.shape}, {contacts.shape}, {v.shape}, "
                          f"{a.shape}")
-    out, moment, force = a.astype(float).copy(), np.zeros(n), np.zeros(n)
+    out, moment, force, on_line = a.astype(float).copy(), np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool)
     feet_all = robot.foot_positions(q)
     for i in range(n):
         wrench = robot.rnea(q[i], v[i], a[i], g_b[i])[:6]   # what the contacts must supply (base frame, at its origin)
@@ -57,29 +57,37 @@ def project_line_motion(robot: "latentctl.Robot", q: np.ndarray, g_b: np.ndarray
         off = feet - feet[j]
         if np.linalg.norm(off - np.outer(off @ axis, axis), axis=1).max() > COLLINEAR:
             continue                                          # a support polygon: full rank
+        on_line[i] = True
         moment[i] = float((wrench[3:] - np.cross(feet[j], wrench[:3])) @ axis)
         couple = np.zeros(6 + robot.nq)
         couple[3:6] = -moment[i] * axis
         out[i] += np.linalg.solve(robot.mass_matrix(q[i]), couple)
-    return out, moment, force
+    return out, moment, force, on_line
 
 
 def check_dynamic(oracle: "latentctl.StabilityOracle", robot: "latentctl.Robot", q: np.ndarray, g_b: np.ndarray,
                   contacts: np.ndarray, v: np.ndarray, a: np.ndarray, patch_radius: float,
                   **options: Any) -> dict[str, np.ndarray]:
     """`oracle.check_batch(q, g_b, contacts, v=v, a=a, **options)` with lines of support resolved by feet of patch
-    radius `patch_radius` [m] (module docstring). A state beyond the patch's moment is infeasible, its depth
-    −(|m| − ρ |F|) / ρ [N] where that is lower than the oracle's (−inf at ρ = 0). Adds 'line_moment' (N,) [N m]."""
+    radius `patch_radius` [m] (module docstring). On a line the depth is the lower of the oracle's and the
+    patch's slack (ρ |F| − |m|) / ρ [N] (−inf at ρ = 0 with a moment), so a state beyond the patch's moment is
+    infeasible and one within it is no deeper than its slack; such a state's `violation` gains the excess
+    |m| − ρ |F| [N m] (its forces and torques stay those of the projected motion). Adds 'line_moment' (N,)
+    [N m]."""
     if not (np.isfinite(patch_radius) and patch_radius >= 0):
         raise ValueError(f"patch_radius must be a nonnegative length [m], got {patch_radius}")
-    projected, moment, force = project_line_motion(robot, q, g_b, contacts, v, a)
+    projected, moment, force, on_line = project_line_motion(robot, q, g_b, contacts, v, a)
     res = dict(oracle.check_batch(q, g_b, contacts, v=v, a=projected, **options))
     excess = np.abs(moment) - patch_radius * force
-    beyond = excess > 0
+    beyond = on_line & (excess > 0)
     res["stable"] = np.asarray(res["stable"]) & ~beyond
     if "depth" in res:
-        with np.errstate(divide="ignore"):
-            patch_depth = np.where(beyond, -excess / patch_radius if patch_radius > 0 else -np.inf, np.inf)
-        res["depth"] = np.minimum(res["depth"], patch_depth)
+        if patch_radius > 0:
+            slack = -excess / patch_radius
+        else:      # point feet: no slack, and none needed without a moment
+            slack = np.where(excess > 0, -np.inf, np.inf)
+        res["depth"] = np.where(on_line, np.minimum(res["depth"], slack), res["depth"])
+    if "violation" in res:
+        res["violation"] = np.where(beyond, np.asarray(res["violation"]) + excess, res["violation"])
     res["line_moment"] = moment
     return res

@@ -26,7 +26,7 @@ def _two_feet_states(robot, n, seed, rho):
     contacts = DIAGONALS[rng.integers(0, 2, size=n)]
     v = rng.uniform(-1, 1, size=(n, 6 + robot.nq)) * np.r_[np.full(6, 0.5), np.full(robot.nq, 3.0)]
     a = rng.uniform(-1, 1, size=(n, 6 + robot.nq)) * np.r_[np.full(6, 2.0), np.full(robot.nq, 20.0)]
-    a, _, force = project_line_motion(robot, q, g, contacts, v, a)
+    a, _, force, _ = project_line_motion(robot, q, g, contacts, v, a)
     feet = robot.foot_positions(q)
     for i in range(n):
         f0, f1 = feet[i][contacts[i]]
@@ -42,7 +42,8 @@ def test_projection_removes_the_line_moment_and_nothing_else(name):
     robot = latentctl.load_robot(name)
     ref = DynamicReference(robot.urdf_path, tuple(robot.foot_names))
     q, g, contacts, v, a = _two_feet_states(robot, 30, seed=1, rho=0.01)
-    projected, moment, force = project_line_motion(robot, q, g, contacts, v, a)
+    projected, moment, force, on_line = project_line_motion(robot, q, g, contacts, v, a)
+    assert on_line.all()
     feet = robot.foot_positions(q)
     for i in range(len(q)):
         before, after = ref.generalised_force(q[i], v[i], a[i], g[i]), ref.generalised_force(q[i], v[i], projected[i], g[i])
@@ -72,6 +73,12 @@ def test_patch_labels_match_the_reference_with_a_free_couple(name):
     assert clear.mean() > 0.98
     np.testing.assert_array_equal(got["stable"][clear], want[clear] > 0)
     assert 0.2 < got["stable"].mean() < 0.8               # both labels well represented
+    # the depth is no more than the patch's slack, and beyond it the violation carries the excess
+    _, moment, force, _ = project_line_motion(robot, q, g, contacts, v, a)
+    slack = (rho * force - np.abs(moment)) / rho
+    assert np.all(got["depth"] <= slack + 1e-9)
+    beyond = slack < 0
+    assert beyond.any() and np.all(got["violation"][beyond] >= -slack[beyond] * rho - 1e-9)
 
 
 def test_off_a_line_it_is_the_oracle_and_point_feet_reject_a_line_moment(robot):

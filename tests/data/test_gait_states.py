@@ -55,6 +55,9 @@ def test_gait_dataset_columns_labels_and_reproducibility(tmp_path):
                         ds.config["patch_radius"], forces=False)
     np.testing.assert_array_equal(got["stable"], c["stable"])
     assert 0.3 < c["stable"].mean() < 0.95 and (c["contacts"].sum(axis=1) == 2).any()
+    # the test split is whole shards (runs): no simulated state on both sides
+    per_shard = c["test"].reshape(ds.num_shards, -1)
+    assert (per_shard.all(axis=1) | ~per_shard.any(axis=1)).all() and per_shard.any() and not per_shard.all()
     runs = [json.loads(pq.read_schema(p).metadata[b"latentctl"])["run"] for p in sorted(ds.path.glob("shard-*.parquet"))]
     assert all(r["gait"] in ("trot", "crawl") for r in runs)
     again = generate(make_config("gait", **SMALL), tmp_path / "g2", workers=1, progress=False)
@@ -63,6 +66,11 @@ def test_gait_dataset_columns_labels_and_reproducibility(tmp_path):
     for preset in ("paper", "dynamic"):
         recorded = make_config(preset).to_dict()
         assert not any(k in recorded for k in GAIT_FIELDS + ("patch_radius",))
+    still = make_config("gait", base_velocity=0.0, base_acceleration=0.0, base_angular_acceleration=0.0,
+                        joint_velocity=0.0, joint_acceleration=0.0)
+    assert still.dynamic                               # unperturbed states along gaits still move
+    with pytest.raises(ValueError, match="patch_radius applies to moving states"):
+        make_config("paper", patch_radius=0.005)
     with pytest.raises(ValueError, match="motion_source"):
         make_config("gait", motion_source="walks")
     with pytest.raises(ValueError, match="gait_seconds"):

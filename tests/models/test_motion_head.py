@@ -40,7 +40,7 @@ def test_inverse_dynamics_is_the_core_rnea_and_passes_gradcheck():
 def test_features_line_moment_matches_support_line_and_are_differentiable():
     robot = latentctl.load_robot("anymal_b")
     q, g, v, a, contacts = _states(robot)
-    _, moment, force = project_line_motion(robot, q, g, contacts, v, a)
+    _, moment, force, _ = project_line_motion(robot, q, g, contacts, v, a)
     t = {k: torch.tensor(x, dtype=torch.float64, requires_grad=True) for k, x in (("q", q), ("g", g), ("v", v), ("a", a))}
     rho = 0.005
     f = motion_features(robot, 80.0, rho, t["q"], t["g"], t["v"], t["a"], torch.as_tensor(contacts))

@@ -46,7 +46,7 @@ def test_predictor_compares_the_three_forms(motion_run):
     t = record["test"]
     for name in ("latent", "motion"):
         for value in (*t["accuracy"][name].values(), *t["accuracy_on_reconstructions"][name].values()):
-            assert 0.0 <= value <= 1.0
+            assert value is None or 0.0 <= value <= 1.0   # None: no state of that kind in the test shard
     assert t["accuracy"]["motion"]["all"] > 0.8
     for name, plans in record["plans"].items():
         p = plans["test"]
@@ -54,10 +54,23 @@ def test_predictor_compares_the_three_forms(motion_run):
         if name == "oracle":          # judged by its own labels: never fooled
             assert p["fooled"] == 0.0 and p["fooled_along"] == 0.0
     assert len(record["fit"]["fits"]) == 2 and record["fit"]["rounds_mined"]
-    assert "motion" in format_predictor(record)
+    assert "motion" in format_predictor(record) and (run / "figures" / "predictor_plans.png").is_file()
+    curve = record["plans"]["motion"]["test"]["by_step"]
+    assert curve["step"] == [0, 10, 20] and curve["fooled"][-1] == record["plans"]["motion"]["test"]["fooled"]
     # the fitted head is reused unless asked to refit
     again = evaluate_predictor(run, data, config, progress=False)
     assert again["fit"] == record["fit"]
+
+
+def test_a_model_of_motion_is_refused_where_poses_at_rest_are_planned(motion_run):
+    from latentctl.runs import open_workspace
+    from latentctl.training.robustify import RobustifyConfig, robustify
+
+    data, run, _ = motion_run
+    with pytest.raises(ValueError, match="model of motion"):
+        open_workspace(run, data)
+    with pytest.raises(ValueError, match="model of motion"):
+        robustify(run, data, run, RobustifyConfig(rounds=1), progress=False)
 
 
 def test_predictor_refuses_a_model_at_rest(tiny_runs):

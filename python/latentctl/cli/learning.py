@@ -142,6 +142,7 @@ def _cmd_predictor(args: argparse.Namespace) -> int:
     record = evaluate_predictor(args.run, args.data, config_from_args(PredictorConfig, args), progress=not args.quiet,
                                 refit=args.refit)
     print(format_predictor(record))
+    print(f"figure: {record['figure']}")
     return 0
 
 

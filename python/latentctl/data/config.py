@@ -101,6 +101,8 @@ class GenerationConfig:
             (0.0 <= self.gait_speed <= 2.0, f"gait_speed must be in [0, 2] m/s, got {self.gait_speed}"),
             (0.0 <= self.push_delta_v <= 2.0, f"push_delta_v must be in [0, 2] m/s, got {self.push_delta_v}"),
             (0.0 <= self.patch_radius <= 0.05, f"patch_radius must be in [0, 0.05] m, got {self.patch_radius}"),
+            (self.patch_radius == 0.0 or self.dynamic,
+             "patch_radius applies to moving states only (a dynamic dataset: --preset dynamic or gait)"),
         ]
         for ok, message in checks:
             if not ok:
@@ -173,7 +175,7 @@ def is_terrain(config: dict[str, Any]) -> bool:
 
 def is_dynamic(config: dict[str, Any]) -> bool:
     """A generation config of moving states (the v and a columns)."""
-    return any(config.get(k, 0.0) > 0.0 for k in DYNAMIC_FIELDS)
+    return config.get("motion_source") == "gaits" or any(config.get(k, 0.0) > 0.0 for k in DYNAMIC_FIELDS)
 
 
 #: The fields of a user's URDF, absent from dataset.json (and the fingerprint) when unset

@@ -241,7 +241,9 @@ class Dataset:
 
     @property
     def gait(self) -> "Gait":
-        """The gait whose stances the dataset samples: the paper's crawl (no dataset records another yet)."""
+        """The gait whose stances the dataset samples: the paper's crawl. States along gaits (`gaits`) mix the
+        trot's and the crawl's contact sets: their `stance` is a contact code (`stance_patterns`), not this gait's,
+        and their models of motion are refused where a gait's stances are planned (Run.workspace)."""
         from latentctl.gait import CRAWL
 
         return CRAWL

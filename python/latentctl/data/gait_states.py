@@ -5,19 +5,23 @@ Shard k draws from ``SeedSequence([seed, k])``, as every shard does, and simulat
 (latentctl.sim.locomotion.GaitController, the plant of latentctl.sim.mujoco_sim):
 
 - **the run**: a trot (3 shards in 4: cycle uniform in [0.5, 0.8] s, forward command uniform in [0, gait_speed]
-  m/s, lateral ±0.15 m/s and yaw rate ±0.3 rad/s) or a fast crawl (cycle uniform in [2, 4] s, forward command up
-  to 0.2 m/s per second of cycle), `gait_seconds` long, every other one pushed once (a horizontal push of 0.1 s
-  changing the base's velocity by up to `push_delta_v` m/s, at a uniform time after 1.5 s);
+  m/s, lateral ±0.15 m/s and yaw rate ±0.3 rad/s) or a fast crawl (cycle uniform in [2, 4] s, forward command
+  uniform in [0, 0.2 / cycle] m/s: up to 0.1 m/s at a 2 s cycle), `gait_seconds` long, every other one pushed once
+  (a horizontal push of 0.1 s changing the base's velocity by up to `push_delta_v` m/s, at a uniform time after
+  1.5 s);
 - **the states**: the simulated states after the first half second of gait (and before any fall), at the 200 Hz
   samples, each with the acceleration MuJoCo integrated from it (`SimulationResult.motion`, the core's
   convention) and the gait's scheduled contacts; the shard's rows are drawn from them uniformly. Left out: the
-  impacts, samples whose joint or base angular acceleration exceeds IMPACT times its perturbation bound
-  (a touch-down's spike and ringing, up to 4,000 rad/s² in MuJoCo's soft contacts: events of no rigid-contact
-  model, which the oracle is, and no plan's);
+  impacts, samples accelerating a joint beyond JOINT_IMPACT or the base's rotation beyond BASE_IMPACT (a
+  touch-down's spike and ringing, up to 4,000 rad/s² in MuJoCo's soft contacts: events of no rigid-contact
+  model, which the oracle is, and no plan's), and the samples while a push acts (its force is not the feet's);
 - **the perturbation**: one row in four keeps the simulated motion; the others add s·u ⊙ bound to v and a, with
   u uniform in [-1, 1] per component, one s = r² (r uniform in [0, 1]) per row, and the bounds of the dynamic
   preset's fields (`base_velocity` ... `joint_acceleration`). The poses are the gait's; the motions cross the
   oracle's boundary on both sides.
+
+The test split is whole shards (runs), a seeded fifth of them: a shard's rows share its run's states, so a
+split by rows would put the same simulated state on both sides.
 
 Columns as for the `dynamic` preset; `stance` is the contact set's code Σ_i c_i 2^i (legs LF, LH, RF, RH),
 `stance_label` the contact flags, `swing_height` the highest swing foot above the lowest stance foot [m],
@@ -42,9 +46,22 @@ WARMUP = 0.5
 BEFORE_FALL = 0.2
 #: the share of rows that keep their simulated motion
 UNPERTURBED = 0.25
-#: a sample accelerating a joint, or the base's rotation, faster than this many times its perturbation bound is an
-#: impact (ANYmal B: 300 rad/s^2, 60 rad/s^2; 8 % of the simulated samples)
-IMPACT = 10.0
+#: [rad/s^2] a sample accelerating a joint, or the base's rotation, faster than this is an impact (10 times the
+#: dynamic preset's perturbation bounds; 1-12 % of a trot's samples)
+JOINT_IMPACT = 300.0
+BASE_IMPACT = 60.0
+
+
+def kept_samples(motion: dict[str, np.ndarray], fall_time: float | None, pushes: Any = ()) -> np.ndarray:
+    """(T,) bool: the samples of a simulated gait (SimulationResult.motion) that are its states: after WARMUP,
+    before any fall (BEFORE_FALL), no impact, no push acting (`pushes`: latentctl.sim.mujoco_sim.Push)."""
+    t, a = motion["time"], motion["a"]
+    end = fall_time - BEFORE_FALL if fall_time is not None else np.inf
+    smooth = (np.abs(a[:, 6:]).max(axis=1) <= JOINT_IMPACT) & (np.abs(a[:, 3:6]).max(axis=1) <= BASE_IMPACT)
+    pushed = np.zeros(len(t), dtype=bool)
+    for p in pushes:
+        pushed |= (t >= p.time) & (t < p.time + p.duration)
+    return (t >= WARMUP) & (t < end) & smooth & ~pushed
 
 
 def contact_code(contacts: np.ndarray) -> np.ndarray:
@@ -67,6 +84,13 @@ class GaitStateSampler:
         self.labeller = ShardSampler(config)     # the robot, the oracle, the split and the labels of every dataset
         self.robot = self.labeller.robot
         self.last_run: dict[str, Any] | None = None
+        # the test split: whole shards (a seeded fifth, or test_size's share), not rows (module docstring)
+        shards = config.num_shards
+        n_test = min(shards, max(1 if config.num_test else 0, round(shards * config.num_test / config.n)))
+        rng = np.random.default_rng(np.random.SeedSequence([config.seed, 2**32 - 1]))
+        test_shards = rng.permutation(shards)[:n_test]
+        index = np.arange(config.n)
+        self.labeller.test_indices = index[np.isin(index // config.shard_size, test_shards)]
 
     def run_parameters(self, rng: np.random.Generator) -> dict[str, Any]:
         """The run of a shard: the gait, its timing and command, and its push (module docstring)."""
@@ -108,13 +132,10 @@ class GaitStateSampler:
                     break
         res = sim.result()
         m = res.motion
-        end = res.fall_time - BEFORE_FALL if res.fell else np.inf
-        c = self.config
-        smooth = (np.abs(m["a"][:, 6:]).max(axis=1) <= IMPACT * c.joint_acceleration) \
-            & (np.abs(m["a"][:, 3:6]).max(axis=1) <= IMPACT * c.base_angular_acceleration)
-        keep = (m["time"] >= WARMUP) & (m["time"] < end) & smooth
+        keep = kept_samples(m, res.fall_time if res.fell else None, pushes)
         if keep.sum() < 10:
-            raise RuntimeError(f"gait run {run}: only {int(keep.sum())} states before the robot fell")
+            raise RuntimeError(f"gait run {run}: only {int(keep.sum())} of {len(keep)} samples are states (after "
+                               f"{WARMUP} s, before a fall at {res.fall_time}, without impacts or a push)")
         contacts = controller.gait.contacts_at(m["time"][keep])
         feet_z = res.feet_world[keep][:, :, 2]
         ground = np.where(contacts, feet_z, np.inf).min(axis=1, keepdims=True)

@@ -109,25 +109,22 @@ PATCH_RADIUS = 0.005
 
 
 def check_states(result: SimulationResult, controller: GaitController, robot: latentctl.Robot,
-                 friction: float) -> dict[str, Any]:
+                 friction: float, pushes: Sequence[Push] = ()) -> dict[str, Any]:
     """The simulated robot's own states by the dynamic oracle (latentctl.support_line.check_dynamic): every 200 Hz
     sample of the gait after its first half second (and before any fall) with the acceleration MuJoCo
     integrated from it, on the gait's scheduled contacts, with the motors' effort limits, the MPC's μ and pyramid
     and ANYmal B's 5 mm contact patches (scaled). Impacts (a joint accelerating beyond 300 rad/s², the base's
     rotation beyond 60 rad/s²: touch-down spikes of MuJoCo's soft contacts, no rigid-contact model's) are counted
-    apart. Returns the fractions feasible, of all such states and on two feet."""
-    from latentctl.data.gait_states import BEFORE_FALL, IMPACT, WARMUP
-    from latentctl.data.config import PRESETS
+    apart; the samples while a push acts are left out (its force is not the feet's). Returns the fractions
+    feasible, of all such states and on two feet (data.gait_states.kept_samples)."""
+    from latentctl.data.gait_states import kept_samples
     from latentctl.robots import relative_size
     from latentctl.support_line import check_dynamic
 
     m = result.motion
-    end = result.fall_time - BEFORE_FALL if result.fell else np.inf
-    keep = (m["time"] >= WARMUP) & (m["time"] < end)
-    bounds = PRESETS["dynamic"]
-    impact = (np.abs(m["a"][:, 6:]).max(axis=1) > IMPACT * bounds["joint_acceleration"]) \
-        | (np.abs(m["a"][:, 3:6]).max(axis=1) > IMPACT * bounds["base_angular_acceleration"])
-    rows = keep & ~impact
+    rows = kept_samples(m, result.fall_time if result.fell else None, pushes)
+    keep = kept_samples({**m, "a": np.zeros_like(m["a"])}, result.fall_time if result.fell else None, pushes)
+    impact = keep & ~rows
     if not rows.any():
         return {"states": 0, "feasible": float("nan"), "two_feet_feasible": float("nan"),
                 "impacts": float(impact[keep].mean()) if keep.any() else float("nan")}
@@ -173,7 +170,7 @@ def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig
     metrics["wall_s"] = wall     # the gait's simulation and control, the settling excluded
     metrics["real_time_factor"] = simulated / wall if wall > 0 else float("nan")
     metrics["oracle"] = check_plans(controller, robot, config.mpc.friction)
-    metrics["oracle"]["simulated_states"] = check_states(result, controller, robot, config.mpc.friction)
+    metrics["oracle"]["simulated_states"] = check_states(result, controller, robot, config.mpc.friction, pushes)
     metrics["pushes"] = [{**dataclasses.asdict(p), "impulse_N_s": p.force * p.duration,
                           "delta_v_m_s": p.force * p.duration / controller.mass,
                           "survived": None if result.fell and result.fall_time < p.time else not result.fell}

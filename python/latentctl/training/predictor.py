@@ -59,7 +59,7 @@ class PredictorConfig:
     def __post_init__(self) -> None:
         if not (self.epochs > 0 and self.lr > 0 and self.batch_size > 0 and self.episodes > 0 and self.steps > 0
                 and self.threads >= 0 and len(self.alphas) > 0 and min(self.alphas) > 0 and self.rounds >= 0
-                and self.mining_episodes > 0):
+                and self.mining_episodes > 0 and len(self.oracle_alphas) > 0 and min(self.oracle_alphas) > 0):
             raise ValueError(f"PredictorConfig: positive epochs, lr, batch_size, episodes, steps and alphas "
                              f"expected, got {self}")
 
@@ -99,7 +99,7 @@ class _Context:
     def depth(self, x: torch.Tensor, contacts: torch.Tensor) -> torch.Tensor:
         """The oracle's depth [N] (B,) of motions x (B, d) with patches (support_line.check_dynamic), differentiable
         in x: the projection's couple through the line moment (M⁻¹ held at its value), the LP's depth by its
-        exact gradient (planning.oracle_grad), the patch's excess −(|m| − ρ |F|) / ρ where it binds."""
+        exact gradient (planning.oracle_grad), on a line the lower of that and the patch's slack (ρ|F| − |m|) / ρ."""
         from latentctl.models.motion_head import inverse_dynamics, line_moment
         from latentctl.planning.kinematics import feet
         from latentctl.planning.oracle_grad import oracle_quantity
@@ -113,7 +113,8 @@ class _Context:
         projected = m["a"] + torch.einsum("nij,nj->ni", inverse, couple)
         depth = oracle_quantity(self.oracle, m["q"], m["g_b"], contacts.numpy(), "depth", v=m["v"], a=projected)
         excess = moment.abs() - self.patch * torch.linalg.norm(load[:, :3], dim=1)
-        patch = torch.where(excess > 0, -excess / max(self.patch, 1e-9), torch.full_like(excess, float("inf")))
+        on_line = contacts.bool().sum(dim=1) == 2
+        patch = torch.where(on_line, -excess / max(self.patch, 1e-9), torch.full_like(excess, float("inf")))
         return torch.minimum(depth, patch)
 
     @torch.no_grad()
@@ -220,7 +221,7 @@ DEPTH_TARGET = 5.0
 def _head_logits(ctx: _Context, head_name: str, motion_head: MotionHead, z: torch.Tensor,
                  contacts: torch.Tensor) -> torch.Tensor:
     """The score (B,) of head `head_name` at latents z (B, k), > 0 feasible: the logits of 'latent' and 'motion',
-    the oracle's depth [N] less DEPTH_TARGET for 'oracle' (-inf-free: a state without a depth scores -1e3)."""
+    the oracle's depth [N] for 'oracle' (clamped to ±1e3: a state without a depth scores -1e3)."""
     if head_name == "latent":
         return ctx.model.predict(z)[0]
     if head_name == "oracle":
@@ -258,7 +259,10 @@ def plan_episodes(ctx: _Context, head_name: str, motion_head: MotionHead, x: np.
     final_ok, final_says = judged[-1]
     along = np.concatenate([says & ~ok for ok, says in judged])
     result: dict[str, Any] = {"success": float(final_ok.mean()), "fooled": float((final_says & ~final_ok).mean()),
-                              "fooled_along": float(along.mean()), "head_says_feasible": float(final_says.mean())}
+                              "fooled_along": float(along.mean()), "head_says_feasible": float(final_says.mean()),
+                              "by_step": {"step": [min(10 * k, steps) for k in range(len(judged))],
+                                          "feasible": [float(ok.mean()) for ok, _ in judged],
+                                          "fooled": [float((says & ~ok).mean()) for ok, says in judged]}}
     if keep:
         result["samples"] = (np.concatenate([xs for xs, _ in samples]), np.tile(contacts, (len(samples), 1)),
                              np.concatenate([ok for ok, _ in judged]))
@@ -282,10 +286,14 @@ def evaluate_predictor(run: str | os.PathLike, data: Any = None, config: Predict
     ctx = _Context(run, data)
     record: dict[str, Any] = {"config": asdict(config), "run": str(run), "dataset": str(ctx.dataset.path),
                               "dataset_fingerprint": ctx.dataset.fingerprint, "patch_radius": ctx.patch}
-    if refit or not (run / HEAD_FILE).is_file():
+    if not refit and (run / HEAD_FILE).is_file():   # the fitted head, if it was fitted on this dataset
+        before = json.loads((run / RECORD_FILE).read_text()) if (run / RECORD_FILE).is_file() else {}
+        if before.get("dataset_fingerprint") != ctx.dataset.fingerprint or before.get("patch_radius") != ctx.patch:
+            raise ValueError(f"'{run / HEAD_FILE}' was fitted on another dataset (or its record is missing): give "
+                             "--refit to fit the motion head on this one")
+        record["fit"] = before.get("fit")
+    else:
         record["fit"] = fit_motion_head(ctx, run, config, progress)
-    elif (run / RECORD_FILE).is_file():
-        record["fit"] = json.loads((run / RECORD_FILE).read_text()).get("fit")
     motion_head = load_motion_head(run)
     # accuracy on the held-out split: the states, and their reconstructions labelled by the oracle
     arrays, cols = ctx.opened.arrays("test"), ctx.dataset.columns("test")
@@ -302,9 +310,10 @@ def evaluate_predictor(run: str | os.PathLike, data: Any = None, config: Predict
     oracle_us = 1e6 * (time.perf_counter() - t0) / min(500, len(x))
     two = contacts.sum(axis=1) == 2
 
-    def accuracy(pred: np.ndarray, truth: np.ndarray) -> dict[str, float]:
-        return {"all": float((pred == truth).mean()), "two_feet": float((pred == truth)[two].mean()),
-                "three_or_four_feet": float((pred == truth)[~two].mean())}
+    def accuracy(pred: np.ndarray, truth: np.ndarray) -> dict[str, float | None]:
+        right = pred == truth
+        return {"all": float(right.mean()), "two_feet": float(right[two].mean()) if two.any() else None,
+                "three_or_four_feet": float(right[~two].mean()) if (~two).any() else None}
 
     record["test"] = {"states": int(len(y)), "feasible": float(y.mean()),
                       "reconstructions_feasible": float(y_rec.mean()),
@@ -326,10 +335,36 @@ def evaluate_predictor(run: str | os.PathLike, data: Any = None, config: Predict
         # the most feasible plans by the oracle, the least fooled among equals
         alpha = max(tried, key=lambda a: (round(tried[a]["success"], 3), -tried[a]["fooled"]))
         record["plans"][head_name] = {"alpha": alpha, "train": {str(a): r for a, r in tried.items()},
-                                      "test": plan_episodes(ctx, head_name, motion_head, x_te, c_te, alpha,
-                                                            config.steps)}
+                                      "test": {**plan_episodes(ctx, head_name, motion_head, x_te, c_te, alpha,
+                                                               config.steps), "episodes": int(len(x_te))}}
+    record["figure"] = str(plans_figure(record, run / "figures" / "predictor_plans.png"))
     write_json_atomic(run / RECORD_FILE, record)
     return record
+
+
+def plans_figure(record: dict[str, Any], path: Path) -> Path:
+    """The held-out plans of each form, step by step: the share the oracle calls feasible, and the share fooled
+    (the head says feasible, the oracle not). PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from latentctl.analysis.figures import save_figure
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    for name, plans in record["plans"].items():
+        curve = plans["test"]["by_step"]
+        label = f"{name} (alpha {plans['alpha']:g})"
+        axes[0].plot(curve["step"], 100 * np.array(curve["feasible"]), label=label)
+        axes[1].plot(curve["step"], 100 * np.array(curve["fooled"]), label=label)
+    axes[0].set(xlabel="AM step", ylabel="feasible by the oracle [%]", ylim=(0, 100))
+    axes[1].set(xlabel="AM step", ylabel="fooled: head feasible, oracle not [%]", ylim=(0, 100))
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"plans from {record['plans']['motion']['test']['episodes']} infeasible held-out states",
+                 fontsize=9)
+    return save_figure(fig, path)
 
 
 def format_predictor(record: dict[str, Any]) -> str:
@@ -343,8 +378,10 @@ def format_predictor(record: dict[str, Any]) -> str:
                          f"{p['alpha']:g}): feasible {100 * p['test']['success']:.1f} %")
             continue
         a, r = t["accuracy"][name], t["accuracy_on_reconstructions"][name]
-        lines.append(f"  {name:6s}: accuracy {100 * a['all']:.2f} % (two feet {100 * a['two_feet']:.2f}, three or four "
-                     f"{100 * a['three_or_four_feet']:.2f}); on reconstructions {100 * r['all']:.2f} %; plans (alpha "
+        parts = ", ".join(f"{label} {100 * a[k]:.2f}" for k, label in (("two_feet", "two feet"),
+                                                                       ("three_or_four_feet", "three or four"))
+                          if a[k] is not None)
+        lines.append(f"  {name:6s}: accuracy {100 * a['all']:.2f} % ({parts}); on reconstructions {100 * r['all']:.2f} %; plans (alpha "
                      f"{p['alpha']:g}): feasible {100 * p['test']['success']:.1f} %, fooled {100 * p['test']['fooled']:.1f} "
                      f"% at the end, {100 * p['test']['fooled_along']:.1f} % along")
     return "\n".join(lines)

@@ -128,6 +128,7 @@ class _Session:
 def _open(run: Path, data: str | os.PathLike | Dataset, config: RobustifyConfig) -> _Session:
     """The run, its dataset (the one it was trained on), and its head, seeded."""
     opened = open_run(run, data)
+    opened.require_static("robustify")
     info, dataset = opened.info, opened.dataset
     if info.get("dataset", {}).get("fingerprint") != dataset.fingerprint:
         raise ValueError(f"the run was trained on another dataset (fingerprint {info.get('dataset', {}).get('fingerprint')}, "

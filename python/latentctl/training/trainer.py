@@ -32,7 +32,7 @@ class TrainConfig:
     model: str = "latent"          #: 'latent' or 'input'
     forces: str = "star"           #: force source in x: 'star', 'bal', 'none'
     locomotion: bool = False       #: append the CoM to x
-    motion: bool | None = None     #: append the motion v, a to x; None: for a dynamic dataset
+    motion: bool | None = None     #: append the motion v, a to x; None: for states along gaits (--preset gait)
     beta: float | None = None      #: KL weight; None: 1e-3 (an accurate decoder), 0.3 for the locomotion variant
     beta_warmup: int = 0           #: epochs of linear beta annealing from 0 (0 = none)
     mu1: float = 1.0               #: stability BCE weight
@@ -46,7 +46,9 @@ class TrainConfig:
     device: str = "cpu"            #: torch device: 'cpu' or 'cuda'
     threads: int = 0               #: torch CPU threads (0 = torch's default)
     max_train_states: int | None = None  #: subsample the training split (quick runs)
-    pose_head: bool | None = None  #: fit the pose head after the VAE; None: for latent models without locomotion
+    #: fit the pose head after the VAE; None: for latent models without locomotion (never for a model of motion: its
+    #: head on the decoded motion is `latentctl predictor`'s)
+    pose_head: bool | None = None
     oracle_rounds: int = 3         #: at most this many oracle-in-the-loop rounds (pose head, or input classifier)
     mining_episodes: int = 2000    #: AM episodes per oracle round
 
@@ -128,10 +130,12 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
     if config.threads:
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    if config.motion is None:
-        from dataclasses import replace
+    from dataclasses import replace
 
-        config = replace(config, motion=dataset.dynamic)
+    if config.motion is None:
+        config = replace(config, motion=dataset.gaits)
+    if config.motion:
+        config = replace(config, pose_head=False)
     arrays = dataset.arrays("train", forces=config.forces, locomotion=config.locomotion, motion=config.motion)
     rng = np.random.default_rng(config.seed)
     order = rng.permutation(len(arrays["x"]))
