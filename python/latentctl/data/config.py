@@ -255,7 +255,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     # states along the reference controller's trots and fast crawls in MuJoCo, their motion perturbed within the
     # dynamic preset's bounds; the motors' whole effort (the controller's limit; ANYmal B: 80 N m), not half
     # patch_radius: 5 mm of ANYmal's rubber foot resist the moment about a trot's diagonal (latentctl.support_line)
-    "gait": {"motion_source": "gaits", "torque_limit": 80.0, "patch_radius": 0.005, "base_velocity": 1.0, "base_acceleration": 3.0,
+    # shards of 500 states, each one 3 s run (2.5 s of states at 200 Hz): 176 runs, the held-out fifth whole ones
+    "gait": {"motion_source": "gaits", "shard_size": 500, "gait_seconds": 3.0, "torque_limit": 80.0,
+             "patch_radius": 0.005, "base_velocity": 1.0, "base_acceleration": 3.0,
              "base_angular_acceleration": 6.0, "joint_velocity": 5.0, "joint_acceleration": 30.0},
 }
 
