@@ -160,6 +160,9 @@ def _fit(head: MotionHead, features: torch.Tensor, labels: torch.Tensor, config:
             best = {"val_loss": val_loss, "val_accuracy": accuracy,
                     "state": {k: v.clone() for k, v in head.state_dict().items()}}
     bar.close()
+    if "state" not in best:
+        raise ValueError(f"the motion head's fit ({desc}) never reached a finite validation loss: lower --lr "
+                         f"(now {config.lr:g})")
     head.load_state_dict(best.pop("state"))
     return {**best, "rows": int(len(features))}
 
