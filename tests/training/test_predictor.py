@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 
 pytest.importorskip("mujoco", reason="the gait preset simulates in MuJoCo (the [sim] extra)")

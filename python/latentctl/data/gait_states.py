@@ -36,7 +36,6 @@ from typing import Any
 
 import numpy as np
 
-import latentctl
 from latentctl.constants import RATE_HZ
 from latentctl.data.config import GenerationConfig
 
