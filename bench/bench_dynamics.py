@@ -185,7 +185,8 @@ def test_check_dynamic_with_patches(benchmark, anymal_b, dynamic_states, moving_
 def test_motion_head(benchmark, anymal_b, dynamic_states, moving_contacts, gradient):
     import torch
 
-    from latentctl.models.motion_head import MotionHead, motion_features
+    from latentctl.models.motion_head import MotionHead
+    from latentctl.planning.dynamics import motion_features
 
     q, v, a = (torch.tensor(x, requires_grad=gradient) for x in dynamic_states)
     g = torch.tensor(np.tile([0.0, 0.0, -9.81], (len(q), 1)))

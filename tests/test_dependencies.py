@@ -23,7 +23,7 @@ PACKAGE = Path(latentctl.__file__).parent
 
 #: Shared vocabulary every part may use: the core, robots, gravity and rate, the gait, x's layout, workspaces
 FOUNDATION = {"latentctl", "_core", "constants", "fieldtypes", "robots", "collision", "io", "gait", "layout",
-              "workspace", "cluster"}
+              "workspace", "cluster", "support_line"}
 
 #: part -> the parts it may import (besides itself and FOUNDATION)
 ALLOWED: dict[str, set[str]] = {

@@ -17,7 +17,7 @@ import json  # noqa: E402
 
 from latentctl.data import generate, make_config  # noqa: E402
 from latentctl.data.config import GAIT_FIELDS  # noqa: E402
-from latentctl.data.gait_states import GaitStateSampler, contact_code  # noqa: E402
+from latentctl.experiments.gait_states import GaitStateSampler, contact_code, generate_gait_states  # noqa: E402
 from latentctl.support_line import check_dynamic  # noqa: E402
 
 SMALL = dict(n=400, shard_size=200, gait_seconds=2.0)
@@ -44,7 +44,7 @@ def test_a_simulated_trot_is_feasible_with_patches_and_not_with_point_feet():
 
 
 def test_gait_dataset_columns_labels_and_reproducibility(tmp_path):
-    ds = generate(make_config("gait", **SMALL), tmp_path / "g", workers=1, progress=False)
+    ds = generate_gait_states(make_config("gait", **SMALL), tmp_path / "g", workers=1, progress=False)
     assert ds.gaits and ds.dynamic and not ds.terrain
     c = ds.columns()
     np.testing.assert_array_equal(c["stance"], contact_code(c["contacts"]))
@@ -60,7 +60,9 @@ def test_gait_dataset_columns_labels_and_reproducibility(tmp_path):
     assert (per_shard.all(axis=1) | ~per_shard.any(axis=1)).all() and per_shard.any() and not per_shard.all()
     runs = [json.loads(pq.read_schema(p).metadata[b"latentctl"])["run"] for p in sorted(ds.path.glob("shard-*.parquet"))]
     assert all(r["gait"] in ("trot", "crawl") for r in runs)
-    again = generate(make_config("gait", **SMALL), tmp_path / "g2", workers=1, progress=False)
+    again = generate_gait_states(make_config("gait", **SMALL), tmp_path / "g2", workers=1, progress=False)
+    with pytest.raises(ValueError, match="simulated by the gait controller"):
+        generate(make_config("gait", **SMALL), tmp_path / "g3", workers=1, progress=False)
     assert _bytes(again.path) == _bytes(ds.path)
     # the other presets' datasets keep their fingerprints: none of the gait fields enters them
     for preset in ("paper", "dynamic"):

@@ -9,7 +9,8 @@ import pytest
 import torch
 
 import latentctl
-from latentctl.models.motion_head import MOTION_FEATURES, MotionHead, inverse_dynamics, motion_features
+from latentctl.models.motion_head import MOTION_FEATURES, MotionHead
+from latentctl.planning.dynamics import inverse_dynamics, motion_features
 from latentctl.support_line import project_line_motion
 
 

@@ -11,7 +11,8 @@ import pytest
 
 pytest.importorskip("mujoco", reason="the gait preset simulates in MuJoCo (the [sim] extra)")
 
-from latentctl.data import generate, make_config  # noqa: E402
+from latentctl.data import make_config  # noqa: E402
+from latentctl.experiments.gait_states import generate_gait_states  # noqa: E402
 from latentctl.layout import x_layout  # noqa: E402
 from latentctl.training import TrainConfig, train  # noqa: E402
 from latentctl.training.predictor import HEAD_FILE, PredictorConfig, evaluate_predictor, format_predictor  # noqa: E402
@@ -20,8 +21,8 @@ from latentctl.training.predictor import HEAD_FILE, PredictorConfig, evaluate_pr
 @pytest.fixture(scope="module")
 def motion_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("predictor")
-    data = generate(make_config("gait", n=800, shard_size=400, gait_seconds=2.0), root / "data", workers=1,
-                    progress=False)
+    data = generate_gait_states(make_config("gait", n=800, shard_size=400, gait_seconds=2.0), root / "data",
+                                workers=1, progress=False)
     summary = train(data, root / "run", TrainConfig(forces="none", locomotion=True, beta=1e-3, epochs=30, patience=30, threads=1),
                     progress=False)
     return data, root / "run", summary
@@ -53,7 +54,9 @@ def test_predictor_compares_the_three_forms(motion_run):
         if name == "oracle":          # judged by its own labels: never fooled
             assert p["fooled"] == 0.0 and p["fooled_along"] == 0.0
     assert len(record["fit"]["fits"]) == 2 and record["fit"]["rounds_mined"]
-    assert "motion" in format_predictor(record) and (run / "figures" / "predictor_plans.png").is_file()
+    from latentctl.analysis.figures import plans_figure
+
+    assert "motion" in format_predictor(record) and plans_figure(record, run / "plans.png").is_file()
     curve = record["plans"]["motion"]["test"]["by_step"]
     assert curve["step"] == [0, 10, 20] and curve["fooled"][-1] == record["plans"]["motion"]["test"]["fooled"]
     # the fitted head is reused unless asked to refit

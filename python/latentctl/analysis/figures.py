@@ -87,3 +87,27 @@ def latent_figures(run: str | os.PathLike, data, points: int = 2000, seed: int =
     ax.legend()
     var_path = save_figure(fig, figdir / "posterior_variance.png")
     return [kpca_path, var_path]
+
+
+def plans_figure(record: dict, path: Path) -> Path:
+    """The held-out plans of each form of a dynamic constraint predictor's record (training.predictor,
+    RUN/predictor.json), step by step: the share the oracle calls feasible, and the share fooled
+    (the head says feasible, the oracle not). PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    for name, plans in record["plans"].items():
+        curve = plans["test"]["by_step"]
+        label = f"{name} (alpha {plans['alpha']:g})"
+        axes[0].plot(curve["step"], 100 * np.array(curve["feasible"]), label=label)
+        axes[1].plot(curve["step"], 100 * np.array(curve["fooled"]), label=label)
+    axes[0].set(xlabel="AM step", ylabel="feasible by the oracle [%]", ylim=(0, 100))
+    axes[1].set(xlabel="AM step", ylabel="fooled: head feasible, oracle not [%]", ylim=(0, 100))
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"plans from {record['plans']['motion']['test']['episodes']} infeasible held-out states",
+                 fontsize=9)
+    return save_figure(fig, path)

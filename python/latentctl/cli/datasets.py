@@ -70,7 +70,11 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         except json.JSONDecodeError:
             overrides[key.strip()] = value
     config = make_config(args.preset, args.config, **overrides)
-    dataset = generate(config, args.out, workers=args.workers, progress=not args.quiet, scheduler=args.scheduler)
+    sampler = None
+    if config.motion_source == "gaits":   # states along the gait controller's runs, simulated in MuJoCo
+        from latentctl.experiments.gait_states import GaitStateSampler as sampler
+    dataset = generate(config, args.out, workers=args.workers, progress=not args.quiet, scheduler=args.scheduler,
+                       sampler=sampler)
     print(f"dataset in {args.out} (preset {config.preset}, robot {config.robot}, seed {config.seed})")
     print(format_summary(summarise(dataset)))
     return 0

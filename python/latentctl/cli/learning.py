@@ -142,7 +142,11 @@ def _cmd_predictor(args: argparse.Namespace) -> int:
     record = evaluate_predictor(args.run, args.data, config_from_args(PredictorConfig, args), progress=not args.quiet,
                                 refit=args.refit)
     print(format_predictor(record))
-    print(f"figure: {record['figure']}")
+    from pathlib import Path
+
+    from latentctl.analysis.figures import plans_figure
+
+    print(f"figure: {plans_figure(record, Path(args.run) / 'figures' / 'predictor_plans.png')}")
     return 0
 
 

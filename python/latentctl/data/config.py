@@ -50,7 +50,7 @@ class GenerationConfig:
     base_angular_acceleration: float = 0.0  #: dynamic: base angular acceleration bound [rad/s^2]
     joint_velocity: float = 0.0             #: dynamic: joint rate bound [rad/s]
     joint_acceleration: float = 0.0         #: dynamic: joint acceleration bound [rad/s^2]
-    # states along the reference controller's gaits (the `gait` preset; latentctl.data.gait_states): the bounds
+    # states along the reference controller's gaits (the `gait` preset; latentctl.experiments.gait_states): the bounds
     # above perturb their motion
     motion_source: str = "sampler"          #: "sampler" (poses drawn, motions uniform) or "gaits" (simulated runs)
     gait_seconds: float = 4.0               #: gaits: each shard's run [s]

@@ -250,12 +250,12 @@ class Dataset:
 
     @property
     def gaits(self) -> bool:
-        """States along the reference controller's gaits (data.gait_states): `stance` is the contact set's code."""
+        """States along the reference controller's gaits (experiments.gait_states): `stance` is the contact set's code."""
         return self.config.get("motion_source") == "gaits"
 
     def stance_patterns(self) -> np.ndarray:
         """(K, 4) the stance labels stance k has: the crawl's eight (one-/two-hot), or for states along gaits the
-        contact flags of each of the 16 contact sets (stance = its code, data.gait_states.contact_code)."""
+        contact flags of each of the 16 contact sets (stance = its code, experiments.gait_states.contact_code)."""
         if self.gaits:
             return ((np.arange(16)[:, None] >> np.arange(4)) & 1).astype(np.float32)
         return self.gait.stance_labels(np.arange(self.gait.num_stances)).astype(np.float32)

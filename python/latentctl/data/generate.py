@@ -229,22 +229,17 @@ class ShardSampler:
 
 _SAMPLER: tuple[str, Any] | None = None  # (fingerprint, sampler) last used in this process
 
-
-def make_sampler(config: GenerationConfig) -> Any:
-    """The shard sampler of `config`'s source of states: the sampler of poses, or the gait controller's runs."""
-    if config.motion_source == "gaits":
-        from latentctl.data.gait_states import GaitStateSampler
-
-        return GaitStateSampler(config)
-    return ShardSampler(config)
+#: A shard sampler's factory: config -> an object with sample(shard) -> (columns, rejections) (ShardSampler's)
+SamplerFactory = Callable[[GenerationConfig], Any]
 
 
-def _shard_task(config_dict: dict[str, Any], shard: int, out: str, fp: str) -> tuple[int, dict[str, int]]:
+def _shard_task(config_dict: dict[str, Any], shard: int, out: str, fp: str,
+                sampler: SamplerFactory | None = None) -> tuple[int, dict[str, int]]:
     """One shard, inline or on a cluster worker; the sampler (robot, oracle, collision model) is built once per
-    process and dataset."""
+    process and dataset, by `sampler` (default ShardSampler; pickled by reference to a cluster's workers)."""
     global _SAMPLER
     if _SAMPLER is None or _SAMPLER[0] != fp:
-        _SAMPLER = (fp, make_sampler(GenerationConfig.from_dict(config_dict)))
+        _SAMPLER = (fp, (sampler or ShardSampler)(GenerationConfig.from_dict(config_dict)))
     return _produce(_SAMPLER[1], shard, Path(out), fp)
 
 
@@ -283,23 +278,29 @@ def _exclusive(out: Path) -> Iterator[None]:
 
 
 def generate(config: GenerationConfig, out: str | Path, workers: int = 1, progress: bool = True,
-             log: Callable[[str], None] = print, scheduler: str | None = None) -> Dataset:
+             log: Callable[[str], None] = print, scheduler: str | None = None,
+             sampler: SamplerFactory | None = None) -> Dataset:
     """Generate (or finish) the dataset of `config` in directory `out`; returns it, validated.
 
     workers = 1 runs in this process (the core's threads label each batch); workers > 1 runs the shards on a
     local Dask cluster of that many processes on 127.0.0.1; `scheduler` sends them to a running Dask cluster
     (latentctl.cluster.map_tasks). The same seed gives byte-identical shards whatever the workers.
+    `sampler` makes each process's shard sampler (default ShardSampler, the sampled poses); states along gaits
+    are simulated by latentctl.experiments.gait_states.GaitStateSampler (`generate_gait_states`).
     Raises ValueError when `out` holds a dataset made with other parameters or another robot, when another
     `generate` is writing `out`, or when shards fail on a cluster after their retries (named in the message).
     """
+    if config.motion_source == "gaits" and sampler is None:
+        raise ValueError("states along gaits are simulated by the gait controller: generate them with "
+                         "latentctl.experiments.gait_states.generate_gait_states (as `latentctl generate` does)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with _exclusive(out):
-        return _generate(config, out, workers, progress, log, scheduler)
+        return _generate(config, out, workers, progress, log, scheduler, sampler)
 
 
 def _generate(config: GenerationConfig, out: Path, workers: int, progress: bool, log: Callable[[str], None],
-              scheduler: str | None) -> Dataset:
+              scheduler: str | None, sampler: SamplerFactory | None) -> Dataset:
     robot = latentctl.load_robot(**config.robot_spec())
     robot_meta = robot_description(robot)
     fp = fingerprint(config.to_dict(), robot_meta)
@@ -337,7 +338,7 @@ def _generate(config: GenerationConfig, out: Path, workers: int, progress: bool,
     bar = _progress_bar(config.n, done_states, progress)
     t0 = time.perf_counter()
     try:
-        cluster_address = map_tasks(_shard_task, [(config.to_dict(), k, str(out), fp) for k in todo],
+        cluster_address = map_tasks(_shard_task, [(config.to_dict(), k, str(out), fp, sampler) for k in todo],
                                     [shard_name(k) for k in todo], what="shard", workers=workers, scheduler=scheduler,
                                     on_done=lambda i, result: bar.update(dataset.shard_rows(todo[i])))
     finally:

@@ -29,7 +29,7 @@ def summarise(dataset: Dataset) -> dict[str, Any]:
     decided = stable != polygon
     per_stance = []
     gait = dataset.gait
-    if dataset.config.get("motion_source") == "gaits":   # stance: the contact set's code (data.gait_states)
+    if dataset.config.get("motion_source") == "gaits":   # stance: the contact set's code (experiments.gait_states)
         rows = [(int(s), [f for f in range(4) if not (int(s) >> f) & 1]) for s in np.unique(cols["stance"])]
     else:
         rows = [(s, list(gait.swing_feet(s))) for s in range(gait.num_stances)]

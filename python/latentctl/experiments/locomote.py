@@ -116,8 +116,8 @@ def check_states(result: SimulationResult, controller: GaitController, robot: la
     and ANYmal B's 5 mm contact patches (scaled). Impacts (a joint accelerating beyond 300 rad/s², the base's
     rotation beyond 60 rad/s²: touch-down spikes of MuJoCo's soft contacts, no rigid-contact model's) are counted
     apart; the samples while a push acts are left out (its force is not the feet's). Returns the fractions
-    feasible, of all such states and on two feet (data.gait_states.kept_samples)."""
-    from latentctl.data.gait_states import kept_samples
+    feasible, of all such states and on two feet (experiments.gait_states.kept_samples)."""
+    from latentctl.experiments.gait_states import kept_samples
     from latentctl.robots import relative_size
     from latentctl.support_line import check_dynamic
 

@@ -31,7 +31,8 @@ import torch.nn.functional as F
 
 from latentctl.io import atomic_path, write_json_atomic
 from latentctl.layout import layout_slices, x_layout
-from latentctl.models.motion_head import MotionHead, motion_features
+from latentctl.models.motion_head import MotionHead
+from latentctl.planning.dynamics import motion_features
 from latentctl.support_line import check_dynamic
 
 HEAD_FILE = "motion_head.pt"
@@ -100,7 +101,7 @@ class _Context:
         """The oracle's depth [N] (B,) of motions x (B, d) with patches (support_line.check_dynamic), differentiable
         in x: the projection's couple through the line moment (M⁻¹ held at its value), the LP's depth by its
         exact gradient (planning.oracle_grad), on a line the lower of that and the patch's slack (ρ|F| − |m|) / ρ."""
-        from latentctl.models.motion_head import inverse_dynamics, line_moment
+        from latentctl.planning.dynamics import inverse_dynamics, line_moment
         from latentctl.planning.kinematics import feet
         from latentctl.planning.oracle_grad import oracle_quantity
 
@@ -340,34 +341,8 @@ def evaluate_predictor(run: str | os.PathLike, data: Any = None, config: Predict
         record["plans"][head_name] = {"alpha": alpha, "train": {str(a): r for a, r in tried.items()},
                                       "test": {**plan_episodes(ctx, head_name, motion_head, x_te, c_te, alpha,
                                                                config.steps), "episodes": int(len(x_te))}}
-    record["figure"] = str(plans_figure(record, run / "figures" / "predictor_plans.png"))
     write_json_atomic(run / RECORD_FILE, record)
     return record
-
-
-def plans_figure(record: dict[str, Any], path: Path) -> Path:
-    """The held-out plans of each form, step by step: the share the oracle calls feasible, and the share fooled
-    (the head says feasible, the oracle not). PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from latentctl.analysis.figures import save_figure
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
-    for name, plans in record["plans"].items():
-        curve = plans["test"]["by_step"]
-        label = f"{name} (alpha {plans['alpha']:g})"
-        axes[0].plot(curve["step"], 100 * np.array(curve["feasible"]), label=label)
-        axes[1].plot(curve["step"], 100 * np.array(curve["fooled"]), label=label)
-    axes[0].set(xlabel="AM step", ylabel="feasible by the oracle [%]", ylim=(0, 100))
-    axes[1].set(xlabel="AM step", ylabel="fooled: head feasible, oracle not [%]", ylim=(0, 100))
-    axes[0].legend(fontsize=8)
-    fig.suptitle(f"plans from {record['plans']['motion']['test']['episodes']} infeasible held-out states",
-                 fontsize=9)
-    return save_figure(fig, path)
 
 
 def format_predictor(record: dict[str, Any]) -> str:

@@ -1,5 +1,7 @@
 """States along dynamic gaits (`latentctl generate --preset gait`): the reference controller's own runs in MuJoCo,
 and perturbations of their motion around them, labelled by the dynamic oracle (docs/dataset.md#states-along-gaits).
+It composes the plant (latentctl.sim) with the dataset's labelling (latentctl.data), which know nothing of each
+other: `generate_gait_states` is latentctl.data.generate with this module's shard sampler.
 
 Shard k draws from ``SeedSequence([seed, k])``, as every shard does, and simulates one run of the gait controller
 (latentctl.sim.locomotion.GaitController, the plant of latentctl.sim.mujoco_sim):
@@ -32,12 +34,14 @@ states may differ in their last bits (and a label on the boundary with them).
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from latentctl.constants import RATE_HZ
 from latentctl.data.config import GenerationConfig
+from latentctl.data.dataset import Dataset
 
 #: [s] the states after this much of the gait (the command's ramp has begun, the settling's transient is gone)
 WARMUP = 0.5
@@ -168,3 +172,15 @@ class GaitStateSampler:
         columns = self.labeller.label_states(rows, indices, stance=contact_code(rows["contacts"]),
                                              stance_label=rows["contacts"].astype(np.float32))
         return columns, dict.fromkeys(REJECTION_REASONS, 0)
+
+
+def generate_gait_states(config: GenerationConfig, out: str | Path, workers: int = 1, progress: bool = True,
+                         scheduler: str | None = None) -> Dataset:
+    """Generate (or finish) the dataset of a gait config (motion_source 'gaits', e.g. make_config('gait')) in
+    `out`: latentctl.data.generate with GaitStateSampler (same seeds, shards, resume and checks)."""
+    from latentctl.data.generate import generate
+
+    if config.motion_source != "gaits":
+        raise ValueError(f"generate_gait_states: a config of states along gaits (motion_source 'gaits') expected, "
+                         f"got motion_source '{config.motion_source}'")
+    return generate(config, out, workers=workers, progress=progress, scheduler=scheduler, sampler=GaitStateSampler)
