@@ -8,6 +8,7 @@ import os
 # without a GPU or display) unless the user chose another.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from latentctl.sim.mujoco_sim import Push, Simulation, SimulationResult, load_model
+from latentctl.sim.model import load_model
+from latentctl.sim.mujoco_sim import Push, Simulation, SimulationResult
 
 __all__ = ["Push", "Simulation", "SimulationResult", "load_model"]
