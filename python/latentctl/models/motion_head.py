@@ -1,6 +1,6 @@
 """The motion head: a dynamic-feasibility head that reads a decoded motion through the robot's kinematics and
 dynamics (the paper's "dynamic constraint predictor", in the form that cannot be moved by latent directions that
-leave the motion unchanged; docs/dynamics.md#the-dynamic-constraint-predictor).
+leave the motion unchanged; docs/predictor.md).
 
 The paper's head reads the latent z. This one is the same small network (three layers of 64, ELU) on features of
 the motion itself (latentctl.planning.dynamics.motion_features), computed by the C++ core and differentiable

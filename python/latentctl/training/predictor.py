@@ -1,5 +1,5 @@
 """The dynamic constraint predictor (`latentctl predictor RUN`): the paper's last sentence, in three forms compared
-on one dataset of moving states (docs/dynamics.md#the-dynamic-constraint-predictor):
+on one dataset of moving states (docs/predictor.md):
 
 - **latent**: the paper's stability head on z, trained with the VAE on x = [q, feet, g_b, CoM, v, a] labelled by
   the dynamic oracle (`latentctl train` on a dynamic dataset);
