@@ -55,12 +55,14 @@ JOINT_IMPACT = 300.0
 BASE_IMPACT = 60.0
 
 
-def kept_samples(motion: dict[str, np.ndarray], fall_time: float | None, pushes: Any = ()) -> np.ndarray:
+def kept_samples(motion: dict[str, np.ndarray], fall_time: float | None, pushes: Any = (),
+                 impacts: bool = False) -> np.ndarray:
     """(T,) bool: the samples of a simulated gait (SimulationResult.motion) that are its states: after WARMUP,
-    before any fall (BEFORE_FALL), no impact, no push acting (`pushes`: latentctl.sim.mujoco_sim.Push)."""
+    before any fall (BEFORE_FALL), no push acting (`pushes`: latentctl.sim.mujoco_sim.Push) and, unless
+    `impacts`, no impact."""
     t, a = motion["time"], motion["a"]
     end = fall_time - BEFORE_FALL if fall_time is not None else np.inf
-    smooth = (np.abs(a[:, 6:]).max(axis=1) <= JOINT_IMPACT) & (np.abs(a[:, 3:6]).max(axis=1) <= BASE_IMPACT)
+    smooth = impacts | ((np.abs(a[:, 6:]).max(axis=1) <= JOINT_IMPACT) & (np.abs(a[:, 3:6]).max(axis=1) <= BASE_IMPACT))
     pushed = np.zeros(len(t), dtype=bool)
     for p in pushes:
         pushed |= (t >= p.time) & (t < p.time + p.duration)

@@ -104,26 +104,24 @@ def check_plans(controller: GaitController, robot: latentctl.Robot, friction: fl
             "median_depth_N": float(np.median(res["depth"])) if keep.any() else float("nan")}
 
 
-#: [m] ANYmal B's contact patch (the gait dataset's: data.config.PRESETS["gait"]), scaled with the standing height
-PATCH_RADIUS = 0.005
-
-
 def check_states(result: SimulationResult, controller: GaitController, robot: latentctl.Robot,
                  friction: float, pushes: Sequence[Push] = ()) -> dict[str, Any]:
     """The simulated robot's own states by the dynamic oracle (latentctl.support_line.check_dynamic): every 200 Hz
     sample of the gait after its first half second (and before any fall) with the acceleration MuJoCo
     integrated from it, on the gait's scheduled contacts, with the motors' effort limits, the MPC's μ and pyramid
-    and ANYmal B's 5 mm contact patches (scaled). Impacts (a joint accelerating beyond 300 rad/s², the base's
+    and the gait dataset's contact patches (PRESETS["gait"]: ANYmal B's 5 mm, scaled with the standing height). Impacts (a joint accelerating beyond 300 rad/s², the base's
     rotation beyond 60 rad/s²: touch-down spikes of MuJoCo's soft contacts, no rigid-contact model's) are counted
     apart; the samples while a push acts are left out (its force is not the feet's). Returns the fractions
     feasible, of all such states and on two feet (experiments.gait_states.kept_samples)."""
+    from latentctl.data.config import PRESETS
     from latentctl.experiments.gait_states import kept_samples
     from latentctl.robots import relative_size
     from latentctl.support_line import check_dynamic
 
     m = result.motion
-    rows = kept_samples(m, result.fall_time if result.fell else None, pushes)
-    keep = kept_samples({**m, "a": np.zeros_like(m["a"])}, result.fall_time if result.fell else None, pushes)
+    fall = result.fall_time if result.fell else None
+    rows = kept_samples(m, fall, pushes)
+    keep = kept_samples(m, fall, pushes, impacts=True)
     impact = keep & ~rows
     if not rows.any():
         return {"states": 0, "feasible": float("nan"), "two_feet_feasible": float("nan"),
@@ -132,7 +130,7 @@ def check_states(result: SimulationResult, controller: GaitController, robot: la
     oracle = latentctl.StabilityOracle(robot, friction=friction, torque_limit=np.minimum(robot.effort_limits, 1e6),
                                        cone_edges=controller.config.mpc.cone_edges)
     res = check_dynamic(oracle, robot, m["q"][rows], m["g_b"][rows], contacts, m["v"][rows], m["a"][rows],
-                        PATCH_RADIUS * relative_size(robot)["z"], forces=False, depth=False)
+                        PRESETS["gait"]["patch_radius"] * relative_size(robot)["z"], forces=False, depth=False)
     two = contacts.sum(axis=1) == 2
     return {"states": int(rows.sum()), "feasible": float(res["stable"].mean()),
             "two_feet_feasible": float(res["stable"][two].mean()) if two.any() else None,

@@ -309,9 +309,6 @@ def evaluate_predictor(run: str | os.PathLike, data: Any = None, config: Predict
         latent = ctx.model.predict(z_mu)[0].numpy() > 0
         motion = motion_head(_batched_features(ctx, x, contacts)).numpy() > 0
         motion_rec = motion_head(_batched_features(ctx, x_rec, contacts)).numpy() > 0
-    t0 = time.perf_counter()
-    ctx.label(x[:500], contacts[:500])
-    oracle_us = 1e6 * (time.perf_counter() - t0) / min(500, len(x))
     two = contacts.sum(axis=1) == 2
 
     def accuracy(pred: np.ndarray, truth: np.ndarray) -> dict[str, float | None]:
@@ -324,8 +321,7 @@ def evaluate_predictor(run: str | os.PathLike, data: Any = None, config: Predict
                       "reconstructions_label_agreement": float((y_rec == y).mean()),
                       "accuracy": {"latent": accuracy(latent, y), "motion": accuracy(motion, y)},
                       "accuracy_on_reconstructions": {"latent": accuracy(latent, y_rec),
-                                                      "motion": accuracy(motion_rec, y_rec)},
-                      "oracle_us_per_state": oracle_us}
+                                                      "motion": accuracy(motion_rec, y_rec)}}
     # plans: step sizes chosen on the training split, then the test split once
     record["plans"] = {}
     x_tr, c_tr = _infeasible(ctx, "train", config.episodes, config.seed)
@@ -348,11 +344,11 @@ def evaluate_predictor(run: str | os.PathLike, data: Any = None, config: Predict
 def format_predictor(record: dict[str, Any]) -> str:
     t = record["test"]
     lines = [f"dynamic constraint predictor of {record['run']} on {t['states']} held-out states "
-             f"({100 * t['feasible']:.1f} % feasible; oracle {t['oracle_us_per_state']:.0f} µs a state)"]
+             f"({100 * t['feasible']:.1f} % feasible)"]
     for name in ("latent", "motion", "oracle"):
         p = record["plans"][name]
         if name == "oracle":
-            lines.append(f"  oracle: exact (the labels), {t['oracle_us_per_state']:.0f} µs a state; plans (alpha "
+            lines.append(f"  oracle: exact (the labels); plans (alpha "
                          f"{p['alpha']:g}): feasible {100 * p['test']['success']:.1f} %")
             continue
         a, r = t["accuracy"][name], t["accuracy_on_reconstructions"][name]

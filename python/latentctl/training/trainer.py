@@ -12,7 +12,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -130,8 +130,6 @@ def train(data: str | os.PathLike | Dataset, out: str | os.PathLike, config: Tra
     if config.threads:
         torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    from dataclasses import replace
-
     if config.motion is None:
         config = replace(config, motion=dataset.gaits)
     if config.motion:
