@@ -16,6 +16,7 @@ import numpy as np
 import latentctl
 from latentctl.constants import G_WORLD, RATE_HZ
 from latentctl.io import write_json_atomic, write_npz_atomic
+from latentctl.control.reference import MotionReference
 from latentctl.planning.walk.contacts import contact_phases
 from latentctl.sim.locomotion import GaitController, LocomotionConfig
 from latentctl.sim.mujoco_sim import Push, Simulation, SimulationResult
@@ -140,12 +141,14 @@ def check_states(result: SimulationResult, controller: GaitController, robot: la
 def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig(), seconds: float = 20.0,
              friction: float = 0.5, terrain: Terrain = Terrain(), pushes: Sequence[Push] = (), payload: float = 0.0,
              out: str | Path | None = None, render: bool = True,
-             gif_seconds: tuple[float, float] | None = None) -> dict[str, Any]:
+             gif_seconds: tuple[float, float] | None = None, reference: MotionReference | None = None
+             ) -> dict[str, Any]:
     """Run the gait for `seconds` in MuJoCo (ground friction μ, terrain, pushes timed from the gait's start, a
-    payload [kg] on the base) and return the report; with `out`, write it (module docstring)."""
+    payload [kg] on the base) and return the report; with `out`, write it (module docstring). `reference`: a
+    planned cycle the controller follows instead of its command (latentctl.control.reference, docs/trot.md)."""
     if not (np.isfinite(seconds) and seconds > 0):
         raise ValueError(f"seconds must be positive, got {seconds}")
-    controller = GaitController(robot, config)
+    controller = GaitController(robot, config, reference)
     sim = Simulation(robot, friction=friction, payload=payload, terrain=terrain)
     T = int(round(seconds * RATE_HZ))
     from threadpoolctl import threadpool_limits
@@ -176,6 +179,7 @@ def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig
     from latentctl.data.generate import robot_description
 
     report = {"robot": robot_description(robot), "gait": dataclasses.asdict(controller.gait), "seconds": float(seconds),
+              "reference": "command" if reference is None else "plan",
               "friction": float(friction), "terrain": str(terrain), "payload_kg": float(payload),
               "config": dataclasses.asdict(config), "latentctl_version": latentctl.__version__, "metrics": metrics}
     if out is not None:

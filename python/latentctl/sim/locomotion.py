@@ -21,6 +21,7 @@ import numpy as np
 from latentctl import gait as gaits
 from latentctl.constants import G_WORLD
 from latentctl.control.mpc import STATE, CentroidalMPC, MPCConfig
+from latentctl.control.reference import MotionReference
 from latentctl.control.swing import foothold, swing_point, within_reach
 
 if TYPE_CHECKING:
@@ -96,11 +97,19 @@ def _rpy(R: np.ndarray) -> np.ndarray:
 class GaitController:
     """The controller of the module docstring for `robot` under `config`."""
 
-    def __init__(self, robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig()) -> None:
+    def __init__(self, robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig(),
+                 reference: MotionReference | None = None) -> None:
         from latentctl.robots import relative_size
         from latentctl.sim.controllers import pd_gains
 
         self.robot, self.config, self.gait = robot, config, config.make_gait()
+        if reference is not None:
+            t = np.arange(len(reference.contacts)) / reference.rate
+            if abs(reference.cycle - self.gait.cycle) > 1e-9 or not np.array_equal(reference.contacts,
+                                                                                   self.gait.contacts_at(t)):
+                raise ValueError(f"the reference's cycle ({reference.cycle:g} s) and contacts must be the gait's "
+                                 f"({self.gait})")
+        self.reference = reference
         M = robot.mass_matrix(robot.standing)
         mass = M[0, 0]
         mc = M[3:6, 0:3]                          # m [c]x: the base block of M is the composite inertia at the base
@@ -164,14 +173,35 @@ class GaitController:
         self.step_seconds: list[float] = []    # [s] each physics step's whole control (re-plans included)
 
     # --- the command and the schedule -----------------------------------------------------------------------
-    def _command(self, t: float, yaw: float) -> tuple[np.ndarray, float]:
-        """The world velocity command (3,) and yaw rate at gait time t (ramped)."""
+    def _ramp(self, t: float) -> float:
         c = self.config
-        k = min(1.0, t / c.ramp) if c.ramp > 0 else 1.0
+        return min(1.0, t / c.ramp) if c.ramp > 0 else 1.0
+
+    def _command(self, t: float, yaw: float) -> tuple[np.ndarray, float]:
+        """The world velocity command (3,) and yaw rate at gait time t (ramped): the config's, or the reference's
+        CoM velocity (horizontal) in the heading of `yaw`."""
+        c, k = self.config, self._ramp(t)
         heading = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
         v = np.zeros(3)
+        if self.reference is not None:
+            v[:2] = heading @ self.reference.velocity_at(t)[:2] * k
+            return v, float(self.reference.yaw_rate_at(t)) * k
         v[:2] = heading @ np.array([c.speed, c.lateral]) * k
         return v, c.yaw_rate * k
+
+    def _reference_horizon(self, t: float, yaw: float, N: int, dt: float) -> dict[str, np.ndarray]:
+        """The reference's velocities (N, 3) [m/s, world], CoM offsets from now (N, 3) [m], yaw rates (N,), heights
+        over the ground relative to the cycle's mean (N,) [m] and roll and pitch (N, 2) at the horizon's steps
+        t + k dt, k = 1..N (ramped as the command)."""
+        ref, k = self.reference, self._ramp(t)
+        times = t + dt * np.arange(1, N + 1)
+        Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+        velocity = ref.velocity_at(times) @ Rz.T * k
+        velocity[:, 2] = 0.0    # the height follows the reference's heights, not its vertical velocity
+        offsets = np.array([ref.displacement(t, s) for s in times]) @ Rz.T * k
+        offsets[:, 2] = 0.0
+        return {"velocity": velocity, "offsets": offsets, "yaw_rate": ref.yaw_rate_at(times) * k,
+                "height": (ref.height_at(times) - ref.height.mean()) * k, "attitude": ref.attitude_at(times) * k}
 
     def _contacts(self, t: float | np.ndarray) -> np.ndarray:
         return self.gait.contacts_at(t) if self.start is not None else np.ones(np.shape(t) + (4,), dtype=bool)
@@ -193,11 +223,18 @@ class GaitController:
             v_cmd = v_cmd + self.config.velocity_ki * self.velocity_error
         x0 = np.concatenate([s["rpy"], s["com"], s["omega"], s["com_velocity"]])
         ref = np.zeros((N, STATE))
-        ref[:, 2] = s["rpy"][2] + yaw_rate * dt * np.arange(1, N + 1)
-        ref[:, 3:6] = s["com"] + v_cmd * dt * np.arange(1, N + 1)[:, None]
+        yaw = s["rpy"][2]
+        planned = None
+        if self.reference is None:
+            ref[:, 2] = yaw + yaw_rate * dt * np.arange(1, N + 1)
+            ref[:, 3:6] = s["com"] + v_cmd * dt * np.arange(1, N + 1)[:, None]
+        else:   # the plan's velocities and path from here, plus the velocity integral's correction
+            planned = self._reference_horizon(t, yaw, N, dt)
+            correction = v_cmd - self._command(t, yaw)[0]
+            ref[:, 2] = yaw + np.cumsum(planned["yaw_rate"]) * dt
+            ref[:, 3:6] = s["com"] + planned["offsets"] + correction * dt * np.arange(1, N + 1)[:, None]
         # the ground plane through the feet's last stance positions: the body follows its slope and height
         a, b, c0 = self._ground_plane()
-        yaw = s["rpy"][2]
         along = a * np.cos(yaw) + b * np.sin(yaw)          # slope along the heading, and across it
         across = -a * np.sin(yaw) + b * np.cos(yaw)
         ref[:, 0], ref[:, 1] = np.arctan(across), -np.arctan(along)
@@ -207,6 +244,11 @@ class GaitController:
         self.mpc.set_normal(normal)
         ref[:, 8] = yaw_rate
         ref[:, 9:12] = v_cmd
+        if planned is not None:
+            ref[:, 0:2] += planned["attitude"]
+            ref[:, 5] += planned["height"]
+            ref[:, 8] = planned["yaw_rate"]
+            ref[:, 9:12] = planned["velocity"] + correction
         feet = np.repeat(s["feet"][None], N, axis=0)
         now = self._contacts(t)
         for i in range(4):   # a foot that lands within the horizon stands on its touch-down point
@@ -379,11 +421,28 @@ class GaitController:
         for i in np.flatnonzero(~contact & (phase < self.config.foothold_freeze)):
             remaining = (1.0 - phase[i]) * swing_time
             hip = s["base"] + s["R"] @ self.hips[i] + s["com_velocity"] * remaining
-            self.target[i] = foothold(hip, s["com_velocity"], v_cmd, stance_time, self.height)
+            if self.reference is None:
+                self.target[i] = foothold(hip, s["com_velocity"], v_cmd, stance_time, self.height)
+            else:
+                self.target[i] = self._planned_foothold(s, t, remaining, i, v_cmd)
             self.target[i] = within_reach(self.target[i], hip, s["rpy"][2], self.reach)
             a, b, c0 = self._ground_plane()
             # on the ground plane, a little below it: the foot lands on time
             self.target[i, 2] = a * self.target[i, 0] + b * self.target[i, 1] + c0 - TOUCHDOWN_DEPTH
+
+    def _planned_foothold(self, s: dict, t: float, remaining: float, foot: int, v_ref: np.ndarray) -> np.ndarray:
+        """Where the reference lands `foot` (3,) [m, world]: the measured CoM, the plan's CoM travel until the
+        touch-down `remaining` [s] from now and the plan's foot relative to the CoM there (both in the measured
+        heading; their change from the cycle's mean foot ramped as the command), plus the capture-point term
+        sqrt(h / g) (v - v_ref) (v_ref (3,) [m/s]: the reference's velocity now, world)."""
+        ref, k, yaw = self.reference, self._ramp(t), s["rpy"][2]
+        Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+        touchdown = t + remaining
+        mean_foot = ref.feet[:, foot].mean(axis=0)
+        offset = k * ref.displacement(t, touchdown) + mean_foot + k * (ref.foot_at(touchdown)[foot] - mean_foot)
+        out = s["com"] + Rz @ offset
+        out[:2] += np.sqrt(self.height / abs(G_WORLD[2])) * (s["com_velocity"][:2] - v_ref[:2])
+        return out
 
     def summary(self) -> dict[str, np.ndarray]:
         """The re-plans' log as arrays."""

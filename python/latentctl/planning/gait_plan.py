@@ -1,0 +1,258 @@
+"""A dynamic gait's cycle planned in latent space (docs/trot.md): the latent trajectory of a model of motion whose
+decoded states (q, g_b, v, a; x of `x_layout(..., motion=True)`) make one periodic cycle of the gait at a commanded
+velocity, every sample's dynamic feasibility held by the motion head and checked by the dynamic oracle.
+
+The plan is N = cycle * rate latents Z (N, k), periodic (sample N is sample 0). Each is decoded into the joint
+angles, gravity in the base frame, and the base and joint velocities and accelerations (the core's convention,
+base frame). The feet and CoM are the forward kinematics of the decoded angles (planning.kinematics). With Δ the
+periodic central difference over dt = 1 / rate, up = -g_b / |g_b|, c_i the gait's contact flags at the sample's
+time, the loss is the weighted sum of
+
+- command: the cycle's mean base velocity, horizontal (v_b less its part along up), against the command
+  (forward, lateral), its mean vertical velocity against 0 (a periodic height), its mean yaw rate (ω·up) against
+  the command;
+- slip: a stance foot at rest in the world, |v_b + ω_b × p_i + Δp_i|² [m²/s²] (base frame, p_i the foot);
+- ground: the stance feet on the ground, (h - (-p_i·up))² [m²], h the base's height over the ground (its vertical
+  velocity integrated, averaging the standing pose's);
+- clearance: a swing foot at least clearance · sin(π u) above the ground (u its swing phase), hinged [m²];
+- consistency: the decoded joint rates against Δq [rad²/s²], the decoded accelerations against Δv, and gravity's
+  direction against its rotation by ω (Δg_b = -ω × g_b) over |g|²: a decoded state's motion is the plan's;
+- level: the base's tilt, |up_xy|²;
+- feasible: the motion head's BCE against feasible (models.motion_head, on planning.dynamics.motion_features);
+- smooth: |z_(k+1) - z_k|² (latent units).
+
+Descended by Adam (the terms' scales differ by orders; plain gradient steps crawled on the slip term while the
+consistency terms diverged). With `iterations=0` the plan is the starting latents unchanged: the constant-latent
+ablation (a robot that trots in place when they encode standing).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Callable
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from latentctl.constants import G_WORLD
+from latentctl.layout import layout_slices, x_layout
+from latentctl.planning.dynamics import motion_features
+from latentctl.planning.kinematics import feet_and_com
+
+if TYPE_CHECKING:
+    import latentctl
+    from latentctl.gait import Gait
+    from latentctl.models import LatentModel
+    from latentctl.models.motion_head import MotionHead
+
+#: the loss terms, in the order they are reported
+TERMS = ("command", "slip", "ground", "clearance", "joint_rates", "accelerations", "attitude", "level", "feasible",
+         "smooth")
+
+
+@dataclass(frozen=True)
+class CyclePlanConfig:
+    """The command and the descent of one planned cycle (module docstring)."""
+
+    speed: float = 0.5            #: [m/s] forward command (the base's heading)
+    lateral: float = 0.0          #: [m/s]
+    yaw_rate: float = 0.0         #: [rad/s]
+    rate: float = 100.0           #: [Hz] samples of the plan
+    iterations: int = 800         #: Adam steps (0: the starting latents, the constant-latent ablation)
+    lr: float = 0.03              #: Adam's step size [latent units]
+    clearance: float = 0.08       #: [m] the swing foot's least height at mid-swing: ANYmal B's, scaled with the robot
+    #: each term's weight (TERMS); weights of the module docstring's units
+    weights: dict[str, float] = field(default_factory=lambda: {
+        "command": 10.0, "slip": 10.0, "ground": 100.0, "clearance": 100.0, "joint_rates": 0.01,
+        "accelerations": 1e-4, "attitude": 1.0, "level": 1.0, "feasible": 0.1, "smooth": 0.1})
+    seed: int = 0                 #: of the starting latents' jitter
+    jitter: float = 0.01          #: the starting latents' seeded noise (latent units): breaks the symmetry of a constant start
+
+    def __post_init__(self) -> None:
+        numbers = (self.speed, self.lateral, self.yaw_rate, self.rate, self.lr, self.clearance, self.jitter)
+        if not np.all(np.isfinite(numbers)):
+            raise ValueError(f"CyclePlanConfig: finite numbers expected, got {self}")
+        if not (self.rate > 0 and self.iterations >= 0 and self.lr > 0 and self.clearance >= 0 and self.jitter >= 0):
+            raise ValueError("CyclePlanConfig: rate > 0, iterations >= 0, lr > 0, clearance >= 0 and jitter >= 0 "
+                             "expected")
+        unknown = set(self.weights) - set(TERMS)
+        if unknown or any(not (np.isfinite(w) and w >= 0) for w in self.weights.values()):
+            raise ValueError(f"CyclePlanConfig.weights: nonnegative weights of {TERMS} expected, got {self.weights}")
+
+
+@dataclass
+class CyclePlan:
+    """One planned cycle: latents z (N, k) and their decoded motion, q (N, nq) [rad], g_b (N, 3) [m/s²], v and a
+    (N, 6 + nq) (the core's convention), the gait's contacts (N, 4) at t = k / rate; the loss terms' final values
+    and histories, the descent's time [s], and, when checked, the dynamic oracle's verdict per sample."""
+
+    z: np.ndarray
+    q: np.ndarray
+    g_b: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    contacts: np.ndarray
+    rate: float
+    losses: dict[str, float]
+    history: dict[str, list[float]]
+    seconds: float
+    head_feasible: np.ndarray | None = None
+    oracle_feasible: np.ndarray | None = None
+
+    def summary(self) -> dict[str, Any]:
+        """What a report records: the samples, the losses, the motion's mean velocity and the feasibility."""
+        up = -self.g_b / np.linalg.norm(self.g_b, axis=1, keepdims=True)
+        vb = self.v[:, :3]
+        horizontal = vb - up * np.sum(vb * up, axis=1, keepdims=True)
+        out: dict[str, Any] = {"samples": int(len(self.z)), "rate_hz": float(self.rate), "seconds": self.seconds,
+                               "losses": self.losses, "mean_velocity_m_s": horizontal.mean(axis=0).tolist()}
+        if self.head_feasible is not None:
+            out["head_feasible"] = float(np.mean(self.head_feasible))
+        if self.oracle_feasible is not None:
+            out["oracle_feasible"] = float(np.mean(self.oracle_feasible))
+        return out
+
+
+class CycleProblem:
+    """The loss of one cycle (module docstring) for a model of motion, its robot and motion head, the gait and the
+    command; `torque_limit` [N m] and `patch_radius` [m] are the dataset's (the motion head's features)."""
+
+    def __init__(self, model: "LatentModel", robot: "latentctl.Robot", gait: "Gait", config: CyclePlanConfig,
+                 motion_head: "MotionHead | None", torque_limit: float | np.ndarray, patch_radius: float,
+                 clearance_scale: float = 1.0) -> None:
+        if not model.config.motion:
+            raise ValueError("a gait's cycle is planned with a model of motion (x with v and a: train it on a gait "
+                             "dataset)")
+        if motion_head is None and config.weights.get("feasible", 0.0) > 0:
+            raise ValueError("the feasible term needs the run's motion head (latentctl predictor RUN); or weigh it 0")
+        self.model, self.robot, self.gait, self.config = model, robot, gait, config
+        self.head, self.torque_limit, self.patch = motion_head, torque_limit, float(patch_radius)
+        n = int(round(gait.cycle * config.rate))
+        if n < 8 or abs(n / config.rate - gait.cycle) > 1e-9:
+            raise ValueError(f"the gait's cycle {gait.cycle:g} s must be a whole number (>= 8) of the plan's samples "
+                             f"at {config.rate:g} Hz")
+        self.n, self.dt = n, 1.0 / config.rate
+        t = np.arange(n) * self.dt
+        self.contacts = gait.contacts_at(t)
+        self.swing_phase = torch.as_tensor(np.nan_to_num(gait.swing_phase(t / gait.cycle), nan=-1.0))
+        self.clearance = config.clearance * clearance_scale
+        self.slices = layout_slices(x_layout(model.config.forces, model.config.locomotion, True))
+        self.standing_height = float(-robot.foot_positions(robot.standing)[:, 2].mean())
+
+    def standing_latent(self) -> torch.Tensor:
+        """The encoding (mean) (k,) of the standing state at rest on flat ground, all feet down."""
+        r = self.robot
+        x = np.zeros(self.model.config.input_dim)
+        blocks = {"q": r.standing, "feet": r.foot_positions(r.standing).ravel(), "g_b": G_WORLD,
+                  "com": r.center_of_mass(r.standing)}
+        for name, s in self.slices.items():
+            if name in blocks:
+                x[s] = blocks[name]
+        with torch.no_grad():
+            return self.model.encode(torch.as_tensor(x, dtype=torch.float32)[None])[0][0]
+
+    def motion(self, z: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The decoded q, g_b, v, a (N, ...) of latents z (N, k), float64."""
+        x = self.model.decode(z).double()
+        return {k: x[:, self.slices[k]] for k in ("q", "g_b", "v", "a")}
+
+    def terms(self, z: torch.Tensor) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        """The loss terms (scalars, unweighted) and the outputs (the motion, the feet, the head's logits)."""
+        cfg, dt = self.config, self.dt
+        m = self.motion(z)
+        q, g_b, v, a = m["q"], m["g_b"], m["v"], m["a"]
+        feet, _ = feet_and_com(self.robot, q)
+        after, before = (lambda s: torch.roll(s, -1, 0)), (lambda s: torch.roll(s, 1, 0))
+        diff = lambda s: (after(s) - before(s)) / (2 * dt)       # periodic central difference
+        up = -g_b / torch.linalg.norm(g_b, dim=1, keepdim=True)
+        vb, wb = v[:, :3], v[:, 3:6]
+        c = torch.as_tensor(self.contacts, dtype=q.dtype)
+        foot_velocity = vb[:, None] + torch.linalg.cross(wb[:, None].expand_as(feet), feet) + diff(feet)
+        vertical = (vb * up).sum(1)
+        horizontal = vb - up * vertical[:, None]
+        height = torch.cumsum(vertical, 0) * dt
+        height = height - height.mean() + self.standing_height
+        depth = -(feet * up[:, None]).sum(2)                  # (N, 4) each foot below the base, along up
+        lift = height[:, None] - depth
+        swinging = self.swing_phase >= 0
+        profile = self.clearance * torch.sin(np.pi * self.swing_phase.clamp(min=0)).to(q.dtype)
+        command = ((horizontal[:, 0].mean() - cfg.speed) ** 2 + (horizontal[:, 1].mean() - cfg.lateral) ** 2
+                   + vertical.mean() ** 2 + ((wb * up).sum(1).mean() - cfg.yaw_rate) ** 2)
+        out = {**m, "feet": feet, "foot_velocity": foot_velocity, "height": height, "lift": lift}
+        terms = {
+            "command": command,
+            "slip": ((foot_velocity ** 2).sum(2) * c).sum(1).mean(),
+            "ground": (((depth - height[:, None]) ** 2) * c).sum(1).mean(),
+            "clearance": ((torch.relu(profile - lift) ** 2) * swinging).sum(1).mean(),
+            "joint_rates": ((v[:, 6:] - diff(q)) ** 2).sum(1).mean(),
+            "accelerations": ((a - diff(v)) ** 2).sum(1).mean(),
+            "attitude": ((diff(g_b) + torch.linalg.cross(wb, g_b)) ** 2).sum(1).mean() / float(G_WORLD @ G_WORLD),
+            "level": (up[:, :2] ** 2).sum(1).mean(),
+            "smooth": ((after(z) - z) ** 2).sum(1).mean().double(),
+        }
+        if self.head is not None:
+            logits = self.head(motion_features(self.robot, self.torque_limit, self.patch, q, g_b, v, a,
+                                               torch.as_tensor(self.contacts)).float()).double()
+            out["logits"] = logits
+            terms["feasible"] = F.binary_cross_entropy_with_logits(logits, torch.ones_like(logits))
+        return terms, out
+
+    def loss(self, terms: dict[str, torch.Tensor]) -> torch.Tensor:
+        w = self.config.weights
+        return sum(w.get(k, 0.0) * v for k, v in terms.items() if w.get(k, 0.0) > 0)
+
+
+def plan_cycle(problem: CycleProblem, z0: torch.Tensor | None = None, oracle: "latentctl.StabilityOracle | None" = None,
+               on_step: Callable[[int, float], None] | None = None, deadline: float | None = None) -> CyclePlan:
+    """Descend the cycle's loss from latents z0 (N, k) (default: the standing encoding, repeated, with the seeded
+    jitter) and return the plan; with `oracle` (the dataset's), every sample checked by the dynamic oracle
+    (latentctl.support_line.check_dynamic, the dataset's patch radius). `deadline`: a time.perf_counter() value at
+    which the descent stops (a closed loop's budget)."""
+    from latentctl.support_line import check_dynamic
+
+    cfg = problem.config
+    if z0 is None:
+        gen = torch.Generator().manual_seed(cfg.seed)
+        start = problem.standing_latent()
+        z0 = start.repeat(problem.n, 1) + cfg.jitter * torch.randn(problem.n, start.numel(), generator=gen)
+    if tuple(z0.shape) != (problem.n, problem.model.config.latent_dim):
+        raise ValueError(f"z0: ({problem.n}, {problem.model.config.latent_dim}) expected, got {tuple(z0.shape)}")
+    z = z0.detach().clone().float().requires_grad_(True)
+    optimiser = torch.optim.Adam([z], lr=cfg.lr)
+    history: dict[str, list[float]] = {k: [] for k in TERMS}
+    started = time.perf_counter()
+    for step in range(cfg.iterations):
+        terms, _ = problem.terms(z)
+        loss = problem.loss(terms)
+        if not torch.isfinite(loss):
+            raise ValueError(f"the cycle's descent diverged at step {step} (terms {_floats(terms)}): lower --lr")
+        for k, value in terms.items():
+            history[k].append(float(value.detach()))
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        optimiser.step()
+        if on_step is not None:
+            on_step(step, float(loss.detach()))
+        if deadline is not None and time.perf_counter() >= deadline:
+            break
+    seconds = time.perf_counter() - started
+    with torch.no_grad():
+        terms, out = problem.terms(z)
+    m = {k: out[k].numpy() for k in ("q", "g_b", "v", "a")}
+    plan = CyclePlan(z=z.detach().numpy().copy(), contacts=problem.contacts.copy(), rate=cfg.rate,
+                     losses=_floats(terms), history={k: h for k, h in history.items() if h}, seconds=seconds, **m)
+    if "logits" in out:
+        plan.head_feasible = out["logits"].numpy() > 0
+    if oracle is not None:
+        plan.oracle_feasible = check_dynamic(oracle, problem.robot, m["q"], m["g_b"], problem.contacts, m["v"], m["a"],
+                                             problem.patch, forces=False, depth=False)["stable"]
+    return plan
+
+
+def _floats(terms: dict[str, torch.Tensor]) -> dict[str, float]:
+    return {k: float(v.detach()) for k, v in terms.items()}
+
+
+__all__ = ["TERMS", "CyclePlan", "CyclePlanConfig", "CycleProblem", "plan_cycle"]
