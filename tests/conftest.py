@@ -62,3 +62,20 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if SLOW_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
+
+
+@pytest.fixture(scope="session")
+def motion_run(tmp_path_factory):
+    """A small gait dataset (800 states of two simulated runs) and a model of motion trained on it: (dataset, run
+    directory, the training summary)."""
+    pytest.importorskip("mujoco", reason="the gait preset simulates in MuJoCo (the [sim] extra)")
+    from latentctl.data import make_config
+    from latentctl.experiments.gait_states import generate_gait_states
+    from latentctl.training import TrainConfig, train
+
+    root = tmp_path_factory.mktemp("predictor")
+    data = generate_gait_states(make_config("gait", n=800, shard_size=400, gait_seconds=2.0), root / "data",
+                                workers=1, progress=False)
+    summary = train(data, root / "run", TrainConfig(forces="none", locomotion=True, beta=1e-3, epochs=30, patience=30,
+                                                   threads=1), progress=False)
+    return data, root / "run", summary

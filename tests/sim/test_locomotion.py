@@ -96,3 +96,39 @@ def test_the_ground_under_loaded_feet_is_the_floor(anymal_b):
     feet = controller._measure(sim)["feet"]
     assert np.all(feet[:, 2] < -1e-3)              # the spheres' lowest points, sunk into the floor
     np.testing.assert_allclose(controller._ground_points(sim, feet)[:, 2], 0.0, atol=2e-4)
+
+
+def _straight_reference(robot, speed: float, gait):
+    """A reference of the standing pose moving straight at `speed` [m/s] with the gait's contacts (no model)."""
+    from latentctl.control.reference import MotionReference
+    from latentctl.constants import G_WORLD
+
+    rate = 100.0
+    n = int(round(gait.cycle * rate))
+    v = np.zeros((n, 6 + robot.nq))
+    v[:, 0] = speed
+    return MotionReference.from_motion(robot, np.tile(robot.standing, (n, 1)), np.tile(G_WORLD, (n, 1)), v,
+                                       gait.contacts_at(np.arange(n) / rate), rate)
+
+
+def test_a_reference_drives_the_controller_instead_of_its_command(anymal_b):
+    """The command says stand still; the reference says 0.3 m/s: the robot follows the reference (its velocity, and
+    the footholds it gives, the plan's feet at touch-down relative to the CoM travel until then)."""
+    config = LocomotionConfig(speed=0.0)
+    reference = _straight_reference(anymal_b, 0.3, config.make_gait())
+    report = locomote(anymal_b, config, seconds=3.0, render=False, reference=reference)
+    m = report["metrics"]
+    assert report["reference"] == "plan" and not m["fell"]
+    assert m["forward_distance_m"] / 3.0 == pytest.approx(0.3 * (3.0 - 0.5) / 3.0, rel=0.25)   # the 1 s ramp
+    assert m["speed_per_cycle_m_s"][-1] == pytest.approx(0.3, rel=0.1)
+    assert m["contacts_as_scheduled"] > 0.95
+
+
+def test_a_reference_of_another_cycle_or_schedule_is_refused(anymal_b):
+    from latentctl import gait as gaits
+
+    with pytest.raises(ValueError, match="cycle"):
+        GaitController(anymal_b, LocomotionConfig(), _straight_reference(anymal_b, 0.3, gaits.trot(cycle=0.6)))
+    with pytest.raises(ValueError, match="contacts"):
+        GaitController(anymal_b, LocomotionConfig(gait="pace", cycle=0.7, duty=0.6),
+                       _straight_reference(anymal_b, 0.3, gaits.trot()))

@@ -11,21 +11,8 @@ import pytest
 
 pytest.importorskip("mujoco", reason="the gait preset simulates in MuJoCo (the [sim] extra)")
 
-from latentctl.data import make_config  # noqa: E402
-from latentctl.experiments.gait_states import generate_gait_states  # noqa: E402
 from latentctl.layout import x_layout  # noqa: E402
-from latentctl.training import TrainConfig, train  # noqa: E402
 from latentctl.training.predictor import HEAD_FILE, PredictorConfig, evaluate_predictor, format_predictor  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def motion_run(tmp_path_factory):
-    root = tmp_path_factory.mktemp("predictor")
-    data = generate_gait_states(make_config("gait", n=800, shard_size=400, gait_seconds=2.0), root / "data",
-                                workers=1, progress=False)
-    summary = train(data, root / "run", TrainConfig(forces="none", locomotion=True, beta=1e-3, epochs=30, patience=30, threads=1),
-                    progress=False)
-    return data, root / "run", summary
 
 
 def test_a_model_of_motion_reads_v_and_a_and_predicts_contact_sets(motion_run):

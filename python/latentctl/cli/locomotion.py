@@ -1,6 +1,6 @@
 """Commands of walking: ``walk`` (plan in latent space, open loop or closed in MuJoCo), ``simulate`` (track a
-planned walk in MuJoCo), ``locomote`` (a dynamic gait under the centroidal MPC) and ``stand`` (hold the
-standing pose on a terrain)."""
+planned walk in MuJoCo), ``locomote`` (a dynamic gait under the centroidal MPC), ``trot`` (a trot planned in latent
+space, tracked by the same controller) and ``stand`` (hold the standing pose on a terrain)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,9 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from latentctl.flags import add_config_flags, config_from_args, output_dir, span
+import numpy as np
+
+from latentctl.flags import add_config_flags, config_from_args, output_dir, positive_int, span
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -68,6 +70,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_simulate)
 
     _register_locomote(sub)
+    _register_trot(sub)
 
     p = sub.add_parser("stand", help="hold the standing pose in MuJoCo on a terrain, beside the oracle's verdict")
     p.add_argument("--robot", default="anymal_b", help="a bundled robot (default anymal_b)")
@@ -105,6 +108,51 @@ def _register_locomote(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-render", action="store_true", help="skip the GIF")
     p.add_argument("--gif-seconds", type=span, default=None, metavar="T0:T1", help="the GIF shows only this part [s]")
     p.set_defaults(func=_cmd_locomote)
+
+
+def _register_trot(sub: argparse._SubParsersAction) -> None:
+    from latentctl.planning.gait_plan import CyclePlanConfig
+
+    p = sub.add_parser("trot", help="a trot planned in latent space, tracked in MuJoCo, beside the reference "
+                                    "controller's MPC plan on the same tracker (docs/trot.md)")
+    p.add_argument("run", help="run directory of a latent model of motion with its motion head (latentctl predictor)")
+    p.add_argument("--data", default=None, help="dataset directory (default: the run's; gives the oracle)")
+    add_config_flags(p, CyclePlanConfig, help={"speed": "forward velocity command [m/s]"})
+    p.add_argument("--cycle", type=float, default=None, metavar="S", help="the trot's cycle [s] (default 0.7)")
+    p.add_argument("--seconds", type=float, default=20.0, help="how long it is tracked [s] (default 20)")
+    p.add_argument("--friction", type=float, default=0.5, help="ground friction, also the MPC's μ (default 0.5)")
+    p.add_argument("--push", action="append", default=[], metavar="T:NEWTONS:AXIS[:SECONDS]",
+                   help="push the base at T seconds of the gait (repeatable), in both runs")
+    p.add_argument("--no-compare", action="store_true", help="track the plan only (no reference-controller run)")
+    p.add_argument("--out", type=output_dir, default=None, help="where trot.json, plan.npz and the runs go")
+    p.add_argument("--no-render", action="store_true", help="skip the GIFs")
+    p.add_argument("--gif-seconds", type=span, default=None, metavar="T0:T1", help="the GIFs show only this part [s]")
+    p.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1: a shared CPU)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_trot)
+
+
+def _cmd_trot(args: argparse.Namespace) -> int:
+    import torch
+
+    from latentctl.control.mpc import MPCConfig
+    from latentctl.experiments.trot import format_trot, open_trot_context, trot
+    from latentctl.planning.gait_plan import CyclePlanConfig
+    from latentctl.sim.locomotion import LocomotionConfig
+    from latentctl.sim.mujoco_sim import Push
+
+    if not (np.isfinite(args.seconds) and args.seconds > 0) or not (np.isfinite(args.friction) and args.friction > 0):
+        raise ValueError(f"--seconds and --friction must be positive, got {args.seconds}, {args.friction}")
+    torch.set_num_threads(args.threads)
+    context = open_trot_context(args.run, args.data)
+    locomotion = LocomotionConfig(gait="trot", cycle=args.cycle, mpc=MPCConfig(friction=args.friction))
+    report = trot(context, config_from_args(CyclePlanConfig, args), locomotion, seconds=args.seconds,
+                  friction=args.friction, pushes=[Push.parse(p) for p in args.push], compare=not args.no_compare,
+                  out=args.out, render=not args.no_render, gif_seconds=args.gif_seconds, progress=not args.quiet)
+    print(format_trot(report))
+    if args.out:
+        print(f"wrote {Path(args.out) / 'trot.json'}")
+    return 0
 
 
 def _add_simulation_flags(p: Any) -> None:

@@ -65,7 +65,7 @@ class CyclePlanConfig:
     clearance: float = 0.08       #: [m] the swing foot's least height at mid-swing: ANYmal B's, scaled with the robot
     #: each term's weight (TERMS); weights of the module docstring's units
     weights: dict[str, float] = field(default_factory=lambda: {
-        "command": 10.0, "slip": 10.0, "ground": 100.0, "clearance": 100.0, "joint_rates": 0.01,
+        "command": 1000.0, "slip": 10.0, "ground": 100.0, "clearance": 100.0, "joint_rates": 0.01,
         "accelerations": 1e-4, "attitude": 1.0, "level": 1.0, "feasible": 0.1, "smooth": 0.1})
     seed: int = 0                 #: of the starting latents' jitter
     jitter: float = 0.01          #: the starting latents' seeded noise (latent units): breaks the symmetry of a constant start
@@ -164,8 +164,12 @@ class CycleProblem:
         m = self.motion(z)
         q, g_b, v, a = m["q"], m["g_b"], m["v"], m["a"]
         feet, _ = feet_and_com(self.robot, q)
-        after, before = (lambda s: torch.roll(s, -1, 0)), (lambda s: torch.roll(s, 1, 0))
-        diff = lambda s: (after(s) - before(s)) / (2 * dt)       # periodic central difference
+        def after(s: torch.Tensor) -> torch.Tensor:    # the next sample's values (periodic)
+            return torch.roll(s, -1, 0)
+
+        def diff(s: torch.Tensor) -> torch.Tensor:     # the periodic central difference, per second
+            return (after(s) - torch.roll(s, 1, 0)) / (2 * dt)
+
         up = -g_b / torch.linalg.norm(g_b, dim=1, keepdim=True)
         vb, wb = v[:, :3], v[:, 3:6]
         c = torch.as_tensor(self.contacts, dtype=q.dtype)
@@ -221,6 +225,8 @@ def plan_cycle(problem: CycleProblem, z0: torch.Tensor | None = None, oracle: "l
         raise ValueError(f"z0: ({problem.n}, {problem.model.config.latent_dim}) expected, got {tuple(z0.shape)}")
     z = z0.detach().clone().float().requires_grad_(True)
     optimiser = torch.optim.Adam([z], lr=cfg.lr)
+    # the step size decays (cosine) to a tenth: at a constant one the loss oscillated by 10 % over the last hundred
+    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, max(cfg.iterations, 1), eta_min=0.1 * cfg.lr)
     history: dict[str, list[float]] = {k: [] for k in TERMS}
     started = time.perf_counter()
     for step in range(cfg.iterations):
@@ -233,6 +239,7 @@ def plan_cycle(problem: CycleProblem, z0: torch.Tensor | None = None, oracle: "l
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         optimiser.step()
+        schedule.step()
         if on_step is not None:
             on_step(step, float(loss.detach()))
         if deadline is not None and time.perf_counter() >= deadline:

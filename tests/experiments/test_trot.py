@@ -1,0 +1,107 @@
+"""A trot planned in latent space (`latentctl trot`, planning.gait_plan) on a small model of motion: the constant-
+latent plan is the standing encoding, the descent lowers the loss, the plan's terms and its oracle verdicts agree
+with an independent computation from its arrays, the command writes the plan and both runs and re-uses the plan,
+and runs that cannot plan a trot are refused."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("mujoco", reason="the trot is tracked in MuJoCo (the [sim] extra)")
+
+from latentctl import gait as gaits  # noqa: E402
+from latentctl.cli import main  # noqa: E402
+from latentctl.experiments.trot import open_trot_context  # noqa: E402
+from latentctl.models.motion_head import MotionHead  # noqa: E402
+from latentctl.planning.gait_plan import CyclePlanConfig, CycleProblem, plan_cycle  # noqa: E402
+from latentctl.support_line import check_dynamic  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def trot_run(motion_run, tmp_path_factory):
+    """The model of motion with a motion head (seeded, unfitted: the tests check the planner, not the head)."""
+    data, run, _ = motion_run
+    copy = tmp_path_factory.mktemp("trot") / "run"
+    shutil.copytree(run, copy)
+    torch.manual_seed(0)
+    torch.save(MotionHead().state_dict(), copy / "motion_head.pt")
+    return data, copy
+
+
+def _problem(context, **config):
+    return CycleProblem(context.model, context.robot, gaits.trot(), CyclePlanConfig(**config), context.motion_head,
+                        context.torque_limit, context.patch_radius)
+
+
+def test_the_constant_latent_plan_is_the_standing_encoding(trot_run):
+    context = open_trot_context(trot_run[1], trot_run[0])
+    problem = _problem(context, iterations=0, jitter=0.0)
+    plan = plan_cycle(problem)
+    assert plan.z.shape == (70, context.model.config.latent_dim) and plan.contacts.shape == (70, 4)
+    np.testing.assert_array_equal(plan.z, np.tile(problem.standing_latent().numpy(), (70, 1)))
+    np.testing.assert_array_equal(plan.contacts, gaits.trot().contacts_at(np.arange(70) / 100.0))
+
+
+def test_the_descent_lowers_the_loss_and_its_terms_are_what_they_say(trot_run):
+    context = open_trot_context(trot_run[1], trot_run[0])
+    problem = _problem(context, iterations=40)
+    plan = plan_cycle(problem, oracle=context.oracle)
+    w = problem.config.weights
+    total = [sum(w[k] * h[i] for k, h in plan.history.items()) for i in (0, -1)]
+    assert total[1] < total[0]
+    # the command term from the plan's arrays (numpy): the mean horizontal base velocity against the command,
+    # the mean vertical velocity and the mean yaw rate against theirs
+    up = -plan.g_b / np.linalg.norm(plan.g_b, axis=1, keepdims=True)
+    vertical = np.sum(plan.v[:, :3] * up, axis=1)
+    horizontal = plan.v[:, :3] - up * vertical[:, None]
+    command = ((horizontal[:, 0].mean() - 0.5) ** 2 + horizontal[:, 1].mean() ** 2 + vertical.mean() ** 2
+               + np.sum(plan.v[:, 3:6] * up, axis=1).mean() ** 2)
+    assert plan.losses["command"] == pytest.approx(command, rel=1e-5)
+    # the joint-rate consistency: decoded rates against the periodic central difference of the angles
+    dq = (np.roll(plan.q, -1, 0) - np.roll(plan.q, 1, 0)) * 100.0 / 2
+    assert plan.losses["joint_rates"] == pytest.approx(np.mean(np.sum((plan.v[:, 6:] - dq) ** 2, axis=1)), rel=1e-5)
+    verdict = check_dynamic(context.oracle, context.robot, plan.q, plan.g_b, plan.contacts, plan.v, plan.a,
+                            context.patch_radius, forces=False, depth=False)["stable"]
+    np.testing.assert_array_equal(plan.oracle_feasible, verdict)
+    assert plan.summary()["oracle_feasible"] == pytest.approx(verdict.mean())
+
+
+def test_trot_writes_the_plan_and_both_runs_and_keeps_the_plan(trot_run, tmp_path, capsys):
+    data, run = trot_run
+    out = tmp_path / "W"
+    argv = ["trot", str(run), "--data", str(data.path), "--iterations", "10", "--seconds", "1.5", "--no-render",
+            "--quiet", "--out", str(out)]
+    assert main(argv) == 0
+    report = json.loads((out / "trot.json").read_text())
+    assert set(report["runs"]) == {"plan", "command"} and report["plan"]["planned_now"]
+    assert report["plan"]["samples"] == 70 and 0.0 <= report["plan"]["oracle_feasible"] <= 1.0
+    for name in ("plan", "command"):
+        assert (out / name / "locomotion.json").is_file() and (out / name / "locomotion.npz").is_file()
+        assert json.loads((out / name / "locomotion.json").read_text())["reference"] == (
+            "plan" if name == "plan" else "command")
+    assert (out / "plan.npz").is_file() and (out / "trot_plan.png").is_file()
+    assert "latent plan" in capsys.readouterr().out
+    assert main(argv + ["--no-compare"]) == 0     # the same settings: the kept plan, tracked again
+    again = json.loads((out / "trot.json").read_text())
+    assert not again["plan"]["planned_now"] and set(again["runs"]) == {"plan"}
+    assert again["plan"]["losses"] == report["plan"]["losses"]
+    assert again["runs"]["plan"]["forward_distance_m"] == report["runs"]["plan"]["forward_distance_m"]
+
+
+def test_runs_that_cannot_plan_a_trot_are_refused(trot_run, motion_run, tiny_runs, capsys):
+    data, root = tiny_runs
+    assert main(["trot", str(root / "latent"), "--data", str(data.path), "--no-render"]) == 2
+    assert "not a latent model of motion" in capsys.readouterr().err
+    assert main(["trot", str(motion_run[1]) + "-missing", "--no-render"]) == 2
+    without_head = trot_run[1].parent / "no-head"
+    shutil.copytree(trot_run[1], without_head)
+    (without_head / "motion_head.pt").unlink()
+    assert main(["trot", str(without_head), "--data", str(trot_run[0].path), "--no-render"]) == 2
+    assert "latentctl predictor" in capsys.readouterr().err
+    for bad in (["--seconds", "0"], ["--friction", "nan"], ["--rate", "-1"]):
+        assert main(["trot", str(trot_run[1]), "--data", str(trot_run[0].path), "--no-render", *bad]) == 2
