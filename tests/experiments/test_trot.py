@@ -105,3 +105,22 @@ def test_runs_that_cannot_plan_a_trot_are_refused(trot_run, motion_run, tiny_run
     assert "latentctl predictor" in capsys.readouterr().err
     for bad in (["--seconds", "0"], ["--friction", "nan"], ["--rate", "-1"]):
         assert main(["trot", str(trot_run[1]), "--data", str(trot_run[0].path), "--no-render", *bad]) == 2
+
+
+def test_the_closed_loop_replans_from_the_measured_state(trot_run, tmp_path):
+    from latentctl.experiments.trot import ClosedLoopConfig, trot
+
+    data, run = trot_run
+    context = open_trot_context(run, data)
+    report = trot(context, CyclePlanConfig(iterations=5), seconds=1.2, compare=False, render=False, progress=False,
+                  closed_loop=ClosedLoopConfig(rate=10.0, iterations=2, budget=1.0), out=tmp_path / "W")
+    c = report["runs"]["plan"]["closed_loop"]
+    gait_seconds = report["runs"]["plan"]["fall_time_s"] if report["runs"]["plan"]["fell"] else 1.2
+    assert c["replans"] == pytest.approx(10 * gait_seconds, abs=1.5)
+    assert c["executed_samples"] == 10 * c["replans"] and c["descent_steps"]["median"] == 2
+    assert 0.0 <= c["executed_oracle_feasible"] <= 1.0 and 0.0 <= c["within_period"] <= 1.0
+    with np.load(tmp_path / "W" / "plan" / "locomotion.npz") as f:
+        np.testing.assert_allclose(np.diff(f["replan_time"]), 0.1, atol=2e-3)   # every 0.1 s of gait time
+        assert len(f["replan_seconds"]) == c["replans"]
+    with pytest.raises(ValueError, match="ClosedLoopConfig"):
+        ClosedLoopConfig(rate=0.0)

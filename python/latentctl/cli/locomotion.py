@@ -111,6 +111,7 @@ def _register_locomote(sub: argparse._SubParsersAction) -> None:
 
 
 def _register_trot(sub: argparse._SubParsersAction) -> None:
+    from latentctl.experiments.trot import ClosedLoopConfig
     from latentctl.planning.gait_plan import CyclePlanConfig
 
     p = sub.add_parser("trot", help="a trot planned in latent space, tracked in MuJoCo, beside the reference "
@@ -129,6 +130,16 @@ def _register_trot(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--gif-seconds", type=span, default=None, metavar="T0:T1", help="the GIFs show only this part [s]")
     p.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1: a shared CPU)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    g = p.add_argument_group("closed loop", "re-plan a horizon of one cycle in latent space from the measured state")
+    g.add_argument("--closed-loop", action="store_true", help="re-plan from the simulated robot as it runs")
+    g.add_argument("--replan-hz", type=float, default=ClosedLoopConfig.rate, help=f"re-plans per second (default "
+                   f"{ClosedLoopConfig.rate:g})")
+    g.add_argument("--replan-iterations", type=positive_int, default=ClosedLoopConfig.iterations,
+                   help=f"Adam steps per re-plan at most (default {ClosedLoopConfig.iterations})")
+    g.add_argument("--replan-lr", type=float, default=ClosedLoopConfig.lr, help=f"their step size (default "
+                   f"{ClosedLoopConfig.lr:g})")
+    g.add_argument("--replan-budget", type=float, default=ClosedLoopConfig.budget, metavar="S",
+                   help=f"wall time of a re-plan's descent at most [s] (default {ClosedLoopConfig.budget:g})")
     p.set_defaults(func=_cmd_trot)
 
 
@@ -136,7 +147,7 @@ def _cmd_trot(args: argparse.Namespace) -> int:
     import torch
 
     from latentctl.control.mpc import MPCConfig
-    from latentctl.experiments.trot import format_trot, open_trot_context, trot
+    from latentctl.experiments.trot import ClosedLoopConfig, format_trot, open_trot_context, trot
     from latentctl.planning.gait_plan import CyclePlanConfig
     from latentctl.sim.locomotion import LocomotionConfig
     from latentctl.sim.mujoco_sim import Push
@@ -148,7 +159,9 @@ def _cmd_trot(args: argparse.Namespace) -> int:
     locomotion = LocomotionConfig(gait="trot", cycle=args.cycle, mpc=MPCConfig(friction=args.friction))
     report = trot(context, config_from_args(CyclePlanConfig, args), locomotion, seconds=args.seconds,
                   friction=args.friction, pushes=[Push.parse(p) for p in args.push], compare=not args.no_compare,
-                  out=args.out, render=not args.no_render, gif_seconds=args.gif_seconds, progress=not args.quiet)
+                  out=args.out, render=not args.no_render, gif_seconds=args.gif_seconds, progress=not args.quiet,
+                  closed_loop=ClosedLoopConfig(args.replan_hz, args.replan_iterations, args.replan_lr,
+                                               args.replan_budget) if args.closed_loop else None)
     print(format_trot(report))
     if args.out:
         print(f"wrote {Path(args.out) / 'trot.json'}")

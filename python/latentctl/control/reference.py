@@ -12,9 +12,11 @@ sampled at `rate`, of
 
 `from_motion` computes them from a motion in the core's convention (q, g_b, v of N states, base frame), by the
 robot's kinematics: the CoM's velocity is R (v_b + ω_b × c_b + ċ_b) with R the rotation taking g_b's direction to
--z (the tilt alone) and ċ_b the periodic central difference of the CoM in the base frame. Between samples the
-reference is interpolated linearly, and it repeats every cycle. The yaw over a horizon is not integrated: the
-reference is a straight-line gait's (a small yaw rate turns the heading frame by the measured yaw).
+-z (the tilt alone) and ċ_b the central difference of the CoM in the base frame. Between samples the reference is
+interpolated linearly. A periodic reference (a cycle) repeats; a horizon (`periodic=False`: a closed loop's
+re-plan from the measured state) starts at gait time `start` and holds its last sample beyond its end. The yaw
+over a horizon is not integrated: the reference is a straight-line gait's (a small yaw rate turns the heading
+frame by the measured yaw).
 """
 
 from __future__ import annotations
@@ -45,8 +47,8 @@ def tilt_rotation(g_b: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class MotionReference:
-    """One cycle (module docstring): velocity (N, 3), yaw_rate (N,), height (N,), attitude (N, 2) roll and pitch,
-    feet (N, 4, 3), contacts (N, 4) bool, at t = k / rate [Hz] of the cycle."""
+    """One cycle or horizon (module docstring): velocity (N, 3), yaw_rate (N,), height (N,), attitude (N, 2) roll
+    and pitch, feet (N, 4, 3), contacts (N, 4) bool, at gait times start + k / rate [Hz]."""
 
     velocity: np.ndarray
     yaw_rate: np.ndarray
@@ -55,6 +57,8 @@ class MotionReference:
     feet: np.ndarray
     contacts: np.ndarray
     rate: float
+    periodic: bool = True
+    start: float = 0.0      #: [s] the gait time of sample 0
 
     def __post_init__(self) -> None:
         n = len(self.velocity)
@@ -64,11 +68,13 @@ class MotionReference:
             value = np.asarray(getattr(self, name))
             if value.shape != shape or (name != "contacts" and not np.all(np.isfinite(value))):
                 raise ValueError(f"MotionReference.{name}: finite values of shape {shape} expected, got {value.shape}")
-        if not (n >= 2 and np.isfinite(self.rate) and self.rate > 0):
-            raise ValueError(f"MotionReference: at least 2 samples and a positive rate expected, got {n}, {self.rate}")
-        # the CoM's displacement from the cycle's start to each sample (trapezoids, periodic): displacement()
+        if not (n >= 2 and np.isfinite(self.rate) and self.rate > 0 and np.isfinite(self.start)):
+            raise ValueError(f"MotionReference: at least 2 samples, a positive rate and a finite start expected, got "
+                             f"{n}, {self.rate}, {self.start}")
+        # the CoM's displacement from sample 0 to each sample (trapezoids; a cycle's last step wraps): displacement()
         v = np.asarray(self.velocity, float)
-        steps = 0.5 * (v + np.roll(v, -1, axis=0)) / self.rate
+        after = np.roll(v, -1, axis=0) if self.periodic else np.vstack([v[1:], v[-1:]])
+        steps = 0.5 * (v + after) / self.rate
         object.__setattr__(self, "_travel", np.vstack([np.zeros(3), np.cumsum(steps, axis=0)]))
 
     @property
@@ -81,12 +87,19 @@ class MotionReference:
         """(3,) [m/s] the CoM's mean velocity over the cycle (heading frame)."""
         return self._travel[-1] / self.cycle
 
+    def _samples(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(k, k + 1, w) of gait times t: the samples either side and the weight of the later one."""
+        n = len(self.velocity)
+        s = (np.asarray(t, float) - self.start) * self.rate
+        s = np.mod(s, n) if self.periodic else np.clip(s, 0.0, n - 1)
+        k = np.minimum(np.floor(s).astype(int), n - 1)
+        return k, (k + 1) % n if self.periodic else np.minimum(k + 1, n - 1), s - k
+
     def _at(self, values: np.ndarray, t: np.ndarray | float) -> np.ndarray:
-        """values (N, ...) linearly interpolated at times t (...,) [s], periodic."""
-        s = np.mod(np.asarray(t, float) * self.rate, len(values))
-        k = np.floor(s).astype(int)
-        w = (s - k).reshape(np.shape(s) + (1,) * (values.ndim - 1))
-        return (1 - w) * values[k % len(values)] + w * values[(k + 1) % len(values)]
+        """values (N, ...) linearly interpolated at gait times t (...,) [s]."""
+        k, k1, w = self._samples(t)
+        w = w.reshape(np.shape(w) + (1,) * (values.ndim - 1))
+        return (1 - w) * values[k] + w * values[k1]
 
     def velocity_at(self, t: np.ndarray | float) -> np.ndarray:
         """(..., 3) [m/s] the CoM's velocity at times t (heading frame)."""
@@ -111,20 +124,27 @@ class MotionReference:
         """(3,) [m] the CoM's displacement from t0 to t1 [s] (heading frame): whole cycles of mean velocity plus
         the interpolated travel within them."""
         def travel(t: float) -> np.ndarray:
-            cycles, within = divmod(float(t), self.cycle)
-            s = within * self.rate
-            k = min(int(np.floor(s)), len(self.velocity) - 1)
-            v0, v1 = self.velocity[k], self.velocity[(k + 1) % len(self.velocity)]
-            w = s - k
+            t = float(t) - self.start
+            if self.periodic:
+                cycles, t = divmod(t, self.cycle)
+            else:   # beyond the horizon's ends at its first and last velocities
+                end = (len(self.velocity) - 1) / self.rate
+                if t < 0 or t > end:
+                    edge = 0.0 if t < 0 else end
+                    return travel(edge + self.start) + (t - edge) * self.velocity[0 if t < 0 else -1]
+                cycles = 0.0
+            k, k1, w = self._samples(t + self.start)
+            v0, v1 = self.velocity[k], self.velocity[k1]
             partial = (v0 * w + 0.5 * (v1 - v0) * w * w) / self.rate   # the linear velocity's integral over w
             return cycles * self._travel[-1] + self._travel[k] + partial
         return travel(t1) - travel(t0)
 
     @classmethod
     def from_motion(cls, robot: "latentctl.Robot", q: np.ndarray, g_b: np.ndarray, v: np.ndarray,
-                    contacts: np.ndarray, rate: float) -> "MotionReference":
-        """The reference of one periodic cycle of N states: q (N, nq) [rad], g_b (N, 3) [m/s²], v (N, 6 + nq) (the
-        core's convention, base frame), contacts (N, 4), sampled at `rate` [Hz] (module docstring)."""
+                    contacts: np.ndarray, rate: float, periodic: bool = True, start: float = 0.0) -> "MotionReference":
+        """The reference of N states, one periodic cycle or a horizon from gait time `start` [s]: q (N, nq) [rad],
+        g_b (N, 3) [m/s²], v (N, 6 + nq) (the core's convention, base frame), contacts (N, 4), sampled at `rate`
+        [Hz] (module docstring)."""
         q, g_b, v = (np.asarray(a, float) for a in (q, g_b, v))
         n = len(q)
         if q.shape != (n, robot.nq) or g_b.shape != (n, 3) or v.shape != (n, 6 + robot.nq):
@@ -132,7 +152,8 @@ class MotionReference:
                              f"{q.shape}, {g_b.shape}, {v.shape}")
         R = tilt_rotation(g_b)
         com, feet = robot.center_of_mass(q), robot.foot_positions(q)
-        com_rate = (np.roll(com, -1, axis=0) - np.roll(com, 1, axis=0)) * rate / 2
+        com_rate = (np.roll(com, -1, axis=0) - np.roll(com, 1, axis=0)) * rate / 2 if periodic \
+            else np.gradient(com, 1.0 / rate, axis=0)
         velocity = np.einsum("nij,nj->ni", R, v[:, :3] + np.cross(v[:, 3:6], com) + com_rate)
         relative = np.einsum("nij,nfj->nfi", R, feet - com[:, None])
         c = np.asarray(contacts, bool)
@@ -142,7 +163,7 @@ class MotionReference:
         # the base's roll and pitch: R is its frame's attitude in the heading frame (R g_b points down)
         attitude = np.stack([np.arctan2(R[:, 2, 1], R[:, 2, 2]), np.arcsin(-np.clip(R[:, 2, 0], -1, 1))], axis=1)
         return cls(velocity=velocity, yaw_rate=np.sum(v[:, 3:6] * up, axis=1), height=height, attitude=attitude,
-                   feet=relative, contacts=c, rate=float(rate))
+                   feet=relative, contacts=c, rate=float(rate), periodic=periodic, start=float(start))
 
 
 __all__ = ["MotionReference", "tilt_rotation"]

@@ -18,7 +18,7 @@ from latentctl.constants import G_WORLD, RATE_HZ
 from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.control.reference import MotionReference
 from latentctl.planning.walk.contacts import contact_phases
-from latentctl.sim.locomotion import GaitController, LocomotionConfig
+from latentctl.sim.locomotion import GaitController, LocomotionConfig, Replanner
 from latentctl.sim.mujoco_sim import Push, Simulation, SimulationResult
 from latentctl.sim.terrain import Terrain
 
@@ -141,14 +141,15 @@ def check_states(result: SimulationResult, controller: GaitController, robot: la
 def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig(), seconds: float = 20.0,
              friction: float = 0.5, terrain: Terrain = Terrain(), pushes: Sequence[Push] = (), payload: float = 0.0,
              out: str | Path | None = None, render: bool = True,
-             gif_seconds: tuple[float, float] | None = None, reference: MotionReference | None = None
-             ) -> dict[str, Any]:
+             gif_seconds: tuple[float, float] | None = None, reference: MotionReference | None = None,
+             replanner: Replanner | None = None, replanner_hz: float = 10.0) -> dict[str, Any]:
     """Run the gait for `seconds` in MuJoCo (ground friction μ, terrain, pushes timed from the gait's start, a
     payload [kg] on the base) and return the report; with `out`, write it (module docstring). `reference`: a
-    planned cycle the controller follows instead of its command (latentctl.control.reference, docs/trot.md)."""
+    planned cycle the controller follows instead of its command (latentctl.control.reference, docs/trot.md); with
+    `replanner`, replaced by the replanner's from the measured state at `replanner_hz` (the closed loop)."""
     if not (np.isfinite(seconds) and seconds > 0):
         raise ValueError(f"seconds must be positive, got {seconds}")
-    controller = GaitController(robot, config, reference)
+    controller = GaitController(robot, config, reference, replanner, replanner_hz)
     sim = Simulation(robot, friction=friction, payload=payload, terrain=terrain)
     T = int(round(seconds * RATE_HZ))
     from threadpoolctl import threadpool_limits
@@ -170,6 +171,13 @@ def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig
     simulated = float(result.time[-1] - result.time[0]) if len(result.time) > 1 else 0.0
     metrics["wall_s"] = wall     # the gait's simulation and control, the settling excluded
     metrics["real_time_factor"] = simulated / wall if wall > 0 else float("nan")
+    if replanner is not None:
+        seconds_each = np.array([s for _, s in controller.reference_log]) if controller.reference_log else np.zeros(1)
+        metrics["closed_loop"] = {"replans": len(controller.reference_log), "rate_hz": float(replanner_hz),
+                                  "replan_ms": {"median": 1e3 * float(np.median(seconds_each)),
+                                                "p99": 1e3 * float(np.percentile(seconds_each, 99)),
+                                                "max": 1e3 * float(seconds_each.max())},
+                                  "within_period": float(np.mean(seconds_each <= 1.0 / replanner_hz))}
     metrics["oracle"] = check_plans(controller, robot, config.mpc.friction)
     metrics["oracle"]["simulated_states"] = check_states(result, controller, robot, config.mpc.friction, pushes)
     metrics["pushes"] = [{**dataclasses.asdict(p), "impulse_N_s": p.force * p.duration,
@@ -200,6 +208,8 @@ def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig
         write_npz_atomic(out / "locomotion.npz", time=result.time, base_position=result.base_position,
                          base_rpy=result.base_rpy, q=result.q, contacts=result.contacts, feet_world=result.feet_world,
                          scheduled=controller.gait.contacts_at(result.time),
+                         replan_time=np.array([t for t, _ in controller.reference_log]),
+                         replan_seconds=np.array([s for _, s in controller.reference_log]),
                          **{f"mpc_{k}": v for k, v in log.items()})
         write_json_atomic(out / "locomotion.json", report)
     return report

@@ -118,13 +118,57 @@ def planned_cycle(context: TrotContext, gait: latentctl.gait.Gait, config: Cycle
     return plan, True
 
 
+@dataclasses.dataclass(frozen=True)
+class ClosedLoopConfig:
+    """The closed loop's re-planning (planning.gait_plan.HorizonPlanner)."""
+
+    rate: float = 10.0          #: [Hz] re-plans from the measured state
+    iterations: int = 20        #: Adam steps at most per re-plan
+    lr: float = 0.01            #: their step size
+    #: [s] a re-plan's descent stops after this much wall time (its decoding and the reference take ~10 ms more)
+    budget: float = 0.06
+
+    def __post_init__(self) -> None:
+        if not (self.rate > 0 and self.iterations >= 1 and self.lr > 0 and self.budget > 0
+                and np.all(np.isfinite([self.rate, self.lr, self.budget]))):
+            raise ValueError(f"ClosedLoopConfig: positive rate, iterations, lr and budget expected, got {self}")
+
+
+def _closed_loop(context: TrotContext, gait: latentctl.gait.Gait, plan_config: CyclePlanConfig, nominal: CyclePlan,
+                 config: ClosedLoopConfig) -> tuple[Any, Any]:
+    """(the GaitController's replanner, the HorizonPlanner behind it): each re-plan a horizon from the measured
+    state, as a MotionReference from its gait time."""
+    from latentctl.constants import G_WORLD
+    from latentctl.planning.gait_plan import HorizonPlanner
+    from latentctl.robots import relative_size
+
+    horizon_config = dataclasses.replace(plan_config, iterations=config.iterations, lr=config.lr)
+    problem = CycleProblem(context.model, context.robot, gait, horizon_config, context.motion_head,
+                           context.torque_limit, context.patch_radius, clearance_scale=relative_size(context.robot)["z"])
+    planner = HorizonPlanner(problem, nominal, horizon_config, config.budget, 1.0 / config.rate)
+    # one re-plan before the run, forgotten: the first call's one-off costs (~1 s) stall no re-plan of the loop
+    planner.plan(0.0, nominal.q[0], nominal.v[0], nominal.g_b[0])
+    planner.previous, planner.executed, planner.steps = None, [], []
+
+    def replanner(t: float, s: dict) -> MotionReference:
+        horizon = planner.plan(t, s["q"], np.concatenate([s["v_base"], s["omega_b"], s["qd"]]), s["R"].T @ G_WORLD)
+        return MotionReference.from_motion(context.robot, horizon.q, horizon.g_b, horizon.v, horizon.contacts,
+                                           horizon.rate, periodic=False, start=t)
+
+    return replanner, planner
+
+
 def trot(context: TrotContext, plan_config: CyclePlanConfig = CyclePlanConfig(),
          locomotion: LocomotionConfig | None = None, seconds: float = 20.0, friction: float = 0.5,
          pushes: Sequence[Push] = (), compare: bool = True, out: str | Path | None = None, render: bool = True,
-         gif_seconds: tuple[float, float] | None = None, progress: bool = True) -> dict[str, Any]:
+         gif_seconds: tuple[float, float] | None = None, progress: bool = True,
+         closed_loop: ClosedLoopConfig | None = None) -> dict[str, Any]:
     """Plan the trot's cycle at plan_config's command, track it for `seconds` in MuJoCo (μ `friction`, `pushes`
     timed from the gait's start) and, with `compare`, run the reference controller's own plan of the same command
-    on the same tracker; returns the report (module docstring), written to `out` when given."""
+    on the same tracker; with `closed_loop`, the plan is re-planned from the measured state as it runs (a horizon
+    of one cycle, from the planned cycle). Returns the report (module docstring), written to `out` when given."""
+    from latentctl.support_line import check_dynamic
+
     locomotion = locomotion or LocomotionConfig(gait="trot")
     locomotion = dataclasses.replace(locomotion, speed=plan_config.speed, lateral=plan_config.lateral,
                                      yaw_rate=plan_config.yaw_rate)
@@ -135,14 +179,30 @@ def trot(context: TrotContext, plan_config: CyclePlanConfig = CyclePlanConfig(),
     plan, planned_now = planned_cycle(context, gait, plan_config, out, progress)
     reference = MotionReference.from_motion(context.robot, plan.q, plan.g_b, plan.v, plan.contacts, plan.rate)
     runs = {"plan": reference} if not compare else {"plan": reference, "command": None}
-    reports = {}
+    reports, planner = {}, None
     for name, ref in runs.items():
         if progress:
-            print(f"tracking the {'latent plan' if ref is not None else 'reference controller'} for {seconds:g} s",
-                  file=sys.stderr)
+            print(f"tracking the {'latent plan' if ref is not None else 'reference controller'} for {seconds:g} s"
+                  + (" (closed loop)" if ref is not None and closed_loop else ""), file=sys.stderr)
+        replanner = None
+        if ref is not None and closed_loop is not None:
+            replanner, planner = _closed_loop(context, gait, plan_config, plan, closed_loop)
         reports[name] = locomote(context.robot, locomotion, seconds=seconds, friction=friction, pushes=pushes,
                                  out=None if out is None else out / name, render=render, gif_seconds=gif_seconds,
-                                 reference=ref)
+                                 reference=ref, replanner=replanner,
+                                 replanner_hz=closed_loop.rate if closed_loop else 10.0)
+    if planner is not None and planner.executed:
+        # every executed sample of every re-plan (those up to the next), by the dynamic oracle; a horizon's first
+        # sample is held to the measured state (the 'start' term), the others are planned
+        parts = {k: np.concatenate([getattr(h, k) for h in planner.executed]) for k in ("q", "g_b", "v", "a", "contacts")}
+        verdict = check_dynamic(context.oracle, context.robot, parts["q"], parts["g_b"], parts["contacts"], parts["v"],
+                                parts["a"], context.patch_radius, forces=False, depth=False)["stable"]
+        first = np.concatenate([np.arange(len(h.z)) == 0 for h in planner.executed])
+        reports["plan"]["metrics"]["closed_loop"].update(
+            config=dataclasses.asdict(closed_loop), executed_samples=int(len(verdict)),
+            executed_oracle_feasible=float(verdict[~first].mean()) if (~first).any() else float("nan"),
+            anchored_oracle_feasible=float(verdict[first].mean()),
+            descent_steps={"median": float(np.median(planner.steps)), "min": int(min(planner.steps))})
     summary = plan.summary()
     summary.update(planned_now=planned_now, config=dataclasses.asdict(plan_config),
                    reference={"mean_velocity_m_s": reference.mean_velocity.tolist(),
@@ -220,6 +280,13 @@ def format_trot(report: dict[str, Any]) -> str:
                      f"{1e3 * m['slip_per_contact_phase_m']['median']:.1f} mm, cost of transport "
                      f"{m['cost_of_transport']:.2f}, least acceleration margin "
                      f"{_margin(m['oracle']['least_acceleration_margin_m_s2'])}")
+        if "closed_loop" in m:
+            c = m["closed_loop"]
+            lines.append(f"    closed loop: {c['replans']} re-plans at {c['rate_hz']:g} Hz, {c['replan_ms']['median']:.0f} ms "
+                         f"median ({c['replan_ms']['p99']:.0f} p99), {100 * c['within_period']:.0f} % within the "
+                         f"period, {c.get('descent_steps', {}).get('median', float('nan')):g} descent steps; executed "
+                         f"planned samples feasible by the oracle {100 * c.get('executed_oracle_feasible', float('nan')):.1f} "
+                         f"% (those held to the measured state: {100 * c.get('anchored_oracle_feasible', float('nan')):.1f} %)")
         for push in m["pushes"]:
             lines.append(f"    push {push['impulse_N_s']:g} N s (Δv {push['delta_v_m_s']:.2f} m/s): "
                          f"{'survived' if push['survived'] else 'fell'}")
@@ -230,4 +297,4 @@ def _margin(value: float | None) -> str:
     return "—" if value is None else f"{value:+.2f} m/s²"
 
 
-__all__ = ["TrotContext", "format_trot", "open_trot_context", "plan_key", "planned_cycle", "trot"]
+__all__ = ["ClosedLoopConfig", "TrotContext", "format_trot", "open_trot_context", "plan_key", "planned_cycle", "trot"]

@@ -47,9 +47,9 @@ if TYPE_CHECKING:
     from latentctl.models import LatentModel
     from latentctl.models.motion_head import MotionHead
 
-#: the loss terms, in the order they are reported
+#: the loss terms, in the order they are reported; 'start' and 'end' only of a horizon (HorizonPlanner)
 TERMS = ("command", "slip", "ground", "clearance", "joint_rates", "accelerations", "attitude", "level", "feasible",
-         "smooth")
+         "smooth", "start", "end")
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,8 @@ class CyclePlanConfig:
     #: each term's weight (TERMS); weights of the module docstring's units
     weights: dict[str, float] = field(default_factory=lambda: {
         "command": 1000.0, "slip": 10.0, "ground": 100.0, "clearance": 100.0, "joint_rates": 0.01,
-        "accelerations": 1e-4, "attitude": 1.0, "level": 1.0, "feasible": 0.1, "smooth": 0.1})
+        "accelerations": 1e-4, "attitude": 1.0, "level": 1.0, "feasible": 0.1, "smooth": 0.1, "start": 10.0,
+        "end": 1.0})
     seed: int = 0                 #: of the starting latents' jitter
     jitter: float = 0.01          #: the starting latents' seeded noise (latent units): breaks the symmetry of a constant start
 
@@ -121,7 +122,7 @@ class CycleProblem:
 
     def __init__(self, model: "LatentModel", robot: "latentctl.Robot", gait: "Gait", config: CyclePlanConfig,
                  motion_head: "MotionHead | None", torque_limit: float | np.ndarray, patch_radius: float,
-                 clearance_scale: float = 1.0) -> None:
+                 clearance_scale: float = 1.0, start: float = 0.0, anchor: "Anchor | None" = None) -> None:
         if not model.config.motion:
             raise ValueError("a gait's cycle is planned with a model of motion (x with v and a: train it on a gait "
                              "dataset)")
@@ -134,10 +135,12 @@ class CycleProblem:
             raise ValueError(f"the gait's cycle {gait.cycle:g} s must be a whole number (>= 8) of the plan's samples "
                              f"at {config.rate:g} Hz")
         self.n, self.dt = n, 1.0 / config.rate
-        t = np.arange(n) * self.dt
+        # a cycle is periodic; a horizon (an anchor: the measured state at gait time `start`) is not
+        self.anchor, self.periodic, self.start = anchor, anchor is None, float(start)
+        t = self.start + np.arange(n) * self.dt
         self.contacts = gait.contacts_at(t)
         self.swing_phase = torch.as_tensor(np.nan_to_num(gait.swing_phase(t / gait.cycle), nan=-1.0))
-        self.clearance = config.clearance * clearance_scale
+        self.clearance, self.clearance_scale = config.clearance * clearance_scale, float(clearance_scale)
         self.slices = layout_slices(x_layout(model.config.forces, model.config.locomotion, True))
         self.standing_height = float(-robot.foot_positions(robot.standing)[:, 2].mean())
 
@@ -164,11 +167,10 @@ class CycleProblem:
         m = self.motion(z)
         q, g_b, v, a = m["q"], m["g_b"], m["v"], m["a"]
         feet, _ = feet_and_com(self.robot, q)
-        def after(s: torch.Tensor) -> torch.Tensor:    # the next sample's values (periodic)
-            return torch.roll(s, -1, 0)
-
-        def diff(s: torch.Tensor) -> torch.Tensor:     # the periodic central difference, per second
-            return (after(s) - torch.roll(s, 1, 0)) / (2 * dt)
+        def diff(s: torch.Tensor) -> torch.Tensor:     # the central difference per second (one-sided at a horizon's ends)
+            if self.periodic:
+                return (torch.roll(s, -1, 0) - torch.roll(s, 1, 0)) / (2 * dt)
+            return torch.cat([s[1:2] - s[:1], (s[2:] - s[:-2]) / 2, s[-1:] - s[-2:-1]]) / dt
 
         up = -g_b / torch.linalg.norm(g_b, dim=1, keepdim=True)
         vb, wb = v[:, :3], v[:, 3:6]
@@ -177,7 +179,8 @@ class CycleProblem:
         vertical = (vb * up).sum(1)
         horizontal = vb - up * vertical[:, None]
         height = torch.cumsum(vertical, 0) * dt
-        height = height - height.mean() + self.standing_height
+        # a cycle's height averages the standing pose's; a horizon's starts there
+        height = height - (height.mean() if self.periodic else height[0]) + self.standing_height
         depth = -(feet * up[:, None]).sum(2)                  # (N, 4) each foot below the base, along up
         lift = height[:, None] - depth
         swinging = self.swing_phase >= 0
@@ -194,8 +197,14 @@ class CycleProblem:
             "accelerations": ((a - diff(v)) ** 2).sum(1).mean(),
             "attitude": ((diff(g_b) + torch.linalg.cross(wb, g_b)) ** 2).sum(1).mean() / float(G_WORLD @ G_WORLD),
             "level": (up[:, :2] ** 2).sum(1).mean(),
-            "smooth": ((after(z) - z) ** 2).sum(1).mean().double(),
+            "smooth": (((torch.roll(z, -1, 0) - z) if self.periodic else (z[1:] - z[:-1])) ** 2).sum(1).mean().double(),
         }
+        if self.anchor is not None:   # a horizon starts at the measured state and ends on the cycle
+            measured = self.anchor
+            terms["start"] = (((q[0] - torch.as_tensor(measured.q)) ** 2).sum()
+                              + 0.1 * ((v[0] - torch.as_tensor(measured.v)) ** 2).sum()
+                              + ((up[0] + torch.as_tensor(measured.g_b / np.linalg.norm(measured.g_b))) ** 2).sum())
+            terms["end"] = ((z[-1] - torch.as_tensor(measured.z_end)) ** 2).sum().double()
         if self.head is not None:
             logits = self.head(motion_features(self.robot, self.torque_limit, self.patch, q, g_b, v, a,
                                                torch.as_tensor(self.contacts)).float()).double()
@@ -208,6 +217,17 @@ class CycleProblem:
         return sum(w.get(k, 0.0) * v for k, v in terms.items() if w.get(k, 0.0) > 0)
 
 
+@dataclass(frozen=True)
+class Anchor:
+    """A horizon's ends: the measured state it starts from, q (nq,) [rad], v (6 + nq,) (the core's convention) and
+    g_b (3,) [m/s²], and the cycle's latent it ends on, z_end (k,)."""
+
+    q: np.ndarray
+    v: np.ndarray
+    g_b: np.ndarray
+    z_end: np.ndarray
+
+
 def plan_cycle(problem: CycleProblem, z0: torch.Tensor | None = None, oracle: "latentctl.StabilityOracle | None" = None,
                on_step: Callable[[int, float], None] | None = None, deadline: float | None = None) -> CyclePlan:
     """Descend the cycle's loss from latents z0 (N, k) (default: the standing encoding, repeated, with the seeded
@@ -218,6 +238,8 @@ def plan_cycle(problem: CycleProblem, z0: torch.Tensor | None = None, oracle: "l
 
     cfg = problem.config
     if z0 is None:
+        if problem.anchor is not None:
+            raise ValueError("a horizon starts from given latents (HorizonPlanner)")
         gen = torch.Generator().manual_seed(cfg.seed)
         start = problem.standing_latent()
         z0 = start.repeat(problem.n, 1) + cfg.jitter * torch.randn(problem.n, start.numel(), generator=gen)
@@ -227,6 +249,8 @@ def plan_cycle(problem: CycleProblem, z0: torch.Tensor | None = None, oracle: "l
     optimiser = torch.optim.Adam([z], lr=cfg.lr)
     # the step size decays (cosine) to a tenth: at a constant one the loss oscillated by 10 % over the last hundred
     schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, max(cfg.iterations, 1), eta_min=0.1 * cfg.lr)
+    if not cfg.iterations and deadline is not None:
+        raise ValueError("a deadline needs iterations to stop")
     history: dict[str, list[float]] = {k: [] for k in TERMS}
     started = time.perf_counter()
     for step in range(cfg.iterations):
@@ -262,4 +286,52 @@ def _floats(terms: dict[str, torch.Tensor]) -> dict[str, float]:
     return {k: float(v.detach()) for k, v in terms.items()}
 
 
-__all__ = ["TERMS", "CyclePlan", "CyclePlanConfig", "CycleProblem", "plan_cycle"]
+class HorizonPlanner:
+    """The closed loop's planner (receding horizon in latent space): from each measured state, a horizon of one
+    cycle's samples from gait time t, warm-started with the last horizon shifted on (its tail from the nominal cycle
+    at the same phases), descended `config.iterations` Adam steps or until `budget` seconds have passed, starting
+    at the measured state (the 'start' term) and ending on the nominal cycle's latent (the 'end' term). Keeps each
+    horizon's samples up to the next re-plan (`executed`), for the oracle's verdict after the run."""
+
+    def __init__(self, problem: CycleProblem, nominal: CyclePlan, config: CyclePlanConfig, budget: float | None,
+                 interval: float) -> None:
+        self.template, self.nominal, self.config, self.budget = problem, nominal, config, budget
+        self.interval = float(interval)     #: [s] between re-plans: the samples of a horizon that are executed
+        self.previous: tuple[float, np.ndarray] | None = None
+        self.executed: list[CyclePlan] = []
+        self.steps: list[int] = []
+
+    def _warm_start(self, t: float) -> np.ndarray:
+        p, n = self.template, self.template.n
+        phase = np.round((t + np.arange(n) * p.dt) * self.config.rate).astype(int) % n
+        z = self.nominal.z[phase].copy()
+        if self.previous is not None:
+            t_prev, z_prev = self.previous
+            shift = int(round((t - t_prev) * self.config.rate))
+            if 0 <= shift < n:
+                z[: n - shift] = z_prev[shift:]
+        return z
+
+    def plan(self, t: float, q: np.ndarray, v: np.ndarray, g_b: np.ndarray) -> CyclePlan:
+        """The horizon from the measured q (nq,), v (6 + nq,), g_b (3,) at gait time t [s]."""
+        import time as _time
+
+        began = _time.perf_counter()
+        p = self.template
+        z0 = self._warm_start(t)
+        n = p.n
+        end_phase = int(round((t + (n - 1) * p.dt) * self.config.rate)) % n
+        anchor = Anchor(np.asarray(q, float), np.asarray(v, float), np.asarray(g_b, float), self.nominal.z[end_phase])
+        problem = CycleProblem(p.model, p.robot, p.gait, self.config, p.head, p.torque_limit, p.patch,
+                               p.clearance_scale, start=t, anchor=anchor)
+        horizon = plan_cycle(problem, torch.as_tensor(z0), deadline=None if self.budget is None else began + self.budget)
+        self.steps.append(len(next(iter(horizon.history.values()), [])))
+        self.previous = (t, horizon.z)
+        keep = max(1, int(round(self.interval * self.config.rate)))
+        self.executed.append(CyclePlan(z=horizon.z[:keep], q=horizon.q[:keep], g_b=horizon.g_b[:keep],
+                                       v=horizon.v[:keep], a=horizon.a[:keep], contacts=horizon.contacts[:keep],
+                                       rate=horizon.rate, losses=horizon.losses, history={}, seconds=horizon.seconds))
+        return horizon
+
+
+__all__ = ["TERMS", "Anchor", "CyclePlan", "CyclePlanConfig", "CycleProblem", "HorizonPlanner", "plan_cycle"]

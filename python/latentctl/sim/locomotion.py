@@ -14,7 +14,7 @@ stands on all four feet)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -90,6 +90,10 @@ class LocomotionConfig:
         return gaits.gait_from_name(self.gait, **timing)
 
 
+#: a closed loop's planner: (gait time [s], the measured state of GaitController._measure) -> the new reference
+Replanner = Callable[[float, dict], MotionReference]
+
+
 def _rpy(R: np.ndarray) -> np.ndarray:
     return np.array([np.arctan2(R[2, 1], R[2, 2]), np.arcsin(-np.clip(R[2, 0], -1, 1)), np.arctan2(R[1, 0], R[0, 0])])
 
@@ -98,18 +102,16 @@ class GaitController:
     """The controller of the module docstring for `robot` under `config`."""
 
     def __init__(self, robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig(),
-                 reference: MotionReference | None = None) -> None:
+                 reference: MotionReference | None = None, replanner: Replanner | None = None,
+                 replanner_hz: float = 10.0) -> None:
         from latentctl.robots import relative_size
         from latentctl.sim.controllers import pd_gains
 
         self.robot, self.config, self.gait = robot, config, config.make_gait()
-        if reference is not None:
-            t = np.arange(len(reference.contacts)) / reference.rate
-            if abs(reference.cycle - self.gait.cycle) > 1e-9 or not np.array_equal(reference.contacts,
-                                                                                   self.gait.contacts_at(t)):
-                raise ValueError(f"the reference's cycle ({reference.cycle:g} s) and contacts must be the gait's "
-                                 f"({self.gait})")
-        self.reference = reference
+        if replanner is not None and (reference is None or not (np.isfinite(replanner_hz) and replanner_hz > 0)):
+            raise ValueError("a replanner needs the reference it starts from and a positive rate")
+        self._check_reference(reference)
+        self.reference, self.replanner, self.replanner_hz = reference, replanner, float(replanner_hz)
         M = robot.mass_matrix(robot.standing)
         mass = M[0, 0]
         mc = M[3:6, 0:3]                          # m [c]x: the base block of M is the composite inertia at the base
@@ -129,6 +131,17 @@ class GaitController:
         self.log: dict[str, list] = {"time": [], "solve_seconds": [], "seconds": [], "solved": [], "forces": [],
                                      "contacts": [], "rotation": [], "q": [], "g_b": [], "normal": [],
                                      "walking": []}   # per re-plan; forces in the world
+
+    def _check_reference(self, reference: MotionReference | None) -> None:
+        """A ValueError unless the reference's contacts are the gait's at its times (and a cycle's length the
+        gait's cycle)."""
+        if reference is None:
+            return
+        t = reference.start + np.arange(len(reference.contacts)) / reference.rate
+        if (reference.periodic and abs(reference.cycle - self.gait.cycle) > 1e-9) or not np.array_equal(
+                reference.contacts, self.gait.contacts_at(t)):
+            raise ValueError(f"the reference's cycle ({reference.cycle:g} s) and contacts must be the gait's "
+                             f"({self.gait})")
 
     # --- the plant's state ---------------------------------------------------------------------------------
     def _measure(self, sim: Simulation) -> dict[str, np.ndarray]:
@@ -171,6 +184,8 @@ class GaitController:
         self._steps = 0
         self.energy = 0.0                      # [J] sum |tau . qd| dt of the gait (the cost of transport's)
         self.step_seconds: list[float] = []    # [s] each physics step's whole control (re-plans included)
+        self._next_reference = 1.0 / self.replanner_hz   # the closed loop's first re-plan, gait time [s]
+        self.reference_log: list[tuple[float, float]] = []   # (gait time, seconds) of each re-planned reference
 
     # --- the command and the schedule -----------------------------------------------------------------------
     def _ramp(self, t: float) -> float:
@@ -283,6 +298,14 @@ class GaitController:
         s = self._measure(sim)
         contact = self._contacts(t)
         replan = self._steps % self.replan_steps == 0
+        if self.replanner is not None and self.start is not None and t >= self._next_reference:
+            # the closed loop: a new reference planned from the measured state (before the MPC reads it)
+            began = time.perf_counter()
+            reference = self.replanner(t, s)
+            self._check_reference(reference)
+            self.reference = reference
+            self.reference_log.append((t, time.perf_counter() - began))
+            self._next_reference += 1.0 / self.replanner_hz
         if replan or np.any(contact != self.was_contact):
             # at once when a leg lifts off: its arc starts where the foot is now (a re-plan up to 10 ms later left
             # the arc starting at the last lift-off, a cycle behind, and the leg lunging back and forth)
