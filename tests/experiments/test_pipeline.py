@@ -47,6 +47,13 @@ def test_report_builds(tiny_pipeline):
                 "walk-closed-loop/stances.png"):
         assert (out / png).is_file() and png in text
     assert not any("already complete" in m for m in messages)
+    # the trot: states along gaits, the model of motion and its predictor, the planned trot beside the MPC's
+    assert "## Trot (planned in latent space" in text and "- **Trot** (MuJoCo, 1.5 s at 0.5 m/s" in text
+    assert "dynamic constraint predictor of" in text and "reference controller (MPC plan)" in text
+    trot = json.loads((out / "trot" / "trot.json").read_text())
+    assert set(trot["runs"]) == {"plan", "command"} and trot["plan"]["config"]["iterations"] == 5
+    assert (out / "trot" / "trot_plan.png").is_file() and "trot/trot_plan.png" in text
+    assert json.loads((out / "motion" / "run.json").read_text())["model"]["motion"] is True
     assert "closed loop (re-planned from the measured state each window, balance controller)" in text
     # the same push, open loop and closed, in one table with both GIFs; it lands mid-swing of the walk
     assert "### A sideways push mid-swing" in text and "![closed loop, pushed](walk-closed-loop-push/walk.gif)" in text
@@ -63,10 +70,11 @@ def test_reproduce_resumes_without_redoing(tiny_pipeline):
     out, report, _ = tiny_pipeline
     stamps = {p: p.stat().st_mtime_ns for p in (out / "latent" / "weights.pt", out / "stab-latent" / "results.json",
                                                 out / "bench.json",
-                                                out / "walk" / "walk.npz", out / "walk" / "simulation.json")}
+                                                out / "walk" / "walk.npz", out / "walk" / "simulation.json",
+                                                out / "motion" / "weights.pt", out / "trot" / "trot.json")}
     messages: list[str] = []
     reproduce(out, preset="tiny", log=messages.append)
-    assert sum("already complete" in m for m in messages) == 19  # every stage
+    assert sum("already complete" in m for m in messages) == 23  # every stage
     assert all(p.stat().st_mtime_ns == t for p, t in stamps.items())
     with pytest.raises(ValueError, match="holds a 'tiny' run"):
         reproduce(out, preset="quick")

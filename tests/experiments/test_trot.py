@@ -40,11 +40,11 @@ def _problem(context, **config):
 
 def test_the_constant_latent_plan_is_the_standing_encoding(trot_run):
     context = open_trot_context(trot_run[1], trot_run[0])
-    problem = _problem(context, iterations=0, jitter=0.0)
+    problem = _problem(context, iterations=0)
     plan = plan_cycle(problem)
-    assert plan.z.shape == (70, context.model.config.latent_dim) and plan.contacts.shape == (70, 4)
-    np.testing.assert_array_equal(plan.z, np.tile(problem.standing_latent().numpy(), (70, 1)))
-    np.testing.assert_array_equal(plan.contacts, gaits.trot().contacts_at(np.arange(70) / 100.0))
+    assert plan.z.shape == (35, context.model.config.latent_dim) and plan.contacts.shape == (35, 4)
+    np.testing.assert_array_equal(plan.z, np.tile(problem.standing_latent().numpy(), (35, 1)))
+    np.testing.assert_array_equal(plan.contacts, gaits.trot().contacts_at(np.arange(35) / 50.0))
 
 
 def test_the_descent_lowers_the_loss_and_its_terms_are_what_they_say(trot_run):
@@ -62,9 +62,16 @@ def test_the_descent_lowers_the_loss_and_its_terms_are_what_they_say(trot_run):
     command = ((horizontal[:, 0].mean() - 0.5) ** 2 + horizontal[:, 1].mean() ** 2 + vertical.mean() ** 2
                + np.sum(plan.v[:, 3:6] * up, axis=1).mean() ** 2)
     assert plan.losses["command"] == pytest.approx(command, rel=1e-5)
-    # the joint-rate consistency: decoded rates against the periodic central difference of the angles
-    dq = (np.roll(plan.q, -1, 0) - np.roll(plan.q, 1, 0)) * 100.0 / 2
-    assert plan.losses["joint_rates"] == pytest.approx(np.mean(np.sum((plan.v[:, 6:] - dq) ** 2, axis=1)), rel=1e-5)
+    # the plan's motion is its poses': the joints' rates and every acceleration the periodic central differences
+    def diff(x):
+        return (np.roll(x, -1, 0) - np.roll(x, 1, 0)) * 50.0 / 2
+
+    np.testing.assert_allclose(plan.v[:, 6:], diff(plan.q), atol=1e-9)
+    np.testing.assert_allclose(plan.a, diff(plan.v), atol=1e-7)
+    decoded = problem.motion(torch.as_tensor(plan.z))
+    np.testing.assert_allclose(plan.v[:, :6], decoded["v"][:, :6].numpy(), atol=1e-9)   # the decoded base velocity
+    assert plan.losses["joint_rates"] == pytest.approx(
+        np.mean(np.sum((decoded["v"][:, 6:].numpy() - plan.v[:, 6:]) ** 2, axis=1)), rel=1e-5)
     verdict = check_dynamic(context.oracle, context.robot, plan.q, plan.g_b, plan.contacts, plan.v, plan.a,
                             context.patch_radius, forces=False, depth=False)["stable"]
     np.testing.assert_array_equal(plan.oracle_feasible, verdict)
@@ -79,7 +86,7 @@ def test_trot_writes_the_plan_and_both_runs_and_keeps_the_plan(trot_run, tmp_pat
     assert main(argv) == 0
     report = json.loads((out / "trot.json").read_text())
     assert set(report["runs"]) == {"plan", "command"} and report["plan"]["planned_now"]
-    assert report["plan"]["samples"] == 70 and 0.0 <= report["plan"]["oracle_feasible"] <= 1.0
+    assert report["plan"]["samples"] == 35 and 0.0 <= report["plan"]["oracle_feasible"] <= 1.0
     for name in ("plan", "command"):
         assert (out / name / "locomotion.json").is_file() and (out / name / "locomotion.npz").is_file()
         assert json.loads((out / name / "locomotion.json").read_text())["reference"] == (
@@ -117,7 +124,7 @@ def test_the_closed_loop_replans_from_the_measured_state(trot_run, tmp_path):
     c = report["runs"]["plan"]["closed_loop"]
     gait_seconds = report["runs"]["plan"]["fall_time_s"] if report["runs"]["plan"]["fell"] else 1.2
     assert c["replans"] == pytest.approx(10 * gait_seconds, abs=1.5)
-    assert c["executed_samples"] == 10 * c["replans"] and c["descent_steps"]["median"] == 2
+    assert c["executed_samples"] == 5 * c["replans"] and c["descent_steps"]["median"] == 2
     assert 0.0 <= c["executed_oracle_feasible"] <= 1.0 and 0.0 <= c["within_period"] <= 1.0
     with np.load(tmp_path / "W" / "plan" / "locomotion.npz") as f:
         np.testing.assert_allclose(np.diff(f["replan_time"]), 0.1, atol=2e-3)   # every 0.1 s of gait time

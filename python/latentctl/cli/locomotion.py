@@ -112,6 +112,7 @@ def _register_locomote(sub: argparse._SubParsersAction) -> None:
 
 def _register_trot(sub: argparse._SubParsersAction) -> None:
     from latentctl.experiments.trot import ClosedLoopConfig
+    from latentctl.gait import GAITS
     from latentctl.planning.gait_plan import CyclePlanConfig
 
     p = sub.add_parser("trot", help="a trot planned in latent space, tracked in MuJoCo, beside the reference "
@@ -119,7 +120,10 @@ def _register_trot(sub: argparse._SubParsersAction) -> None:
     p.add_argument("run", help="run directory of a latent model of motion with its motion head (latentctl predictor)")
     p.add_argument("--data", default=None, help="dataset directory (default: the run's; gives the oracle)")
     add_config_flags(p, CyclePlanConfig, help={"speed": "forward velocity command [m/s]"})
-    p.add_argument("--cycle", type=float, default=None, metavar="S", help="the trot's cycle [s] (default 0.7)")
+    p.add_argument("--gait", default="trot", choices=sorted(GAITS),
+                   help="the gait whose cycle is planned (default trot; crawl: a fast crawl, with --cycle 2)")
+    p.add_argument("--cycle", type=float, default=None, metavar="S", help="the gait's cycle [s] (default: the "
+                   "gait's, trot 0.7)")
     p.add_argument("--seconds", type=float, default=20.0, help="how long it is tracked [s] (default 20)")
     p.add_argument("--friction", type=float, default=0.5, help="ground friction, also the MPC's μ (default 0.5)")
     p.add_argument("--push", action="append", default=[], metavar="T:NEWTONS:AXIS[:SECONDS]",
@@ -156,7 +160,7 @@ def _cmd_trot(args: argparse.Namespace) -> int:
         raise ValueError(f"--seconds and --friction must be positive, got {args.seconds}, {args.friction}")
     torch.set_num_threads(args.threads)
     context = open_trot_context(args.run, args.data)
-    locomotion = LocomotionConfig(gait="trot", cycle=args.cycle, mpc=MPCConfig(friction=args.friction))
+    locomotion = LocomotionConfig(gait=args.gait, cycle=args.cycle, mpc=MPCConfig(friction=args.friction))
     report = trot(context, config_from_args(CyclePlanConfig, args), locomotion, seconds=args.seconds,
                   friction=args.friction, pushes=[Push.parse(p) for p in args.push], compare=not args.no_compare,
                   out=args.out, render=not args.no_render, gif_seconds=args.gif_seconds, progress=not args.quiet,

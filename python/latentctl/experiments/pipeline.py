@@ -1,5 +1,6 @@
 """`latentctl reproduce`: the whole pipeline, generate -> train (latent and input models) -> evaluate ->
-stabilise -> benchmark -> walk (locomotion model, latent trajectory optimisation, MuJoCo) -> report, each
+stabilise -> benchmark -> walk (locomotion model, latent trajectory optimisation, MuJoCo) -> trot (states along
+gaits, the model of motion, its dynamic constraint predictor, a trot planned in its latent space) -> report, each
 stage skipped when its output is already complete (so an interrupted run resumes). `--quick` is a small
 preset for a few minutes on 2 cores; the full preset is the paper's scale."""
 
@@ -28,12 +29,21 @@ class Preset:
     oracle_rounds: int = 3
     mining_episodes: int = 2000
     seed: int = 0
+    #: the trot: states along gaits (the `gait` preset), the model of motion, its predictor, the planned trot
+    gait_n: int = 88_000
+    gait_seconds: float = 3.0
+    predictor: tuple[tuple[str, Any], ...] = ()     #: PredictorConfig overrides
+    trot_iterations: int = 800
+    trot_seconds: float = 20.0
 
 
-PRESETS = {"quick": Preset(n=24_000, epochs=30, episodes=200, oracle_rounds=1, mining_episodes=500),
+PRESETS = {"quick": Preset(n=24_000, epochs=30, episodes=200, oracle_rounds=1, mining_episodes=500, gait_n=16_000,
+                           predictor=(("rounds", 1), ("mining_episodes", 200), ("episodes", 150)), trot_seconds=10.0),
            "full": Preset(n=88_000, epochs=60, episodes=1000),
            "tiny": Preset(n=960, epochs=3, episodes=20, walk_cycles=1, walk_horizon=16, walk_iterations=5, oracle_rounds=1,
-                          mining_episodes=50)}  # tests
+                          mining_episodes=50, gait_n=800, gait_seconds=2.0, trot_iterations=5, trot_seconds=1.5,
+                          predictor=(("epochs", 3), ("episodes", 20), ("steps", 20), ("alphas", (0.03,)),
+                                     ("oracle_alphas", (1e-3,)), ("rounds", 1), ("mining_episodes", 20)))}  # tests
 
 
 class _Stages:
@@ -83,6 +93,7 @@ def reproduce(out: str | os.PathLike, preset: str = "quick", workers: int = 1,
     dataset = Dataset(data_dir)
     _learning_stages(stage, out, p, dataset)
     _walk_stages(stage, out, p, latentctl.load_robot(robot))
+    _trot_stages(stage, out, p, robot, workers)
     report = write_report(out, dataset, params, stage.timings)
     log(f"[reproduce] report: {report}")
     return report
@@ -159,6 +170,41 @@ def _walk_stages(stage: _Stages, out: Path, p: Any, robot: Any) -> None:
                                    progress=False))
 
 
+def _trot_stages(stage: _Stages, out: Path, p: Any, robot: str, workers: int) -> None:
+    """States along gaits, the model of motion and its dynamic constraint predictor, and the trot planned in its
+    latent space, tracked in MuJoCo beside the reference controller's MPC plan (docs/trot.md)."""
+    from latentctl.data import Dataset, make_config
+    from latentctl.experiments.gait_states import generate_gait_states
+    from latentctl.experiments.trot import open_trot_context, trot
+    from latentctl.planning.gait_plan import CyclePlanConfig
+    from latentctl.training import TrainConfig, train
+    from latentctl.training.evaluate import evaluate_run
+    from latentctl.training.predictor import PredictorConfig, evaluate_predictor
+
+    data_dir = out / "data-gait"
+    config = make_config("gait", robot=robot, n=p.gait_n, seed=p.seed, gait_seconds=p.gait_seconds,
+                         shard_size=min(500, p.gait_n // 2))
+    stage("generate gait states", (data_dir / "summary.json").is_file() and not Dataset(data_dir).missing_shards()
+          if (data_dir / "dataset.json").is_file() else False,
+          lambda: generate_gait_states(config, data_dir, workers=workers, progress=False))
+    run = out / "motion"
+    stage("train motion", (run / "evaluation.json").is_file(),
+          lambda: (train(Dataset(data_dir), run, TrainConfig(forces="none", locomotion=True, beta=1e-3, epochs=p.epochs,
+                                                             seed=p.seed, threads=1), progress=False),
+                   evaluate_run(run, Dataset(data_dir))))
+    stage("predictor", (run / "predictor.json").is_file(),
+          lambda: evaluate_predictor(run, Dataset(data_dir), PredictorConfig(seed=p.seed, **dict(p.predictor)),
+                                     progress=False))
+    def planned_trot() -> None:
+        import torch
+
+        torch.set_num_threads(1)    # a shared CPU (docs/performance.md); the predictor's stage sets it too
+        trot(open_trot_context(run, data_dir), CyclePlanConfig(iterations=p.trot_iterations, seed=p.seed),
+             seconds=p.trot_seconds, out=out / "trot", gif_seconds=(0.0, min(5.0, p.trot_seconds)), progress=False)
+
+    stage("trot", (out / "trot" / "trot.json").is_file(), planned_trot)
+
+
 #: The report's push: sideways (+y), this share of the robot's weight, for PUSH_SECONDS, at the start of the
 #: sixth window, when the right hind foot is at mid-swing (ANYmal B: 120 N, 24 N s, which both loops survive;
 #: the table of docs/walking.md goes up to where they fall)
@@ -212,6 +258,9 @@ def _summary(params: dict[str, Any], files: dict[str, Any], timings: dict[str, f
     net = next(v for k, v in bench.items() if k.startswith("network (latent), C++") and "single" in k)
     lp = next(v for k, v in bench.items() if k.startswith("analytical lp (label), single"))
 
+    trot, predictor = files["trot"], files["predictor"]
+    planned, command = trot["runs"]["plan"], trot["runs"]["command"]
+
     def strict(res: dict[str, Any]) -> str:
         r = res["strict"]["rates"]["success_and_feasible"]
         return f"{100 * r['rate']:.1f} % ({100 * r['ci95'][0]:.1f}-{100 * r['ci95'][1]:.1f})"
@@ -233,6 +282,13 @@ def _summary(params: dict[str, Any], files: dict[str, Any], timings: dict[str, f
         f"window, balance controller): {100 * loop_m['forward_distance_m']:.1f} cm, "
         f"{100 * loop_m['contact_agreement_all_feet']:.1f} %, {1e3 * loop_m['slip_per_contact_phase_m']['median']:.1f} mm, "
         f"{'no fall' if not loop_m['fell'] else 'fell'}.",
+        f"- **Trot** (MuJoCo, {trot['seconds']:g} s at {trot['locomotion']['speed']:g} m/s, planned in the latent space "
+        f"of a model of motion): {planned['speed_m_s']:.3f} m/s, contacts as planned "
+        f"{100 * planned['contacts_as_scheduled']:.1f} %, {'no fall' if not planned['fell'] else 'fell'}, the planned "
+        f"samples {100 * trot['plan']['oracle_feasible']:.1f} % dynamically feasible by the oracle; the reference "
+        f"controller's MPC plan on the same tracker {command['speed_m_s']:.3f} m/s. Dynamic constraint predictor: "
+        f"{100 * predictor['test']['accuracy']['motion']['all']:.2f} % (the head on z "
+        f"{100 * predictor['test']['accuracy']['latent']['all']:.2f} %).",
         f"- **Oracles** (one state): network {1e3 * net:.3f} ms, analytical {1e3 * lp:.3f} ms (the paper: 0.72 and "
         f"6.56 ms). Figures: latent/figures/, figures/, walk/; every column of Table I in the appendix; "
         f"this report as one file: report.html.",
@@ -271,13 +327,16 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
     from latentctl.timing.solvers import format_comparison
     from latentctl.timing.oracles import format_timings
     from latentctl.training.evaluate import format_evaluation
+    from latentctl.training.predictor import format_predictor
+    from latentctl.experiments.trot import format_trot
 
     def load(path: Path) -> Any:
         return json.loads(path.read_text())
 
     # every result file the report reads, read once
     files: dict[str, Any] = {n: load(out / n / "results.json") for n in EXPERIMENTS}
-    files.update({kind: load(out / kind / "evaluation.json") for kind in ("latent", "input", "locomotion")},
+    files.update({kind: load(out / kind / "evaluation.json") for kind in ("latent", "input", "locomotion", "motion")},
+                 trot=load(out / "trot" / "trot.json"), predictor=load(out / "motion" / "predictor.json"),
                  walk=load(out / "walk" / "simulation.json"), bench=load(out / "bench.json"),
                  solvers=load(out / "solvers.json"),
                  **{k: load(out / k / "simulation.json") for k in ("walk-closed-loop", "walk-push",
@@ -322,6 +381,16 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         "![closed-loop walk, the first 12 s](walk-closed-loop/walk.gif)", "",
         "![stances and contacts](walk-closed-loop/stances.png)", "",
         *_push_section(files), "",
+        "## Trot (planned in latent space with the dynamic constraint predictor, tracked in MuJoCo)", "",
+        f"States along the reference controller's gaits (`latentctl generate --preset gait`, {params['gait_n']:,} "
+        "states), the model of motion trained on them (x with v and a), its dynamic constraint predictor in three "
+        "forms (`latentctl predictor motion`; docs/predictor.md):", "", "```", format_predictor(files["predictor"]),
+        "```", "",
+        f"One trot cycle planned in that latent space and tracked by the gait controller, beside the controller's own "
+        f"MPC plan on the same tracker (`latentctl trot motion --seconds {files['trot']['seconds']:g}`; "
+        "docs/trot.md):", "", "```", format_trot(files["trot"]), "```", "",
+        "![the planned cycle against the tracked robot](trot/trot_plan.png)", "",
+        "![the latent plan, tracked](trot/plan/locomotion.gif) ![the MPC plan, tracked](trot/command/locomotion.gif)", "",
         "## Oracle timing (same states, this machine)", "", format_timings(files["bench"]), "",
         "The paper: 0.72 ms (network) vs 6.56 ms (analytical) per state.", "",
         format_comparison(files["solvers"]), "",

@@ -267,7 +267,8 @@ def plan_figure(plan: CyclePlan, reference: MotionReference, tracked: Path, path
 
 def format_trot(report: dict[str, Any]) -> str:
     p = report["plan"]
-    lines = [f"{Path(report['robot']['urdf']).stem} trot planned in latent space: {p['samples']} samples at "
+    lines = [f"{Path(report['robot']['urdf']).stem} {report['gait']['name']} ({report['gait']['cycle']:g} s cycle) "
+             f"planned in latent space: {p['samples']} samples at "
              f"{p['rate_hz']:g} Hz ({'planned in %.1f s' % p['seconds'] if p['planned_now'] else 'the kept plan'}); "
              f"mean velocity {p['mean_velocity_m_s'][0]:.3f} m/s (command {p['config']['speed']:g}); "
              f"dynamically feasible by the oracle {100 * p.get('oracle_feasible', float('nan')):.1f} %, by the "

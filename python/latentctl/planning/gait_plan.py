@@ -1,12 +1,15 @@
 """A dynamic gait's cycle planned in latent space (docs/trot.md): the latent trajectory of a model of motion whose
-decoded states (q, g_b, v, a; x of `x_layout(..., motion=True)`) make one periodic cycle of the gait at a commanded
-velocity, every sample's dynamic feasibility held by the motion head and checked by the dynamic oracle.
+decoded poses make one periodic cycle of the gait at a commanded velocity, every sample's dynamic feasibility held
+by the motion head and checked by the dynamic oracle.
 
-The plan is N = cycle * rate latents Z (N, k), periodic (sample N is sample 0). Each is decoded into the joint
-angles, gravity in the base frame, and the base and joint velocities and accelerations (the core's convention,
-base frame). The feet and CoM are the forward kinematics of the decoded angles (planning.kinematics). With Δ the
-periodic central difference over dt = 1 / rate, up = -g_b / |g_b|, c_i the gait's contact flags at the sample's
-time, the loss is the weighted sum of
+The plan is N = cycle * rate latents Z (N, k), periodic (sample N is sample 0). Each is decoded (x of
+`x_layout(..., motion=True)`) into joint angles q, gravity in the base frame g_b and a base velocity (linear and
+angular, base frame). The plan's motion is what those make: v = (the decoded base velocity, Δq), a = Δv, with Δ the
+periodic central difference over dt = 1 / rate (the core's convention). The decoder's own joint-rate and
+acceleration blocks are only held to them: a decoder's v and a need not be the motion its poses make, and with
+them in place of the differences a plan checked 100 % feasible whose own motion was 30 % feasible. The feet and
+CoM are the forward kinematics of q (planning.kinematics). With up = -g_b / |g_b| and c_i the gait's contact
+flags at the sample's time, the loss is the weighted sum of
 
 - command: the cycle's mean base velocity, horizontal (v_b less its part along up), against the command
   (forward, lateral), its mean vertical velocity against 0 (a periodic height), its mean yaw rate (ω·up) against
@@ -15,15 +18,18 @@ time, the loss is the weighted sum of
 - ground: the stance feet on the ground, (h - (-p_i·up))² [m²], h the base's height over the ground (its vertical
   velocity integrated, averaging the standing pose's);
 - clearance: a swing foot at least clearance · sin(π u) above the ground (u its swing phase), hinged [m²];
-- consistency: the decoded joint rates against Δq [rad²/s²], the decoded accelerations against Δv, and gravity's
-  direction against its rotation by ω (Δg_b = -ω × g_b) over |g|²: a decoded state's motion is the plan's;
+- joint_rates, accelerations: the decoded joint rates and accelerations against the plan's [rad²/s², ...];
+- attitude: gravity's direction against its rotation by ω (Δg_b = -ω × g_b), over |g|²;
 - level: the base's tilt, |up_xy|²;
-- feasible: the motion head's BCE against feasible (models.motion_head, on planning.dynamics.motion_features);
+- feasible: the motion head's BCE against feasible on the plan's motion (models.motion_head,
+  planning.dynamics.motion_features);
 - smooth: |z_(k+1) - z_k|² (latent units).
 
 Descended by Adam (the terms' scales differ by orders; plain gradient steps crawled on the slip term while the
 consistency terms diverged). With `iterations=0` the plan is the starting latents unchanged: the constant-latent
-ablation (a robot that trots in place when they encode standing).
+ablation (a robot that trots in place when they encode standing). A horizon (HorizonPlanner, the closed loop) is
+the same loss over one cycle's samples from a gait time, not periodic (one-sided differences at its ends), held to
+the measured state at its start and to the cycle's latent at its end.
 """
 
 from __future__ import annotations
@@ -59,17 +65,20 @@ class CyclePlanConfig:
     speed: float = 0.5            #: [m/s] forward command (the base's heading)
     lateral: float = 0.0          #: [m/s]
     yaw_rate: float = 0.0         #: [rad/s]
-    rate: float = 100.0           #: [Hz] samples of the plan
+    #: [Hz] samples of the plan (at 100 Hz the accelerations' differences were noisier, and 33 % of a plan's
+    #: samples ended infeasible)
+    rate: float = 50.0
     iterations: int = 800         #: Adam steps (0: the starting latents, the constant-latent ablation)
     lr: float = 0.03              #: Adam's step size [latent units]
     clearance: float = 0.08       #: [m] the swing foot's least height at mid-swing: ANYmal B's, scaled with the robot
     #: each term's weight (TERMS); weights of the module docstring's units
     weights: dict[str, float] = field(default_factory=lambda: {
-        "command": 1000.0, "slip": 10.0, "ground": 100.0, "clearance": 100.0, "joint_rates": 0.01,
+        "command": 1e4, "slip": 100.0, "ground": 100.0, "clearance": 100.0, "joint_rates": 0.01,
         "accelerations": 1e-4, "attitude": 1.0, "level": 1.0, "feasible": 0.1, "smooth": 0.1, "start": 10.0,
         "end": 1.0})
     seed: int = 0                 #: of the starting latents' jitter
-    jitter: float = 0.01          #: the starting latents' seeded noise (latent units): breaks the symmetry of a constant start
+    #: the starting latents' seeded noise (latent units); the gait's contacts already break a constant start's symmetry
+    jitter: float = 0.0
 
     def __post_init__(self) -> None:
         numbers = (self.speed, self.lateral, self.yaw_rate, self.rate, self.lr, self.clearance, self.jitter)
@@ -164,13 +173,20 @@ class CycleProblem:
     def terms(self, z: torch.Tensor) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
         """The loss terms (scalars, unweighted) and the outputs (the motion, the feet, the head's logits)."""
         cfg, dt = self.config, self.dt
-        m = self.motion(z)
-        q, g_b, v, a = m["q"], m["g_b"], m["v"], m["a"]
+        decoded = self.motion(z)
+        q, g_b = decoded["q"], decoded["g_b"]
         feet, _ = feet_and_com(self.robot, q)
+
         def diff(s: torch.Tensor) -> torch.Tensor:     # the central difference per second (one-sided at a horizon's ends)
             if self.periodic:
                 return (torch.roll(s, -1, 0) - torch.roll(s, 1, 0)) / (2 * dt)
             return torch.cat([s[1:2] - s[:1], (s[2:] - s[:-2]) / 2, s[-1:] - s[-2:-1]]) / dt
+
+        # the plan's motion: the decoded base velocity (which integrates to the base's path) and the joints' rates
+        # of the decoded angles; its acceleration their difference. The decoded joint rates and accelerations are
+        # only held to them (a decoder's v and a blocks need not be the motion its poses make)
+        v = torch.cat([decoded["v"][:, :6], diff(q)], dim=1)
+        a = diff(v)
 
         up = -g_b / torch.linalg.norm(g_b, dim=1, keepdim=True)
         vb, wb = v[:, :3], v[:, 3:6]
@@ -187,14 +203,15 @@ class CycleProblem:
         profile = self.clearance * torch.sin(np.pi * self.swing_phase.clamp(min=0)).to(q.dtype)
         command = ((horizontal[:, 0].mean() - cfg.speed) ** 2 + (horizontal[:, 1].mean() - cfg.lateral) ** 2
                    + vertical.mean() ** 2 + ((wb * up).sum(1).mean() - cfg.yaw_rate) ** 2)
-        out = {**m, "feet": feet, "foot_velocity": foot_velocity, "height": height, "lift": lift}
+        out = {"q": q, "g_b": g_b, "v": v, "a": a, "feet": feet, "foot_velocity": foot_velocity, "height": height,
+               "lift": lift}
         terms = {
             "command": command,
             "slip": ((foot_velocity ** 2).sum(2) * c).sum(1).mean(),
             "ground": (((depth - height[:, None]) ** 2) * c).sum(1).mean(),
             "clearance": ((torch.relu(profile - lift) ** 2) * swinging).sum(1).mean(),
-            "joint_rates": ((v[:, 6:] - diff(q)) ** 2).sum(1).mean(),
-            "accelerations": ((a - diff(v)) ** 2).sum(1).mean(),
+            "joint_rates": ((decoded["v"][:, 6:] - v[:, 6:]) ** 2).sum(1).mean(),
+            "accelerations": ((decoded["a"] - a) ** 2).sum(1).mean(),
             "attitude": ((diff(g_b) + torch.linalg.cross(wb, g_b)) ** 2).sum(1).mean() / float(G_WORLD @ G_WORLD),
             "level": (up[:, :2] ** 2).sum(1).mean(),
             "smooth": (((torch.roll(z, -1, 0) - z) if self.periodic else (z[1:] - z[:-1])) ** 2).sum(1).mean().double(),
