@@ -79,6 +79,27 @@ class Gait:
             if self.duty < 1.0 else np.full(np.shape(phase) + (4,), np.inf)
         return np.where(u < 1.0, u, np.nan)
 
+    # --- the schedule in time, as a controller reads it (GaitSequence has the same) ---------------------------
+    def swing_progress(self, t: np.ndarray | float) -> np.ndarray:
+        """(..., 4): each leg's progress through its swing in [0, 1) at time(s) t [s], NaN in contact."""
+        return self.swing_phase(np.asarray(t, dtype=float) / self.cycle)
+
+    def stance_time(self, t: float = 0.0) -> float:
+        """[s] a stance's duration (at time t: the same throughout)."""
+        return self.duty * self.cycle
+
+    def swing_time(self, t: float = 0.0) -> float:
+        """[s] a swing's duration."""
+        return (1.0 - self.duty) * self.cycle
+
+    def all_down_phase(self) -> float:
+        """The middle phase in [0, 1) of the first all-feet-down stance (a clean place to switch gaits: half of it
+        on either side); a ValueError for a gait that never has them all down."""
+        for a, b in self._intervals:
+            if self.contacts_at_phase(0.5 * (a + b)).all():
+                return float((0.5 * (a + b)) % 1.0)
+        raise ValueError(f"gait '{self.name}' never has all four feet down")
+
     # --- stances: the distinct contact sets ----------------------------------------------------------------------
     @cached_property
     def _intervals(self) -> tuple[tuple[float, float], ...]:
@@ -177,6 +198,102 @@ class Gait:
     def __str__(self) -> str:
         return (f"{self.name} (offsets LF {self.offsets[0]:g}, LH {self.offsets[1]:g}, RF {self.offsets[2]:g}, "
                 f"RH {self.offsets[3]:g}; duty {self.duty:g}; cycle {self.cycle:g} s; {self.num_stances} stances)")
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One part of a GaitSequence: `cycles` whole cycles of `gait` at a forward `speed` [m/s] (the drive)."""
+
+    gait: Gait
+    cycles: int
+    speed: float
+
+    def __post_init__(self) -> None:
+        if not (int(self.cycles) == self.cycles and self.cycles >= 1 and np.isfinite(self.speed)):
+            raise ValueError(f"a segment of {self.gait.name}: a whole number of cycles >= 1 and a finite speed "
+                             f"expected, got {self.cycles}, {self.speed}")
+
+
+@dataclass(frozen=True)
+class GaitSequence:
+    """Gaits one after another (a drive signal: which gait, at which cadence and speed, when): each segment is
+    whole cycles of its gait, started in the middle of the gait's first all-feet-down stance, so every switch
+    falls where all four feet stand, in both gaits. Reads like a Gait in time (contacts_at, swing_progress, stance_time,
+    swing_time); `cycle` is the whole sequence's duration."""
+
+    segments: tuple[Segment, ...]
+    name: str = "sequence"
+
+    def __post_init__(self) -> None:
+        if not self.segments:
+            raise ValueError("a gait sequence needs at least one segment")
+        object.__setattr__(self, "segments", tuple(self.segments))
+        for seg in self.segments:
+            seg.gait.all_down_phase()   # a clear error for a gait with no all-feet-down phase
+
+    @cached_property
+    def starts(self) -> np.ndarray:
+        """(S + 1,) [s] each segment's start time, and the sequence's end."""
+        return np.concatenate([[0.0], np.cumsum([s.cycles * s.gait.cycle for s in self.segments])])
+
+    @property
+    def cycle(self) -> float:
+        return float(self.starts[-1])
+
+    def segment_at(self, t: np.ndarray | float) -> np.ndarray:
+        """(...) int: the segment at time(s) t (the last one beyond the end, the first before 0)."""
+        return np.clip(np.searchsorted(self.starts, np.asarray(t, dtype=float), side="right") - 1, 0,
+                       len(self.segments) - 1)
+
+    def _local_phase(self, t: np.ndarray, k: int) -> np.ndarray:
+        seg = self.segments[k]
+        return (t - self.starts[k]) / seg.gait.cycle + seg.gait.all_down_phase()
+
+    def contacts_at(self, t: np.ndarray | float) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        k = self.segment_at(t)
+        out = np.zeros(t.shape + (4,), dtype=bool)
+        for j in np.unique(k):
+            rows = k == j
+            out[rows] = self.segments[j].gait.contacts_at_phase(self._local_phase(t[rows], int(j)))
+        return out
+
+    def swing_progress(self, t: np.ndarray | float) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        k = self.segment_at(t)
+        out = np.full(t.shape + (4,), np.nan)
+        for j in np.unique(k):
+            rows = k == j
+            out[rows] = self.segments[j].gait.swing_phase(self._local_phase(t[rows], int(j)))
+        return out
+
+    def stance_time(self, t: float = 0.0) -> float:
+        return self.segments[int(self.segment_at(t))].gait.stance_time()
+
+    def swing_time(self, t: float = 0.0) -> float:
+        return self.segments[int(self.segment_at(t))].gait.swing_time()
+
+    def speed_at(self, t: np.ndarray | float) -> np.ndarray:
+        """(...) [m/s] the drive's forward speed at time(s) t."""
+        return np.array([s.speed for s in self.segments])[self.segment_at(t)]
+
+    def __str__(self) -> str:
+        return " -> ".join(f"{s.gait.name} ({s.gait.cycle:g} s) x{s.cycles} at {s.speed:g} m/s" for s in self.segments)
+
+
+def parse_sequence(text: str) -> GaitSequence:
+    """'crawl:2:0.1:2,trot:0.7:0.5:6,...' (gait:cycle:speed:cycles per segment) -> a GaitSequence; a ValueError
+    that names the expected form otherwise."""
+    segments = []
+    for part in text.split(","):
+        fields = part.strip().split(":")
+        try:
+            name, cycle, speed, cycles = fields[0], float(fields[1]), float(fields[2]), int(fields[3])
+        except (IndexError, ValueError):
+            raise ValueError(f"a gait sequence reads GAIT:CYCLE:SPEED:CYCLES[,...] (e.g. crawl:2:0.1:2,trot:0.7:0.5:6),"
+                             f" got '{part}'") from None
+        segments.append(Segment(gait_from_name(name, cycle=cycle), cycles, speed))
+    return GaitSequence(tuple(segments))
 
 
 def crawl(cycle: float = 16.0) -> Gait:

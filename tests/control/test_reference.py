@@ -88,3 +88,21 @@ def test_bad_arrays_are_refused(anymal_b):
         MotionReference(**{**fields, "height": ref.height[:5]})
     with pytest.raises(ValueError, match="rate"):
         MotionReference(**{**fields, "rate": -1.0})
+
+
+def test_a_horizon_starts_at_its_time_and_holds_its_ends():
+    n, rate, start = 10, 50.0, 3.27
+    velocity = np.column_stack([np.linspace(0.2, 0.6, n), np.zeros(n), np.zeros(n)])
+    ref = MotionReference(velocity=velocity, yaw_rate=np.zeros(n), height=np.full(n, 0.45), attitude=np.zeros((n, 2)),
+                          feet=np.zeros((n, 4, 3)), contacts=np.ones((n, 4), dtype=bool), rate=rate, periodic=False,
+                          start=start)
+    np.testing.assert_allclose(ref.velocity_at(start + 4 / rate), velocity[4], atol=1e-12)
+    np.testing.assert_allclose(ref.velocity_at([start - 1.0, start + 5.0]), velocity[[0, -1]], atol=1e-12)
+    end = start + (n - 1) / rate
+    s = np.linspace(start, end, 100001)
+    inside = np.trapezoid(ref.velocity_at(s), s, axis=0)
+    np.testing.assert_allclose(ref.displacement(start, end), inside, atol=1e-9)
+    # beyond the end at the last velocity, before the start at the first
+    np.testing.assert_allclose(ref.displacement(start - 0.1, end + 0.3), inside + 0.1 * velocity[0] + 0.3 * velocity[-1],
+                               atol=1e-9)
+    np.testing.assert_allclose(ref.displacement(end, end + 1e-13), 0.0, atol=1e-12)

@@ -128,6 +128,9 @@ def _register_trot(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--friction", type=float, default=0.5, help="ground friction, also the MPC's μ (default 0.5)")
     p.add_argument("--push", action="append", default=[], metavar="T:NEWTONS:AXIS[:SECONDS]",
                    help="push the base at T seconds of the gait (repeatable), in both runs")
+    p.add_argument("--sequence", default=None, metavar="GAIT:CYCLE:SPEED:CYCLES[,...]",
+                   help="plan a sequence of gaits as one plan instead (e.g. crawl:2:0.1:2,trot:0.7:0.5:6,crawl:2:0.1:2:"
+                        " a crawl -> trot -> crawl transition) and track it for its whole duration")
     p.add_argument("--no-compare", action="store_true", help="track the plan only (no reference-controller run)")
     p.add_argument("--out", type=output_dir, default=None, help="where trot.json, plan.npz and the runs go")
     p.add_argument("--no-render", action="store_true", help="skip the GIFs")
@@ -160,6 +163,17 @@ def _cmd_trot(args: argparse.Namespace) -> int:
         raise ValueError(f"--seconds and --friction must be positive, got {args.seconds}, {args.friction}")
     torch.set_num_threads(args.threads)
     context = open_trot_context(args.run, args.data)
+    if args.sequence is not None:
+        from latentctl.experiments.trot import format_sequence, trot_sequence
+        from latentctl.gait import parse_sequence
+
+        report = trot_sequence(context, parse_sequence(args.sequence), config_from_args(CyclePlanConfig, args),
+                               friction=args.friction, out=args.out, render=not args.no_render,
+                               progress=not args.quiet)
+        print(format_sequence(report))
+        if args.out:
+            print(f"wrote {Path(args.out) / 'sequence.json'}")
+        return 0
     locomotion = LocomotionConfig(gait=args.gait, cycle=args.cycle, mpc=MPCConfig(friction=args.friction))
     report = trot(context, config_from_args(CyclePlanConfig, args), locomotion, seconds=args.seconds,
                   friction=args.friction, pushes=[Push.parse(p) for p in args.push], compare=not args.no_compare,

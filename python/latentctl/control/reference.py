@@ -123,20 +123,25 @@ class MotionReference:
     def displacement(self, t0: float, t1: float) -> np.ndarray:
         """(3,) [m] the CoM's displacement from t0 to t1 [s] (heading frame): whole cycles of mean velocity plus
         the interpolated travel within them."""
+        n = len(self.velocity)
+
         def travel(t: float) -> np.ndarray:
             t = float(t) - self.start
+            outside = np.zeros(3)
             if self.periodic:
                 cycles, t = divmod(t, self.cycle)
             else:   # beyond the horizon's ends at its first and last velocities
-                end = (len(self.velocity) - 1) / self.rate
-                if t < 0 or t > end:
-                    edge = 0.0 if t < 0 else end
-                    return travel(edge + self.start) + (t - edge) * self.velocity[0 if t < 0 else -1]
-                cycles = 0.0
-            k, k1, w = self._samples(t + self.start)
+                end = (n - 1) / self.rate
+                clamped = min(max(t, 0.0), end)
+                outside = (t - clamped) * self.velocity[0 if t < 0 else -1]
+                cycles, t = 0.0, clamped
+            s = t * self.rate
+            k = min(int(np.floor(s)), n - 1)
+            k1 = (k + 1) % n if self.periodic else min(k + 1, n - 1)
+            w = s - k
             v0, v1 = self.velocity[k], self.velocity[k1]
             partial = (v0 * w + 0.5 * (v1 - v0) * w * w) / self.rate   # the linear velocity's integral over w
-            return cycles * self._travel[-1] + self._travel[k] + partial
+            return cycles * self._travel[-1] + self._travel[k] + partial + outside
         return travel(t1) - travel(t0)
 
     @classmethod

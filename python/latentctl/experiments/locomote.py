@@ -142,14 +142,16 @@ def locomote(robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig
              friction: float = 0.5, terrain: Terrain = Terrain(), pushes: Sequence[Push] = (), payload: float = 0.0,
              out: str | Path | None = None, render: bool = True,
              gif_seconds: tuple[float, float] | None = None, reference: MotionReference | None = None,
-             replanner: Replanner | None = None, replanner_hz: float = 10.0) -> dict[str, Any]:
+             replanner: Replanner | None = None, replanner_hz: float = 10.0,
+             schedule: latentctl.gait.GaitSequence | None = None) -> dict[str, Any]:
     """Run the gait for `seconds` in MuJoCo (ground friction μ, terrain, pushes timed from the gait's start, a
     payload [kg] on the base) and return the report; with `out`, write it (module docstring). `reference`: a
     planned cycle the controller follows instead of its command (latentctl.control.reference, docs/trot.md); with
-    `replanner`, replaced by the replanner's from the measured state at `replanner_hz` (the closed loop)."""
+    `replanner`, replaced by the replanner's from the measured state at `replanner_hz` (the closed loop).
+    `schedule`: a sequence of gaits instead of the config's gait (latentctl.gait.GaitSequence)."""
     if not (np.isfinite(seconds) and seconds > 0):
         raise ValueError(f"seconds must be positive, got {seconds}")
-    controller = GaitController(robot, config, reference, replanner, replanner_hz)
+    controller = GaitController(robot, config, reference, replanner, replanner_hz, schedule)
     sim = Simulation(robot, friction=friction, payload=payload, terrain=terrain)
     T = int(round(seconds * RATE_HZ))
     from threadpoolctl import threadpool_limits

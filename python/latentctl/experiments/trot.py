@@ -16,13 +16,14 @@ import hashlib
 import json
 import sys
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import torch
 
 import latentctl
 from latentctl.control.reference import MotionReference
+from latentctl.gait import GaitSequence
 from latentctl.experiments.locomote import locomote
 from latentctl.io import write_json_atomic, write_npz_atomic
 from latentctl.planning.gait_plan import CyclePlan, CyclePlanConfig, CycleProblem, plan_cycle
@@ -72,20 +73,22 @@ def open_trot_context(run: str | Path, data: str | Path | None = None) -> TrotCo
                        float(dataset.config.get("patch_radius", 0.0)), f"{digest}:{dataset.fingerprint}")
 
 
-def plan_key(context: TrotContext, gait: latentctl.gait.Gait, config: CyclePlanConfig) -> str:
-    """The fingerprint of what a plan depends on: the run and its data, the gait and the plan's settings."""
+def plan_key(context: TrotContext, gait: latentctl.gait.Gait | GaitSequence, config: CyclePlanConfig) -> str:
+    """The fingerprint of what a plan depends on: the run and its data, the gait (or sequence) and the plan's
+    settings."""
     fields = {"gait": dataclasses.asdict(gait), "plan": dataclasses.asdict(config), "run": context.fingerprint}
     return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def planned_cycle(context: TrotContext, gait: latentctl.gait.Gait, config: CyclePlanConfig,
-                  out: Path | None = None, progress: bool = True) -> tuple[CyclePlan, bool]:
-    """The planned cycle (and whether it was planned now): read from out/plan.npz when its key matches, else
-    descended and written there."""
+def planned_cycle(context: TrotContext, gait: latentctl.gait.Gait | GaitSequence, config: CyclePlanConfig,
+                  out: Path | None = None, progress: bool = True, file: str = PLAN_FILE,
+                  z0: Callable[[], np.ndarray] | None = None) -> tuple[CyclePlan, bool]:
+    """The planned cycle of a gait, or the plan of a sequence (and whether it was planned now): read from out/file
+    when its key matches, else descended (from z0(), default the standing encoding) and written there."""
     from latentctl.robots import relative_size
 
     key = plan_key(context, gait, config)
-    path = out / PLAN_FILE if out is not None else None
+    path = out / file if out is not None else None
     if path is not None and path.is_file():
         with np.load(path, allow_pickle=False) as f:
             if str(f["key"]) == key:
@@ -101,13 +104,16 @@ def planned_cycle(context: TrotContext, gait: latentctl.gait.Gait, config: Cycle
     if progress and config.iterations:
         from tqdm import tqdm
 
-        bar = tqdm(total=config.iterations, desc="planning the cycle", unit="step", file=sys.stderr)
+        bar = tqdm(total=config.iterations, desc=f"planning {getattr(gait, 'name', 'the gait')}", unit="step",
+                   file=sys.stderr)
+
     def on_step(step: int, loss: float) -> None:
         bar.update(1)
         if step % 25 == 0:
             bar.set_postfix(loss=f"{loss:.4f}", refresh=False)
 
-    plan = plan_cycle(problem, oracle=context.oracle, on_step=None if bar is None else on_step)
+    plan = plan_cycle(problem, None if z0 is None else torch.as_tensor(z0()), oracle=context.oracle,
+                      on_step=None if bar is None else on_step)
     if bar is not None:
         bar.close()
     if path is not None:
@@ -127,6 +133,7 @@ class ClosedLoopConfig:
     lr: float = 0.01            #: their step size
     #: [s] a re-plan's descent stops after this much wall time (its decoding and the reference take ~10 ms more)
     budget: float = 0.06
+    horizon: float | None = None    #: [s] the horizon re-planned (None: one cycle of the gait)
 
     def __post_init__(self) -> None:
         if not (self.rate > 0 and self.iterations >= 1 and self.lr > 0 and self.budget > 0
@@ -145,7 +152,8 @@ def _closed_loop(context: TrotContext, gait: latentctl.gait.Gait, plan_config: C
     horizon_config = dataclasses.replace(plan_config, iterations=config.iterations, lr=config.lr)
     problem = CycleProblem(context.model, context.robot, gait, horizon_config, context.motion_head,
                            context.torque_limit, context.patch_radius, clearance_scale=relative_size(context.robot)["z"])
-    planner = HorizonPlanner(problem, nominal, horizon_config, config.budget, 1.0 / config.rate)
+    samples = None if config.horizon is None else max(4, int(round(config.horizon * plan_config.rate)))
+    planner = HorizonPlanner(problem, nominal, horizon_config, config.budget, 1.0 / config.rate, samples)
     # one re-plan before the run, forgotten: the first call's one-off costs (~1 s) stall no re-plan of the loop
     planner.plan(0.0, nominal.q[0], nominal.v[0], nominal.g_b[0])
     planner.previous, planner.executed, planner.steps = None, [], []
@@ -223,6 +231,137 @@ def trot(context: TrotContext, plan_config: CyclePlanConfig = CyclePlanConfig(),
     return report
 
 
+def trot_sequence(context: TrotContext, sequence: GaitSequence, plan_config: CyclePlanConfig = CyclePlanConfig(),
+                  friction: float = 0.5, out: str | Path | None = None, render: bool = True,
+                  progress: bool = True) -> dict[str, Any]:
+    """A sequence of gaits in one plan (crawl -> trot -> crawl): each segment's cycle planned alone at its speed
+    (from the standing encoding), the sequence warm-started with them (each tiled over its cycles from its
+    all-feet-down start) and descended as one (not periodic: from standing to the end), tracked in MuJoCo by the
+    gait controller on the sequence's schedule for its whole duration. Writes out/sequence.json (the report: each
+    segment's speed, the plan's feasibility per segment), sequence.npz (the plan), cycle-K.npz (the segments'
+    cycles), plan/ (the run) and sequence_plan.png (the latent path and the velocities)."""
+    from latentctl.support_line import check_dynamic
+
+    out = Path(out) if out is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    rate = plan_config.rate
+    cycles = []
+    for k, seg in enumerate(sequence.segments):
+        cycle_config = dataclasses.replace(plan_config, speed=seg.speed)
+        cycles.append(planned_cycle(context, seg.gait, cycle_config, out, progress, file=f"cycle-{k}.npz")[0])
+
+    def warm_start() -> np.ndarray:
+        parts = []
+        for seg, cycle in zip(sequence.segments, cycles):
+            n = len(cycle.z)
+            first = int(round(seg.gait.all_down_phase() * n))    # the segment starts at its gait's all-down phase
+            parts.append(np.roll(cycle.z, -first, axis=0)[np.arange(seg.cycles * n) % n])
+        return np.concatenate(parts)
+
+    plan, planned_now = planned_cycle(context, sequence, plan_config, out, progress, file="sequence.npz", z0=warm_start)
+    reference = MotionReference.from_motion(context.robot, plan.q, plan.g_b, plan.v, plan.contacts, rate,
+                                            periodic=False)
+    first = sequence.segments[0].gait
+    locomotion = LocomotionConfig(gait=first.name, cycle=first.cycle, duty=first.duty,
+                                  mpc=dataclasses.replace(LocomotionConfig().mpc, friction=friction))
+    if progress:
+        print(f"tracking the sequence for {sequence.cycle:g} s", file=sys.stderr)
+    run = locomote(context.robot, locomotion, seconds=sequence.cycle, friction=friction,
+                   out=None if out is None else out / "plan", render=render, reference=reference, schedule=sequence)
+    m = run["metrics"]
+    t = np.arange(len(plan.z)) / rate
+    segment = sequence.segment_at(t)
+    verdict = plan.oracle_feasible if plan.oracle_feasible is not None else check_dynamic(
+        context.oracle, context.robot, plan.q, plan.g_b, plan.contacts, plan.v, plan.a, context.patch_radius,
+        forces=False, depth=False)["stable"]
+    segments = []
+    tracked = np.load(out / "plan" / "locomotion.npz") if out is not None else None
+    for k, seg in enumerate(sequence.segments):
+        row: dict[str, Any] = {"gait": seg.gait.name, "cycle_s": seg.gait.cycle, "cycles": seg.cycles,
+                               "speed_command_m_s": seg.speed,
+                               "planned_speed_m_s": float(reference.velocity[segment == k, 0].mean()),
+                               "oracle_feasible": float(verdict[segment == k].mean())}
+        if tracked is not None:
+            time, x = tracked["time"], tracked["base_position"][:, 0]
+            inside = (time >= sequence.starts[k]) & (time <= sequence.starts[k + 1])
+            if inside.sum() > 1 and time[inside][-1] > time[inside][0]:
+                row["speed_m_s"] = float((x[inside][-1] - x[inside][0]) / (time[inside][-1] - time[inside][0]))
+            row["contacts_as_scheduled"] = float((tracked["contacts"][inside] == tracked["scheduled"][inside]).mean())
+        segments.append(row)
+    report: dict[str, Any] = {"robot": run["robot"], "sequence": str(sequence), "seconds": sequence.cycle,
+                              "friction": float(friction), "plan": {**plan.summary(), "planned_now": planned_now,
+                                                                  "config": dataclasses.asdict(plan_config)},
+                              "segments": segments, "run": m, "latentctl_version": latentctl.__version__}
+    if out is not None:
+        report["files"] = run.get("files", [])
+        try:
+            report["figure"] = str(sequence_figure(plan, reference, sequence, out / "plan" / "locomotion.npz",
+                                                   out / "sequence_plan.png"))
+        except ImportError as exc:
+            print(f"warning: no figure: {exc}", file=sys.stderr)
+        write_json_atomic(out / "sequence.json", report)
+    return report
+
+
+def sequence_figure(plan: CyclePlan, reference: MotionReference, sequence: GaitSequence, tracked: Path,
+                    path: Path) -> Path:
+    """sequence_plan.png: the latent path (its first two principal components, coloured by segment) and the
+    planned forward velocity against the tracked robot's, over the sequence."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.arange(len(plan.z)) / plan.rate
+    segment = sequence.segment_at(t)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    z = plan.z - plan.z.mean(axis=0)
+    _, _, vt = np.linalg.svd(z, full_matrices=False)
+    pc = z @ vt[:2].T
+    ax = axes[0]
+    ax.plot(pc[:, 0], pc[:, 1], "-", color="0.75", lw=0.8)
+    for k, seg in enumerate(sequence.segments):
+        rows = segment == k
+        ax.plot(pc[rows, 0], pc[rows, 1], ".", ms=3, label=f"{k}: {seg.gait.name} ({seg.gait.cycle:g} s, "
+                                                            f"{seg.speed:g} m/s)")
+    ax.set(xlabel="PC 1", ylabel="PC 2", title="the latent path")
+    ax.legend(fontsize=8)
+    ax = axes[1]
+    ax.plot(t, reference.velocity[:, 0], "k", lw=1.5, label="plan (CoM)")
+    if tracked.is_file():
+        with np.load(tracked) as f:
+            time, x = f["time"], f["base_position"][:, 0]
+        window = max(1, int(round(0.35 / np.median(np.diff(time)))))   # half a trot cycle's moving average
+        speed = np.convolve(np.gradient(x, time), np.ones(window) / window, mode="same")
+        ax.plot(time, speed, lw=1, label="tracked (base, 0.35 s average)")
+    for b in sequence.starts[1:-1]:
+        ax.axvline(b, color="0.6", ls="--", lw=0.8)
+    ax.set(xlabel="time [s]", ylabel="forward velocity [m/s]", title=str(sequence).replace(" -> ", "\n-> ")
+           if len(sequence.segments) > 3 else str(sequence))
+    ax.title.set_fontsize(8)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def format_sequence(report: dict[str, Any]) -> str:
+    m = report["run"]
+    lines = [f"{Path(report['robot']['urdf']).stem}: {report['sequence']} planned in latent space as one plan "
+             f"({report['plan']['samples']} samples; {'planned in %.1f s' % report['plan']['seconds'] if report['plan']['planned_now'] else 'the kept plan'}), "
+             f"tracked {report['seconds']:g} s: {'FELL at %.2f s' % m['fall_time_s'] if m['fell'] else 'no fall'}, "
+             f"contacts as planned {100 * m['contacts_as_scheduled']:.1f} %, the planned samples "
+             f"{100 * report['plan'].get('oracle_feasible', float('nan')):.1f} % dynamically feasible by the oracle"]
+    for k, seg in enumerate(report["segments"]):
+        lines.append(f"  {k}: {seg['gait']} ({seg['cycle_s']:g} s) x{seg['cycles']}, command {seg['speed_command_m_s']:g} "
+                     f"m/s: planned {seg['planned_speed_m_s']:.3f}, tracked {seg.get('speed_m_s', float('nan')):.3f} m/s, "
+                     f"contacts as planned {100 * seg.get('contacts_as_scheduled', float('nan')):.1f} %, planned samples "
+                     f"feasible {100 * seg['oracle_feasible']:.1f} %")
+    return "\n".join(lines)
+
+
 def plan_figure(plan: CyclePlan, reference: MotionReference, tracked: Path, path: Path) -> Path:
     """trot_plan.png: the plan's CoM velocity over the cycle against the tracked robot's (its cycles folded onto
     one), the planned feet's heights, and the latent path (its first two principal components)."""
@@ -298,4 +437,4 @@ def _margin(value: float | None) -> str:
     return "—" if value is None else f"{value:+.2f} m/s²"
 
 
-__all__ = ["ClosedLoopConfig", "TrotContext", "format_trot", "open_trot_context", "plan_key", "planned_cycle", "trot"]
+__all__ = ["ClosedLoopConfig", "TrotContext", "format_sequence", "format_trot", "open_trot_context", "plan_key", "planned_cycle", "trot", "trot_sequence"]

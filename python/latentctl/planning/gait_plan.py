@@ -43,6 +43,7 @@ import torch
 import torch.nn.functional as F
 
 from latentctl.constants import G_WORLD
+from latentctl.gait import GaitSequence
 from latentctl.layout import layout_slices, x_layout
 from latentctl.planning.dynamics import motion_features
 from latentctl.planning.kinematics import feet_and_com
@@ -129,9 +130,11 @@ class CycleProblem:
     """The loss of one cycle (module docstring) for a model of motion, its robot and motion head, the gait and the
     command; `torque_limit` [N m] and `patch_radius` [m] are the dataset's (the motion head's features)."""
 
-    def __init__(self, model: "LatentModel", robot: "latentctl.Robot", gait: "Gait", config: CyclePlanConfig,
+    def __init__(self, model: "LatentModel", robot: "latentctl.Robot", gait: "Gait | GaitSequence",
+                 config: CyclePlanConfig,
                  motion_head: "MotionHead | None", torque_limit: float | np.ndarray, patch_radius: float,
-                 clearance_scale: float = 1.0, start: float = 0.0, anchor: "Anchor | None" = None) -> None:
+                 clearance_scale: float = 1.0, start: float = 0.0, anchor: "Anchor | None" = None,
+                 samples: int | None = None) -> None:
         if not model.config.motion:
             raise ValueError("a gait's cycle is planned with a model of motion (x with v and a: train it on a gait "
                              "dataset)")
@@ -141,14 +144,24 @@ class CycleProblem:
         self.head, self.torque_limit, self.patch = motion_head, torque_limit, float(patch_radius)
         n = int(round(gait.cycle * config.rate))
         if n < 8 or abs(n / config.rate - gait.cycle) > 1e-9:
-            raise ValueError(f"the gait's cycle {gait.cycle:g} s must be a whole number (>= 8) of the plan's samples "
-                             f"at {config.rate:g} Hz")
+            raise ValueError(f"the gait's cycle (a sequence's duration) {gait.cycle:g} s must be a whole number (>= 8) "
+                             f"of the plan's samples at {config.rate:g} Hz")
+        if samples is not None:   # a horizon shorter (or longer) than a cycle
+            if anchor is None or samples < 4:
+                raise ValueError(f"a horizon of its own length needs an anchor and >= 4 samples, got {samples}")
+            n = int(samples)
         self.n, self.dt = n, 1.0 / config.rate
-        # a cycle is periodic; a horizon (an anchor: the measured state at gait time `start`) is not
-        self.anchor, self.periodic, self.start = anchor, anchor is None, float(start)
+        # a cycle is periodic; a horizon (an anchor: the measured state at gait time `start`) and a sequence of
+        # gaits (from standing, to its end) are not
+        sequence = isinstance(gait, GaitSequence)
+        self.anchor, self.periodic, self.start = anchor, anchor is None and not sequence, float(start)
         t = self.start + np.arange(n) * self.dt
         self.contacts = gait.contacts_at(t)
-        self.swing_phase = torch.as_tensor(np.nan_to_num(gait.swing_phase(t / gait.cycle), nan=-1.0))
+        self.swing_phase = torch.as_tensor(np.nan_to_num(gait.swing_progress(t), nan=-1.0))
+        # the drive: each segment's mean forward velocity against its speed (a cycle's: the config's)
+        segment = gait.segment_at(t) if sequence else np.zeros(n, dtype=int)
+        self.segments = [torch.as_tensor(segment == k) for k in np.unique(segment)]
+        self.speeds = [float(gait.segments[k].speed) for k in np.unique(segment)] if sequence else [config.speed]
         self.clearance, self.clearance_scale = config.clearance * clearance_scale, float(clearance_scale)
         self.slices = layout_slices(x_layout(model.config.forces, model.config.locomotion, True))
         self.standing_height = float(-robot.foot_positions(robot.standing)[:, 2].mean())
@@ -201,8 +214,9 @@ class CycleProblem:
         lift = height[:, None] - depth
         swinging = self.swing_phase >= 0
         profile = self.clearance * torch.sin(np.pi * self.swing_phase.clamp(min=0)).to(q.dtype)
-        command = ((horizontal[:, 0].mean() - cfg.speed) ** 2 + (horizontal[:, 1].mean() - cfg.lateral) ** 2
-                   + vertical.mean() ** 2 + ((wb * up).sum(1).mean() - cfg.yaw_rate) ** 2)
+        command = (sum((horizontal[rows, 0].mean() - speed) ** 2 for rows, speed in zip(self.segments, self.speeds))
+                   + (horizontal[:, 1].mean() - cfg.lateral) ** 2 + vertical.mean() ** 2
+                   + ((wb * up).sum(1).mean() - cfg.yaw_rate) ** 2)
         out = {"q": q, "g_b": g_b, "v": v, "a": a, "feet": feet, "foot_velocity": foot_velocity, "height": height,
                "lift": lift}
         terms = {
@@ -311,16 +325,17 @@ class HorizonPlanner:
     horizon's samples up to the next re-plan (`executed`), for the oracle's verdict after the run."""
 
     def __init__(self, problem: CycleProblem, nominal: CyclePlan, config: CyclePlanConfig, budget: float | None,
-                 interval: float) -> None:
+                 interval: float, samples: int | None = None) -> None:
         self.template, self.nominal, self.config, self.budget = problem, nominal, config, budget
+        self.samples = int(samples) if samples is not None else problem.n   #: the horizon's length
         self.interval = float(interval)     #: [s] between re-plans: the samples of a horizon that are executed
         self.previous: tuple[float, np.ndarray] | None = None
         self.executed: list[CyclePlan] = []
         self.steps: list[int] = []
 
     def _warm_start(self, t: float) -> np.ndarray:
-        p, n = self.template, self.template.n
-        phase = np.round((t + np.arange(n) * p.dt) * self.config.rate).astype(int) % n
+        p, n = self.template, self.samples
+        phase = np.round((t + np.arange(n) * p.dt) * self.config.rate).astype(int) % p.n
         z = self.nominal.z[phase].copy()
         if self.previous is not None:
             t_prev, z_prev = self.previous
@@ -336,11 +351,11 @@ class HorizonPlanner:
         began = _time.perf_counter()
         p = self.template
         z0 = self._warm_start(t)
-        n = p.n
-        end_phase = int(round((t + (n - 1) * p.dt) * self.config.rate)) % n
+        n = self.samples
+        end_phase = int(round((t + (n - 1) * p.dt) * self.config.rate)) % p.n
         anchor = Anchor(np.asarray(q, float), np.asarray(v, float), np.asarray(g_b, float), self.nominal.z[end_phase])
         problem = CycleProblem(p.model, p.robot, p.gait, self.config, p.head, p.torque_limit, p.patch,
-                               p.clearance_scale, start=t, anchor=anchor)
+                               p.clearance_scale, start=t, anchor=anchor, samples=n)
         horizon = plan_cycle(problem, torch.as_tensor(z0), deadline=None if self.budget is None else began + self.budget)
         self.steps.append(len(next(iter(horizon.history.values()), [])))
         self.previous = (t, horizon.z)

@@ -103,11 +103,13 @@ class GaitController:
 
     def __init__(self, robot: latentctl.Robot, config: LocomotionConfig = LocomotionConfig(),
                  reference: MotionReference | None = None, replanner: Replanner | None = None,
-                 replanner_hz: float = 10.0) -> None:
+                 replanner_hz: float = 10.0, schedule: gaits.GaitSequence | None = None) -> None:
         from latentctl.robots import relative_size
         from latentctl.sim.controllers import pd_gains
 
-        self.robot, self.config, self.gait = robot, config, config.make_gait()
+        # the footfall schedule: the config's gait, or a sequence of gaits (its `gait` ignored)
+        self.gait: gaits.Gait | gaits.GaitSequence = schedule if schedule is not None else config.make_gait()
+        self.robot, self.config = robot, config
         if replanner is not None and (reference is None or not (np.isfinite(replanner_hz) and replanner_hz > 0)):
             raise ValueError("a replanner needs the reference it starts from and a positive rate")
         self._check_reference(reference)
@@ -338,8 +340,8 @@ class GaitController:
         stance feet's rows: where they are, at rest)."""
         cfg = self.config
         swing_feet, swing_velocity, swing_acceleration = s["feet"].copy(), np.zeros((4, 3)), np.zeros((4, 3))
-        swing_time = (1.0 - self.gait.duty) * self.gait.cycle
-        phases = self.gait.swing_phase(t / self.gait.cycle)
+        swing_time = self.gait.swing_time(t)
+        phases = self.gait.swing_progress(t)
         for i in np.flatnonzero(~contact):
             swing_feet[i], ds, dds = swing_point(self.lift[i], self.target[i], 0.0 if np.isnan(phases[i]) else phases[i],
                                                  self.swing_height, cfg.lift_slope, cfg.land_slope)
@@ -436,9 +438,9 @@ class GaitController:
         if self.start is None:
             return
         v_cmd, _ = self._command(t, s["rpy"][2])
-        stance_time = self.gait.duty * self.gait.cycle
-        phase = self.gait.swing_phase(t / self.gait.cycle)
-        swing_time = (1.0 - self.gait.duty) * self.gait.cycle
+        stance_time = self.gait.stance_time(t)
+        phase = self.gait.swing_progress(t)
+        swing_time = self.gait.swing_time(t)
         # the touch-down point is fixed over the swing's last part: the arc's end, moving, would carry the foot
         # with it into the ground
         for i in np.flatnonzero(~contact & (phase < self.config.foothold_freeze)):
