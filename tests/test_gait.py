@@ -106,3 +106,45 @@ def test_bad_gaits_are_refused(kwargs, match):
 def test_standing_gait_has_one_stance():
     g = Gait("stand", (0, 0, 0, 0), 1.0, 1.0)
     assert g.num_stances == 1 and g.contacts(0).all() and g.schedule(1.0, 10).all()
+
+
+def test_a_gait_reads_in_time_as_the_controller_asks():
+    from latentctl.gait import trot
+
+    g = trot()
+    t = np.linspace(0.0, 2.0, 301)
+    np.testing.assert_array_equal(g.swing_progress(t), g.swing_phase(t / g.cycle))
+    assert g.stance_time() == pytest.approx(0.42) and g.swing_time(1.3) == pytest.approx(0.28)
+    assert g.contacts_at_phase(g.all_down_phase()).all()
+
+
+def test_a_sequence_switches_gaits_where_all_four_feet_stand():
+    from latentctl.gait import GaitSequence, Segment, crawl, parse_sequence, trot
+
+    seq = parse_sequence("crawl:2:0.1:2,trot:0.7:0.5:3,crawl:2:0.1:1")
+    assert [s.gait.name for s in seq.segments] == ["crawl", "trot", "crawl"]
+    np.testing.assert_allclose(seq.starts, [0.0, 4.0, 6.1, 8.1])
+    assert seq.cycle == pytest.approx(8.1)
+    for switch in seq.starts[1:-1]:
+        around = seq.contacts_at(switch + np.array([-0.02, 0.0, 0.02]))
+        assert around.all()                                   # all four feet down either side of each switch
+    # inside a segment the schedule is its gait's, from the middle of its first all-feet-down stance
+    g = trot()
+    t = 4.0 + np.linspace(0.0, 2.09, 200)
+    np.testing.assert_array_equal(seq.contacts_at(t), g.contacts_at_phase((t - 4.0) / 0.7 + g.all_down_phase()))
+    assert seq.stance_time(5.0) == pytest.approx(g.stance_time()) and seq.swing_time(1.0) == pytest.approx(0.25)
+    np.testing.assert_allclose(seq.speed_at([0.5, 5.0, 7.0, 100.0]), [0.1, 0.5, 0.1, 0.1])
+    assert np.isnan(seq.swing_progress(0.0)).all()           # standing at the start
+    assert seq.segment_at(-1.0) == 0 and seq.segment_at(9.0) == 2
+    with pytest.raises(ValueError, match="GAIT:CYCLE:SPEED:CYCLES"):
+        parse_sequence("crawl:2:0.1")
+    with pytest.raises(ValueError, match="unknown gait"):
+        parse_sequence("gallop:1:1:1")
+    with pytest.raises(ValueError, match="whole number of cycles"):
+        Segment(crawl(2.0), 1.5, 0.1)
+    with pytest.raises(ValueError, match="at least one segment"):
+        GaitSequence(())
+    from latentctl.gait import pace
+
+    with pytest.raises(ValueError, match="never has all four feet down"):
+        GaitSequence((Segment(pace(duty=0.5), 1, 0.1),))

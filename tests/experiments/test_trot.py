@@ -35,7 +35,7 @@ def trot_run(motion_run, tmp_path_factory):
 
 def _problem(context, **config):
     return CycleProblem(context.model, context.robot, gaits.trot(), CyclePlanConfig(**config), context.motion_head,
-                        context.torque_limit, context.patch_radius)
+                        context.torque_limit, context.patch_radius, oracle=context.oracle)
 
 
 def test_the_constant_latent_plan_is_the_standing_encoding(trot_run):
@@ -131,3 +131,24 @@ def test_the_closed_loop_replans_from_the_measured_state(trot_run, tmp_path):
         assert len(f["replan_seconds"]) == c["replans"]
     with pytest.raises(ValueError, match="ClosedLoopConfig"):
         ClosedLoopConfig(rate=0.0)
+
+
+def test_a_sequence_of_gaits_is_planned_as_one_and_tracked_on_its_schedule(trot_run, tmp_path, capsys):
+    data, run = trot_run
+    out = tmp_path / "S"
+    assert main(["trot", str(run), "--data", str(data.path), "--sequence", "trot:0.7:0.5:2,crawl:2:0.1:1",
+                 "--iterations", "3", "--no-render", "--quiet", "--out", str(out)]) == 0
+    report = json.loads((out / "sequence.json").read_text())
+    assert report["seconds"] == pytest.approx(3.4) and [s["gait"] for s in report["segments"]] == ["trot", "crawl"]
+    assert report["plan"]["samples"] == 170                    # 3.4 s at 50 Hz, one plan
+    with np.load(out / "sequence.npz") as f:
+        sequence_z = f["z"]
+    with np.load(out / "cycle-0.npz") as f:                    # the trot's own cycle, planned first
+        assert f["z"].shape == (35, sequence_z.shape[1])
+    with np.load(out / "plan" / "locomotion.npz") as f:       # the run followed the sequence's schedule
+        from latentctl.gait import parse_sequence
+
+        np.testing.assert_array_equal(f["scheduled"], parse_sequence("trot:0.7:0.5:2,crawl:2:0.1:1").contacts_at(f["time"]))
+    for seg in report["segments"]:
+        assert 0.0 <= seg["oracle_feasible"] <= 1.0 and "planned_speed_m_s" in seg
+    assert (out / "sequence_plan.png").is_file() and "crawl (2 s) x1" in capsys.readouterr().out

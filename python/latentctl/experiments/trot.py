@@ -99,7 +99,7 @@ def planned_cycle(context: TrotContext, gait: latentctl.gait.Gait | GaitSequence
                                  oracle_feasible=f["oracle_feasible"])
                 return plan, False
     problem = CycleProblem(context.model, context.robot, gait, config, context.motion_head, context.torque_limit,
-                           context.patch_radius, clearance_scale=relative_size(context.robot)["z"])
+                           context.patch_radius, clearance_scale=relative_size(context.robot)["z"], oracle=context.oracle)
     bar = None
     if progress and config.iterations:
         from tqdm import tqdm
@@ -151,7 +151,8 @@ def _closed_loop(context: TrotContext, gait: latentctl.gait.Gait, plan_config: C
 
     horizon_config = dataclasses.replace(plan_config, iterations=config.iterations, lr=config.lr)
     problem = CycleProblem(context.model, context.robot, gait, horizon_config, context.motion_head,
-                           context.torque_limit, context.patch_radius, clearance_scale=relative_size(context.robot)["z"])
+                           context.torque_limit, context.patch_radius, clearance_scale=relative_size(context.robot)["z"],
+                           oracle=context.oracle)
     samples = None if config.horizon is None else max(4, int(round(config.horizon * plan_config.rate)))
     planner = HorizonPlanner(problem, nominal, horizon_config, config.budget, 1.0 / config.rate, samples)
     # one re-plan before the run, forgotten: the first call's one-off costs (~1 s) stall no re-plan of the loop

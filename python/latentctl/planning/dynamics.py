@@ -93,4 +93,26 @@ def line_moment(feet: torch.Tensor, load: torch.Tensor, contacts: torch.Tensor) 
     return moment, axis
 
 
-__all__ = ["inverse_dynamics", "line_moment", "motion_features"]
+def dynamic_depth(robot: "latentctl.Robot", oracle: "latentctl.StabilityOracle", patch_radius: float, q: torch.Tensor,
+                  g_b: torch.Tensor, v: torch.Tensor, a: torch.Tensor, contacts: torch.Tensor) -> torch.Tensor:
+    """The dynamic oracle's depth [N] (N,) of moving states with contact patches (latentctl.support_line
+    .check_dynamic), differentiable in q, g_b, v and a: the line moment's couple taken out of the motion (M⁻¹ held at
+    its value), the LP's depth of the projected motion by its exact gradient (planning.oracle_grad), on a line of
+    support the lower of that and the patch's slack (ρ|F| − |m|) / ρ. -inf where there is no depth."""
+    from latentctl.planning.kinematics import feet
+    from latentctl.planning.oracle_grad import oracle_quantity
+
+    load = inverse_dynamics(robot, q, v, a, g_b)
+    moment, axis = line_moment(feet(robot, q), load, contacts)
+    couple = torch.zeros_like(a)
+    couple[:, 3:6] = -moment[:, None] * axis
+    inverse = torch.as_tensor(np.linalg.inv(robot.mass_matrix(q.detach().numpy())), dtype=a.dtype)
+    projected = a + torch.einsum("nij,nj->ni", inverse, couple)
+    depth = oracle_quantity(oracle, q, g_b, contacts.numpy(), "depth", v=v, a=projected)
+    excess = moment.abs() - patch_radius * torch.linalg.norm(load[:, :3], dim=1)
+    on_line = contacts.bool().sum(dim=1) == 2
+    patch = torch.where(on_line, -excess / max(patch_radius, 1e-9), torch.full_like(excess, float("inf")))
+    return torch.minimum(depth, patch)
+
+
+__all__ = ["dynamic_depth", "inverse_dynamics", "line_moment", "motion_features"]

@@ -23,6 +23,10 @@ flags at the sample's time, the loss is the weighted sum of
 - level: the base's tilt, |up_xy|²;
 - feasible: the motion head's BCE against feasible on the plan's motion (models.motion_head,
   planning.dynamics.motion_features);
+- oracle: the dynamic oracle's own gradient, each sample's depth [N] (planning.dynamics.dynamic_depth, the
+  dataset's patches) hinged at DEPTH_TARGET: the head alone left 6-14 % of the samples of three of five plans
+  infeasible; with the oracle's pull (and the slip term ten times heavier, without which the oracle's pull slid
+  the stance feet) none of four, 3 % of A1's;
 - smooth: |z_(k+1) - z_k|² (latent units).
 
 Descended by Adam (the terms' scales differ by orders; plain gradient steps crawled on the slip term while the
@@ -45,7 +49,7 @@ import torch.nn.functional as F
 from latentctl.constants import G_WORLD
 from latentctl.gait import GaitSequence
 from latentctl.layout import layout_slices, x_layout
-from latentctl.planning.dynamics import motion_features
+from latentctl.planning.dynamics import dynamic_depth, motion_features
 from latentctl.planning.kinematics import feet_and_com
 
 if TYPE_CHECKING:
@@ -56,7 +60,9 @@ if TYPE_CHECKING:
 
 #: the loss terms, in the order they are reported; 'start' and 'end' only of a horizon (HorizonPlanner)
 TERMS = ("command", "slip", "ground", "clearance", "joint_rates", "accelerations", "attitude", "level", "feasible",
-         "smooth", "start", "end")
+         "oracle", "smooth", "start", "end")
+#: [N] the oracle term climbs each sample's dynamic depth to this (a hinge: a sample deep enough stops)
+DEPTH_TARGET = 5.0
 
 
 @dataclass(frozen=True)
@@ -69,13 +75,14 @@ class CyclePlanConfig:
     #: [Hz] samples of the plan (at 100 Hz the accelerations' differences were noisier, and 33 % of a plan's
     #: samples ended infeasible)
     rate: float = 50.0
-    iterations: int = 800         #: Adam steps (0: the starting latents, the constant-latent ablation)
+    iterations: int = 1200        #: Adam steps (0: the starting latents, the constant-latent ablation)
     lr: float = 0.03              #: Adam's step size [latent units]
     clearance: float = 0.08       #: [m] the swing foot's least height at mid-swing: ANYmal B's, scaled with the robot
     #: each term's weight (TERMS); weights of the module docstring's units
     weights: dict[str, float] = field(default_factory=lambda: {
-        "command": 1e4, "slip": 100.0, "ground": 100.0, "clearance": 100.0, "joint_rates": 0.01,
-        "accelerations": 1e-4, "attitude": 1.0, "level": 1.0, "feasible": 0.1, "smooth": 0.1, "start": 10.0,
+        "command": 1e4, "slip": 1000.0, "ground": 100.0, "clearance": 100.0, "joint_rates": 0.01,
+        "accelerations": 1e-4, "attitude": 1.0, "level": 1.0, "feasible": 0.1, "oracle": 0.1, "smooth": 0.1,
+        "start": 10.0,
         "end": 1.0})
     seed: int = 0                 #: of the starting latents' jitter
     #: the starting latents' seeded noise (latent units); the gait's contacts already break a constant start's symmetry
@@ -134,7 +141,7 @@ class CycleProblem:
                  config: CyclePlanConfig,
                  motion_head: "MotionHead | None", torque_limit: float | np.ndarray, patch_radius: float,
                  clearance_scale: float = 1.0, start: float = 0.0, anchor: "Anchor | None" = None,
-                 samples: int | None = None) -> None:
+                 samples: int | None = None, oracle: "latentctl.StabilityOracle | None" = None) -> None:
         if not model.config.motion:
             raise ValueError("a gait's cycle is planned with a model of motion (x with v and a: train it on a gait "
                              "dataset)")
@@ -142,6 +149,9 @@ class CycleProblem:
             raise ValueError("the feasible term needs the run's motion head (latentctl predictor RUN); or weigh it 0")
         self.model, self.robot, self.gait, self.config = model, robot, gait, config
         self.head, self.torque_limit, self.patch = motion_head, torque_limit, float(patch_radius)
+        if oracle is None and config.weights.get("oracle", 0.0) > 0:
+            raise ValueError("the oracle term needs the dataset's oracle; or weigh it 0")
+        self.oracle = oracle
         n = int(round(gait.cycle * config.rate))
         if n < 8 or abs(n / config.rate - gait.cycle) > 1e-9:
             raise ValueError(f"the gait's cycle (a sequence's duration) {gait.cycle:g} s must be a whole number (>= 8) "
@@ -241,6 +251,11 @@ class CycleProblem:
                                                torch.as_tensor(self.contacts)).float()).double()
             out["logits"] = logits
             terms["feasible"] = F.binary_cross_entropy_with_logits(logits, torch.ones_like(logits))
+        if self.oracle is not None and cfg.weights.get("oracle", 0.0) > 0:
+            # the oracle's own gradient: each sample's dynamic depth [N] climbed to DEPTH_TARGET (no depth: no pull)
+            depth = dynamic_depth(self.robot, self.oracle, self.patch, q, g_b, v, a, torch.as_tensor(self.contacts))
+            short = torch.relu(DEPTH_TARGET - depth)
+            terms["oracle"] = torch.where(torch.isfinite(depth), short, torch.zeros_like(short)).mean()
         return terms, out
 
     def loss(self, terms: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -355,7 +370,7 @@ class HorizonPlanner:
         end_phase = int(round((t + (n - 1) * p.dt) * self.config.rate)) % p.n
         anchor = Anchor(np.asarray(q, float), np.asarray(v, float), np.asarray(g_b, float), self.nominal.z[end_phase])
         problem = CycleProblem(p.model, p.robot, p.gait, self.config, p.head, p.torque_limit, p.patch,
-                               p.clearance_scale, start=t, anchor=anchor, samples=n)
+                               p.clearance_scale, start=t, anchor=anchor, samples=n, oracle=p.oracle)
         horizon = plan_cycle(problem, torch.as_tensor(z0), deadline=None if self.budget is None else began + self.budget)
         self.steps.append(len(next(iter(horizon.history.values()), [])))
         self.previous = (t, horizon.z)

@@ -98,25 +98,12 @@ class _Context:
                              forces=False, depth=False)["stable"]
 
     def depth(self, x: torch.Tensor, contacts: torch.Tensor) -> torch.Tensor:
-        """The oracle's depth [N] (B,) of motions x (B, d) with patches (support_line.check_dynamic), differentiable
-        in x: the projection's couple through the line moment (M⁻¹ held at its value), the LP's depth by its
-        exact gradient (planning.oracle_grad), on a line the lower of that and the patch's slack (ρ|F| − |m|) / ρ."""
-        from latentctl.planning.dynamics import inverse_dynamics, line_moment
-        from latentctl.planning.kinematics import feet
-        from latentctl.planning.oracle_grad import oracle_quantity
+        """The oracle's depth [N] (B,) of motions x (B, d) with contacts (B, 4), patches and all, differentiable in x
+        (planning.dynamics.dynamic_depth)."""
+        from latentctl.planning.dynamics import dynamic_depth
 
         m = self.motion_of(x)
-        load = inverse_dynamics(self.robot, m["q"], m["v"], m["a"], m["g_b"])
-        moment, axis = line_moment(feet(self.robot, m["q"]), load, contacts)
-        couple = torch.zeros_like(m["a"])
-        couple[:, 3:6] = -moment[:, None] * axis
-        inverse = torch.as_tensor(np.linalg.inv(self.robot.mass_matrix(m["q"].detach().numpy())))
-        projected = m["a"] + torch.einsum("nij,nj->ni", inverse, couple)
-        depth = oracle_quantity(self.oracle, m["q"], m["g_b"], contacts.numpy(), "depth", v=m["v"], a=projected)
-        excess = moment.abs() - self.patch * torch.linalg.norm(load[:, :3], dim=1)
-        on_line = contacts.bool().sum(dim=1) == 2
-        patch = torch.where(on_line, -excess / max(self.patch, 1e-9), torch.full_like(excess, float("inf")))
-        return torch.minimum(depth, patch)
+        return dynamic_depth(self.robot, self.oracle, self.patch, m["q"], m["g_b"], m["v"], m["a"], contacts)
 
     @torch.no_grad()
     def reconstruct(self, x: np.ndarray) -> np.ndarray:
