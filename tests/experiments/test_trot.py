@@ -137,13 +137,14 @@ def test_a_sequence_of_gaits_is_planned_as_one_and_tracked_on_its_schedule(trot_
     data, run = trot_run
     out = tmp_path / "S"
     assert main(["trot", str(run), "--data", str(data.path), "--sequence", "trot:0.7:0.5:2,crawl:2:0.1:1",
-                 "--iterations", "3", "--no-render", "--quiet", "--out", str(out)]) == 0
+                 "--iterations", "3", "--sequence-iterations", "2", "--no-render", "--quiet", "--out", str(out)]) == 0
     report = json.loads((out / "sequence.json").read_text())
+    assert report["plan"]["config"]["iterations"] == 2
     assert report["seconds"] == pytest.approx(3.4) and [s["gait"] for s in report["segments"]] == ["trot", "crawl"]
     assert report["plan"]["samples"] == 170                    # 3.4 s at 50 Hz, one plan
     with np.load(out / "sequence.npz") as f:
         sequence_z = f["z"]
-    with np.load(out / "cycle-0.npz") as f:                    # the trot's own cycle, planned first
+    with np.load(out / "cycle-trot-0.7s-0.5.npz") as f:                    # the trot's own cycle, planned first
         assert f["z"].shape == (35, sequence_z.shape[1])
     with np.load(out / "plan" / "locomotion.npz") as f:       # the run followed the sequence's schedule
         from latentctl.gait import parse_sequence

@@ -131,6 +131,8 @@ def _register_trot(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sequence", default=None, metavar="GAIT:CYCLE:SPEED:CYCLES[,...]",
                    help="plan a sequence of gaits as one plan instead (e.g. crawl:2:0.1:2,trot:0.7:0.5:6,crawl:2:0.1:2:"
                         " a crawl -> trot -> crawl transition) and track it for its whole duration")
+    p.add_argument("--sequence-iterations", type=int, default=300, metavar="N",
+                   help="Adam steps of the sequence's plan, from its segments' cycles (default 300)")
     p.add_argument("--no-compare", action="store_true", help="track the plan only (no reference-controller run)")
     p.add_argument("--out", type=output_dir, default=None, help="where trot.json, plan.npz and the runs go")
     p.add_argument("--no-render", action="store_true", help="skip the GIFs")
@@ -169,7 +171,7 @@ def _cmd_trot(args: argparse.Namespace) -> int:
 
         report = trot_sequence(context, parse_sequence(args.sequence), config_from_args(CyclePlanConfig, args),
                                friction=args.friction, out=args.out, render=not args.no_render,
-                               progress=not args.quiet)
+                               progress=not args.quiet, iterations=args.sequence_iterations)
         print(format_sequence(report))
         if args.out:
             print(f"wrote {Path(args.out) / 'sequence.json'}")

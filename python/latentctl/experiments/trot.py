@@ -234,13 +234,15 @@ def trot(context: TrotContext, plan_config: CyclePlanConfig = CyclePlanConfig(),
 
 def trot_sequence(context: TrotContext, sequence: GaitSequence, plan_config: CyclePlanConfig = CyclePlanConfig(),
                   friction: float = 0.5, out: str | Path | None = None, render: bool = True,
-                  progress: bool = True) -> dict[str, Any]:
+                  progress: bool = True, iterations: int = 300) -> dict[str, Any]:
     """A sequence of gaits in one plan (crawl -> trot -> crawl): each segment's cycle planned alone at its speed
     (from the standing encoding), the sequence warm-started with them (each tiled over its cycles from its
-    all-feet-down start) and descended as one (not periodic: from standing to the end), tracked in MuJoCo by the
+    all-feet-down start) and descended as one, `iterations` steps (not periodic: from standing to the end; each step
+    costs the samples of every segment), tracked in MuJoCo by the
     gait controller on the sequence's schedule for its whole duration. Writes out/sequence.json (the report: each
-    segment's speed, the plan's feasibility per segment), sequence.npz (the plan), cycle-K.npz (the segments'
-    cycles), plan/ (the run) and sequence_plan.png (the latent path and the velocities)."""
+    segment's speed, the plan's feasibility per segment), sequence.npz (the plan), cycle-GAIT-CYCLE-SPEED.npz (the
+    segments' cycles, each planned once), plan/ (the run) and sequence_plan.png (the latent path and the
+    velocities)."""
     from latentctl.support_line import check_dynamic
 
     out = Path(out) if out is not None else None
@@ -248,9 +250,10 @@ def trot_sequence(context: TrotContext, sequence: GaitSequence, plan_config: Cyc
         out.mkdir(parents=True, exist_ok=True)
     rate = plan_config.rate
     cycles = []
-    for k, seg in enumerate(sequence.segments):
+    for seg in sequence.segments:
         cycle_config = dataclasses.replace(plan_config, speed=seg.speed)
-        cycles.append(planned_cycle(context, seg.gait, cycle_config, out, progress, file=f"cycle-{k}.npz")[0])
+        name = f"cycle-{seg.gait.name}-{seg.gait.cycle:g}s-{seg.speed:g}.npz"
+        cycles.append(planned_cycle(context, seg.gait, cycle_config, out, progress, file=name)[0])
 
     def warm_start() -> np.ndarray:
         parts = []
@@ -260,7 +263,8 @@ def trot_sequence(context: TrotContext, sequence: GaitSequence, plan_config: Cyc
             parts.append(np.roll(cycle.z, -first, axis=0)[np.arange(seg.cycles * n) % n])
         return np.concatenate(parts)
 
-    plan, planned_now = planned_cycle(context, sequence, plan_config, out, progress, file="sequence.npz", z0=warm_start)
+    plan, planned_now = planned_cycle(context, sequence, dataclasses.replace(plan_config, iterations=iterations), out,
+                                      progress, file="sequence.npz", z0=warm_start)
     reference = MotionReference.from_motion(context.robot, plan.q, plan.g_b, plan.v, plan.contacts, rate,
                                             periodic=False)
     first = sequence.segments[0].gait
@@ -277,7 +281,7 @@ def trot_sequence(context: TrotContext, sequence: GaitSequence, plan_config: Cyc
         context.oracle, context.robot, plan.q, plan.g_b, plan.contacts, plan.v, plan.a, context.patch_radius,
         forces=False, depth=False)["stable"]
     segments = []
-    tracked = np.load(out / "plan" / "locomotion.npz") if out is not None else None
+    tracked = dict(np.load(out / "plan" / "locomotion.npz")) if out is not None else None
     for k, seg in enumerate(sequence.segments):
         row: dict[str, Any] = {"gait": seg.gait.name, "cycle_s": seg.gait.cycle, "cycles": seg.cycles,
                                "speed_command_m_s": seg.speed,
@@ -292,7 +296,8 @@ def trot_sequence(context: TrotContext, sequence: GaitSequence, plan_config: Cyc
         segments.append(row)
     report: dict[str, Any] = {"robot": run["robot"], "sequence": str(sequence), "seconds": sequence.cycle,
                               "friction": float(friction), "plan": {**plan.summary(), "planned_now": planned_now,
-                                                                  "config": dataclasses.asdict(plan_config)},
+                                                                  "config": dataclasses.asdict(dataclasses.replace(
+                                                                      plan_config, iterations=iterations))},
                               "segments": segments, "run": m, "latentctl_version": latentctl.__version__}
     if out is not None:
         report["files"] = run.get("files", [])
