@@ -38,6 +38,14 @@ def _problem(context, **config):
                         context.torque_limit, context.patch_radius, oracle=context.oracle)
 
 
+def test_the_kinematic_phase_comes_first_without_the_feasibility(trot_run):
+    context = open_trot_context(trot_run[1], trot_run[0])
+    plan = plan_cycle(_problem(context, iterations=6, kinematic_share=0.5))
+    assert len(plan.history["slip"]) == 6 and len(plan.history["feasible"]) == len(plan.history["oracle"]) == 3
+    with pytest.raises(ValueError, match="kinematic_share"):
+        CyclePlanConfig(kinematic_share=1.5)
+
+
 def test_the_constant_latent_plan_is_the_standing_encoding(trot_run):
     context = open_trot_context(trot_run[1], trot_run[0])
     problem = _problem(context, iterations=0)
@@ -49,7 +57,7 @@ def test_the_constant_latent_plan_is_the_standing_encoding(trot_run):
 
 def test_the_descent_lowers_the_loss_and_its_terms_are_what_they_say(trot_run):
     context = open_trot_context(trot_run[1], trot_run[0])
-    problem = _problem(context, iterations=40)
+    problem = _problem(context, iterations=40, kinematic_share=0.0)
     plan = plan_cycle(problem, oracle=context.oracle)
     w = problem.config.weights
     total = [sum(w[k] * h[i] for k, h in plan.history.items()) for i in (0, -1)]
@@ -139,7 +147,7 @@ def test_a_sequence_of_gaits_is_planned_as_one_and_tracked_on_its_schedule(trot_
     assert main(["trot", str(run), "--data", str(data.path), "--sequence", "trot:0.7:0.5:2,crawl:2:0.1:1",
                  "--iterations", "3", "--sequence-iterations", "2", "--no-render", "--quiet", "--out", str(out)]) == 0
     report = json.loads((out / "sequence.json").read_text())
-    assert report["plan"]["config"]["iterations"] == 2
+    assert report["plan"]["config"]["iterations"] == 2 and report["plan"]["config"]["kinematic_share"] == 0
     assert report["seconds"] == pytest.approx(3.4) and [s["gait"] for s in report["segments"]] == ["trot", "crawl"]
     assert report["plan"]["samples"] == 170                    # 3.4 s at 50 Hz, one plan
     with np.load(out / "sequence.npz") as f:

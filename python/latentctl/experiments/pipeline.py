@@ -33,7 +33,7 @@ class Preset:
     gait_n: int = 88_000
     gait_seconds: float = 3.0
     predictor: tuple[tuple[str, Any], ...] = ()     #: PredictorConfig overrides
-    trot_iterations: int = 800
+    trot_iterations: int = 1200
     trot_seconds: float = 20.0
 
 

@@ -149,7 +149,7 @@ def _closed_loop(context: TrotContext, gait: latentctl.gait.Gait, plan_config: C
     from latentctl.planning.gait_plan import HorizonPlanner
     from latentctl.robots import relative_size
 
-    horizon_config = dataclasses.replace(plan_config, iterations=config.iterations, lr=config.lr)
+    horizon_config = dataclasses.replace(plan_config, iterations=config.iterations, lr=config.lr, kinematic_share=0.0)
     problem = CycleProblem(context.model, context.robot, gait, horizon_config, context.motion_head,
                            context.torque_limit, context.patch_radius, clearance_scale=relative_size(context.robot)["z"],
                            oracle=context.oracle)
@@ -263,8 +263,10 @@ def trot_sequence(context: TrotContext, sequence: GaitSequence, plan_config: Cyc
             parts.append(np.roll(cycle.z, -first, axis=0)[np.arange(seg.cycles * n) % n])
         return np.concatenate(parts)
 
-    plan, planned_now = planned_cycle(context, sequence, dataclasses.replace(plan_config, iterations=iterations), out,
-                                      progress, file="sequence.npz", z0=warm_start)
+    # from its segments' cycles, planned whole: one phase, at a third of their step size
+    sequence_config = dataclasses.replace(plan_config, iterations=iterations, kinematic_share=0.0, lr=plan_config.lr / 3)
+    plan, planned_now = planned_cycle(context, sequence, sequence_config, out, progress, file="sequence.npz",
+                                      z0=warm_start)
     reference = MotionReference.from_motion(context.robot, plan.q, plan.g_b, plan.v, plan.contacts, rate,
                                             periodic=False)
     first = sequence.segments[0].gait
@@ -296,8 +298,7 @@ def trot_sequence(context: TrotContext, sequence: GaitSequence, plan_config: Cyc
         segments.append(row)
     report: dict[str, Any] = {"robot": run["robot"], "sequence": str(sequence), "seconds": sequence.cycle,
                               "friction": float(friction), "plan": {**plan.summary(), "planned_now": planned_now,
-                                                                  "config": dataclasses.asdict(dataclasses.replace(
-                                                                      plan_config, iterations=iterations))},
+                                                                  "config": dataclasses.asdict(sequence_config)},
                               "segments": segments, "run": m, "latentctl_version": latentctl.__version__}
     if out is not None:
         report["files"] = run.get("files", [])

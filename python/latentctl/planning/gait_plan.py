@@ -14,7 +14,8 @@ flags at the sample's time, the loss is the weighted sum of
 - command: the cycle's mean base velocity, horizontal (v_b less its part along up), against the command
   (forward, lateral), its mean vertical velocity against 0 (a periodic height), its mean yaw rate (ω·up) against
   the command;
-- slip: a stance foot at rest in the world, |v_b + ω_b × p_i + Δp_i|² [m²/s²] (base frame, p_i the foot);
+- slip: a stance foot at rest in the world, |v_b + ω_b × p_i + Δp_i|² [m²/s²] (base frame, p_i the foot), where
+  it stands at the sample and both its neighbours;
 - ground: the stance feet on the ground, (h - (-p_i·up))² [m²], h the base's height over the ground (its vertical
   velocity integrated, averaging the standing pose's);
 - clearance: a swing foot at least clearance · sin(π u) above the ground (u its swing phase), hinged [m²];
@@ -30,7 +31,8 @@ flags at the sample's time, the loss is the weighted sum of
 - smooth: |z_(k+1) - z_k|² (latent units).
 
 Descended by Adam (the terms' scales differ by orders; plain gradient steps crawled on the slip term while the
-consistency terms diverged). With `iterations=0` the plan is the starting latents unchanged: the constant-latent
+consistency terms diverged), in two phases (CyclePlanConfig.kinematic_share): first the cycle's kinematics alone
+(KINEMATIC_WEIGHTS), then everything. With `iterations=0` the plan is the starting latents unchanged: the constant-latent
 ablation (a robot that trots in place when they encode standing). A horizon (HorizonPlanner, the closed loop) is
 the same loss over one cycle's samples from a gait time, not periodic (one-sided differences at its ends), held to
 the measured state at its start and to the cycle's latent at its end.
@@ -63,6 +65,8 @@ TERMS = ("command", "slip", "ground", "clearance", "joint_rates", "accelerations
          "oracle", "smooth", "start", "end")
 #: [N] the oracle term climbs each sample's dynamic depth to this (a hinge: a sample deep enough stops)
 DEPTH_TARGET = 5.0
+#: the kinematic phase's weights (CyclePlanConfig.kinematic_share), over the config's
+KINEMATIC_WEIGHTS = {"feasible": 0.0, "oracle": 0.0, "slip": 10.0, "command": 1000.0}
 
 
 @dataclass(frozen=True)
@@ -75,8 +79,13 @@ class CyclePlanConfig:
     #: [Hz] samples of the plan (at 100 Hz the accelerations' differences were noisier, and 33 % of a plan's
     #: samples ended infeasible)
     rate: float = 50.0
-    iterations: int = 1200        #: Adam steps (0: the starting latents, the constant-latent ablation)
-    lr: float = 0.03              #: Adam's step size [latent units]
+    iterations: int = 1200        #: Adam steps in all (0: the starting latents, the constant-latent ablation)
+    lr: float = 0.03              #: Adam's step size [latent units], the kinematic phase's
+    #: the share of the steps that plan the cycle's kinematics first (KINEMATIC_WEIGHTS: no feasibility, the slip and
+    #: the command lighter); the rest add the feasibility at a third of the step size. In one phase the swing feet
+    #: stayed within 1-2 cm of the ground: lifting them in the decoder's latent directions moves the stance legs, and
+    #: the feasibility terms and a heavy slip term never let them up
+    kinematic_share: float = 0.5
     clearance: float = 0.08       #: [m] the swing foot's least height at mid-swing: ANYmal B's, scaled with the robot
     #: each term's weight (TERMS); weights of the module docstring's units
     weights: dict[str, float] = field(default_factory=lambda: {
@@ -95,6 +104,8 @@ class CyclePlanConfig:
         if not (self.rate > 0 and self.iterations >= 0 and self.lr > 0 and self.clearance >= 0 and self.jitter >= 0):
             raise ValueError("CyclePlanConfig: rate > 0, iterations >= 0, lr > 0, clearance >= 0 and jitter >= 0 "
                              "expected")
+        if not 0.0 <= self.kinematic_share <= 1.0:
+            raise ValueError(f"CyclePlanConfig.kinematic_share in [0, 1] expected, got {self.kinematic_share}")
         unknown = set(self.weights) - set(TERMS)
         if unknown or any(not (np.isfinite(w) and w >= 0) for w in self.weights.values()):
             raise ValueError(f"CyclePlanConfig.weights: nonnegative weights of {TERMS} expected, got {self.weights}")
@@ -193,8 +204,9 @@ class CycleProblem:
         x = self.model.decode(z).double()
         return {k: x[:, self.slices[k]] for k in ("q", "g_b", "v", "a")}
 
-    def terms(self, z: torch.Tensor) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
-        """The loss terms (scalars, unweighted) and the outputs (the motion, the feet, the head's logits)."""
+    def terms(self, z: torch.Tensor, feasibility: bool = True) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        """The loss terms (scalars, unweighted) and the outputs (the motion, the feet, the head's logits); without
+        `feasibility`, not the head's and the oracle's (the kinematic phase: they cost most of a step)."""
         cfg, dt = self.config, self.dt
         decoded = self.motion(z)
         q, g_b = decoded["q"], decoded["g_b"]
@@ -214,6 +226,10 @@ class CycleProblem:
         up = -g_b / torch.linalg.norm(g_b, dim=1, keepdim=True)
         vb, wb = v[:, :3], v[:, 3:6]
         c = torch.as_tensor(self.contacts, dtype=q.dtype)
+        # the slip is judged where the foot stands at a sample and both its neighbours: the central difference at
+        # a lift-off's or touch-down's sample spans the swing (weighed there, it kept the swing feet within 1 cm of
+        # the ground)
+        held = c * torch.roll(c, 1, 0) * torch.roll(c, -1, 0)
         foot_velocity = vb[:, None] + torch.linalg.cross(wb[:, None].expand_as(feet), feet) + diff(feet)
         vertical = (vb * up).sum(1)
         horizontal = vb - up * vertical[:, None]
@@ -231,7 +247,7 @@ class CycleProblem:
                "lift": lift}
         terms = {
             "command": command,
-            "slip": ((foot_velocity ** 2).sum(2) * c).sum(1).mean(),
+            "slip": ((foot_velocity ** 2).sum(2) * held).sum(1).mean(),
             "ground": (((depth - height[:, None]) ** 2) * c).sum(1).mean(),
             "clearance": ((torch.relu(profile - lift) ** 2) * swinging).sum(1).mean(),
             "joint_rates": ((decoded["v"][:, 6:] - v[:, 6:]) ** 2).sum(1).mean(),
@@ -246,20 +262,20 @@ class CycleProblem:
                               + 0.1 * ((v[0] - torch.as_tensor(measured.v)) ** 2).sum()
                               + ((up[0] + torch.as_tensor(measured.g_b / np.linalg.norm(measured.g_b))) ** 2).sum())
             terms["end"] = ((z[-1] - torch.as_tensor(measured.z_end)) ** 2).sum().double()
-        if self.head is not None:
+        if self.head is not None and feasibility:
             logits = self.head(motion_features(self.robot, self.torque_limit, self.patch, q, g_b, v, a,
                                                torch.as_tensor(self.contacts)).float()).double()
             out["logits"] = logits
             terms["feasible"] = F.binary_cross_entropy_with_logits(logits, torch.ones_like(logits))
-        if self.oracle is not None and cfg.weights.get("oracle", 0.0) > 0:
+        if self.oracle is not None and cfg.weights.get("oracle", 0.0) > 0 and feasibility:
             # the oracle's own gradient: each sample's dynamic depth [N] climbed to DEPTH_TARGET (no depth: no pull)
             depth = dynamic_depth(self.robot, self.oracle, self.patch, q, g_b, v, a, torch.as_tensor(self.contacts))
             short = torch.relu(DEPTH_TARGET - depth)
             terms["oracle"] = torch.where(torch.isfinite(depth), short, torch.zeros_like(short)).mean()
         return terms, out
 
-    def loss(self, terms: dict[str, torch.Tensor]) -> torch.Tensor:
-        w = self.config.weights
+    def loss(self, terms: dict[str, torch.Tensor], kinematic: bool = False) -> torch.Tensor:
+        w = {**self.config.weights, **(KINEMATIC_WEIGHTS if kinematic else {})}
         return sum(w.get(k, 0.0) * v for k, v in terms.items() if w.get(k, 0.0) > 0)
 
 
@@ -292,26 +308,35 @@ def plan_cycle(problem: CycleProblem, z0: torch.Tensor | None = None, oracle: "l
     if tuple(z0.shape) != (problem.n, problem.model.config.latent_dim):
         raise ValueError(f"z0: ({problem.n}, {problem.model.config.latent_dim}) expected, got {tuple(z0.shape)}")
     z = z0.detach().clone().float().requires_grad_(True)
-    optimiser = torch.optim.Adam([z], lr=cfg.lr)
-    # the step size decays (cosine) to a tenth: at a constant one the loss oscillated by 10 % over the last hundred
-    schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, max(cfg.iterations, 1), eta_min=0.1 * cfg.lr)
-    if not cfg.iterations and deadline is not None:
-        raise ValueError("a deadline needs iterations to stop")
+    kinematic_steps = int(round(cfg.kinematic_share * cfg.iterations))
     history: dict[str, list[float]] = {k: [] for k in TERMS}
     started = time.perf_counter()
-    for step in range(cfg.iterations):
-        terms, _ = problem.terms(z)
-        loss = problem.loss(terms)
-        if not torch.isfinite(loss):
-            raise ValueError(f"the cycle's descent diverged at step {step} (terms {_floats(terms)}): lower --lr")
-        for k, value in terms.items():
-            history[k].append(float(value.detach()))
-        optimiser.zero_grad(set_to_none=True)
-        loss.backward()
-        optimiser.step()
-        schedule.step()
-        if on_step is not None:
-            on_step(step, float(loss.detach()))
+    if not cfg.iterations and deadline is not None:
+        raise ValueError("a deadline needs iterations to stop")
+    # after a kinematic phase the feasibility's steps are a third as long (they refine a walking cycle)
+    for phase, steps, lr in (("kinematic", kinematic_steps, cfg.lr),
+                             ("feasible", cfg.iterations - kinematic_steps, cfg.lr / 3 if kinematic_steps else cfg.lr)):
+        if steps <= 0:
+            continue
+        optimiser = torch.optim.Adam([z], lr=lr)
+        # the step size decays (cosine) to a tenth: at a constant one the loss oscillated by 10 % at the end
+        schedule = torch.optim.lr_scheduler.CosineAnnealingLR(optimiser, steps, eta_min=0.1 * lr)
+        for step in range(steps):
+            terms, _ = problem.terms(z, feasibility=phase != "kinematic")
+            loss = problem.loss(terms, kinematic=phase == "kinematic")
+            if not torch.isfinite(loss):
+                raise ValueError(f"the cycle's descent diverged in its {phase} phase at step {step} (terms "
+                                 f"{_floats(terms)}): lower --lr")
+            for k, value in terms.items():
+                history[k].append(float(value.detach()))
+            optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            optimiser.step()
+            schedule.step()
+            if on_step is not None:
+                on_step(len(history["command"]) - 1, float(loss.detach()))
+            if deadline is not None and time.perf_counter() >= deadline:
+                break
         if deadline is not None and time.perf_counter() >= deadline:
             break
     seconds = time.perf_counter() - started
