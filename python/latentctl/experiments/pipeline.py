@@ -316,6 +316,23 @@ def _push_section(files: dict[str, Any]) -> list[str]:
                     "\"Push recovery\"."]
 
 
+def _trot_section(files: dict[str, Any], params: dict[str, Any]) -> list[str]:
+    """The report's lines on the trot: the predictor's three forms, the planned trot beside the MPC's, figures."""
+    from latentctl.experiments.trot import format_trot
+    from latentctl.training.predictor import format_predictor
+
+    return ["## Trot (planned in latent space with the dynamic constraint predictor, tracked in MuJoCo)", "",
+            f"States along the reference controller's gaits (`latentctl generate --preset gait`, {params['gait_n']:,} "
+            "states), the model of motion trained on them (x with v and a), its dynamic constraint predictor in three "
+            "forms (`latentctl predictor motion`; docs/predictor.md):", "", "```", format_predictor(files["predictor"]),
+            "```", "",
+            f"One trot cycle planned in that latent space and tracked by the gait controller, beside the controller's "
+            f"own MPC plan on the same tracker (`latentctl trot motion --seconds {files['trot']['seconds']:g}`; "
+            "docs/trot.md):", "", "```", format_trot(files["trot"]), "```", "",
+            "![the planned cycle against the tracked robot](trot/trot_plan.png)", "",
+            "![the latent plan, tracked](trot/plan/locomotion.gif) ![the MPC plan, tracked](trot/command/locomotion.gif)"]
+
+
 def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, float]) -> Path:
     """Write OUT/report.md and its self-contained copy OUT/report.html (figures embedded)."""
     import latentctl
@@ -327,8 +344,6 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
     from latentctl.timing.solvers import format_comparison
     from latentctl.timing.oracles import format_timings
     from latentctl.training.evaluate import format_evaluation
-    from latentctl.training.predictor import format_predictor
-    from latentctl.experiments.trot import format_trot
 
     def load(path: Path) -> Any:
         return json.loads(path.read_text())
@@ -381,16 +396,7 @@ def write_report(out: Path, dataset, params: dict[str, Any], timings: dict[str, 
         "![closed-loop walk, the first 12 s](walk-closed-loop/walk.gif)", "",
         "![stances and contacts](walk-closed-loop/stances.png)", "",
         *_push_section(files), "",
-        "## Trot (planned in latent space with the dynamic constraint predictor, tracked in MuJoCo)", "",
-        f"States along the reference controller's gaits (`latentctl generate --preset gait`, {params['gait_n']:,} "
-        "states), the model of motion trained on them (x with v and a), its dynamic constraint predictor in three "
-        "forms (`latentctl predictor motion`; docs/predictor.md):", "", "```", format_predictor(files["predictor"]),
-        "```", "",
-        f"One trot cycle planned in that latent space and tracked by the gait controller, beside the controller's own "
-        f"MPC plan on the same tracker (`latentctl trot motion --seconds {files['trot']['seconds']:g}`; "
-        "docs/trot.md):", "", "```", format_trot(files["trot"]), "```", "",
-        "![the planned cycle against the tracked robot](trot/trot_plan.png)", "",
-        "![the latent plan, tracked](trot/plan/locomotion.gif) ![the MPC plan, tracked](trot/command/locomotion.gif)", "",
+        *_trot_section(files, params), "",
         "## Oracle timing (same states, this machine)", "", format_timings(files["bench"]), "",
         "The paper: 0.72 ms (network) vs 6.56 ms (analytical) per state.", "",
         format_comparison(files["solvers"]), "",
