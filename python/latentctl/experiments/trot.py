@@ -311,6 +311,22 @@ def trot_sequence(context: TrotContext, sequence: GaitSequence, plan_config: Cyc
     return report
 
 
+def _principal_path(z: np.ndarray) -> np.ndarray:
+    """(N, 2): latents z (N, k) on their first two principal components."""
+    centred = z - z.mean(axis=0)
+    _, _, vt = np.linalg.svd(centred, full_matrices=False)
+    return centred @ vt[:2].T
+
+
+def _save(fig: Any, path: Path) -> Path:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def sequence_figure(plan: CyclePlan, reference: MotionReference, sequence: GaitSequence, tracked: Path,
                     path: Path) -> Path:
     """sequence_plan.png: the latent path (its first two principal components, coloured by segment) and the
@@ -323,9 +339,7 @@ def sequence_figure(plan: CyclePlan, reference: MotionReference, sequence: GaitS
     t = np.arange(len(plan.z)) / plan.rate
     segment = sequence.segment_at(t)
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
-    z = plan.z - plan.z.mean(axis=0)
-    _, _, vt = np.linalg.svd(z, full_matrices=False)
-    pc = z @ vt[:2].T
+    pc = _principal_path(plan.z)
     ax = axes[0]
     ax.plot(pc[:, 0], pc[:, 1], "-", color="0.75", lw=0.8)
     for k, seg in enumerate(sequence.segments):
@@ -348,10 +362,7 @@ def sequence_figure(plan: CyclePlan, reference: MotionReference, sequence: GaitS
            if len(sequence.segments) > 3 else str(sequence))
     ax.title.set_fontsize(8)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def format_sequence(report: dict[str, Any]) -> str:
@@ -398,17 +409,12 @@ def plan_figure(plan: CyclePlan, reference: MotionReference, tracked: Path, path
     ax.set(xlabel="time in the cycle [s]", ylabel="height over the stance feet [cm]", title="the planned feet")
     ax.legend(fontsize=8, ncol=2)
     ax = axes[2]
-    z = plan.z - plan.z.mean(axis=0)
-    _, _, vt = np.linalg.svd(z, full_matrices=False)
-    pc = z @ vt[:2].T
+    pc = _principal_path(plan.z)
     ax.plot(*np.vstack([pc, pc[:1]]).T, "-", color="0.6")
     ok = plan.oracle_feasible if plan.oracle_feasible is not None else np.ones(len(pc), dtype=bool)
     ax.scatter(pc[:, 0], pc[:, 1], c=t, s=14, cmap="viridis", edgecolors=np.where(ok, "none", "red"))
     ax.set(xlabel="PC 1", ylabel="PC 2", title="the latent path (colour: time; red: infeasible)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def format_trot(report: dict[str, Any]) -> str:
