@@ -166,7 +166,7 @@ def _cmd_trot(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.threads)
     context = open_trot_context(args.run, args.data)
     if args.sequence is not None:
-        from latentctl.experiments.trot import format_sequence, trot_sequence
+        from latentctl.experiments.sequence import format_sequence, trot_sequence
         from latentctl.gait import parse_sequence
 
         report = trot_sequence(context, parse_sequence(args.sequence), config_from_args(CyclePlanConfig, args),
